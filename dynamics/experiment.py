@@ -1,0 +1,320 @@
+"""The experiment file (spec section 4) as frozen dataclasses, validated.
+
+Units are in the field names; angles in the file are degrees, vectors are
+lists of three numbers.  The flick point is in the body frame (from the centre
+of mass), the flick direction in the world frame (normalised when read).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from dynamics.board import PRESETS, Board
+from dynamics.errors import InputError
+
+DEFAULT_FORCE_N = 5.0
+DEFAULT_START_S = 0.029
+DEFAULT_DURATION_S = 0.025
+
+
+@dataclass(frozen=True)
+class Flick:
+    """The flick: a force of magnitude ``force_N`` along the world-frame unit
+    vector ``direction``, applied at the body-frame point ``point_m``, as a
+    rectangular pulse from ``start_s`` for ``duration_s`` (used when the
+    recording has no force column, and by ``simulate`` and ``plan``)."""
+
+    point_m: tuple[float, float, float] = (0.0895, 0.0425, 0.0)
+    direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    force_N: float = DEFAULT_FORCE_N
+    start_s: float = DEFAULT_START_S
+    duration_s: float = DEFAULT_DURATION_S
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The IMU: position in the body frame and full-scale ranges."""
+
+    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gyro_range_dps: float = 2000.0
+    accel_range_g: float = 16.0
+
+    @property
+    def gyro_lsb_per_dps(self) -> float:
+        """MPU6050 sensitivity: 16.4 LSB per deg/s at +-2000 deg/s, scaled."""
+        return 16.4 * 2000.0 / self.gyro_range_dps
+
+    @property
+    def accel_lsb_per_g(self) -> float:
+        """MPU6050 sensitivity: 2048 LSB per g at +-16 g, scaled."""
+        return 2048.0 * 16.0 / self.accel_range_g
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial attitude (ZYX Euler angles, degrees); the board starts at rest."""
+
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlanBounds:
+    """Bounds and target of ``kickflip plan``."""
+
+    force_max_N: float = 10.0
+    x_range_m: tuple[float, float] = (0.06, 0.13)
+    y_range_m: tuple[float, float] = (0.0, 0.06)
+    cone_deg: float = 30.0
+    target_time_s: float = 0.329
+    target_roll_deg: float = -360.0
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment file: board, flick, sensor, initial attitude, plan bounds."""
+
+    board: Board
+    flick: Flick = field(default_factory=Flick)
+    sensor: Sensor = field(default_factory=Sensor)
+    initial: Initial = field(default_factory=Initial)
+    plan: PlanBounds = field(default_factory=PlanBounds)
+    source: str = "<defaults>"
+    #: keys given explicitly in [flick] (force_N, start_s, duration_s)
+    flick_keys: frozenset[str] = frozenset()
+
+    def with_flick(self, **changes: Any) -> Experiment:
+        """A copy with some flick fields changed (validated again)."""
+        flick = replace(self.flick, **changes)
+        _check_flick(flick, self.board, self.source)
+        return replace(self, flick=flick)
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _where(source: str, section: str, key: str) -> str:
+    return f"{source}: [{section}] {key}"
+
+
+def _number(table: dict, section: str, key: str, source: str, default: float | None) -> float:
+    if key not in table:
+        if default is None:
+            raise InputError(f"{_where(source, section, key)} is missing")
+        return float(default)
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{_where(source, section, key)} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise InputError(f"{_where(source, section, key)} must be finite, got {value}")
+    return value
+
+
+def _vector(table: dict, section: str, key: str, source: str, n: int, default: tuple | None) -> tuple:
+    if key not in table:
+        if default is None:
+            raise InputError(f"{_where(source, section, key)} is missing")
+        return tuple(float(v) for v in default)
+    value = table[key]
+    if not isinstance(value, list) or len(value) != n:
+        raise InputError(f"{_where(source, section, key)} must be a list of {n} numbers, got {value!r}")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
+            raise InputError(f"{_where(source, section, key)} must hold finite numbers, got {value!r}")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _section(data: dict, name: str, source: str, required: bool) -> dict:
+    if name not in data:
+        if required:
+            raise InputError(f"{source}: section [{name}] is missing")
+        return {}
+    table = data[name]
+    if not isinstance(table, dict):
+        raise InputError(f"{source}: [{name}] must be a table")
+    return table
+
+
+_KNOWN = {
+    "board": {"length_m", "width_m", "mass_kg", "inertia_kgm2", "preset"},
+    "flick": {"point_m", "direction", "force_N", "start_s", "duration_s"},
+    "sensor": {"position_m", "gyro_range_dps", "accel_range_g"},
+    "initial": {"roll_deg", "pitch_deg", "yaw_deg"},
+    "plan": {"force_max_N", "x_range_m", "y_range_m", "cone_deg", "target_time_s", "target_roll_deg"},
+}
+
+
+def _check_unknown(data: dict, source: str) -> None:
+    for section, table in data.items():
+        if section not in _KNOWN:
+            raise InputError(f"{source}: unknown section [{section}]; expected {sorted(_KNOWN)}")
+        if isinstance(table, dict):
+            for key in table:
+                if key not in _KNOWN[section]:
+                    raise InputError(
+                        f"{source}: unknown key [{section}] {key}; expected one of {sorted(_KNOWN[section])}"
+                    )
+
+
+def _check_flick(flick: Flick, board: Board, source: str) -> None:
+    x, y, _ = flick.point_m
+    if abs(x) > board.length_m / 2 or abs(y) > board.width_m / 2:
+        raise InputError(
+            f"{_where(source, 'flick', 'point_m')} {list(flick.point_m)} is off the deck "
+            f"(|x| <= {board.length_m / 2:.4f} m, |y| <= {board.width_m / 2:.4f} m)"
+        )
+    if flick.force_N < 0:
+        raise InputError(f"{_where(source, 'flick', 'force_N')} must be >= 0, got {flick.force_N}")
+    if flick.start_s < 0:
+        raise InputError(f"{_where(source, 'flick', 'start_s')} must be >= 0, got {flick.start_s}")
+    if not flick.duration_s > 0:
+        raise InputError(f"{_where(source, 'flick', 'duration_s')} must be positive, got {flick.duration_s}")
+
+
+def _unit(v: tuple[float, float, float], what: str) -> tuple[float, float, float]:
+    n = math.sqrt(sum(c * c for c in v))
+    if n < 1e-12:
+        raise InputError(f"{what} must not be the zero vector")
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
+    """Build a validated `Experiment` from a parsed TOML document."""
+    _check_unknown(data, source)
+    b = _section(data, "board", source, required=True)
+    base: Board | None = None
+    if "preset" in b:
+        if b["preset"] not in PRESETS:
+            raise InputError(f"{_where(source, 'board', 'preset')} must be one of {sorted(PRESETS)}")
+        base = PRESETS[b["preset"]]
+    inertia = None
+    if "inertia_kgm2" in b:
+        inertia = _vector(b, "board", "inertia_kgm2", source, 3, None)
+    elif base is not None:
+        inertia = base.inertia_kgm2
+    board = Board(
+        length_m=_number(b, "board", "length_m", source, base.length_m if base else None),
+        width_m=_number(b, "board", "width_m", source, base.width_m if base else None),
+        mass_kg=_number(b, "board", "mass_kg", source, base.mass_kg if base else None),
+        inertia_kgm2=inertia,
+    )
+
+    f = _section(data, "flick", source, required=False)
+    defaults = Flick()
+    flick = Flick(
+        point_m=_vector(f, "flick", "point_m", source, 3, defaults.point_m),
+        direction=_unit(
+            _vector(f, "flick", "direction", source, 3, defaults.direction), f"{source}: [flick] direction"
+        ),
+        force_N=_number(f, "flick", "force_N", source, defaults.force_N),
+        start_s=_number(f, "flick", "start_s", source, defaults.start_s),
+        duration_s=_number(f, "flick", "duration_s", source, defaults.duration_s),
+    )
+    _check_flick(flick, board, source)
+
+    s = _section(data, "sensor", source, required=False)
+    sensor = Sensor(
+        position_m=_vector(s, "sensor", "position_m", source, 3, (0.0, 0.0, 0.0)),
+        gyro_range_dps=_number(s, "sensor", "gyro_range_dps", source, 2000.0),
+        accel_range_g=_number(s, "sensor", "accel_range_g", source, 16.0),
+    )
+    if sensor.gyro_range_dps not in (250.0, 500.0, 1000.0, 2000.0):
+        raise InputError(
+            f"{_where(source, 'sensor', 'gyro_range_dps')} must be 250, 500, 1000 or 2000 (MPU6050)"
+        )
+    if sensor.accel_range_g not in (2.0, 4.0, 8.0, 16.0):
+        raise InputError(f"{_where(source, 'sensor', 'accel_range_g')} must be 2, 4, 8 or 16 (MPU6050)")
+
+    i = _section(data, "initial", source, required=False)
+    initial = Initial(
+        roll_deg=_number(i, "initial", "roll_deg", source, 0.0),
+        pitch_deg=_number(i, "initial", "pitch_deg", source, 0.0),
+        yaw_deg=_number(i, "initial", "yaw_deg", source, 0.0),
+    )
+    if abs(initial.pitch_deg) >= 90.0:
+        raise InputError(f"{_where(source, 'initial', 'pitch_deg')} must be within (-90, 90) deg")
+
+    p = _section(data, "plan", source, required=False)
+    pd = PlanBounds()
+    plan = PlanBounds(
+        force_max_N=_number(p, "plan", "force_max_N", source, pd.force_max_N),
+        x_range_m=_vector(p, "plan", "x_range_m", source, 2, pd.x_range_m),
+        y_range_m=_vector(p, "plan", "y_range_m", source, 2, pd.y_range_m),
+        cone_deg=_number(p, "plan", "cone_deg", source, pd.cone_deg),
+        target_time_s=_number(p, "plan", "target_time_s", source, pd.target_time_s),
+        target_roll_deg=_number(p, "plan", "target_roll_deg", source, pd.target_roll_deg),
+    )
+    if not plan.force_max_N > 0:
+        raise InputError(f"{_where(source, 'plan', 'force_max_N')} must be positive")
+    for key, (lo, hi), half in (
+        ("x_range_m", plan.x_range_m, board.length_m / 2),
+        ("y_range_m", plan.y_range_m, board.width_m / 2),
+    ):
+        if not lo < hi:
+            raise InputError(
+                f"{_where(source, 'plan', key)} must be [low, high] with low < high, got {[lo, hi]}"
+            )
+        if lo < -half or hi > half:
+            raise InputError(
+                f"{_where(source, 'plan', key)} {[lo, hi]} reaches off the deck (|.| <= {half:.4f} m)"
+            )
+    if not 0.0 <= plan.cone_deg <= 90.0:
+        raise InputError(f"{_where(source, 'plan', 'cone_deg')} must be within [0, 90] deg")
+    if not plan.target_time_s > flick.start_s:
+        raise InputError(
+            f"{_where(source, 'plan', 'target_time_s')} must be after the flick start ({flick.start_s} s)"
+        )
+    if plan.target_roll_deg == 0.0:
+        raise InputError(
+            f"{_where(source, 'plan', 'target_roll_deg')} must be non-zero (e.g. -360 for a kickflip)"
+        )
+
+    return Experiment(
+        board=board,
+        flick=flick,
+        sensor=sensor,
+        initial=initial,
+        plan=plan,
+        source=source,
+        flick_keys=frozenset(k for k in ("force_N", "start_s", "duration_s") if k in f),
+    )
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment file; errors are `InputError`."""
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such experiment file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: invalid TOML ({exc})") from None
+    return parse_experiment(data, source=str(path))
+
+
+def default_experiment() -> Experiment:
+    """The seed paper's pre-experiment: paper board, 5 N at [0.0895, 0.0425, 0] m."""
+    return Experiment(board=PRESETS["paper"], source="<paper defaults>")
+
+
+def meta_path_for(recording: str | Path) -> Path:
+    """The default experiment file beside a recording: ``flip.csv`` -> ``flip.toml``."""
+    return Path(recording).with_suffix(".toml")

@@ -1,0 +1,188 @@
+"""Fixed-step RK4 on a split grid, composed with CasADi ``mapaccum`` / ``map``.
+
+The integration grid holds the output times, every breakpoint of the force
+(flick start and end, force-record samples) and equal substeps no longer than
+``max_step_s`` in between, so a rectangular pulse or a piecewise-linear force
+record is integrated without losing RK4's fourth order at its edges.
+
+Inside one step the force is given at the step's start, middle and end
+(``F0, Fm, F1``); at breakpoints the one-sided limits are used.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from dynamics.effects import LAYOUT
+from dynamics.model import Model, get_model
+
+#: default largest integration step, s (RK4 error well below sensor noise)
+DEFAULT_MAX_STEP_S = 1.0e-3
+
+ForceFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Integration knots ``t_s`` (N+1,) and the indices of the output samples."""
+
+    t_s: np.ndarray
+    out_index: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return len(self.t_s) - 1
+
+    @property
+    def t0_s(self) -> np.ndarray:
+        return self.t_s[:-1]
+
+    @property
+    def h_s(self) -> np.ndarray:
+        return np.diff(self.t_s)
+
+
+def make_grid(
+    t_out_s: Sequence[float], breakpoints_s: Sequence[float] = (), max_step_s: float = DEFAULT_MAX_STEP_S
+) -> Grid:
+    """Grid over ``[t_out[0], t_out[-1]]`` through the output times and breakpoints."""
+    t_out = np.asarray(t_out_s, float)
+    if t_out.ndim != 1 or len(t_out) < 2 or np.any(np.diff(t_out) <= 0):
+        raise ValueError("output times must be strictly increasing, at least two")
+    bp = np.asarray([b for b in breakpoints_s if t_out[0] < b < t_out[-1]], float)
+    knots = np.unique(np.concatenate([t_out, bp]))
+    # merge knots closer than 1 ns (floating-point duplicates)
+    keep = np.concatenate([[True], np.diff(knots) > 1e-9])
+    knots = knots[keep]
+    pieces = [knots[:1]]
+    for a, b in zip(knots[:-1], knots[1:], strict=True):
+        n = max(1, int(np.ceil((b - a) / max_step_s - 1e-9)))
+        pieces.append(np.linspace(a, b, n + 1)[1:])
+    t = np.concatenate(pieces)
+    idx = np.searchsorted(t, t_out - 1e-10)
+    idx = np.clip(idx, 0, len(t) - 1)
+    # nearest knot for each output time (they are knots up to the 1 ns merge)
+    idx = np.where(np.abs(t[idx] - t_out) <= 1e-9, idx, np.clip(idx - 1, 0, len(t) - 1))
+    return Grid(t_s=t, out_index=idx)
+
+
+def step_forces(force: ForceFn, grid: Grid) -> np.ndarray:
+    """Force at each step's start (right limit), middle and end (left limit): (3, N)."""
+    t0, h = grid.t0_s, grid.h_s
+    eps = 1e-7 * h
+    return np.vstack([force(t0 + eps), force(t0 + h / 2), force(t0 + h - eps)])
+
+
+def pulse_force(force_N: float, start_s: float, duration_s: float) -> ForceFn:
+    """Rectangular pulse ``force_N`` on ``[start_s, start_s + duration_s)``."""
+
+    def f(t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float)
+        return np.where((t >= start_s) & (t < start_s + duration_s), force_N, 0.0)
+
+    return f
+
+
+def record_force(t_s: np.ndarray, force_N: np.ndarray, lag_s: float = 0.0, scale: float = 1.0) -> ForceFn:
+    """Piecewise-linear force record, zero outside, delayed by ``lag_s``."""
+    tt = np.asarray(t_s, float)
+    ff = np.asarray(force_N, float)
+
+    def f(t: np.ndarray) -> np.ndarray:
+        return scale * np.interp(np.asarray(t, float) - lag_s, tt, ff, left=0.0, right=0.0)
+
+    return f
+
+
+def _jit_options() -> dict:
+    return {
+        "jit": True,
+        "compiler": "shell",
+        "jit_options": {"flags": ["-O3", "-march=native"], "verbose": False},
+    }
+
+
+@lru_cache(maxsize=4)
+def compiled_step(model_name: str) -> ca.Function:
+    """The model's RK4 step compiled to native code (a small Function: seconds to build)."""
+    step = get_model(model_name).step
+    sx_in = step.sx_in()
+    return ca.Function("step_jit", sx_in, step.call(sx_in), step.name_in(), step.name_out(), _jit_options())
+
+
+def _step_fn(model: Model, compiled: bool) -> ca.Function:
+    return compiled_step(model.name) if compiled else model.step
+
+
+@lru_cache(maxsize=64)
+def trajectory_function(
+    model_name: str, steps: int, compiled: bool = False, select: tuple[int, ...] | None = None
+) -> ca.Function:
+    """``traj(x0, F (3xN), t0 (1xN), h (1xN), theta) -> X``: states after every step
+    (nx x N), or only after the steps listed in ``select`` (indices 1..N of knots)."""
+    model = get_model(model_name)
+    step = _step_fn(model, compiled)
+    acc = step.mapaccum("acc", steps)
+    x0 = ca.MX.sym("x0", model.nx)
+    forces = ca.MX.sym("F", 3, steps)
+    t0 = ca.MX.sym("t0", 1, steps)
+    h = ca.MX.sym("h", 1, steps)
+    theta = ca.MX.sym("theta", LAYOUT.size)
+    xs = acc(x0, forces[0, :], forces[1, :], forces[2, :], t0, h, ca.repmat(theta, 1, steps))
+    if select is not None:
+        xs = ca.horzcat(*[x0 if k == 0 else xs[:, k - 1] for k in select])
+    return ca.Function("traj", [x0, forces, t0, h, theta], [xs], ["x0", "F", "t0", "h", "theta"], ["X"])
+
+
+def integrate(
+    model: Model,
+    x0: Sequence[float],
+    grid: Grid,
+    forces: np.ndarray,
+    theta: np.ndarray,
+    compiled: bool = False,
+) -> np.ndarray:
+    """States at every knot of the grid: array (N+1, nx)."""
+    traj = trajectory_function(model.name, grid.steps, compiled)
+    xs = np.asarray(traj(np.asarray(x0, float), forces, grid.t0_s[None, :], grid.h_s[None, :], theta))
+    return np.vstack([np.asarray(x0, float)[None, :], xs.T])
+
+
+def integrate_batch(
+    model: Model,
+    x0: np.ndarray,
+    grid: Grid,
+    forces: np.ndarray,
+    thetas: np.ndarray,
+    select: Sequence[int],
+    compiled: bool = True,
+    threads: int = 2,
+) -> np.ndarray:
+    """Many flips on one grid, in parallel threads.
+
+    ``x0`` (nx,) or (B, nx); ``forces`` (3, N) shared or (B, 3, N); ``thetas``
+    (B, ntheta).  Returns the states at the knots ``select``: (B, len(select), nx).
+    """
+    thetas = np.atleast_2d(np.asarray(thetas, float))
+    b = thetas.shape[0]
+    n = grid.steps
+    sel = tuple(int(k) for k in select)
+    traj = trajectory_function(model.name, n, compiled, sel)
+    batch = traj.map(b, "thread", threads)
+    x0 = np.asarray(x0, float)
+    x0b = np.tile(x0[:, None], (1, b)) if x0.ndim == 1 else x0.T
+    forces = np.asarray(forces, float)
+    if forces.ndim == 2:
+        fb = np.tile(forces, (1, b))
+    else:
+        fb = np.concatenate(list(forces), axis=1)
+    t0b = np.tile(grid.t0_s[None, :], (1, b))
+    hb = np.tile(grid.h_s[None, :], (1, b))
+    out = np.asarray(batch(x0b, fb, t0b, hb, thetas.T))
+    k = len(sel)
+    return out.reshape(model.nx, b, k).transpose(1, 2, 0)

@@ -1,0 +1,83 @@
+"""The ``kickflip`` command: argparse subcommands, one module each.
+
+Exit status: 0 on success, 2 on bad input or usage (one line
+``kickflip: error: ...`` on stderr, no traceback), 1 on an internal or
+solver failure.  Set ``KICKFLIP_DEBUG=1`` to see tracebacks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Sequence
+
+from dynamics.errors import InputError, SolverError
+
+#: subcommand -> module in planner.commands providing ``add_parser`` and ``run``
+COMMANDS: dict[str, str] = {
+    "simulate": "planner.commands.simulate",
+    "demo": "planner.commands.demo",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError(f"{self.prog.split()[-1] if ' ' in self.prog else 'usage'}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="kickflip",
+        description="Skateboard kickflip simulation, estimation, calibration, diagnosis and planning.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name, module in COMMANDS.items():
+        importlib.import_module(module).add_parser(sub, name)
+    return parser
+
+
+def progress(message: str) -> None:
+    """A progress line on stderr (long work says what it is doing)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    debug = os.environ.get("KICKFLIP_DEBUG") == "1"
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.run(args) or 0)
+    except InputError as exc:
+        if debug:
+            raise
+        print(f"kickflip: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except SolverError as exc:
+        if debug:
+            raise
+        print(f"kickflip: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("kickflip: error: interrupted", file=sys.stderr)
+        return 1
+    except Exception as exc:  # an internal failure: still one line, no traceback
+        if debug:
+            raise
+        print(
+            f"kickflip: error: internal failure ({type(exc).__name__}: {_one_line(exc)}); "
+            "rerun with KICKFLIP_DEBUG=1 for details",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""``kickflip simulate``: the flick of an experiment file through a model."""
+
+from __future__ import annotations
+
+import argparse
+
+from dynamics.effects import parse_effects
+from dynamics.errors import InputError
+from dynamics.simulate import simulate
+from planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
+from planner.output import save_figure, write_csv
+
+HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dps", "rate_z_dps")
+
+
+def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
+    p = sub.add_parser(
+        name,
+        help="simulate the flick of an experiment file",
+        description="Simulate the board's airborne rotation from the flick of an experiment file.",
+    )
+    p.add_argument("--meta", required=True, help="experiment file (TOML)")
+    add_model_arg(p)
+    p.add_argument("--effects", default=None, help="comma-separated effects to switch on (typical sizes)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a model parameter, e.g. rebound.torque_Nm=-0.01 (repeatable)",
+    )
+    p.add_argument(
+        "--t-end", type=positive_float, default=None, help="end time, s (default: flick start + 0.424 s)"
+    )
+    p.add_argument("--fs", type=positive_float, default=500.0, help="output rate, Hz (default 500)")
+    p.add_argument("--out", required=True, help="output trajectory CSV")
+    p.add_argument("--plot", default=None, help="write a figure of angles and rates (PNG)")
+    p.add_argument("--compare", action="store_true", help="also simulate the other model (in the plot)")
+    p.set_defaults(run=run)
+
+
+def parse_params(items: list[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items:
+        if "=" not in item:
+            raise InputError(f"--param {item!r}: expected NAME=VALUE")
+        name, value = item.split("=", 1)
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--param {item!r}: {value!r} is not a number") from None
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    require_file(args.meta, "experiment")
+    exp = experiment_for(args.meta)
+    effects = parse_effects(args.effects, args.model)
+    values = parse_params(args.param)
+    if args.fs > 1e5:
+        raise InputError(f"--fs {args.fs}: at most 100000 Hz")
+    tr = simulate(exp, args.model, effects, values, t_end_s=args.t_end, fs_hz=args.fs)
+    cols = [tr.time_s, *tr.euler_deg.T, *tr.rates_dps.T]
+    write_csv(args.out, HEADER, cols, ["%.6f"] + ["%.4f"] * 6, inputs=[args.meta])
+    if args.plot:
+        from planner.plots.trajectory import trajectory_figure
+
+        trajs = [tr]
+        if args.compare:
+            other = "paper" if args.model == "rigid" else "rigid"
+            other_effects = parse_effects([e for e in effects if e != "gyroscopic_coupling"], other)
+            trajs.append(simulate(exp, other, other_effects, values, t_end_s=args.t_end, fs_hz=args.fs))
+        fig = trajectory_figure(
+            trajs,
+            title=f"{exp.source}: {', '.join(t.model for t in trajs)}",
+            flick=(exp.flick.start_s, exp.flick.end_s),
+        )
+        save_figure(args.plot, fig, inputs=[args.meta])
+    return 0
