@@ -11,6 +11,7 @@ Inside one step the force is given at the step's start, middle and end
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -99,44 +100,82 @@ def record_force(t_s: np.ndarray, force_N: np.ndarray, lag_s: float = 0.0, scale
     return f
 
 
+_JIT_DIR: str | None = None
+
+
 def _jit_options() -> dict:
+    """CasADi options that compile a Function to native code with the system C compiler,
+    building in a private temporary folder (never the working directory)."""
+    global _JIT_DIR
+    if _JIT_DIR is None:
+        _JIT_DIR = tempfile.mkdtemp(prefix="kickflip-jit-")
     return {
         "jit": True,
         "compiler": "shell",
-        "jit_options": {"flags": ["-O3", "-march=native"], "verbose": False},
+        "jit_cleanup": True,
+        "jit_name": "kickflip",
+        "jit_options": {"flags": ["-O3", "-march=native"], "verbose": False, "directory": _JIT_DIR},
     }
 
 
-@lru_cache(maxsize=4)
-def compiled_step(model_name: str) -> ca.Function:
-    """The model's RK4 step compiled to native code (a small Function: seconds to build)."""
-    step = get_model(model_name).step
-    sx_in = step.sx_in()
-    return ca.Function("step_jit", sx_in, step.call(sx_in), step.name_in(), step.name_out(), _jit_options())
-
-
-def _step_fn(model: Model, compiled: bool) -> ca.Function:
-    return compiled_step(model.name) if compiled else model.step
+def _maybe_compile(fn: ca.Function, compiled: bool) -> ca.Function:
+    """Compile ``fn`` (loops stay loops: mapaccum/map generate C for-loops, so the code
+    is the size of one step) or, if no C compiler works, return it uncompiled."""
+    if not compiled:
+        return fn
+    try:
+        return ca.Function(
+            fn.name() + "_jit", fn.mx_in(), fn.call(fn.mx_in()), fn.name_in(), fn.name_out(), _jit_options()
+        )
+    except RuntimeError:  # no working C compiler: the virtual machine is exact, only slower
+        return fn
 
 
 @lru_cache(maxsize=64)
 def trajectory_function(
     model_name: str, steps: int, compiled: bool = False, select: tuple[int, ...] | None = None
 ) -> ca.Function:
-    """``traj(x0, F (3xN), t0 (1xN), h (1xN), theta) -> X``: states after every step
-    (nx x N), or only after the steps listed in ``select`` (indices 1..N of knots)."""
+    """``traj(x0, F (3xN), t0 (1xN), h (1xN), theta, fscale) -> X``.
+
+    ``F`` holds the force at each step's start, middle and end, multiplied by
+    the scalar ``fscale``.  ``X`` is the state after every step (nx x N), or
+    at the knots listed in ``select`` (knot 0 is the initial state).
+    """
     model = get_model(model_name)
-    step = _step_fn(model, compiled)
-    acc = step.mapaccum("acc", steps)
+    acc = model.step.mapaccum("acc", steps)
     x0 = ca.MX.sym("x0", model.nx)
     forces = ca.MX.sym("F", 3, steps)
     t0 = ca.MX.sym("t0", 1, steps)
     h = ca.MX.sym("h", 1, steps)
     theta = ca.MX.sym("theta", LAYOUT.size)
-    xs = acc(x0, forces[0, :], forces[1, :], forces[2, :], t0, h, ca.repmat(theta, 1, steps))
+    fscale = ca.MX.sym("fscale")
+    fs = fscale * forces
+    xs = acc(x0, fs[0, :], fs[1, :], fs[2, :], t0, h, ca.repmat(theta, 1, steps))
     if select is not None:
         xs = ca.horzcat(*[x0 if k == 0 else xs[:, k - 1] for k in select])
-    return ca.Function("traj", [x0, forces, t0, h, theta], [xs], ["x0", "F", "t0", "h", "theta"], ["X"])
+    fn = ca.Function(
+        "traj", [x0, forces, t0, h, theta, fscale], [xs], ["x0", "F", "t0", "h", "theta", "fscale"], ["X"]
+    )
+    return _maybe_compile(fn, compiled)
+
+
+@lru_cache(maxsize=32)
+def batch_function(
+    model_name: str, steps: int, select: tuple[int, ...], batch: int, threads: int = 2, compiled: bool = True
+) -> ca.Function:
+    """Batched ``traj`` over ``batch`` flips sharing one grid and force pattern:
+    ``(x0 (nx x B), F, t0, h, theta (ntheta x B), fscale (1 x B)) -> X (nx x B*len(select))``.
+
+    Each of ``threads`` threads runs a compiled serial loop over its share
+    (CasADi's per-call thread map is slower than one compiled loop per core).
+    """
+    traj = trajectory_function(model_name, steps, False, select)
+    threads = max(1, min(threads, batch))
+    if batch % threads:
+        threads = 1
+    inner = traj.map("chunk", "serial", batch // threads, [1, 2, 3], [])
+    inner = _maybe_compile(inner, compiled)
+    return inner if threads == 1 else inner.map("batch", "thread", threads, [1, 2, 3], [])
 
 
 def integrate(
@@ -149,7 +188,7 @@ def integrate(
 ) -> np.ndarray:
     """States at every knot of the grid: array (N+1, nx)."""
     traj = trajectory_function(model.name, grid.steps, compiled)
-    xs = np.asarray(traj(np.asarray(x0, float), forces, grid.t0_s[None, :], grid.h_s[None, :], theta))
+    xs = np.asarray(traj(np.asarray(x0, float), forces, grid.t0_s[None, :], grid.h_s[None, :], theta, 1.0))
     return np.vstack([np.asarray(x0, float)[None, :], xs.T])
 
 
@@ -160,29 +199,22 @@ def integrate_batch(
     forces: np.ndarray,
     thetas: np.ndarray,
     select: Sequence[int],
+    fscale: np.ndarray | None = None,
     compiled: bool = True,
     threads: int = 2,
 ) -> np.ndarray:
-    """Many flips on one grid, in parallel threads.
+    """Many flips on one grid and force pattern ``forces`` (3, N), in parallel.
 
-    ``x0`` (nx,) or (B, nx); ``forces`` (3, N) shared or (B, 3, N); ``thetas``
-    (B, ntheta).  Returns the states at the knots ``select``: (B, len(select), nx).
+    ``x0`` (nx,) or (B, nx); ``thetas`` (B, ntheta); ``fscale`` (B,) multiplies
+    the force pattern per flip (default 1).  Returns the states at the knots
+    ``select``: array (B, len(select), nx).
     """
     thetas = np.atleast_2d(np.asarray(thetas, float))
     b = thetas.shape[0]
-    n = grid.steps
     sel = tuple(int(k) for k in select)
-    traj = trajectory_function(model.name, n, compiled, sel)
-    batch = traj.map(b, "thread", threads)
+    fn = batch_function(model.name, grid.steps, sel, b, threads, compiled)
     x0 = np.asarray(x0, float)
     x0b = np.tile(x0[:, None], (1, b)) if x0.ndim == 1 else x0.T
-    forces = np.asarray(forces, float)
-    if forces.ndim == 2:
-        fb = np.tile(forces, (1, b))
-    else:
-        fb = np.concatenate(list(forces), axis=1)
-    t0b = np.tile(grid.t0_s[None, :], (1, b))
-    hb = np.tile(grid.h_s[None, :], (1, b))
-    out = np.asarray(batch(x0b, fb, t0b, hb, thetas.T))
-    k = len(sel)
-    return out.reshape(model.nx, b, k).transpose(1, 2, 0)
+    fsc = np.ones((1, b)) if fscale is None else np.asarray(fscale, float).reshape(1, b)
+    out = np.asarray(fn(x0b, np.asarray(forces, float), grid.t0_s[None, :], grid.h_s[None, :], thetas.T, fsc))
+    return out.reshape(model.nx, b, len(sel)).transpose(1, 2, 0)
