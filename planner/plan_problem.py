@@ -1,0 +1,367 @@
+"""The planning problem: decision variables, the flight grid and the flight function.
+
+A plan is the vector ``z`` of `VARIABLES`:
+
+``force_N``      flick force magnitude, N (0 .. ``force_max_N``)
+``point_x_m``    application point, body x, m (within ``x_range_m``)
+``point_y_m``    application point, body y, m (within ``y_range_m``)
+``tilt_x``       direction tilt: the world-frame direction is ``(tilt_x, tilt_y, -1) / norm``
+``tilt_y``       (smooth, unique; the cone ``angle <= cone_deg`` is ``tilt_x^2 + tilt_y^2 <= tan^2 cone``)
+``duration_s``   flick duration, s (the start is the experiment's)
+
+The flight function integrates the one model (`dynamics.model.get_model(name).step`,
+composed by `dynamics.integrators.trajectory_function`) on a grid whose step
+sizes are *functions of the duration*: ``n_pre`` steps before the flick,
+``n_flick`` inside it, ``n_post`` from its end to the target time, so the flick
+edges are always knots and the duration can be a decision variable.
+
+Unwrapped roll without a singularity: at each knot the ZYX roll is
+``atan2(s, c)`` with ``s = 2(w x + y z)``, ``c = 1 - 2(x^2 + y^2)``; the roll
+increment between consecutive knots is the angle of ``(s1 + i c1)`` relative to
+``(s0 + i c0)``, ``atan2(s1 c0 - c1 s0, c1 c0 + s1 s0)``, smooth as long as one
+step turns the board by less than 180 deg (a 1 ms step at 3000 deg/s turns
+3 deg).  Their sum is exactly the unwrapped roll that `simulate` reports
+(numpy's unwrap of the same sequence), differentiable, with no extra state and
+no second model.  The paper model integrates Euler-angle rates, so its roll
+state is already unwrapped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from dynamics.effects import EFFECTS, LAYOUT
+from dynamics.errors import InputError
+from dynamics.experiment import Experiment
+from dynamics.integrators import DEFAULT_MAX_STEP_S, trajectory_function
+from dynamics.model import get_model
+from dynamics.simulate import initial_state, theta_for
+
+VARIABLES: tuple[str, ...] = ("force_N", "point_x_m", "point_y_m", "tilt_x", "tilt_y", "duration_s")
+IDX = {n: i for i, n in enumerate(VARIABLES)}
+#: ``--vary`` groups -> decision variables
+VARY_GROUPS: dict[str, tuple[str, ...]] = {
+    "force": ("force_N",),
+    "point": ("point_x_m", "point_y_m"),
+    "direction": ("tilt_x", "tilt_y"),
+    "duration": ("duration_s",),
+}
+DEFAULT_VARY = ("force", "point", "direction")
+OBJECTIVES = ("peak-pitch", "pitch-at-target")
+#: bounds of a free flick duration, s (a toe flick lasts tens of milliseconds)
+DURATION_RANGE_S = (0.005, 0.080)
+
+
+def parse_vary(text: str | Sequence[str] | None) -> tuple[str, ...]:
+    """``"force,point"`` -> ``("force", "point")`` in canonical order; InputError if unknown."""
+    if text is None:
+        return DEFAULT_VARY
+    items = [s.strip() for s in text.split(",")] if isinstance(text, str) else [str(s) for s in text]
+    items = [s for s in items if s]
+    if not items:
+        raise InputError("--vary: give at least one of " + ", ".join(VARY_GROUPS))
+    for s in items:
+        if s not in VARY_GROUPS:
+            raise InputError(f"--vary: unknown factor {s!r}; choose from {', '.join(VARY_GROUPS)}")
+    return tuple(g for g in VARY_GROUPS if g in items)
+
+
+def direction_from_tilt(tilt_x: float, tilt_y: float) -> np.ndarray:
+    """World-frame unit direction ``(tilt_x, tilt_y, -1) / norm``."""
+    v = np.array([tilt_x, tilt_y, -1.0])
+    return v / np.linalg.norm(v)
+
+
+def tilt_from_direction(direction: Sequence[float]) -> tuple[float, float]:
+    """Inverse of `direction_from_tilt`; InputError if the direction does not point down."""
+    d = np.asarray(direction, float)
+    if not d[2] < -1e-9:
+        raise InputError(f"flick direction {list(d)} must point downwards (negative world z) to plan")
+    return float(d[0] / -d[2]), float(d[1] / -d[2])
+
+
+def load_calibration(path: str) -> dict[str, float]:
+    """Effect values from a ``kickflip fit`` JSON: ``params`` keyed by LAYOUT names.
+
+    Nuisance keys of the fit that are not model parameters (force scale, ...)
+    are ignored; anything else malformed is an InputError.
+    """
+    import json
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{path}: no such calibration file")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a JSON file ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
+        raise InputError(f"{path}: expected a 'kickflip fit' JSON with a 'params' object")
+    effects = data.get("effects", [])
+    if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
+        raise InputError(f"{path}: 'effects' must be a list of effect names")
+    for e in effects:
+        if e not in EFFECTS:
+            raise InputError(f"{path}: unknown effect {e!r} in 'effects'")
+    out: dict[str, float] = {}
+    for name, value in data["params"].items():
+        if name not in LAYOUT.index:
+            continue  # nuisance parameter of the fit (not part of the model)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise InputError(f"{path}: params[{name!r}] must be a finite number, got {value!r}")
+        k = LAYOUT.index[name]
+        if not LAYOUT.lower[k] <= value <= LAYOUT.upper[k]:
+            raise InputError(
+                f"{path}: params[{name!r}] = {value} is outside [{LAYOUT.lower[k]}, {LAYOUT.upper[k]}]"
+            )
+        out[name] = float(value)
+    if effects and not out:
+        raise InputError(f"{path}: 'params' holds none of the fitted effects' parameters")
+    return out
+
+
+#: base parameters the planner sets itself; a calibration may not override them
+PLAN_OWNED = ("point_x_m", "point_y_m", "dir_x", "dir_y", "dir_z", "flick_end_s")
+
+
+@dataclass(frozen=True, eq=False)
+class PlanProblem:
+    """One planning problem on one experiment and model.
+
+    ``values`` (LAYOUT name -> value) switches effects on (fitted or typical);
+    ``vary`` are `VARY_GROUPS` names; ``objective`` one of `OBJECTIVES`.
+    Targets default to the experiment's ``[plan]``.  Compared and hashed by
+    identity (it caches its CasADi functions).
+    """
+
+    experiment: Experiment
+    model: str = "rigid"
+    vary: tuple[str, ...] = DEFAULT_VARY
+    objective: str = "peak-pitch"
+    values: Mapping[str, float] = field(default_factory=dict)
+    target_time_s: float | None = None
+    target_roll_deg: float | None = None
+    max_step_s: float = DEFAULT_MAX_STEP_S
+
+    def __post_init__(self) -> None:
+        get_model(self.model)
+        if self.objective not in OBJECTIVES:
+            raise InputError(f"--objective {self.objective!r}: choose from {', '.join(OBJECTIVES)}")
+        for g in self.vary:
+            if g not in VARY_GROUPS:
+                raise InputError(f"--vary: unknown factor {g!r}")
+        t = self.target_s
+        if not t > self.experiment.flick.start_s + DURATION_RANGE_S[0]:
+            start = self.experiment.flick.start_s
+            raise InputError(f"target time {t} s must be after the flick start ({start} s)")
+        if not t <= 5.0:
+            raise InputError(f"target time {t} s: at most 5 s")
+        if self.target_deg == 0.0:
+            raise InputError("target roll must be non-zero (e.g. -360 for a kickflip)")
+        if "duration" not in self.vary and self.experiment.flick.end_s >= t:
+            end = self.experiment.flick.end_s
+            raise InputError(f"the flick (ends {end} s) must end before the target time {t} s")
+        for name in self.values:
+            if name in PLAN_OWNED:
+                raise InputError(f"parameter {name!r} is set by the planner, not by the calibration")
+        tilt_from_direction(self.experiment.flick.direction)
+
+    # ------------------------------------------------------------------ targets, bounds
+    @property
+    def target_s(self) -> float:
+        return float(self.experiment.plan.target_time_s if self.target_time_s is None else self.target_time_s)
+
+    @property
+    def target_deg(self) -> float:
+        roll = self.experiment.plan.target_roll_deg if self.target_roll_deg is None else self.target_roll_deg
+        return float(roll)
+
+    @property
+    def free(self) -> tuple[str, ...]:
+        """The free decision variables, in `VARIABLES` order."""
+        names = {n for g in self.vary for n in VARY_GROUPS[g]}
+        return tuple(n for n in VARIABLES if n in names)
+
+    @property
+    def free_index(self) -> np.ndarray:
+        return np.array([IDX[n] for n in self.free], int)
+
+    @property
+    def tan_cone(self) -> float:
+        return math.tan(math.radians(self.experiment.plan.cone_deg))
+
+    def duration_bounds(self) -> tuple[float, float]:
+        lo, hi = DURATION_RANGE_S
+        return lo, min(hi, self.target_s - self.experiment.flick.start_s - 0.005)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds of all `VARIABLES` (the cone is a separate constraint)."""
+        pb = self.experiment.plan
+        tc = self.tan_cone
+        dlo, dhi = self.duration_bounds()
+        lo = np.array([0.0, pb.x_range_m[0], pb.y_range_m[0], -tc, -tc, dlo])
+        hi = np.array([pb.force_max_N, pb.x_range_m[1], pb.y_range_m[1], tc, tc, dhi])
+        return lo, hi
+
+    def nominal(self) -> np.ndarray:
+        """The experiment's own flick as a decision vector (the fixed values)."""
+        f = self.experiment.flick
+        tx, ty = tilt_from_direction(f.direction)
+        return np.array([f.force_N, f.point_m[0], f.point_m[1], tx, ty, f.duration_s])
+
+    def full(self, w: np.ndarray) -> np.ndarray:
+        """Free values ``w`` (n_free,) or (n_free, B) inserted into the nominal vector."""
+        w = np.asarray(w, float)
+        z = np.tile(self.nominal()[:, None], (1, 1 if w.ndim == 1 else w.shape[1]))
+        z[self.free_index, :] = w.reshape(len(self.free), -1)
+        return z[:, 0] if w.ndim == 1 else z
+
+    def experiment_for(self, z: np.ndarray) -> Experiment:
+        """The experiment with the plan ``z`` as its flick."""
+        z = np.asarray(z, float)
+        f = self.experiment.flick
+        return replace(
+            self.experiment,
+            flick=replace(
+                f,
+                force_N=float(z[0]),
+                point_m=(float(z[1]), float(z[2]), f.point_m[2]),
+                direction=tuple(float(v) for v in direction_from_tilt(z[3], z[4])),
+                duration_s=float(z[5]),
+            ),
+        )
+
+    def theta(self, z: np.ndarray) -> np.ndarray:
+        """The model parameters of plan ``z`` (effects from ``values``)."""
+        e = self.experiment_for(z)
+        return theta_for(e, (), dict(self.values), self.model)
+
+    # ------------------------------------------------------------------ grid
+    @cached_property
+    def steps(self) -> tuple[int, int, int]:
+        """Steps before, inside and after the flick (fixed counts; sizes depend on the duration)."""
+        f = self.experiment.flick
+        h = self.max_step_s
+        n_pre = max(1, math.ceil(f.start_s / h - 1e-9)) if f.start_s > 0 else 0
+        if "duration" in self.vary:
+            dlo, dhi = self.duration_bounds()
+            n_flick = max(4, math.ceil(dhi / h - 1e-9))
+            n_post = max(4, math.ceil((self.target_s - f.start_s - dlo) / h - 1e-9))
+        else:
+            n_flick = max(4, math.ceil(f.duration_s / h - 1e-9))
+            n_post = max(4, math.ceil((self.target_s - f.end_s) / h - 1e-9))
+        return n_pre, n_flick, n_post
+
+    @property
+    def n_steps(self) -> int:
+        return sum(self.steps)
+
+    @property
+    def flight_start_knot(self) -> int:
+        return self.steps[0]
+
+    def grid_sym(self, duration):
+        """Knot times, step starts and sizes as expressions of the duration (CasADi or float)."""
+        n_pre, n_flick, n_post = self.steps
+        s = self.experiment.flick.start_s
+        e = s + duration
+        t_pre = [s * k / n_pre for k in range(n_pre)] if n_pre else []
+        h_pre = [s / n_pre] * n_pre if n_pre else []
+        t_fl = [s + duration * k / n_flick for k in range(n_flick)]
+        h_fl = [duration / n_flick] * n_flick
+        t_po = [e + (self.target_s - e) * k / n_post for k in range(n_post)]
+        h_po = [(self.target_s - e) / n_post] * n_post
+        return t_pre + t_fl + t_po, h_pre + h_fl + h_po
+
+    def grid_numeric(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Knot times (N+1,) and step sizes (N,) for a given duration, s."""
+        t0, h = self.grid_sym(float(duration))
+        t0 = np.asarray(t0, float)
+        return np.append(t0, self.target_s), np.asarray(h, float)
+
+    # ------------------------------------------------------------------ the flight function
+    @cached_property
+    def theta_base(self) -> np.ndarray:
+        return self.theta(self.nominal())
+
+    @cached_property
+    def x0(self) -> np.ndarray:
+        return np.asarray(initial_state(self.experiment, self.model), float)
+
+    @cached_property
+    def flight(self) -> ca.Function:
+        """``flight(z (6)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
+
+        ``pitch_sin`` is sin(pitch) for the rigid model (the epigraph measure:
+        monotone in pitch, smooth) and the pitch itself for the paper model.
+        MX, callable symbolically inside the NLP and mappable for screening.
+        """
+        z = ca.MX.sym("z", len(VARIABLES))
+        force, px, py, tx, ty, dur = (z[i] for i in range(6))
+        nrm = ca.sqrt(tx**2 + ty**2 + 1)
+        th = ca.MX(ca.DM(self.theta_base))
+        ix = LAYOUT.index
+        updates = {
+            "point_x_m": px,
+            "point_y_m": py,
+            "dir_x": tx / nrm,
+            "dir_y": ty / nrm,
+            "dir_z": -1 / nrm,
+            "flick_end_s": self.experiment.flick.start_s + dur,
+        }
+        parts = [th[k] for k in range(LAYOUT.size)]
+        for name, expr in updates.items():
+            parts[ix[name]] = expr
+        theta = ca.vertcat(*parts)
+        n_pre, n_flick, n_post = self.steps
+        n = self.n_steps
+        t0_list, h_list = self.grid_sym(dur)
+        t0 = ca.horzcat(*t0_list)
+        h = ca.horzcat(*h_list)
+        pattern = np.zeros((3, n))
+        pattern[:, n_pre : n_pre + n_flick] = 1.0
+        traj = trajectory_function(self.model, n)
+        xs = ca.horzcat(ca.DM(self.x0), traj(ca.DM(self.x0), ca.DM(pattern), t0, h, theta, force))
+        if self.model == "paper":
+            roll = xs[0, :]
+            pitch = xs[1, :]
+            measure = pitch
+        else:
+            w, qx, qy, qz = xs[0, :], xs[1, :], xs[2, :], xs[3, :]
+            s = 2 * (w * qx + qy * qz)
+            c = 1 - 2 * (qx**2 + qy**2)
+            s0, c0, s1, c1 = s[:, :-1], c[:, :-1], s[:, 1:], c[:, 1:]
+            ds = ca.atan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
+            roll0 = _roll0(self.x0)
+            roll = ca.horzcat(ca.MX(roll0), roll0 + ca.cumsum(ds, 1))
+            measure = ca.fmin(1.0, ca.fmax(-1.0, 2 * (w * qy - qx * qz)))
+            pitch = ca.asin(measure)
+        return ca.Function("flight", [z], [roll, measure, pitch], ["z"], ["roll", "pitch_sin", "pitch"])
+
+    def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Numeric flight of plan ``z`` (6,): roll and pitch (deg) at every knot, and summary numbers."""
+        roll, _, pitch = self.flight(np.asarray(z, float))
+        roll = np.degrees(np.asarray(roll).ravel())
+        pitch = np.degrees(np.asarray(pitch).ravel())
+        t, _ = self.grid_numeric(float(z[5]))
+        k0 = self.flight_start_knot
+        return {
+            "time_s": t,
+            "roll_deg": roll,
+            "pitch_deg": pitch,
+            "roll_target_deg": float(roll[-1]),
+            "pitch_target_deg": float(pitch[-1]),
+            "max_abs_pitch_deg": float(np.max(np.abs(pitch[k0:]))),
+        }
+
+
+def _roll0(x0: np.ndarray) -> float:
+    w, qx, qy, qz = x0[:4]
+    return math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx**2 + qy**2))

@@ -1,0 +1,168 @@
+"""``plan``: screen, refine with IPOPT from the best starts, report the best.
+
+The report of a plan comes from `dynamics.simulate.simulate` (the same code as
+``kickflip simulate``) sampled at `REPORT_FS_HZ`, so a user re-simulating the
+planned flick gets the reported numbers.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from dynamics.errors import SolverError
+from dynamics.simulate import Trajectory, simulate
+from planner.plan_nlp import LocalSolution, PlanNLP
+from planner.plan_problem import PlanProblem
+from planner.screening import screen
+
+#: output rate of the reported trajectories, Hz (peak pitch on a 0.5 ms grid)
+REPORT_FS_HZ = 2000.0
+#: a plan counts as reaching the target when its roll is this close, deg
+FEASIBLE_ROLL_DEG = 0.05
+#: the seed paper's two plans (section 4.3), as changes to the experiment's flick
+PAPER_PLANS: dict[str, dict] = {
+    "paper_force_7.1N": {"force_N": 7.1},
+    "paper_point_69.5_59.5mm": {"point_m": (0.0695, 0.0595)},
+}
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The best plan ``z`` (6,), its objective (deg), every local solve and timings (s)."""
+
+    problem: PlanProblem
+    z: np.ndarray
+    objective_deg: float
+    status: str
+    locals: tuple[LocalSolution, ...]
+    screen_s: float
+    solve_s: float
+    total_s: float
+    n_screened: int
+
+
+def solve_plan(
+    problem: PlanProblem,
+    n_screen: int = 1024,
+    n_local: int = 3,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> PlanResult:
+    """Multi-start: one batched screen of ``n_screen`` plans, IPOPT from the ``n_local`` best."""
+    t_all = time.perf_counter()
+    starts, _ = screen(problem, n_screen, n_local, seed, progress=progress)
+    t_screen = time.perf_counter() - t_all
+    nlp = PlanNLP(problem)
+    sols = []
+    for j in range(starts.shape[1]):
+        sol = nlp.solve(starts[problem.free_index, j])
+        sols.append(sol)
+        if progress:
+            progress(
+                f"plan: IPOPT start {j + 1}/{starts.shape[1]}: objective {sol.objective_deg:.3f} deg, "
+                f"roll error {sol.roll_error_deg:+.2e} deg, {sol.status} in {sol.solve_s:.2f} s"
+            )
+    t_solve = time.perf_counter() - t_all - t_screen
+    feasible = [s for s in sols if abs(s.roll_error_deg) <= FEASIBLE_ROLL_DEG]
+    if not feasible:
+        best_err = min(abs(s.roll_error_deg) for s in sols)
+        raise SolverError(
+            f"no plan reaches the target roll {problem.target_deg} deg at {problem.target_s} s "
+            f"(closest misses by {best_err:.1f} deg); try --vary with more factors, a later "
+            "--target-time, wider [plan] bounds or more --starts"
+        )
+    best = min(feasible, key=lambda s: s.objective_deg)
+    return PlanResult(
+        problem=problem,
+        z=best.z,
+        objective_deg=best.objective_deg,
+        status=best.status,
+        locals=tuple(sols),
+        screen_s=t_screen,
+        solve_s=t_solve,
+        total_s=time.perf_counter() - t_all,
+        n_screened=n_screen + 1,
+    )
+
+
+def trajectory_of(problem: PlanProblem, z: np.ndarray, t_end_s: float | None = None) -> Trajectory:
+    """The plan's flight through `simulate` (same model and effects), at `REPORT_FS_HZ`."""
+    return simulate(
+        problem.experiment_for(z),
+        problem.model,
+        t_end_s=problem.target_s if t_end_s is None else t_end_s,
+        fs_hz=REPORT_FS_HZ,
+        max_step_s=problem.max_step_s,
+        theta=problem.theta(z),
+    )
+
+
+def flick_summary(problem: PlanProblem, z: np.ndarray) -> dict:
+    """Spec section 6 fields of plan ``z``: the flick, and roll/pitch at the target and peak pitch."""
+    e = problem.experiment_for(z)
+    tr = trajectory_of(problem, z)
+    k = np.searchsorted(tr.time_s, e.flick.start_s - 1e-12)
+    return {
+        "force_N": e.flick.force_N,
+        "point_m": list(e.flick.point_m),
+        "direction": list(e.flick.direction),
+        "start_s": e.flick.start_s,
+        "duration_s": e.flick.duration_s,
+        "target_time_s": problem.target_s,
+        "roll_deg": float(tr.euler_deg[-1, 0]),
+        "pitch_deg": float(tr.euler_deg[-1, 1]),
+        "max_abs_pitch_deg": float(np.max(np.abs(tr.euler_deg[k:, 1]))),
+    }
+
+
+def paper_plan_vectors(problem: PlanProblem) -> dict[str, np.ndarray]:
+    """The paper's 7.1 N and [69.5, 59.5] mm plans applied to this experiment's flick."""
+    out = {}
+    for name, change in PAPER_PLANS.items():
+        z = problem.nominal().copy()
+        if "force_N" in change:
+            z[0] = change["force_N"]
+        if "point_m" in change:
+            z[1], z[2] = change["point_m"]
+        out[name] = z
+    return out
+
+
+def plan_report(result: PlanResult) -> dict:
+    """The JSON of ``kickflip plan`` (spec section 6 plus objective, status, timings, paper plans)."""
+    pr = result.problem
+    rep = flick_summary(pr, result.z)
+    paper = {name: flick_summary(pr, z) for name, z in paper_plan_vectors(pr).items()}
+    obj_key = "max_abs_pitch_deg" if pr.objective == "peak-pitch" else "pitch_deg"
+    rep.update(
+        {
+            "model": pr.model,
+            "effects_params": dict(pr.values),
+            "vary": list(pr.vary),
+            "free_variables": list(pr.free),
+            "objective": pr.objective,
+            "objective_deg": abs(rep[obj_key]),
+            "target_roll_deg": pr.target_deg,
+            "status": result.status,
+            "solve_time_s": result.total_s,
+            "screen_time_s": result.screen_s,
+            "ipopt_time_s": result.solve_s,
+            "n_screened": result.n_screened,
+            "local_solutions": [
+                {
+                    "objective_deg": s.objective_deg,
+                    "roll_error_deg": s.roll_error_deg,
+                    "status": s.status,
+                    "iterations": s.iterations,
+                    "time_s": s.solve_s,
+                }
+                for s in result.locals
+            ],
+            "paper_plans": paper,
+        }
+    )
+    return rep
