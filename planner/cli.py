@@ -17,6 +17,8 @@ from dynamics.errors import InputError, SolverError
 
 #: subcommand -> module in planner.commands providing ``add_parser`` and ``run``
 COMMANDS: dict[str, str] = {
+    "plan": "planner.commands.plan",
+    "sweep": "planner.commands.sweep",
     "simulate": "planner.commands.simulate",
     "demo": "planner.commands.demo",
 }

@@ -86,11 +86,17 @@ def tilt_from_direction(direction: Sequence[float]) -> tuple[float, float]:
     return float(d[0] / -d[2]), float(d[1] / -d[2])
 
 
-def load_calibration(path: str) -> dict[str, float]:
-    """Effect values from a ``kickflip fit`` JSON: ``params`` keyed by LAYOUT names.
+#: base parameters the planner sets itself; a calibration does not override them
+PLAN_OWNED = ("point_x_m", "point_y_m", "dir_x", "dir_y", "dir_z", "flick_end_s")
+
+
+def load_calibration(path: str, model: str = "rigid") -> dict[str, float]:
+    """Model parameters from a ``kickflip fit`` JSON: ``params`` keyed by LAYOUT names.
 
     Nuisance keys of the fit that are not model parameters (force scale, ...)
-    are ignored; anything else malformed is an InputError.
+    and the flick parameters the planner chooses itself (`PLAN_OWNED`) are
+    ignored; an effect that does not apply to ``model``, a value outside its
+    LAYOUT bounds or a malformed file is an InputError.
     """
     import json
     from pathlib import Path
@@ -112,8 +118,13 @@ def load_calibration(path: str) -> dict[str, float]:
             raise InputError(f"{path}: unknown effect {e!r} in 'effects'")
     out: dict[str, float] = {}
     for name, value in data["params"].items():
-        if name not in LAYOUT.index:
-            continue  # nuisance parameter of the fit (not part of the model)
+        if name not in LAYOUT.index or name in PLAN_OWNED:
+            continue  # nuisance parameter of the fit, or a flick parameter the plan decides
+        owner = name.split(".")[0]
+        if "." in name and owner in EFFECTS and model not in EFFECTS[owner].models:
+            raise InputError(
+                f"{path}: parameter {name!r} belongs to effect {owner!r}, not in model {model!r}"
+            )
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise InputError(f"{path}: params[{name!r}] must be a finite number, got {value!r}")
         k = LAYOUT.index[name]
@@ -125,10 +136,6 @@ def load_calibration(path: str) -> dict[str, float]:
     if effects and not out:
         raise InputError(f"{path}: 'params' holds none of the fitted effects' parameters")
     return out
-
-
-#: base parameters the planner sets itself; a calibration may not override them
-PLAN_OWNED = ("point_x_m", "point_y_m", "dir_x", "dir_y", "dir_z", "flick_end_s")
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,163 @@
+"""``kickflip plan``: the flick that lands the target roll with the least pitch."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from dynamics.effects import parse_effects, typical_values
+from dynamics.errors import InputError
+from planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
+from planner.output import save_figure, write_json
+from planner.plan_problem import OBJECTIVES, PlanProblem, load_calibration, parse_vary
+
+
+def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
+    p = sub.add_parser(
+        name,
+        help="plan the flick: target roll with the least pitch",
+        description=(
+            "Find the flick (force, point, direction, optionally duration) whose roll at the target "
+            "time equals the target roll with the smallest peak |pitch| over the flight: a batched "
+            "multi-start screen, then IPOPT from the best starts."
+        ),
+    )
+    p.add_argument("--meta", default=None, help="experiment file (TOML); default: the seed paper's")
+    add_model_arg(p)
+    p.add_argument(
+        "--vary",
+        default=None,
+        help="factors to free: force,point,direction[,duration] (default: all but duration)",
+    )
+    p.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default="peak-pitch",
+        help="peak-pitch (default) or the paper's pitch-at-target",
+    )
+    p.add_argument(
+        "--target-time", type=positive_float, default=None, help="target time, s (default: [plan])"
+    )
+    p.add_argument(
+        "--target-roll", type=float, default=None, help="target roll, deg (default: [plan]; -360 kickflip)"
+    )
+    p.add_argument(
+        "--effects", default=None, help="effects switched on at typical sizes, e.g. rebound,table_contact"
+    )
+    p.add_argument(
+        "--calibration",
+        default=None,
+        metavar="FIT.json",
+        help="plan with the effects fitted by 'kickflip fit'",
+    )
+    p.add_argument(
+        "--starts", type=int, default=1024, help="plans screened in the batched multi-start (default 1024)"
+    )
+    p.add_argument(
+        "--local", type=int, default=3, help="IPOPT runs from the best screened starts (default 3)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the screen and Monte Carlo")
+    p.add_argument(
+        "--robust",
+        nargs="?",
+        const="evaluate",
+        choices=("evaluate", "optimise"),
+        default=None,
+        help="Monte Carlo success probability under execution noise; 'optimise' also maximises it",
+    )
+    p.add_argument("--mc", type=int, default=10_000, help="Monte Carlo flips (default 10000)")
+    p.add_argument("--force-noise", type=float, default=0.10, help="force error, relative std (default 0.10)")
+    p.add_argument("--point-noise-mm", type=float, default=5.0, help="toe point error std, mm (default 5)")
+    p.add_argument(
+        "--direction-noise-deg", type=float, default=5.0, help="direction error std, deg (default 5)"
+    )
+    p.add_argument(
+        "--roll-tol",
+        type=positive_float,
+        default=30.0,
+        help="landed: |roll - target| within this, deg (default 30)",
+    )
+    p.add_argument(
+        "--pitch-limit",
+        type=positive_float,
+        default=30.0,
+        help="landed: peak |pitch| below this, deg (default 30)",
+    )
+    p.add_argument("--json", default=None, help="write the plan JSON here (else printed)")
+    p.add_argument("--plot", default=None, help="roll and pitch of the plan and the paper's plans (PNG)")
+    p.set_defaults(run=run)
+
+
+def problem_from_args(args: argparse.Namespace) -> PlanProblem:
+    """The `PlanProblem` of the command line (also used by ``kickflip sweep``)."""
+    if args.meta is not None:
+        require_file(args.meta, "experiment")
+    exp = experiment_for(args.meta)
+    values: dict[str, float] = {}
+    effects = parse_effects(args.effects, args.model)
+    for e in effects:
+        values.update(typical_values(e, exp.flick.end_s))
+    if getattr(args, "calibration", None):
+        values.update(load_calibration(args.calibration, args.model))
+    return PlanProblem(
+        exp,
+        args.model,
+        parse_vary(getattr(args, "vary", None)),
+        getattr(args, "objective", "peak-pitch"),
+        values,
+        target_time_s=args.target_time,
+        target_roll_deg=args.target_roll,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from planner.cli import progress
+    from planner.planning import paper_plan_vectors, plan_report, solve_plan, trajectory_of
+    from planner.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
+
+    if args.starts < 1 or args.local < 1:
+        raise InputError("--starts and --local must be at least 1")
+    if args.robust and args.mc < 100:
+        raise InputError(f"--mc {args.mc}: need at least 100 flips")
+    problem = problem_from_args(args)
+    noise = ExecutionNoise(args.force_noise, args.point_noise_mm / 1000.0, args.direction_noise_deg)
+    success = Success(args.roll_tol, args.pitch_limit)
+    result = solve_plan(problem, args.starts, min(args.local, args.starts + 1), args.seed, progress=progress)
+    report = plan_report(result)
+    if args.robust:
+        progress(f"plan: Monte Carlo of {args.mc} flips under execution noise")
+        nominal = monte_carlo(problem, result.z, noise, success, args.mc, seed=args.seed + 1)
+        robust = {"noise": noise.__dict__, "success": success.__dict__, "nominal_plan": nominal.as_dict()}
+        if args.robust == "optimise":
+            progress("plan: maximising the success probability (common random numbers, Nelder-Mead)")
+            z_r = optimise_robust(problem, result.z, noise, success, seed=args.seed + 2, progress=progress)
+            rep_r = monte_carlo(problem, z_r, noise, success, args.mc, seed=args.seed + 3)
+            nominal_fresh = monte_carlo(problem, result.z, noise, success, args.mc, seed=args.seed + 3)
+            from planner.planning import flick_summary
+
+            robust["robust_plan"] = {**flick_summary(problem, z_r), **rep_r.as_dict()}
+            robust["nominal_plan_same_draws"] = nominal_fresh.as_dict()
+        report["robust"] = robust
+    text = json.dumps(report, indent=2)
+    if args.json:
+        inputs = [p for p in (args.meta, args.calibration) if p]
+        write_json(args.json, report, inputs=inputs)
+    else:
+        print(text)
+    progress(
+        f"plan: F {report['force_N']:.3f} N at "
+        f"[{report['point_m'][0] * 1e3:.1f}, {report['point_m'][1] * 1e3:.1f}] mm: "
+        f"roll {report['roll_deg']:.2f} deg, peak |pitch| {report['max_abs_pitch_deg']:.2f} deg "
+        f"({report['solve_time_s']:.2f} s)"
+    )
+    if args.plot:
+        from planner.plots.plan import plan_figure
+
+        trajs = {"plan": trajectory_of(problem, result.z)}
+        for name, z in paper_plan_vectors(problem).items():
+            trajs[name] = trajectory_of(problem, z)
+        fig = plan_figure(
+            trajs, problem, title=f"{problem.experiment.source}: model {problem.model}, {problem.objective}"
+        )
+        save_figure(args.plot, fig, inputs=[p for p in (args.meta, args.calibration) if p])
+    return 0

@@ -1,0 +1,73 @@
+"""Figures of ``kickflip plan`` (roll and pitch of plans) and ``kickflip sweep`` (paper Figs 15-17)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+import planner.plots  # noqa: F401  (selects the Agg backend)
+from dynamics.simulate import Trajectory
+
+_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
+
+
+def _label(name: str, tr: Trajectory, t_target: float) -> str:
+    k = int(np.argmin(np.abs(tr.time_s - t_target)))
+    peak = np.max(np.abs(tr.euler_deg[:, 1]))
+    return f"{name}: roll {tr.euler_deg[k, 0]:.1f}, peak |pitch| {peak:.1f} deg"
+
+
+def plan_figure(trajs: Mapping[str, Trajectory], problem, title: str = "") -> Figure:
+    """Roll (top) and pitch (bottom) in degrees against time for each named trajectory,
+    with the flick, the target time and the target roll marked."""
+    fig, (ax_r, ax_p) = plt.subplots(2, 1, figsize=(8.5, 7), sharex=True)
+    f = problem.experiment.flick
+    for i, (name, tr) in enumerate(trajs.items()):
+        c = _COLORS[i % len(_COLORS)]
+        lw = 2.2 if i == 0 else 1.4
+        ax_r.plot(tr.time_s, tr.euler_deg[:, 0], color=c, lw=lw, label=_label(name, tr, problem.target_s))
+        ax_p.plot(tr.time_s, tr.euler_deg[:, 1], color=c, lw=lw, label=name)
+    for ax in (ax_r, ax_p):
+        ax.axvspan(f.start_s, f.end_s, color="0.88", zorder=0)
+        ax.axvline(problem.target_s, color="0.3", ls=":", lw=1)
+        ax.grid(alpha=0.3)
+    ax_r.axhline(problem.target_deg, color="0.3", ls="--", lw=1)
+    ax_r.text(problem.target_s, problem.target_deg, " target", va="bottom", fontsize=8)
+    ax_p.axhline(0, color="0.5", lw=0.8)
+    ax_r.set_ylabel("roll (deg, unwrapped)")
+    ax_p.set_ylabel("pitch (deg)")
+    ax_p.set_xlabel("time (s); grey: flick, dotted: target time")
+    ax_r.legend(fontsize=8, loc="lower left")
+    ax_p.legend(fontsize=8, loc="best")
+    ax_r.set_title(title or "plan", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def sweep_figure(sweep: Mapping, title: str = "") -> Figure:
+    """One panel per model: roll at the target time against the swept factor, one line per series."""
+    models = list(sweep["models"])
+    fig, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models), 4.2), sharey=True, squeeze=False)
+    for ax, model in zip(axes[0], models, strict=True):
+        for i, series in enumerate(sweep["series"]):
+            ax.plot(
+                series["x"],
+                series["roll_deg"][model],
+                "o-",
+                ms=3,
+                color=_COLORS[i % len(_COLORS)],
+                label=series["label"],
+            )
+        ax.axhline(sweep["target_roll_deg"], color="0.3", ls="--", lw=1, label="target")
+        ax.axvline(sweep["x_experiment"], color="0.6", ls=":", lw=1)
+        ax.set_title(f"model {model}", fontsize=10)
+        ax.set_xlabel(sweep["x_label"])
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel(f"roll at {sweep['target_time_s']:.3f} s (deg)")
+    fig.suptitle(title or f"sweep of {sweep['factor']}", fontsize=10)
+    fig.tight_layout()
+    return fig
