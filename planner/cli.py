@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "sweep": "planner.commands.sweep",
     "simulate": "planner.commands.simulate",
     "demo": "planner.commands.demo",
+    "report": "planner.commands.report",
 }
 
 

@@ -1,0 +1,206 @@
+"""``kickflip report RESULT.json``: the figure of a saved fit, diagnosis or plan.
+
+The kind of result is told by its JSON keys (spec section 6): a diagnosis
+has ``causes`` and ``candidates``, a fit ``effects``, ``params`` and
+``stderr``, a plan ``force_N``, ``point_m``, ``direction`` and
+``max_abs_pitch_deg``.  The figure is the one the producing command draws
+with ``--plot``, recomputed from the saved numbers (re-simulated with the
+same model), so a result can be looked at again without refitting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dynamics.errors import InputError
+from planner.commands.common import require_file
+from planner.output import save_figure
+
+#: keys that identify each kind of result (spec section 6), checked in this order
+KIND_KEYS: dict[str, tuple[str, ...]] = {
+    "diagnose": ("causes", "candidates", "baseline_rms_dps", "extended_rms_dps", "gain"),
+    "fit": ("effects", "params", "stderr", "rms_dps", "baseline_rms_dps"),
+    "plan": (
+        "force_N",
+        "point_m",
+        "direction",
+        "start_s",
+        "duration_s",
+        "target_time_s",
+        "max_abs_pitch_deg",
+    ),
+}
+
+
+def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
+    p = sub.add_parser(
+        name,
+        help="draw the figure of a saved fit, diagnose or plan JSON",
+        description=(
+            "Render the figure of a saved 'kickflip fit', 'diagnose' or 'plan' result (the kind is told "
+            "from the JSON keys), re-simulated from the saved numbers."
+        ),
+    )
+    p.add_argument("result", metavar="RESULT.json", help="a FIT.json, DIAG.json or PLAN.json")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="FIG.png|DIR",
+        help="figure file, or an existing folder for RESULT.png in it (default: RESULT.png beside the JSON)",
+    )
+    p.add_argument(
+        "--meta",
+        default=None,
+        help="experiment file (TOML) of the result; default: the one the result names, else the paper's",
+    )
+    p.set_defaults(run=run)
+
+
+def load_result(path: str | Path) -> tuple[str, dict]:
+    """``(kind, data)`` of a saved result; InputError for anything that is not one."""
+    p = require_file(str(path), "result")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a JSON file ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return result_kind(data, str(path)), data
+
+
+def result_kind(data: dict, source: str = "<result>") -> str:
+    """``diagnose``, ``fit`` or ``plan`` from the keys of ``data``; InputError otherwise."""
+    for kind, keys in KIND_KEYS.items():
+        if all(k in data for k in keys):
+            return kind
+    # name what is closest, so a truncated file gets a useful message
+    best = max(KIND_KEYS, key=lambda k: sum(key in data for key in KIND_KEYS[k]))
+    if not any(key in data for key in KIND_KEYS[best]):
+        raise InputError(
+            f"{source}: not a fit, diagnose or plan result (none of the keys "
+            f"{', '.join(sorted({k for keys in KIND_KEYS.values() for k in keys[:2]}))} ...)"
+        )
+    missing = [k for k in KIND_KEYS[best] if k not in data]
+    raise InputError(
+        f"{source}: not a fit, diagnose or plan result (closest: {best}, missing key(s) {', '.join(missing)})"
+    )
+
+
+def output_path(result: str | Path, out: str | None) -> Path:
+    """Where the figure goes: ``out`` if a file name, ``out/RESULT.png`` if a folder, else beside RESULT."""
+    stem = Path(result).stem
+    if out is None:
+        return Path(result).with_suffix(".png")
+    o = Path(out)
+    if o.is_dir() or out.endswith(("/", "\\")):
+        if not o.is_dir():
+            raise InputError(f"{out}: output folder does not exist")
+        return o / f"{stem}.png"
+    if o.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise InputError(f"{out}: expected a .png (or .pdf, .svg) file name or an existing folder")
+    return o
+
+
+def _experiment(data: dict, meta: str | None):
+    from planner.commands.common import experiment_for
+
+    if meta is None and isinstance(data.get("meta"), str) and Path(data["meta"]).is_file():
+        meta = data["meta"]
+    return experiment_for(meta)
+
+
+def _number(data: dict, key: str, source: str) -> float:
+    v = data[key]
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise InputError(f"{source}: {key!r} must be a number, got {v!r}")
+    return float(v)
+
+
+def _vector3(data: dict, key: str, source: str, n: int = 3) -> tuple[float, ...]:
+    v = data[key]
+    if not isinstance(v, list) or len(v) not in (2, 3) or not all(isinstance(x, int | float) for x in v):
+        raise InputError(f"{source}: {key!r} must be a list of 3 numbers, got {v!r}")
+    return tuple(float(x) for x in v) + (0.0,) * (3 - len(v))
+
+
+def plan_vector(flick: dict, source: str) -> np.ndarray:
+    """The decision vector ``z`` of a saved flick (force_N, point_m, direction, duration_s)."""
+    from planner.plan_problem import tilt_from_direction
+
+    point = _vector3(flick, "point_m", source)
+    tx, ty = tilt_from_direction(_vector3(flick, "direction", source))
+    return np.array(
+        [_number(flick, "force_N", source), point[0], point[1], tx, ty, _number(flick, "duration_s", source)]
+    )
+
+
+def plan_problem_of(data: dict, source: str, meta: str | None = None):
+    """The `PlanProblem` of a saved plan: its experiment (flick timing from the plan) and targets."""
+    from planner.plan_problem import PlanProblem
+
+    exp = _experiment(data, meta)
+    exp = exp.with_flick(
+        start_s=_number(data, "start_s", source), duration_s=_number(data, "duration_s", source)
+    )
+    values = data.get("effects_params") or {}
+    if not isinstance(values, dict):
+        raise InputError(f"{source}: 'effects_params' must be an object of parameter values")
+    return PlanProblem(
+        exp,
+        str(data.get("model", "rigid")),
+        tuple(data.get("vary") or ("force", "point", "direction")),
+        str(data.get("objective", "peak-pitch")),
+        {str(k): float(v) for k, v in values.items()},
+        target_time_s=_number(data, "target_time_s", source),
+        target_roll_deg=float(data.get("target_roll_deg", exp.plan.target_roll_deg)),
+    )
+
+
+def plan_trajectories(problem, data: dict, source: str, t_end_s: float | None = None) -> dict:
+    """The saved plan and the seed paper's plans (saved with it, else re-made) in the same physics."""
+    from planner.planning import paper_plan_vectors, trajectory_of
+
+    trajs = {"plan": trajectory_of(problem, plan_vector(data, source), t_end_s)}
+    saved = data.get("paper_plans")
+    if isinstance(saved, dict) and saved:
+        papers = {name: plan_vector(flick, source) for name, flick in saved.items()}
+    else:
+        papers = paper_plan_vectors(problem)
+    for name, z in papers.items():
+        trajs[name] = trajectory_of(problem, z, t_end_s)
+    return trajs
+
+
+def render_plan(data: dict, source: str, meta: str | None = None):
+    from planner.plots.plan import plan_figure
+
+    problem = plan_problem_of(data, source, meta)
+    title = f"{Path(source).name}: model {problem.model}, objective {problem.objective}"
+    return plan_figure(plan_trajectories(problem, data, source), problem, title=title)
+
+
+RENDERERS = {"plan": render_plan}
+
+
+def render(kind: str, data: dict, source: str, meta: str | None = None):
+    """The matplotlib figure of a result of the given kind."""
+    return RENDERERS[kind](data, source, meta)
+
+
+def run(args: argparse.Namespace) -> int:
+    from planner.cli import progress
+
+    kind, data = load_result(args.result)
+    if args.meta is not None:
+        require_file(args.meta, "experiment")
+    target = output_path(args.result, args.out)
+    progress(f"report: {args.result} is a {kind} result; drawing {target}")
+    fig = render(kind, data, args.result, args.meta)
+    inputs = [p for p in (args.result, args.meta) if p]
+    save_figure(target, fig, inputs=inputs)
+    print(f"figure: {target}")
+    return 0
