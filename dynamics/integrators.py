@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from dynamics.effects import LAYOUT
-from dynamics.model import Model, get_model
+from dynamics.model import ONE_SIDED_EPS, Model, get_model
 
 #: default largest integration step, s (RK4 error well below sensor noise)
 DEFAULT_MAX_STEP_S = 1.0e-3
@@ -75,7 +75,7 @@ def make_grid(
 def step_forces(force: ForceFn, grid: Grid) -> np.ndarray:
     """Force at each step's start (right limit), middle and end (left limit): (3, N)."""
     t0, h = grid.t0_s, grid.h_s
-    eps = 1e-7 * h
+    eps = ONE_SIDED_EPS * h
     return np.vstack([force(t0 + eps), force(t0 + h / 2), force(t0 + h - eps)])
 
 

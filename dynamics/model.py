@@ -22,7 +22,8 @@ vector ``u`` (theta) at the body-frame point ``r`` (theta); body torque
 Every model exposes the same Functions:
 
 ``ode(x, F, t, theta) -> xdot``
-``step(x, F0, Fm, F1, t0, h, theta) -> x_next``  (classic RK4; F at t0, t0+h/2, t0+h)
+``step(x, F0, Fm, F1, t0, h, theta) -> x_next``  (classic RK4; F and t at t0, t0+h/2, t0+h,
+                                               one-sided at the step's ends)
 ``gyro(x, theta) -> rates``  body rates as the gyro reads them (sensor effects), rad/s
 ``quat(x) -> q``  attitude quaternion, body to world
 ``accel(x, F, t, theta) -> (omega_dot, a_com)``  body angular acceleration and
@@ -40,6 +41,8 @@ from dynamics.effects import CONTACT_SWITCH_WIDTH_S, LAYOUT
 
 GRAVITY_MPS2 = 9.80665
 MODEL_NAMES = ("rigid", "paper")
+#: one-sided limits at a step's ends: times t0 + eps h and t0 + h - eps h (as in step_forces)
+ONE_SIDED_EPS = 1e-7
 
 
 def _p(theta: ca.SX, name: str) -> ca.SX:
@@ -181,10 +184,14 @@ def _rk4(ode: ca.Function, nx: int, normalize_quat: bool) -> ca.Function:
     f0, fm, f1 = ca.SX.sym("F0"), ca.SX.sym("Fm"), ca.SX.sym("F1")
     t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
     theta = ca.SX.sym("theta", LAYOUT.size)
-    k1 = ode(x, f0, t0, theta)
+    # Time-switched terms (the rebound torque starts at flick_end_s, a grid knot) are evaluated
+    # one-sided at the step's ends, like the force (see integrators.step_forces): a step ending
+    # at the switch sees it off, the next step sees it on, and RK4 keeps its fourth order.
+    eps = ONE_SIDED_EPS * h
+    k1 = ode(x, f0, t0 + eps, theta)
     k2 = ode(x + h / 2 * k1, fm, t0 + h / 2, theta)
     k3 = ode(x + h / 2 * k2, fm, t0 + h / 2, theta)
-    k4 = ode(x + h * k3, f1, t0 + h, theta)
+    k4 = ode(x + h * k3, f1, t0 + h - eps, theta)
     xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     if normalize_quat:
         q = xn[0:4]
