@@ -1,0 +1,10 @@
+"""Calibration: fit the effect library to a recording (issue 4, ``kickflip fit``).
+
+`fit_recording` fits one set of effects; `FitSession` builds the NLP of one
+recording once and fits many effect sets cheaply (warm starts, same NLP).
+"""
+
+from planner.fit.problem import FitSession, fit_recording
+from planner.fit.result import FitResult
+
+__all__ = ["FitResult", "FitSession", "fit_recording"]

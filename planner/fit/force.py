@@ -1,0 +1,165 @@
+"""The flick force inside the fit, with its nuisance parameters (spec section 2).
+
+The measured flick force is uncertain: the force-sensitive resistor is only
+good to about +-0.1 kg and drifts, and it is sampled at the IMU rate, so the
+shape of a 25-45 ms flick between samples is unknown.  The fit therefore
+treats the force's magnitude and its timing within about one sample period as
+nuisance parameters of the base model (never effects):
+
+* with a ``force_N`` column: ``F(t) = force.scale * record(t - force.shift_s - force_lag.lag_s)``,
+  the record interpolated piecewise linearly; ``force.shift_s`` is bounded by
+  one median sample period (a larger shift is the effect ``force_lag``);
+* without one: the experiment's rectangular pulse with its magnitude, start
+  and duration as nuisances (``pulse.force_N``, ``pulse.start_s``,
+  ``pulse.duration_s``).  Its magnitude trades off against the roll inertia,
+  which the covariance reports as not identifiable when both are free.
+
+Both are evaluated symbolically (CasADi MX) at the three RK4 points of every
+integration step, so the nuisances are differentiable decision variables.
+For the pulse the force of a step is its mean over the step (exact impulse,
+smooth in the edge times); the record is evaluated pointwise (RK4 keeps its
+order on a piecewise-linear input).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from dynamics.effects import LAYOUT
+
+#: RK4 evaluation points inside a step: just after the start, middle, just before the end
+_POINT_FRACTIONS = (1e-7, 0.5, 1.0 - 1e-7)
+
+
+@dataclass(frozen=True)
+class Nuisance:
+    """A nuisance parameter of the base model: name, unit, start value, bounds, scale."""
+
+    name: str
+    unit: str
+    start: float
+    lower: float
+    upper: float
+    scale: float
+    description: str
+
+
+@dataclass(frozen=True)
+class ForceModel:
+    """The force input of one recording: the record (or pulse) and its nuisances.
+
+    ``record_t_s``/``record_N``: the support of the force record (samples
+    from just before the first to just after the last non-zero sample), or
+    ``None`` for the rectangular pulse of the experiment.
+    """
+
+    record_t_s: np.ndarray | None
+    record_N: np.ndarray | None
+    nuisances: tuple[Nuisance, ...]
+    #: the record's own end of flick (first zero after the peak), s, before shifts
+    record_end_s: float
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n.name for n in self.nuisances)
+
+    @property
+    def has_record(self) -> bool:
+        return self.record_t_s is not None
+
+    def flick_end(self, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
+        """The time the flick force ends (drives ``flick_end_s`` of rebound), s."""
+        if self.has_record:
+            return self.record_end_s + nu["force.shift_s"] + lag
+        return nu["pulse.start_s"] + nu["pulse.duration_s"] + lag
+
+    def numeric_end(self, values: dict[str, float], lag_s: float = 0.0) -> float:
+        """`flick_end` for numbers, s."""
+        if self.has_record:
+            return self.record_end_s + values["force.shift_s"] + lag_s
+        return values["pulse.start_s"] + values["pulse.duration_s"] + lag_s
+
+    def step_forces(self, t0_s: np.ndarray, h_s: np.ndarray, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
+        """Force at each step's three RK4 points: MX (3, N) for steps starting at ``t0_s``."""
+        if self.has_record:
+            rows = [
+                self._record_at(t0_s + frac * h_s, nu["force.shift_s"] + lag) * nu["force.scale"]
+                for frac in _POINT_FRACTIONS
+            ]
+            return ca.vertcat(*rows)
+        start = nu["pulse.start_s"] + lag
+        end = start + nu["pulse.duration_s"]
+        a = ca.DM(t0_s).T
+        b = ca.DM(t0_s + h_s).T
+        overlap = ca.fmax(0, ca.fmin(b, end) - ca.fmax(a, start))
+        mean = nu["pulse.force_N"] * overlap / ca.DM(h_s).T
+        return ca.vertcat(mean, mean, mean)
+
+    def _record_at(self, t_s: np.ndarray, shift: ca.MX) -> ca.MX:
+        """Piecewise-linear record at ``t_s - shift`` (row MX), zero outside its support."""
+        tk = np.asarray(self.record_t_s, float)
+        fk = np.asarray(self.record_N, float)
+        tau = ca.DM(t_s).T - shift
+        total = ca.MX.zeros(1, len(t_s))
+        for j in range(1, len(tk) - 1):
+            if fk[j] == 0.0:
+                continue
+            up = (tau - tk[j - 1]) / (tk[j] - tk[j - 1])
+            down = (tk[j + 1] - tau) / (tk[j + 1] - tk[j])
+            total = total + fk[j] * ca.fmax(0, ca.fmin(up, down))
+        return total
+
+    def numeric(self, values: dict[str, float], lag_s: float = 0.0):
+        """A numpy force function ``F(t)`` for the given nuisance values (plots, checks)."""
+        if self.has_record:
+            tk, fk = self.record_t_s, self.record_N
+            scale, shift = values["force.scale"], values["force.shift_s"] + lag_s
+            return lambda t: scale * np.interp(np.asarray(t, float) - shift, tk, fk, left=0.0, right=0.0)
+        start = values["pulse.start_s"] + lag_s
+        end = start + values["pulse.duration_s"]
+        mag = values["pulse.force_N"]
+        return lambda t: np.where((np.asarray(t) >= start) & (np.asarray(t) < end), mag, 0.0)
+
+
+def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
+    """The force model of a recording with a ``force_N`` column."""
+    t = np.asarray(time_s, float)
+    f = np.clip(np.asarray(force_N, float), 0.0, None)
+    peak = float(f.max()) if len(f) else 0.0
+    on = np.flatnonzero(f > 0.02 * peak) if peak > 0 else np.array([], int)
+    if len(on) == 0:
+        raise ValueError("the force record has no flick (all zero)")
+    i0, i1 = max(int(on[0]) - 1, 0), min(int(on[-1]) + 1, len(t) - 1)
+    tk = t[i0 : i1 + 1].copy()
+    fk = f[i0 : i1 + 1].copy()
+    fk[fk < 0.02 * peak] = 0.0
+    # pad with zero samples so that every hat function has two neighbours
+    dt = float(np.median(np.diff(t)))
+    tk = np.concatenate([[tk[0] - dt], tk, [tk[-1] + dt]])
+    fk = np.concatenate([[0.0], fk, [0.0]])
+    end = float(tk[np.flatnonzero(fk > 0)[-1] + 1])
+    nu = (
+        Nuisance("force.scale", "1", 1.0, 0.5, 2.0, 0.1, "force-record magnitude scale"),
+        Nuisance("force.shift_s", "s", 0.0, -dt, dt, 1e-3, "sub-sample shift of the force record"),
+    )
+    return ForceModel(tk, fk, nu, end)
+
+
+def pulse_force_model(force_N: float, start_s: float, duration_s: float, period_s: float) -> ForceModel:
+    """The force model of a recording without a force column: the experiment's pulse."""
+    dur_lo = max(0.25 * duration_s, period_s)
+    nu = (
+        Nuisance("pulse.force_N", "N", force_N, 0.05 * force_N, 20.0 * force_N, force_N, "pulse magnitude"),
+        Nuisance(
+            "pulse.start_s", "s", start_s, start_s - 3 * period_s, start_s + 3 * period_s, 1e-3, "pulse start"
+        ),
+        Nuisance("pulse.duration_s", "s", duration_s, dur_lo, 4.0 * duration_s, 1e-2, "pulse duration"),
+    )
+    return ForceModel(None, None, nu, start_s + duration_s)
+
+
+#: LAYOUT index of the force lag (an input effect applied to the force, outside the ODE)
+LAG_INDEX = LAYOUT.index["force_lag.lag_s"]

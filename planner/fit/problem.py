@@ -1,0 +1,463 @@
+"""The calibration NLP: weighted least squares on the gyro rates, multiple shooting, IPOPT.
+
+One `FitSession` per recording builds ONE CasADi NLP from the shared model's
+``step`` Function (``mapaccum`` over the substeps of a sample interval,
+``map`` over the intervals):
+
+decision variables
+    the state at every sample time of the fit window (multiple-shooting
+    nodes; the first node, before the flick, is the fixed rest state), the
+    whole parameter vector ``theta`` (``dynamics.effects.LAYOUT``, scaled by
+    ``LAYOUT.scale``) and the force nuisances (`planner.fit.force`).
+constraints
+    continuity: each node equals the RK4 integration of the previous one.
+objective
+    ``1/2 sum r^2``, ``r = (gyro(x_k, theta) - measured_k) / sigma_k`` over the
+    fit window.
+
+Which effects are fitted only changes the bounds: the parameters of the
+other effects are fixed at their neutral values by ``lbx = ubx`` (IPOPT
+removes fixed variables), so every effect set reuses the same NLP and its
+derivatives, and starts warm from the base fit.
+
+Hessian: Gauss-Newton, ``J_r^T J_r`` of the residuals, passed to IPOPT as its
+Lagrangian Hessian (``hess_lag``).  It needs first derivatives only (the
+exact Lagrangian Hessian would need second derivatives of every RK4 step and
+is indefinite away from the solution), it is positive semi-definite, and the
+neglected terms (residual times residual curvature, constraint curvature
+weighted by multipliers that vanish with the residuals) are small at a fit
+that reaches the noise, so convergence is nearly quadratic there.
+
+Nodes are initialised from the measured rates and the attitude integrated
+from them, so the first iterate is already close to the data (single
+shooting from a poor parameter guess falls into wrong minima).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from dynamics.effects import BASE_PARAMS, EFFECTS, LAYOUT, effect_param_names, parse_effects, typical_values
+from dynamics.errors import InputError, SolverError
+from dynamics.experiment import Experiment
+from dynamics.model import get_model
+from dynamics.rotations import quat_from_rotvec, quat_multiply
+from dynamics.simulate import initial_state, theta_for
+from planner.fit.covariance import gauss_newton_covariance
+from planner.fit.data import FitData, prepare
+from planner.fit.force import LAG_INDEX
+from planner.fit.result import FitResult
+
+BASE_SIZE = len(BASE_PARAMS)
+#: largest RK4 substep, s (the integration error is far below the gyro noise)
+MAX_STEP_S = 2.5e-3
+_FLICK_END = LAYOUT.index["flick_end_s"]
+#: the base parameters (flick point and direction, inertia, mass, flick end) come first in LAYOUT and
+#: are constants of the NLP (from the experiment); the effect parameters are decision variables
+N_BASE = BASE_SIZE
+assert _FLICK_END < N_BASE
+_OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: largest shooting gap (state units: quaternion, rad/s, m, m/s) of a usable unconverged solve
+FEASIBILITY_TOL = 1e-6
+IPOPT_OPTIONS = {
+    "print_level": 0,
+    "sb": "yes",
+    "tol": 1e-8,
+    "acceptable_tol": 1e-5,
+    "acceptable_iter": 5,
+    "max_iter": 100,
+    "mu_strategy": "adaptive",
+}
+
+
+class FitSession:
+    """The calibration NLP of one recording, built once, solved for any set of effects.
+
+    ``rest``/``events`` default to `sensing.rest.calibrate_rest` and
+    `sensing.events.detect_events` of the recording.
+    """
+
+    def __init__(
+        self,
+        rec,
+        exp: Experiment,
+        model: str = "rigid",
+        rest=None,
+        events=None,
+        timing_sigma_s: float | None = None,
+        max_step_s: float = MAX_STEP_S,
+        hessian: str = "gauss-newton",
+        jit: bool = False,
+    ) -> None:
+        self._hessian = hessian
+        self._jit = jit
+        if rest is None:
+            from sensing.rest import calibrate_rest
+
+            rest = calibrate_rest(rec)
+        if events is None:
+            from sensing.events import detect_events
+
+            events = detect_events(rec, rest)
+        self.rec, self.exp, self.rest, self.events = rec, exp, rest, events
+        self.model = get_model(model)
+        self.data: FitData = prepare(rec, exp, rest, events, timing_sigma_s)
+        self.theta0 = theta_for(exp, (), None, self.model.name)
+        self.x0 = np.asarray(initial_state(exp, self.model.name), float)
+        self.nu_names = self.data.force.names
+        self.nu_index = {n: i for i, n in enumerate(self.nu_names)}
+        self._max_step = max_step_s
+        self._build()
+        self._base: FitResult | None = None
+        self._base_w: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ building
+    def _build(self) -> None:
+        d, m = self.data, self.model
+        nx, nth, nnu = m.nx, LAYOUT.size, len(self.nu_names)
+        tn = d.node_time_s
+        n_int = len(tn) - 1
+        dt = np.diff(tn)
+        nsub = max(1, int(np.ceil(dt.max() / self._max_step - 1e-9)))
+        h = np.repeat(dt / nsub, nsub)
+        t0 = (tn[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub)[None, :]).ravel()
+        self._nsub, self._n_int = nsub, n_int
+        self._nu_scale = np.array([n.scale for n in d.force.nuisances])
+        self._n_eff = nth - N_BASE
+
+        xn = ca.MX.sym("X", nx, n_int)
+        zth = ca.MX.sym("ztheta", nth - N_BASE)
+        znu = ca.MX.sym("znu", nnu)
+        theta_used, forces = self._symbolic_inputs(zth, znu, t0, h)
+
+        # one shooting interval: nsub RK4 steps of the shared model
+        xs = ca.MX.sym("x0", nx)
+        f0, fm, f1 = (ca.MX.sym(n, 1, nsub) for n in ("F0", "Fm", "F1"))
+        ts, hs = ca.MX.sym("t0", 1, nsub), ca.MX.sym("h", 1, nsub)
+        th = ca.MX.sym("theta", nth)
+        acc = m.step.mapaccum("substeps", nsub)
+        xend = acc(xs, f0, fm, f1, ts, hs, ca.repmat(th, 1, nsub))[:, -1]
+        shoot = ca.Function("shoot", [xs, f0, fm, f1, ts, hs, th], [xend])
+        shoot_all = shoot.map("intervals", "serial", n_int, [6], [])
+
+        x_all = ca.horzcat(ca.DM(self.x0), xn)
+        x_next = shoot_all(
+            x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], ca.DM(t0).T, ca.DM(h).T, theta_used
+        )
+        gaps = ca.vec(xn - x_next)
+
+        k = d.n_samples
+        gyro = m.gyro.map(k)
+        sel = [int(i) for i in d.residual_nodes]
+        rates = gyro(x_all[:, sel], ca.repmat(theta_used, 1, k))
+        resid = ca.vec((rates - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
+        w = ca.vertcat(ca.vec(xn), zth, znu)
+        # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
+        # infeasibility test is relative: fits far from the noise still terminate cleanly
+        p = ca.MX.sym("objective_scale")
+        objective = p * 0.5 * ca.sumsqr(resid)
+
+        jr = ca.jacobian(resid, w)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", gaps.numel())
+        hess = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * p * ca.triu(jr.T @ jr)])
+        opts = {"print_time": False, "ipopt": dict(IPOPT_OPTIONS), "error_on_fail": False}
+        if self._jit:
+            from dynamics.integrators import _jit_options
+
+            opts.update(_jit_options())
+            opts["jit_options"]["flags"] = ["-O1"]
+        if self._hessian == "gauss-newton":
+            opts["hess_lag"] = hess
+        self._solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
+        self._n_w, self._n_g = w.numel(), gaps.numel()
+        self._n_x = nx * n_int
+
+        # single shooting on the same grid: rates at the samples, all node states, residual Jacobian
+        traj = m.step.mapaccum("trajectory", n_int * nsub)
+        x_ss = traj(
+            ca.DM(self.x0),
+            forces[0, :],
+            forces[1, :],
+            forces[2, :],
+            ca.DM(t0).T,
+            ca.DM(h).T,
+            ca.repmat(theta_used, 1, n_int * nsub),
+        )
+        nodes_ss = ca.horzcat(ca.DM(self.x0), x_ss[:, nsub - 1 :: nsub])
+        rates_ss = gyro(nodes_ss[:, sel], ca.repmat(theta_used, 1, k))
+        resid_ss = ca.vec((rates_ss - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
+        z = ca.vertcat(zth, znu)
+        self._simulate = ca.Function("fit_simulate", [zth, znu], [rates_ss, nodes_ss[:, 1:]])
+        self._jacobian = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid_ss, z), resid_ss])
+
+    def _symbolic_inputs(self, zth: ca.MX, znu: ca.MX, t0: np.ndarray, h: np.ndarray):
+        """theta as the model sees it (flick end from the force nuisances) and the step forces."""
+        theta = ca.vertcat(ca.DM(self.theta0[:N_BASE]), zth * ca.DM(LAYOUT.scale[N_BASE:]))
+        nu_vals = znu * ca.DM(self._nu_scale)
+        nu = {n: nu_vals[i] for i, n in enumerate(self.nu_names)}
+        lag = theta[LAG_INDEX]
+        end = self.data.force.flick_end(nu, lag)
+        theta_used = ca.vertcat(theta[:_FLICK_END], end, theta[_FLICK_END + 1 :])
+        forces = self.data.force.step_forces(t0, h, nu, lag)
+        return theta_used, forces
+
+    # ------------------------------------------------------------------ helpers
+    def _z_bounds(self, free: set[str], values: dict[str, float]) -> tuple[np.ndarray, ...]:
+        """Start, lower and upper bounds of (z_theta, z_nu) for the given free names and fixed values."""
+        th = LAYOUT.vector({k: v for k, v in values.items() if k in LAYOUT.index}, base=self.theta0)
+        nu = np.array([values.get(n.name, n.start) for n in self.data.force.nuisances], float)
+        lo_t, hi_t = th.copy(), th.copy()
+        for name in free & set(LAYOUT.names):
+            i = LAYOUT.index[name]
+            lo_t[i], hi_t[i] = LAYOUT.lower[i], LAYOUT.upper[i]
+        lo_n, hi_n = nu.copy(), nu.copy()
+        for i, n in enumerate(self.data.force.nuisances):
+            if n.name in free:
+                lo_n[i], hi_n[i] = n.lower, n.upper
+        sc = LAYOUT.scale[N_BASE:]
+        start = np.concatenate([th[N_BASE:] / sc, nu / self._nu_scale])
+        lo = np.concatenate([lo_t[N_BASE:] / sc, lo_n / self._nu_scale])
+        hi = np.concatenate([hi_t[N_BASE:] / sc, hi_n / self._nu_scale])
+        return np.clip(start, lo, hi), lo, hi
+
+    def _initial_nodes(self, z: np.ndarray) -> np.ndarray:
+        """Nodes from the measured rates and the attitude integrated from them (rigid: quaternion,
+        paper: Euler angles as integrated body rates); position and velocity from single shooting."""
+        d, nx = self.data, self.model.nx
+        _, states = self._simulate(z[: self._n_eff], z[self._n_eff :])
+        states = np.asarray(states).copy()
+        w_meas = d.node_rates_rps
+        mid = 0.5 * (w_meas[1:] + w_meas[:-1])
+        dt = np.diff(d.node_time_s)
+        if self.model.name == "rigid":
+            q = self.x0[0:4].copy()
+            qs = []
+            for k in range(len(dt)):  # a few hundred samples: numpy quaternion chain, not a hot path
+                q = quat_multiply(q, quat_from_rotvec(mid[k] * dt[k]))
+                qs.append(q)
+            states[0:4, :] = np.asarray(qs).T
+            states[4:7, :] = w_meas[1:].T
+        else:
+            states[0:3, :] = self.x0[0:3][:, None] + np.cumsum(mid * dt[:, None], axis=0).T
+            states[3:6, :] = w_meas[1:].T
+        return states.reshape(nx * self._n_int, order="F")
+
+    def _base_start(self, z: np.ndarray) -> np.ndarray:
+        if self._base_w is not None:
+            return self._base_w[: self._n_x].copy()
+        return self._initial_nodes(z)
+
+    def _effect_starts(self, effects: Sequence[str], starts: int, fixed: Mapping[str, float]):
+        """Starting values of the effect parameters: typical sizes, then random draws."""
+        end = (
+            self.data.force.record_end_s
+            if self.data.force.has_record
+            else self.data.force.flick_end({n.name: n.start for n in self.data.force.nuisances}, 0.0)
+        )
+        typical: dict[str, float] = {}
+        for e in effects:
+            typical.update(typical_values(e, float(end)))
+        typical = {k: v for k, v in typical.items() if k not in fixed}
+        out = [typical]
+        rng = np.random.default_rng(20240531)
+        for _ in range(max(starts, 1) - 1):
+            draw = {}
+            for name, t in typical.items():
+                i = LAYOUT.index[name]
+                span = 2 * abs(t - LAYOUT.default[i]) + LAYOUT.scale[i]
+                lo, hi = max(LAYOUT.lower[i], t - span), min(LAYOUT.upper[i], t + span)
+                draw[name] = float(rng.uniform(lo, hi))
+            out.append(draw)
+        return out
+
+    # ------------------------------------------------------------------ solving
+    def _solve(self, w0: np.ndarray, lo: np.ndarray, hi: np.ndarray, cost_ref: float):
+        lbx = np.concatenate([np.full(self._n_x, -np.inf), lo])
+        ubx = np.concatenate([np.full(self._n_x, np.inf), hi])
+        t = time.perf_counter()
+        scale = 1.0 / max(cost_ref, self.data.n_samples * 3.0)
+        sol = self._solver(x0=w0, p=scale, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        stats = self._solver.stats()
+        return (
+            np.asarray(sol["x"]).ravel(),
+            2.0 * float(sol["f"]) / scale,
+            str(stats.get("return_status", "unknown")),
+            int(stats.get("iter_count", -1)),
+            time.perf_counter() - t,
+            float(np.max(np.abs(np.asarray(sol["g"])))) if self._n_g else 0.0,
+        )
+
+    def fit(
+        self,
+        effects: Sequence[str] | str = (),
+        starts: int = 1,
+        fixed: Mapping[str, float] | None = None,
+    ) -> FitResult:
+        """Fit the base model's nuisances plus the parameters of ``effects``.
+
+        ``starts`` > 1 adds random starting values of the effect parameters and
+        keeps the best converged fit; ``fixed`` holds named parameters (LAYOUT
+        or nuisance names) at given values.
+        """
+        effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
+        fixed = dict(fixed or {})
+        for k in fixed:
+            if k not in LAYOUT.index and k not in self.nu_index:
+                raise InputError(f"unknown parameter {k!r} to hold fixed")
+        if self._base is None and (effects or fixed):
+            self.base()
+        t_all = time.perf_counter()
+        names = effect_param_names(effects)
+        free = (set(names) | set(self.nu_names)) - set(fixed)
+        starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
+        runs = [self._run(free, {**v, **fixed}, fixed) for v in starts_list]
+        base_cost = self._base.cost if self._base is not None else np.inf
+
+        def usable(r) -> bool:
+            return r[2] in _OK_STATUS or r[5] <= FEASIBILITY_TOL
+
+        if effects and min((r[1] for r in runs if usable(r)), default=np.inf) > base_cost * (1 + 1e-9):
+            # nested models: the base fit (effect switched off) is feasible and no worse, so start
+            # from it too when the typical/random starts ended in a worse local minimum
+            neutral = {n: LAYOUT.default[LAYOUT.index[n]] for n in names if n not in fixed}
+            runs.append(self._run(free, {**neutral, **fixed}, fixed))
+        ok = [r for r in runs if r[2] in _OK_STATUS] or [r for r in runs if usable(r)]
+        if not ok:
+            raise SolverError(
+                f"the fit of {', '.join(effects) or 'the base model'} did not converge "
+                f"(IPOPT status {', '.join(sorted({r[2] for r in runs}))}); try more starts (--starts 5), "
+                "fewer effects, or check the recording's fit window and force column"
+            )
+        best = min(ok, key=lambda r: r[1])
+        w, f, status, iters, _, _, lo, hi = best
+        elapsed = time.perf_counter() - t_all
+        result = self._result(effects, w, lo, hi, status, iters, elapsed, fixed, len(runs))
+        if not effects and not fixed and self._base is None:
+            self._base, self._base_w = result, w
+        return result
+
+    def _run(self, free: set[str], values: dict[str, float], fixed: Mapping[str, float]):
+        """One IPOPT solve from the given parameter values, warm-started from the base fit."""
+        z0, lo, hi = self._z_bounds(free, values)
+        if self._base_w is not None:
+            # warm start: the base fit's nodes and nuisances, effect parameters at their start values
+            zb = self._base_w[self._n_x :]
+            nu_part = slice(self._n_eff, None)
+            z0[nu_part] = np.clip(zb[nu_part], lo[nu_part], hi[nu_part])
+            for n in fixed:
+                if n in self.nu_index:
+                    z0[self._n_eff + self.nu_index[n]] = fixed[n] / self._nu_scale[self.nu_index[n]]
+        w0 = np.concatenate([self._base_start(z0), z0])
+        if self._base is not None:
+            cost_ref = self._base.cost
+        else:
+            resid = np.asarray(self._jacobian(z0[: self._n_eff], z0[self._n_eff :])[1]).ravel()
+            cost_ref = float(resid @ resid)
+        w, f, status, iters, dt, gmax = self._solve(w0, lo, hi, cost_ref)
+        return w, f, status, iters, dt, gmax, lo, hi
+
+    def base(self) -> FitResult:
+        """The base model with its nuisances only (fitted once per session)."""
+        if self._base is None:
+            self.fit(())
+        assert self._base is not None
+        return self._base
+
+    # ------------------------------------------------------------------ results
+    def _result(self, effects, w, lo, hi, status, iters, solve_time, fixed, n_starts) -> FitResult:
+        d = self.data
+        z = w[self._n_x :]
+        zth, znu = z[: self._n_eff], z[self._n_eff :]
+        rates, _ = self._simulate(zth, znu)
+        fitted = np.degrees(np.asarray(rates).T)
+        jac, resid = self._jacobian(zth, znu)
+        jac, resid = np.asarray(jac), np.asarray(resid).ravel()
+        ssr = float(resid @ resid)
+        all_names = list(LAYOUT.names[N_BASE:]) + list(self.nu_names)
+        scales = np.concatenate([LAYOUT.scale[N_BASE:], self._nu_scale])
+        free_idx = [i for i in range(len(z)) if hi[i] > lo[i]]
+        free_names = tuple(all_names[i] for i in free_idx)
+        cov = gauss_newton_covariance(jac[:, free_idx] / 1.0, free_names, ssr, len(resid))
+        se_nat = {n: float(s * scales[i]) for n, s, i in zip(free_names, cov.stderr, free_idx, strict=True)}
+        report = list(effect_param_names(effects)) + list(self.nu_names)
+        values = z * scales
+        params = {n: float(values[all_names.index(n)]) for n in report}
+        stderr = {n: se_nat.get(n, 0.0) for n in report}
+        at_bound = []
+        for i in free_idx:
+            span = hi[i] - lo[i]
+            if min(z[i] - lo[i], hi[i] - z[i]) <= 1e-5 * span:
+                at_bound.append(all_names[i])
+        warnings = list(cov.warnings)
+        if status not in _OK_STATUS:
+            warnings.append(
+                f"IPOPT stopped with {status} at a feasible point: the fit may not be fully converged "
+                "(try --starts 5)"
+            )
+        for n in at_bound:
+            k = all_names.index(n)
+            side = "lower" if z[k] - lo[k] < hi[k] - z[k] else "upper"
+            warnings.append(f"{n} ended at its {side} bound ({values[k]:.6g})")
+        meas = np.degrees(d.measured_rps)
+        res = fitted - meas
+        base = self._base
+        base_dps = fitted if base is None else base.fitted_dps
+        base_rms = float(np.sqrt(np.mean((base_dps - meas) ** 2)))
+        theta = np.concatenate([self.theta0[:N_BASE], values[: self._n_eff]])
+        nu_values = dict(zip(self.nu_names, (float(v) for v in values[self._n_eff :]), strict=True))
+        theta[_FLICK_END] = self.data.force.numeric_end(nu_values, float(theta[LAG_INDEX]))
+        n_res = len(resid)
+        return FitResult(
+            effects=tuple(effects),
+            model=self.model.name,
+            params=params,
+            stderr=stderr,
+            correlation=cov.correlation,
+            correlation_names=free_names,
+            at_bound=tuple(at_bound),
+            warnings=tuple(warnings),
+            rms_dps=float(np.sqrt(np.mean(res**2))),
+            rms_per_axis_dps=tuple(float(v) for v in np.sqrt(np.mean(res**2, axis=0))),
+            baseline_rms_dps=base_rms,
+            peak_roll_dps=float(np.max(np.abs(meas[:, 0]))),
+            noise_dps=tuple(float(v) for v in d.noise_dps),
+            n_samples=d.n_samples,
+            n_params=len(free_names),
+            cost=ssr,
+            chi2=ssr / max(n_res - len(free_names), 1),
+            status=status,
+            iterations=iters,
+            solve_time_s=solve_time,
+            time_s=d.time_s.copy(),
+            measured_dps=meas,
+            fitted_dps=fitted,
+            base_dps=base_dps,
+            fixed=tuple(sorted(fixed)),
+            stderr_scale=cov.stderr_scale,
+            starts=n_starts,
+            source=str(getattr(self.rec, "source", "")),
+            theta=theta,
+        )
+
+
+def fit_recording(
+    rec,
+    exp: Experiment,
+    effects: Sequence[str] = (),
+    model: str = "rigid",
+    rest=None,
+    events=None,
+    starts: int = 1,
+    fixed: Mapping[str, float] | None = None,
+) -> FitResult:
+    """Fit ``effects`` (plus the base model's force nuisances) to one recording."""
+    for e in effects if not isinstance(effects, str) else [effects]:
+        if e not in EFFECTS and isinstance(effects, str) is False:
+            parse_effects([e], model)
+    session = FitSession(rec, exp, model, rest, events)
+    return session.fit(effects, starts, fixed)
