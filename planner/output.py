@@ -30,11 +30,10 @@ def _target(path: str | Path) -> Path:
     return path
 
 
-def atomic_write(path: str | Path, write: Callable[[Path], None], inputs: Sequence[str | Path] = ()) -> Path:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` to ``path``.
-
-    Refuses to overwrite any of ``inputs`` (inputs are never modified).
-    """
+def check_output_path(path: str | Path, inputs: Sequence[str | Path] = ()) -> Path:
+    """Fail early (`InputError`) if ``path`` cannot be written as an output: its folder is
+    missing, it is a folder, or it is one of ``inputs``.  Commands call this for every output
+    before the work, so a bad output name never costs a run or leaves some outputs written."""
     path = _target(path)
     for src in inputs:
         try:
@@ -42,6 +41,15 @@ def atomic_write(path: str | Path, write: Callable[[Path], None], inputs: Sequen
                 raise InputError(f"{path}: refusing to overwrite an input file")
         except OSError:
             pass
+    return path
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None], inputs: Sequence[str | Path] = ()) -> Path:
+    """Call ``write(tmp_path)`` then rename ``tmp_path`` to ``path``.
+
+    Refuses to overwrite any of ``inputs`` (inputs are never modified).
+    """
+    path = check_output_path(path, inputs)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent or ".")
     os.close(fd)
     tmp_path = Path(tmp)

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 
-from dynamics.effects import parse_effects
+from dynamics.effects import LAYOUT, parse_effects
 from dynamics.errors import InputError
 from dynamics.simulate import simulate
 from planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
-from planner.output import save_figure, write_csv
+from planner.output import check_output_path, save_figure, write_csv
 
+#: longest simulated time, s (a flip lasts under a second; this bounds the work and the file)
+MAX_T_END_S = 60.0
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dps", "rate_z_dps")
 
 
@@ -45,10 +48,18 @@ def parse_params(items: list[str]) -> dict[str, float]:
         if "=" not in item:
             raise InputError(f"--param {item!r}: expected NAME=VALUE")
         name, value = item.split("=", 1)
+        name = name.strip()
         try:
-            out[name.strip()] = float(value)
+            v = float(value)
         except ValueError:
             raise InputError(f"--param {item!r}: {value!r} is not a number") from None
+        if name not in LAYOUT.index:
+            raise InputError(f"--param {item!r}: unknown model parameter {name!r}")
+        k = LAYOUT.index[name]
+        lo, hi = float(LAYOUT.lower[k]), float(LAYOUT.upper[k])
+        if not math.isfinite(v) or not lo <= v <= hi:
+            raise InputError(f"--param {item!r}: {name} must be within [{lo:g}, {hi:g}]")
+        out[name] = v
     return out
 
 
@@ -59,6 +70,12 @@ def run(args: argparse.Namespace) -> int:
     values = parse_params(args.param)
     if args.fs > 1e5:
         raise InputError(f"--fs {args.fs}: at most 100000 Hz")
+    if args.t_end is not None and args.t_end > MAX_T_END_S:
+        raise InputError(f"--t-end {args.t_end}: at most {MAX_T_END_S:g} s")
+    # every output is checked before the work: a bad name never leaves some outputs written
+    check_output_path(args.out, [args.meta])
+    if args.plot:
+        check_output_path(args.plot, [args.meta, args.out])
     tr = simulate(exp, args.model, effects, values, t_end_s=args.t_end, fs_hz=args.fs)
     cols = [tr.time_s, *tr.euler_deg.T, *tr.rates_dps.T]
     write_csv(args.out, HEADER, cols, ["%.6f"] + ["%.4f"] * 6, inputs=[args.meta])
