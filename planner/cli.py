@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "simulate": "planner.commands.simulate",
     "demo": "planner.commands.demo",
     "report": "planner.commands.report",
+    "fit": "planner.commands.fit",
 }
 
 
