@@ -28,7 +28,9 @@ def fit_figure(r: FitResult, title: str | None = None):
         res_base = r.base_dps[:, k] - r.measured_dps[:, k]
         noise = r.noise_dps[k]
         b.axhspan(-3 * noise, 3 * noise, color="0.85", label="+-3 sigma rest noise")
-        b.plot(t_ms, res_fit, ".-", color="tab:blue", ms=3, lw=0.8, label=f"fit rms {r.rms_per_axis_dps[k]:.2f}")
+        b.plot(
+            t_ms, res_fit, ".-", color="tab:blue", ms=3, lw=0.8, label=f"fit rms {r.rms_per_axis_dps[k]:.2f}"
+        )
         # the base residual is usually far larger: show it on its own scale only if it fits the panel
         span = max(np.max(np.abs(res_fit)) * 1.3, 6 * noise)
         if np.max(np.abs(res_base)) <= 5 * span:
