@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.special import ellipj
 
 from dynamics.board import PAPER_BOARD
@@ -18,7 +20,16 @@ from dynamics.effects import LAYOUT
 from dynamics.experiment import default_experiment
 from dynamics.integrators import integrate, make_grid, pulse_force, step_forces
 from dynamics.model import get_model
-from dynamics.rotations import quat_to_euler_unwrapped_deg, quat_to_matrix
+from dynamics.rotations import (
+    euler_to_quat,
+    gravity_tilt,
+    quat_from_rotvec,
+    quat_multiply,
+    quat_to_euler,
+    quat_to_euler_unwrapped_deg,
+    quat_to_matrix,
+    quat_to_rotvec,
+)
 from dynamics.simulate import simulate, theta_for
 
 PAPER_I = np.array(PAPER_BOARD.inertia)
@@ -317,3 +328,146 @@ def test_pure_roll_flick_paper_equals_rigid_and_obeys_first_integral():
     # after the flick the rate is constant and the roll is linear in time
     after = rigid.time_s > exp.flick.end_s + 1e-9
     assert np.ptp(rigid.rates_dps[after, 0]) < 1e-9
+
+
+# --------------------------------------------------------------- properties (hypothesis)
+
+ANGLE = st.floats(-np.pi + 1e-6, np.pi - 1e-6)
+PITCH = st.floats(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3)  # away from gimbal lock, where roll/yaw are not unique
+VEC = st.tuples(*[st.floats(-3.0, 3.0)] * 3)
+
+
+def _rzyx(roll, pitch, yaw):
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    return (
+        np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+        @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+        @ np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    )
+
+
+@settings(max_examples=200, deadline=None)
+@given(ANGLE, PITCH, ANGLE)
+def test_euler_quaternion_round_trip_and_matrix(roll, pitch, yaw):
+    q = euler_to_quat(roll, pitch, yaw)
+    assert abs(np.linalg.norm(q) - 1) < 1e-12
+    # the quaternion's matrix is Rz(yaw) Ry(pitch) Rx(roll) of spec section 1
+    assert np.allclose(quat_to_matrix(q), _rzyx(roll, pitch, yaw), atol=1e-12)
+    # the round trip: errors grow like 1/cos(pitch) near gimbal lock (cos >= 1e-3 here)
+    back = quat_to_euler(q)
+    assert np.allclose(back, [roll, pitch, yaw], atol=1e-9 / np.cos(pitch))
+    # -q is the same rotation
+    assert np.allclose(quat_to_euler(-q), back, atol=1e-9 / np.cos(pitch))
+
+
+@settings(max_examples=200, deadline=None)
+@given(VEC)
+def test_rotvec_round_trip_and_rodrigues(v):
+    v = np.array(v)
+    angle = np.linalg.norm(v)
+    assume(angle < np.pi - 1e-6)
+    q = quat_from_rotvec(v)
+    assert abs(np.linalg.norm(q) - 1) < 1e-12
+    assert np.allclose(quat_to_rotvec(q), v, atol=1e-9)
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    if angle > 1e-8:
+        rod = np.eye(3) + np.sin(angle) / angle * k + (1 - np.cos(angle)) / angle**2 * (k @ k)
+    else:
+        rod = np.eye(3) + k
+    assert np.allclose(quat_to_matrix(q), rod, atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(VEC, VEC)
+def test_quaternion_product_composes_rotations(a, b):
+    qa, qb = quat_from_rotvec(np.array(a)), quat_from_rotvec(np.array(b))
+    assert np.allclose(
+        quat_to_matrix(quat_multiply(qa, qb)), quat_to_matrix(qa) @ quat_to_matrix(qb), atol=1e-12
+    )
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-8 * np.pi, 8 * np.pi), PITCH)
+def test_unwrapped_roll_follows_a_continuous_rotation_past_180_deg(total, pitch):
+    """A roll sweep from 0 to ``total`` (up to 4 turns) at a fixed pitch: the unwrapped roll is
+    the sweep itself, not wrapped into (-180, 180]."""
+    roll = np.linspace(0.0, total, 400)  # steps < 8 deg, well under 180
+    q = euler_to_quat(roll, np.full_like(roll, pitch), np.zeros_like(roll))
+    euler = quat_to_euler_unwrapped_deg(q)
+    assert np.allclose(euler[:, 0], np.degrees(roll), atol=1e-6)
+    assert np.allclose(euler[:, 1], np.degrees(pitch), atol=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(ANGLE, st.floats(-1.5, 1.5))
+def test_gravity_tilt_inverts_the_rest_reading(roll, pitch):
+    """At rest the accelerometer reads R^T (0, 0, +g): gravity_tilt recovers roll and pitch."""
+    acc = _rzyx(roll, pitch, 0.3).T @ np.array([0.0, 0.0, 1.0])
+    r, p = gravity_tilt(acc)
+    assert np.allclose([r, p], [roll, pitch], atol=1e-9)
+
+
+@settings(max_examples=50, deadline=None)
+@given(ANGLE, PITCH, ANGLE)
+def test_casadi_initial_state_and_quat_agree_with_numpy(roll, pitch, yaw):
+    rigid, paper = get_model("rigid"), get_model("paper")
+    q_np = euler_to_quat(roll, pitch, yaw)
+    assert np.allclose(rigid.initial_state(roll, pitch, yaw)[:4], q_np, atol=1e-12)
+    q_paper = np.asarray(paper.quat(paper.initial_state(roll, pitch, yaw))).ravel()
+    assert np.allclose(q_paper, q_np, atol=1e-12)
+
+
+TIMES = st.lists(st.floats(0.0, 1.0), min_size=2, max_size=15, unique=True)
+
+
+@settings(max_examples=150, deadline=None)
+@given(TIMES, st.lists(st.floats(-0.2, 1.2), max_size=6), st.floats(1e-3, 0.2))
+def test_make_grid_invariants(t_out, breakpoints, max_step):
+    t_out = np.sort(np.array(t_out))
+    assume(np.min(np.diff(t_out)) > 1e-6)
+    grid = make_grid(t_out, breakpoints, max_step)
+    t = grid.t_s
+    assert np.all(np.diff(t) > 0)
+    assert t[0] == t_out[0] and t[-1] == t_out[-1]
+    # every output time is a knot, found by out_index
+    assert np.max(np.abs(t[grid.out_index] - t_out)) <= 1e-9
+    # every breakpoint inside the span is a knot (within the 1 ns merge)
+    for b in breakpoints:
+        if t_out[0] < b < t_out[-1]:
+            assert np.min(np.abs(t - b)) <= 1e-9
+    # no step exceeds the maximum, and no more steps than needed: each span between consecutive
+    # required knots is split into ceil(span / max_step) equal steps
+    assert np.max(grid.h_s) <= max_step * (1 + 1e-9)
+    required = np.unique(np.concatenate([t_out, [b for b in breakpoints if t_out[0] < b < t_out[-1]]]))
+    required = required[np.concatenate([[True], np.diff(required) > 1e-9])]
+    needed = sum(max(1, int(np.ceil(s / max_step - 1e-9))) for s in np.diff(required))
+    assert grid.steps == needed
+    assert len(grid.t0_s) == len(grid.h_s) == grid.steps
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0.0, 0.3), st.floats(1e-3, 0.1), st.floats(1e-4, 5e-3), st.floats(0.1, 20.0))
+def test_pulse_on_a_split_grid_is_constant_within_every_step(start, duration, max_step, force):
+    """With the pulse edges as knots, the force is constant over every step (one-sided limits at
+    the edges), so RK4 never integrates across a jump."""
+    t_end = start + duration + 0.05
+    t_out = np.linspace(0.0, t_end, 7)
+    # knots closer than 1 ns are merged by design; edges that near another knot (a sub-ns
+    # pulse offset, physically meaningless) are outside this property
+    gaps = np.abs(t_out[:, None] - np.array([start, start + duration])[None, :])
+    assume(np.all((gaps == 0) | (gaps > 1e-6)))
+    grid = make_grid(t_out, [start, start + duration], max_step)
+    f = step_forces(pulse_force(force, start, duration), grid)
+    assert np.array_equal(f[0], f[1]) and np.array_equal(f[1], f[2])
+    mid = grid.t0_s + grid.h_s / 2
+    inside = (mid > start) & (mid < start + duration)
+    assert np.all(f[1][inside] == force) and np.all(f[1][~inside] == 0.0)
+    # the impulse is exact: sum of F h over the steps equals force * duration
+    assert np.sum(f[1] * grid.h_s) == pytest.approx(force * duration, rel=1e-9)
