@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "sweep": "planner.commands.sweep",
     "simulate": "planner.commands.simulate",
     "demo": "planner.commands.demo",
+    "estimate": "planner.commands.estimate",
     "report": "planner.commands.report",
     "fit": "planner.commands.fit",
 }

@@ -1,0 +1,80 @@
+"""``kickflip estimate``: attitude at every sample of a recording."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from dynamics.experiment import default_experiment, load_experiment, meta_path_for
+from planner.cli import progress
+from planner.commands.common import require_file
+from planner.output import save_figure, write_csv
+
+HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg")
+
+
+def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
+    from sensing.filters import DEFAULT_FILTER, FILTERS
+
+    p = sub.add_parser(
+        name,
+        help="estimate the board's attitude from a recording",
+        description=(
+            "Estimate roll, pitch and yaw (ZYX, degrees, roll and yaw unwrapped) at every sample of a "
+            "recording. The default filter is an error-state quaternion EKF with gyro bias, lever-arm "
+            "correction and the accelerometer switched off in flight; 'complementary' and 'kalman' are "
+            "the seed paper's filters."
+        ),
+    )
+    p.add_argument("recording", help="recording CSV (spec section 3) or raw int16 MPU6050 log")
+    p.add_argument(
+        "--meta",
+        default=None,
+        help="experiment file (default: the .toml beside the recording, else the paper's defaults)",
+    )
+    p.add_argument("--filter", choices=FILTERS, default=DEFAULT_FILTER, help=f"(default {DEFAULT_FILTER})")
+    p.add_argument("--out", required=True, help="output attitude CSV: time_s,roll_deg,pitch_deg,yaw_deg")
+    p.add_argument(
+        "--plot", default=None, help="figure of the angles, the paper's filter beside, events (PNG)"
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sensing.events import detect_events
+    from sensing.filters import estimate
+    from sensing.recording import load_recording
+    from sensing.rest import calibrate_rest
+
+    require_file(args.recording, "recording")
+    if args.meta is not None:
+        require_file(args.meta, "experiment")
+        exp = load_experiment(args.meta)
+    elif meta_path_for(args.recording).exists():
+        exp = load_experiment(meta_path_for(args.recording))
+    else:
+        progress(f"{args.recording}: no experiment file beside it; using the paper's defaults")
+        exp = default_experiment()
+    rec = load_recording(args.recording, exp.sensor)
+    progress(rec.summary())
+    rest = calibrate_rest(rec)
+    events = detect_events(rec, rest)
+    landing = "none" if events.landing_s is None else f"{events.landing_s:.3f} s"
+    progress(
+        f"rest to {rec.time_s[rest.end_index - 1]:.3f} s; flick {events.flick_start_s:.3f}-"
+        f"{events.flick_end_s:.3f} s (from {events.flick_source}); landing {landing}"
+    )
+    att = estimate(rec, exp, args.filter, rest, events)
+    inputs = [args.recording] + ([args.meta] if args.meta else [])
+    write_csv(
+        args.out, HEADER, [att.time_s, *att.euler_deg.T], ["%.6f", "%.4f", "%.4f", "%.4f"], inputs=inputs
+    )
+    if args.plot:
+        from planner.plots.attitude import attitude_figure
+
+        others = []
+        if args.filter != "complementary":
+            others.append(estimate(rec, exp, "complementary", rest, events))
+        fig = attitude_figure(att, others, events, rec, title=f"{Path(args.recording).name}: attitude")
+        save_figure(args.plot, fig, inputs=inputs)
+    return 0

@@ -1,0 +1,268 @@
+"""The default attitude filter: an error-state quaternion EKF that survives a kickflip.
+
+- State: attitude quaternion and gyro bias; covariance of the 6 error states.
+- Propagation: the gyro (rest bias removed, saturated runs repaired) through
+  the exact per-interval rotation with coning correction (`sensing.filters.gyro`).
+- Accelerometer: corrected for the lever arm (paper eq 19,
+  ``a = a_measured - omega x (omega x r) - omega_dot x r``, with ``omega_dot``
+  from differences of the smoothed gyro and ``r`` the experiment's sensor
+  position), then used as a gravity direction only where the board is
+  quasi-static: ``| |a| - 1 g |`` below ``gate_g`` over a few neighbouring
+  samples, no axis at full scale, and (for flips) outside the flick-to-landing
+  window.  In free flight the accelerometer reads about 0 g and is ignored;
+  the measurement noise grows with the deviation from 1 g.
+- Gyro saturation: in free flight a sample with one axis at full scale is
+  solved from the conserved energy and angular momentum of torque-free
+  rotation (the board's inertia, constants from the unsaturated flight
+  samples); other short runs are refilled by a cubic spline; the process noise
+  of refilled samples grows with the size of the refill.
+- Timestamps: ``millis()`` jitter enters as process noise proportional to the
+  rate (``timing_sigma_s``).
+
+The per-sample recursion is a compiled CasADi step under ``mapaccum``
+(`sensing.filters.ekf_kernel`); everything else is vectorised numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dynamics.experiment import Sensor
+from dynamics.model import GRAVITY_MPS2
+from sensing.events import Events
+from sensing.filters import ekf_kernel
+from sensing.filters.common import Attitude, initial_quat
+from sensing.recording import Recording, gyro_full_scale_dps
+from sensing.rest import RestCalibration, calibrate_rest
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """Settings of the default filter (units in the names).
+
+    ``gate_g``: accelerometer used only where ``| |a| - 1 g |`` stays below this
+    (and the rate below ``gate_rate_dps``) for ``gate_window_s`` either side;
+    ``innovation_chi2``: updates further from the prediction than this many
+    variances are skipped; ``acc_sigma_g``: noise of the
+    gravity direction (g, ~rad) at exactly 1 g, growing by ``deviation_gain``
+    times the deviation; ``gyro_noise_dps``: per-sample gyro noise (None: the
+    rest noise, at least ``min_gyro_noise_dps``); ``bias_walk_dps_per_sqrt_s``:
+    gyro bias random walk; ``timing_sigma_s``: timestamp uncertainty (rate times
+    it is process noise); ``initial_tilt_sigma_deg``, ``initial_bias_sigma_dps``:
+    the prior (None: from the rest window length); ``settle_s``: after the
+    landing impact the accelerometer stays off this long; ``smooth_samples``:
+    moving-average width for omega_dot; ``sensor_position_m``: lever arm, body
+    frame, m; ``gyro_range_dps``: full scale; ``inertia_kgm2``: principal inertia
+    of the board (repairs saturated samples in free flight; None: spline only).
+    """
+
+    gate_g: float = 0.1
+    gate_window_s: float = 0.05
+    gate_rate_dps: float = 50.0
+    innovation_chi2: float = 16.0
+    acc_sigma_g: float = 0.03
+    deviation_gain: float = 3.0
+    gyro_noise_dps: float | None = None
+    min_gyro_noise_dps: float = 0.05
+    bias_walk_dps_per_sqrt_s: float = 0.0005
+    timing_sigma_s: float = 2e-4
+    initial_tilt_sigma_deg: float = 1.0
+    initial_bias_sigma_dps: float | None = None
+    settle_s: float = 0.1
+    smooth_samples: int = 3
+    sensor_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gyro_range_dps: float = 2000.0
+    inertia_kgm2: tuple[float, float, float] | None = None
+    compiled: bool = True
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, end)`` index ranges of the True runs of a boolean vector."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0], strict=True))
+
+
+def repair_saturation(
+    time_s: np.ndarray,
+    omega_dps: np.ndarray,
+    saturated: np.ndarray,
+    full_scale_dps: float,
+    flight: np.ndarray | None = None,
+    inertia_kgm2: tuple[float, float, float] | None = None,
+    max_spline_s: float = 0.03,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Refill saturated gyro samples (bias-corrected rates, deg/s); returns the repaired
+    rates and the size of each refill (N, 3), deg/s.
+
+    In free flight (``flight`` mask, with the board's principal inertia) a sample with one
+    axis at full scale is solved from the two conserved quantities of torque-free
+    rotation, the energy ``sum I_i w_i^2`` and the squared angular momentum
+    ``sum I_i^2 w_i^2``, whose values come from the unsaturated flight samples.  Other
+    runs up to ``max_spline_s`` long are refilled by a cubic spline through the
+    unsaturated samples; longer ones stay at full scale (a lower bound of the rate).
+    Refills never fall below full scale.
+    """
+    out = np.array(omega_dps, float)
+    refill = np.zeros_like(out)
+    if not saturated.any():
+        return out, refill
+    clipped = out.copy()
+    done = np.zeros_like(saturated)
+    one_axis = saturated.sum(axis=1) == 1
+    if flight is not None and inertia_kgm2 is not None:
+        inertia = np.asarray(inertia_kgm2, float)
+        free = flight & ~saturated.any(axis=1)
+        target = flight & one_axis
+        if free.sum() >= 3 and target.any():
+            w = np.radians(out)
+            energy = np.median((inertia * w[free] ** 2).sum(axis=1))
+            momentum = np.median(((inertia * w[free]) ** 2).sum(axis=1))
+            for k in np.nonzero(target)[0]:
+                i = int(np.argmax(saturated[k]))
+                others = [j for j in range(3) if j != i]
+                e_rest = float(np.sum(inertia[others] * w[k, others] ** 2))
+                l_rest = float(np.sum((inertia[others] * w[k, others]) ** 2))
+                cands = [(energy - e_rest) / inertia[i], (momentum - l_rest) / inertia[i] ** 2]
+                w2 = np.mean([c for c in cands if c > 0]) if any(c > 0 for c in cands) else 0.0
+                value = np.degrees(np.sqrt(w2)) * np.sign(out[k, i])
+                out[k, i] = value if abs(value) > full_scale_dps else out[k, i]
+                done[k, i] = True
+    for axis in range(3):
+        todo = saturated[:, axis] & ~done[:, axis]
+        ok = ~saturated[:, axis]
+        if not todo.any() or ok.sum() < 4:
+            continue
+        from scipy.interpolate import CubicSpline
+
+        spline = CubicSpline(time_s[ok], out[ok, axis])
+        for a, b in _runs(todo):
+            if time_s[min(b, len(time_s) - 1)] - time_s[max(a - 1, 0)] > max_spline_s:
+                continue
+            guess = spline(time_s[a:b])
+            sign = np.sign(out[a:b, axis])
+            out[a:b, axis] = sign * np.maximum(np.abs(guess) * (np.sign(guess) == sign), full_scale_dps)
+    refill = np.abs(out - clipped)
+    return out, refill
+
+
+def _moving_average(x: np.ndarray, width: int) -> np.ndarray:
+    if width <= 1 or len(x) < width:
+        return x
+    kernel = np.ones(width) / width
+    pad = width // 2
+    xp = np.pad(x, ((pad, width - 1 - pad), (0, 0)), mode="edge")
+    return np.stack([np.convolve(xp[:, i], kernel, mode="valid") for i in range(x.shape[1])], axis=1)
+
+
+def lever_arm_corrected(
+    time_s: np.ndarray, omega_rps: np.ndarray, acc_g: np.ndarray, r_m: np.ndarray, smooth: int = 3
+) -> np.ndarray:
+    """Paper eq 19: the specific force at the centre of mass, g, from the sensor's."""
+    r = np.asarray(r_m, float)
+    if not np.any(r):
+        return np.array(acc_g, float)
+    wd = np.gradient(_moving_average(omega_rps, smooth), time_s, axis=0)
+    lever = np.cross(wd, r) + np.cross(omega_rps, np.cross(omega_rps, r))
+    return acc_g - lever / GRAVITY_MPS2
+
+
+def accel_gate(
+    acc_c: np.ndarray,
+    speed_dps: np.ndarray,
+    cfg: EkfConfig,
+    saturated: np.ndarray,
+    time_s: np.ndarray,
+    events: Events | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(use, r_var)``: where the gravity direction is trusted, and its variance (rad^2)."""
+    norm = np.linalg.norm(acc_c, axis=1)
+    dev = np.abs(norm - 1.0)
+    ok = (dev < cfg.gate_g) & ~saturated.any(axis=1)
+    ok &= speed_dps < cfg.gate_rate_dps
+    # quasi-static: the condition holds over +-gate_window_s (a run of samples, via cumulative sums)
+    bad = np.concatenate([[0], np.cumsum(~ok)])
+    lo = np.searchsorted(time_s, time_s - cfg.gate_window_s, side="left")
+    hi = np.searchsorted(time_s, time_s + cfg.gate_window_s, side="right")
+    ok = (bad[hi] - bad[lo]) == 0
+    if events is not None:
+        end = events.landing_s + cfg.settle_s if events.landing_s is not None else np.inf
+        ok &= ~((time_s >= events.flick_start_s) & (time_s < end))
+    r_var = (cfg.acc_sigma_g + cfg.deviation_gain * dev) ** 2
+    return ok, r_var
+
+
+def ekf_attitude(
+    rec: Recording,
+    rest: RestCalibration | None = None,
+    events: Events | None = None,
+    config: EkfConfig | None = None,
+    yaw_rad: float = 0.0,
+    q0: np.ndarray | None = None,
+) -> Attitude:
+    """The default filter over a recording (rest window at its start, or ``q0`` given).
+
+    ``events`` (from `sensing.events.detect_events`) switches the accelerometer
+    off from the flick start to ``settle_s`` after the landing; without them the
+    gate on ``|a|`` alone decides.
+    """
+    cfg = config or EkfConfig()
+    if rest is None:
+        rest = calibrate_rest(rec)
+    t = rec.time_s
+    full_scale = gyro_full_scale_dps(Sensor(gyro_range_dps=cfg.gyro_range_dps))
+    flight = None
+    if events is not None:
+        landing = events.landing_s if events.landing_s is not None else np.inf
+        flight = (t >= events.flight_start_s) & (t < landing)
+    gyro, refill = repair_saturation(
+        t,
+        rec.gyro_dps - rest.gyro_bias_dps,
+        rec.gyro_saturated,
+        full_scale - np.abs(rest.gyro_bias_dps).max(),
+        flight,
+        cfg.inertia_kgm2,
+    )
+    omega = np.radians(gyro)
+    acc_c = lever_arm_corrected(t, omega, rec.acc_g, np.asarray(cfg.sensor_position_m), cfg.smooth_samples)
+    speed = np.linalg.norm(omega, axis=1)
+    use, r_var = accel_gate(acc_c, np.degrees(speed), cfg, rec.acc_saturated, t, events)
+    z = acc_c / np.maximum(np.linalg.norm(acc_c, axis=1, keepdims=True), 1e-9)
+
+    n = rec.n
+    dt = np.diff(t, prepend=t[0])
+    sig_g = np.radians(
+        cfg.gyro_noise_dps
+        if cfg.gyro_noise_dps is not None
+        else max(float(np.max(rest.gyro_noise_dps)), cfg.min_gyro_noise_dps)
+    )
+    extra = (speed * cfg.timing_sigma_s) ** 2 + (np.radians(refill.max(axis=1)) * dt) ** 2
+    base = (sig_g * np.maximum(dt, 1e-12)) ** 2
+    q_scale = 1.0 + extra / base
+
+    u = np.zeros((n, ekf_kernel.NU))
+    u[1:, 0:3] = omega[:-1]
+    u[:, 3:6] = omega
+    u[0, 0:3] = omega[0]
+    u[:, 6] = dt
+    u[:, 7:10] = z
+    u[:, 10] = r_var
+    u[:, 11] = use
+    u[:, 12] = q_scale
+
+    x0 = np.zeros(ekf_kernel.NX)
+    x0[0:4] = initial_quat(rest, yaw_rad) if q0 is None else q0
+    tilt_var = np.radians(cfg.initial_tilt_sigma_deg) ** 2
+    bias_sigma = (
+        cfg.initial_bias_sigma_dps
+        if cfg.initial_bias_sigma_dps is not None
+        else max(float(np.max(rest.gyro_noise_dps)) / np.sqrt(max(rest.n, 1)), 0.01)
+    )
+    diag = [tilt_var, tilt_var, 1e-8, *([np.radians(bias_sigma) ** 2] * 3)]
+    for i, v in enumerate(diag):
+        x0[7 + ekf_kernel._IDX[(i, i)]] = v
+    noise = (float(sig_g), float(np.radians(cfg.bias_walk_dps_per_sqrt_s)), cfg.innovation_chi2)
+    y = ekf_kernel.run(x0, u, noise, compiled=cfg.compiled)
+    bias = np.degrees(y[:, 4:7]) + rest.gyro_bias_dps
+    return Attitude(t, y[:, 0:4], "ekf", gyro_bias_dps=bias, accel_used=use.astype(bool))

@@ -1,0 +1,200 @@
+"""The error-state quaternion EKF step, built once in CasADi and run under ``mapaccum``.
+
+State: attitude quaternion ``q`` (body to world, w x y z), gyro bias ``b``
+(rad/s, body) and the upper triangle (21 numbers, row by row) of the
+covariance ``P`` (6 x 6) of the error state ``(dtheta, db)``, where
+``q_true = q (x) exp(dtheta)`` (body-frame rotation error).
+
+One step takes the previous and the current gyro sample (rad/s, already
+corrected by the rest bias), the interval ``dt`` (s), the measured gravity
+direction ``z`` (unit vector, body), its variance ``r_var`` (rad^2 per
+component), ``use`` (1 to apply the accelerometer update, 0 to skip it) and
+``q_scale`` multiplying the gyro process noise (saturated samples):
+
+- propagation by the exact rotation of the rotation vector
+  ``phi = w_mean dt + (w0 x w1) dt^2 / 12`` (trapezoidal rate plus the coning
+  correction): ``q <- q (x) exp(phi)``; ``P <- Phi P Phi^T + Q`` with
+  ``Phi = [[R(phi)^T, -dt I], [0, I]]``;
+- update with ``h = R(q)^T e_z``, ``H = [[h]x, 0]``, processed as three
+  scalar updates (the noise is isotropic), in symmetric form, skipped when the
+  innovation is implausibly large (a chi-square-like gate on ``|z - h|^2``).
+
+The step is written as scalar expressions (about 600 operations).  A chunk of
+`CHUNK` steps is one Function (``mapaccum``), compiled to C when a compiler
+works (the generated code is a loop around one small step), and evaluated
+through CasADi's buffer interface on numpy memory without copies.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+NP = 21
+NX = 4 + 3 + NP
+NY = 7
+#: steps per compiled chunk (the last chunk is padded with no-op steps)
+CHUNK = 8192
+#: inputs per step: w0 (3), w1 (3), dt, z (3), r_var, use, q_scale
+NU = 13
+
+_IDX = {}
+for _i in range(6):
+    for _j in range(_i, 6):
+        _IDX[(_i, _j)] = len(_IDX)
+
+
+def _pget(p: list, i: int, j: int) -> ca.SX:
+    return p[_IDX[(i, j)] if i <= j else _IDX[(j, i)]]
+
+
+def _qmul(a: list, b: list) -> list:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
+
+
+def _qexp(v: list) -> list:
+    th2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    th = ca.sqrt(th2 + 1e-300)
+    k = ca.if_else(th > 1e-6, ca.sin(0.5 * th) / th, 0.5 - th2 / 48)
+    return [ca.cos(0.5 * th), k * v[0], k * v[1], k * v[2]]
+
+
+def _normalise(q: list) -> list:
+    n = 1 / ca.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return [c * n for c in q]
+
+
+def _rot(q: list) -> list:
+    w, x, y, z = q
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+
+
+@lru_cache(maxsize=1)
+def step_function() -> ca.Function:
+    """``step(x (NX), u (NU), noise (2)) -> (x_next (NX), y (7) = [q, b])``.
+
+    ``noise = [gyro noise, rad/s per sample; bias random walk, rad/s/sqrt(s); innovation gate chi2]``.
+    """
+    xs = ca.SX.sym("x", NX)
+    us = ca.SX.sym("u", NU)
+    ns = ca.SX.sym("noise", 3)
+    x = [xs[i] for i in range(NX)]
+    u = [us[i] for i in range(NU)]
+    q, b, p = x[0:4], x[4:7], x[7:]
+    w0, w1, dt, z, r_var, use, q_scale = u[0:3], u[3:6], u[6], u[7:10], u[10], u[11], u[12]
+    sig_g, sig_b, chi2 = ns[0], ns[1], ns[2]
+
+    # --- propagation
+    a0 = [w0[i] - b[i] for i in range(3)]
+    a1 = [w1[i] - b[i] for i in range(3)]
+    cr = [a0[1] * a1[2] - a0[2] * a1[1], a0[2] * a1[0] - a0[0] * a1[2], a0[0] * a1[1] - a0[1] * a1[0]]
+    dt2 = dt * dt / 12
+    phi = [0.5 * (a0[i] + a1[i]) * dt + cr[i] * dt2 for i in range(3)]
+    dq = _qexp(phi)
+    q = _normalise(_qmul(q, dq))
+    rs = _rot(dq)
+    rt = [[rs[j][i] for j in range(3)] for i in range(3)]  # R^T
+    A = [[_pget(p, i, j) for j in range(3)] for i in range(3)]
+    B = [[_pget(p, i, 3 + j) for j in range(3)] for i in range(3)]
+    C = [[_pget(p, 3 + i, 3 + j) for j in range(3)] for i in range(3)]
+    # top rows of Phi P: T1 = R^T A - dt B^T, T2 = R^T B - dt C
+    t1 = [[sum(rt[i][k] * A[k][j] for k in range(3)) - dt * B[j][i] for j in range(3)] for i in range(3)]
+    t2 = [[sum(rt[i][k] * B[k][j] for k in range(3)) - dt * C[i][j] for j in range(3)] for i in range(3)]
+    # Phi P Phi^T: A' = T1 R - dt T2, B' = T2, C' = C
+    qg = q_scale * (sig_g * dt) ** 2
+    qb = sig_b * sig_b * dt
+    pn = {}
+    for i in range(3):
+        for j in range(i, 3):
+            pn[(i, j)] = sum(t1[i][k] * rs[k][j] for k in range(3)) - dt * t2[i][j] + (qg if i == j else 0)
+        for j in range(3):
+            pn[(i, 3 + j)] = t2[i][j]
+    for i in range(3):
+        for j in range(i, 3):
+            pn[(3 + i, 3 + j)] = C[i][j] + (qb if i == j else 0)
+    p = [pn[key] for key in sorted(_IDX, key=_IDX.get)]
+
+    # --- accelerometer update: three scalar updates with H_i = row i of [[h]x, 0]
+    rq = _rot(q)
+    h = [rq[2][0], rq[2][1], rq[2][2]]  # R^T e_z
+    skew = [[0, -h[2], h[1]], [h[2], 0, -h[0]], [-h[1], h[0], 0]]
+    # innovation gate: skip the update when the measured gravity direction is further from the
+    # predicted one than chi2 times its variance (tilt covariance plus measurement noise) allows
+    d2 = sum((z[i] - h[i]) ** 2 for i in range(3))
+    p_tilt = _pget(p, 0, 0) + _pget(p, 1, 1) + _pget(p, 2, 2)
+    use = ca.if_else(d2 < chi2 * (r_var + p_tilt), use, 0)
+    dx = [0.0] * 6
+    for m in range(3):
+        hr = skew[m]
+        ph = [sum(hr[k] * _pget(p, i, k) for k in range(3) if not isinstance(hr[k], int)) for i in range(6)]
+        s = sum(hr[k] * ph[k] for k in range(3) if not isinstance(hr[k], int)) + r_var
+        innov = z[m] - h[m] - sum(hr[k] * dx[k] for k in range(3) if not isinstance(hr[k], int))
+        g = use / s
+        dx = [dx[i] + g * ph[i] * innov for i in range(6)]
+        p = [p[_IDX[(i, j)]] - g * ph[i] * ph[j] for (i, j) in sorted(_IDX, key=_IDX.get)]
+    q = _normalise(_qmul(q, _qexp(dx[0:3])))
+    b = [b[i] + dx[3 + i] for i in range(3)]
+    xn = ca.vertcat(*q, *b, *p)
+    return ca.Function("ekf_step", [xs, us, ns], [xn, ca.vertcat(*q, *b)], ["x", "u", "noise"], ["xn", "y"])
+
+
+@lru_cache(maxsize=4)
+def chunk_function(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
+    """``chunk(x0 (NX), U (NU x steps), noise (2)) -> (Y (7 x steps), x_last (NX))``."""
+    from dynamics.integrators import _maybe_compile
+
+    step = step_function()
+    acc = step.mapaccum("ekf_chunk", steps, [0], [0])
+    x0 = ca.MX.sym("x0", NX)
+    U = ca.MX.sym("U", NU, steps)
+    noise = ca.MX.sym("noise", 3)
+    X, Y = acc(x0, U, ca.repmat(noise, 1, steps))
+    fn = ca.Function("ekf_run", [x0, U, noise], [Y, X[:, steps - 1]], ["x0", "U", "noise"], ["Y", "x_last"])
+    return _maybe_compile(fn, compiled)
+
+
+def run(
+    x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float], compiled: bool = True
+) -> np.ndarray:
+    """Run the filter from state ``x0`` over ``inputs`` (N, NU); returns ``[q, b]`` after each step (N, 7)."""
+    inputs = np.asarray(inputs, float)
+    n = len(inputs)
+    fn = chunk_function(CHUNK, compiled)
+    buf, evaluate = fn.buffer()
+    x = np.array(x0, float)
+    noise_v = np.array(noise, float)
+    u = np.zeros((CHUNK, NU))
+    y = np.zeros((CHUNK, NY))
+    x_last = np.zeros(NX)
+    out = np.empty((n, NY))
+    # CasADi matrices are column-major: a (NU x CHUNK) matrix is a C-contiguous (CHUNK, NU) array
+    buf.set_arg(0, memoryview(x))
+    buf.set_arg(1, memoryview(u))
+    buf.set_arg(2, memoryview(noise_v))
+    buf.set_res(0, memoryview(y))
+    buf.set_res(1, memoryview(x_last))
+    for s in range(0, n, CHUNK):
+        m = min(CHUNK, n - s)
+        u[:m] = inputs[s : s + m]
+        if m < CHUNK:  # no-op padding: dt = 0, no update
+            u[m:] = 0.0
+            u[m:, 9] = 1.0
+            u[m:, 10] = 1.0
+        evaluate()
+        out[s : s + m] = y[:m]
+        # padding steps are exact no-ops (dt = 0, use = 0): x_last is the state after the m real steps
+        x[:] = x_last
+    return out
