@@ -129,7 +129,7 @@ def stage_simulate(demo: Demo) -> None:
     for tr in trajs:
         r, p, y = _at(tr, t_target)
         rows.append((tr.model, f"{r:.1f}", f"{p:.1f}", f"{y:.1f}"))
-    table = markdown_table((f"model", f"roll at {t_target:.3f} s (deg)", "pitch (deg)", "yaw (deg)"), rows)
+    table = markdown_table(("model", f"roll at {t_target:.3f} s (deg)", "pitch (deg)", "yaw (deg)"), rows)
     demo.results["simulate"] = {tr.model: tr for tr in trajs}
     demo.sections.append(
         Section(
@@ -144,10 +144,440 @@ def stage_simulate(demo: Demo) -> None:
     )
 
 
+# ----------------------------------------------------------------------------- stage 2: attitude
+
+
+@dataclass(frozen=True)
+class LabFlip:
+    """One embedded lab recording with its experiment, rest window and events."""
+
+    name: str
+    rec: object
+    exp: object
+    rest: object
+    events: object
+    csv_path: Path
+    toml_path: Path
+
+
+def lab_flips(names: tuple[str, ...] | None = None) -> list[LabFlip]:
+    """The embedded lab recordings (package data of ``sensing``), loaded and segmented."""
+    from sensing.data import lab_names, lab_paths, load_lab
+    from sensing.events import detect_events
+    from sensing.rest import calibrate_rest
+
+    available = lab_names()
+    chosen = list(available) if not names else list(names)
+    for n in chosen:
+        if n not in available:
+            raise InputError(f"--recordings: unknown lab recording {n!r}; choose from {', '.join(available)}")
+    flips = []
+    for n in chosen:
+        rec, exp = load_lab(n)
+        rest = calibrate_rest(rec)
+        csv_path, toml_path = lab_paths(n)
+        flips.append(LabFlip(n, rec, exp, rest, detect_events(rec, rest), csv_path, toml_path))
+    return flips
+
+
+def _angle_at(att, t: float) -> np.ndarray:
+    e = att.euler_deg
+    return np.array([np.interp(t, att.time_s, e[:, k]) for k in range(3)])
+
+
+def _flight_end_s(f: LabFlip) -> float:
+    """Last instant of free flight: the landing impact if detected, else the end of the recording."""
+    return f.events.landing_s if f.events.landing_s is not None else float(f.rec.time_s[-1])
+
+
+def stage_load(demo: Demo) -> None:
+    flips = lab_flips(demo.names or None)
+    demo.results["lab"] = flips
+    rows = []
+    for f in flips:
+        ev = f.events
+        land = f"{ev.landing_s:.3f}" if ev.landing_s is not None else "none"
+        rows.append(
+            (
+                f.name,
+                f.rec.n,
+                f"{f.rec.fs_hz:.0f}",
+                "yes" if f.rec.force_N is not None else "no",
+                f"{ev.flick_start_s:.3f} - {ev.flick_end_s:.3f} ({ev.flick_source})",
+                land,
+                f"{np.max(f.rest.gyro_noise_dps):.2f}",
+                f"{np.max(np.abs(f.rest.gyro_bias_dps)):.2f}",
+            )
+        )
+    table = markdown_table(
+        (
+            "recording",
+            "samples",
+            "rate (Hz)",
+            "force column",
+            "flick (s)",
+            "landing (s)",
+            "gyro noise at rest (deg/s)",
+            "max gyro bias (deg/s)",
+        ),
+        rows,
+    )
+    demo.sections.append(
+        Section(
+            "The embedded lab recordings",
+            (
+                "Each recording starts at rest (gyro bias, noise and initial tilt are measured there), then "
+                "the flick (found from the force column), the free flight, and the landing impact, "
+                "which is excluded from fitting.",
+            ),
+            (table,),
+        )
+    )
+
+
+def stage_attitude(demo: Demo) -> None:
+    from sensing.filters import DEFAULT_FILTER, estimate
+
+    flips = _need(demo, "lab", "the lab recordings did not load")
+    out: dict[str, dict] = {}
+    rows, figures = [], []
+    for f in flips:
+        atts = {
+            name: estimate(f.rec, f.exp, name, rest=f.rest, events=f.events)
+            for name in (DEFAULT_FILTER, "complementary")
+        }
+        out[f.name] = atts
+        t_end = _flight_end_s(f)
+        a_def, a_pap = (_angle_at(atts[n], t_end) for n in (DEFAULT_FILTER, "complementary"))
+        rows.append(
+            (
+                f.name,
+                f"{a_def[0]:.1f} / {a_def[1]:.1f} / {a_def[2]:.1f}",
+                f"{a_pap[0]:.1f} / {a_pap[1]:.1f} / {a_pap[2]:.1f}",
+                f"{abs(a_def[0] - a_pap[0]):.1f}",
+            )
+        )
+        figures.append(
+            demo.figure(
+                f"attitude-{f.name}.png",
+                _attitude_figure(f, atts, DEFAULT_FILTER),
+                f"{f.name}: attitude against time, {DEFAULT_FILTER} (default) and the paper's "
+                "complementary filter",
+            )
+        )
+    demo.results["attitude"] = out
+    demo.results["default_filter"] = DEFAULT_FILTER
+    table = markdown_table(
+        (
+            "recording",
+            f"{DEFAULT_FILTER}: roll / pitch / yaw before landing (deg)",
+            "paper's complementary filter (deg)",
+            "roll difference (deg)",
+        ),
+        rows,
+    )
+    demo.sections.append(
+        Section(
+            "Attitude",
+            (
+                f"The default filter ({DEFAULT_FILTER}) beside the seed paper's complementary filter "
+                "(alpha = 0.96), which trusts the accelerometer even in free flight, where it reads about "
+                "0 g. Angles are ZYX, roll and yaw unwrapped, at the last sample before the landing impact.",
+            ),
+            (table,),
+            tuple(figures),
+        )
+    )
+
+
+def _attitude_figure(f: LabFlip, atts: dict, default: str):
+    from planner.plots.attitude import attitude_figure
+
+    others = [a for name, a in atts.items() if name != default]
+    return attitude_figure(atts[default], others, f.events, f.rec, title=f"{f.name}: attitude against time")
+
+
+def _need(demo: Demo, key: str, why: str):
+    if key not in demo.results:
+        raise StageNotRun(f"needs {why}")
+    return demo.results[key]
+
+
+# ----------------------------------------------------------------------------- stage 3: diagnose
+
+
+def stage_diagnose(demo: Demo) -> None:
+    from planner.diagnosis import diagnose
+    from planner.output import write_json
+    from planner.plots.diagnose import diagnosis_figure
+
+    flips = _need(demo, "lab", "the lab recordings, which did not load")
+    out = {}
+    rows, figures = [], []
+    for f in flips:
+        t0 = time.perf_counter()
+        d = diagnose(f.rec, f.exp, "rigid", progress=_indented)
+        seconds = time.perf_counter() - t0
+        out[f.name] = d
+        write_json(demo.out / f"diagnose-{f.name}.json", d.to_json())
+        ph, ax, xn = d.base_misfit.worst()
+        worst = f"{ph.replace('_', ' ')}, axis {ax} ({xn:.0f}x noise)" if ph else "-"
+        unclear = "; ".join(
+            f"{a} / {b}: collect {c.collect}" for c in d.not_identifiable for a, b in [c.effects]
+        )
+        rows.append(
+            (
+                f.name,
+                f"{d.noise_dps:.2f}",
+                f"{d.baseline_rms_dps:.2f}",
+                worst,
+                ", ".join(d.causes) or "none",
+                f"{d.extended_rms_dps:.2f}",
+                f"{100 * d.gain:.1f} %",
+                unclear or "-",
+                f"{seconds:.1f}",
+            )
+        )
+        figures.append(
+            demo.figure(
+                f"diagnose-{f.name}.png",
+                diagnosis_figure(d),
+                f"{f.name}: measured vs simulated rates before (base) and after (extended) the causes are "
+                "added, residuals, and every candidate's score",
+            )
+        )
+    demo.results["diagnose"] = out
+    table = markdown_table(
+        (
+            "recording",
+            "noise (deg/s)",
+            "base rms (deg/s)",
+            "base misses most",
+            "causes",
+            "extended rms (deg/s)",
+            "gain",
+            "not identifiable",
+            "time (s)",
+        ),
+        rows,
+    )
+    demo.sections.append(
+        Section(
+            "Diagnosis: what the simulation gets wrong, and why",
+            (
+                "The base rigid-body model (flick force magnitude and sub-sample timing fitted as nuisances) "
+                "is fitted to each recording's gyro rates over the flight; then every candidate effect of "
+                "the library is fitted and scored (noise-aware BIC), and causes are added by forward "
+                "selection until none improves the score decisively or the residual reaches the noise "
+                "floor. The JSON of each diagnosis is beside this report (`diagnose-NAME.json`; "
+                "`kickflip report diagnose-NAME.json` redraws its figure).",
+            ),
+            (table,),
+            tuple(figures),
+        )
+    )
+
+
+def _indented(message: str) -> None:
+    progress("    " + message)
+
+
+# ----------------------------------------------------------------------------- stage 4: calibrate
+
+
+def stage_calibrate(demo: Demo) -> None:
+    from planner.fit import fit_recording
+    from planner.output import write_json
+    from planner.plots.fit import fit_figure
+
+    flips = {f.name: f for f in _need(demo, "lab", "the lab recordings, which did not load")}
+    diag = _need(demo, "diagnose", "the diagnosis, which did not succeed")
+    if CALIBRATION_RECORDING not in flips or CALIBRATION_RECORDING not in diag:
+        raise StageNotRun(f"needs the recording {CALIBRATION_RECORDING} (not among --recordings)")
+    f = flips[CALIBRATION_RECORDING]
+    causes = tuple(diag[f.name].causes)
+    r = fit_recording(f.rec, f.exp, causes, model="rigid", rest=f.rest, events=f.events)
+    path = write_json(demo.out / f"fit-{f.name}.json", r.to_json())
+    demo.results["calibration"] = (f, r, path)
+    rows = [
+        (name, f"{value:.5g}", f"{r.stderr.get(name, float('nan')):.2g}", "yes" if name in r.at_bound else "")
+        for name, value in r.params.items()
+    ]
+    table = markdown_table(("parameter", "value", "standard error", "at bound"), rows)
+    fig = demo.figure(
+        f"fit-{f.name}.png",
+        fit_figure(r),
+        f"{f.name}: measured, base-model and calibrated rates, with the residuals",
+    )
+    notes = [f"Warning: {w}" for w in r.warnings]
+    demo.sections.append(
+        Section(
+            f"Calibration of the board on {f.name}",
+            (
+                f"The causes named for {f.name} ({', '.join(causes) or 'none'}) fitted together: residual "
+                f"{r.rms_dps:.2f} deg/s, {100 * r.rms_relative_to_peak:.2f} % of the peak roll rate "
+                f"{r.peak_roll_dps:.0f} deg/s (base model {r.baseline_rms_dps:.1f} deg/s; the seed paper "
+                f"tuned its two extensions by hand to within 5 %). IPOPT: {r.status}, {r.iterations} "
+                f"iterations, {r.solve_time_s:.2f} s. Saved as `{path.name}` "
+                "(what the planner's `--calibration` reads).",
+                *notes,
+            ),
+            (table,),
+            (fig,),
+        )
+    )
+
+
+# ----------------------------------------------------------------------------- stage 5: plan
+
+#: the seed paper's flight: target 0.300 s after the flick start (flick at 0.029 s, target 0.329 s)
+PAPER_TARGET_AFTER_START_S = 0.300
+
+
+def stage_plan(demo: Demo) -> None:
+    from planner.commands.report import plan_trajectories
+    from planner.output import write_json
+    from planner.plan_problem import DEFAULT_VARY, PlanProblem, load_calibration
+    from planner.planning import plan_report, solve_plan
+    from planner.plots.plan import plan_figure
+
+    f, fit, fit_path = _need(demo, "calibration", "the calibration, which did not succeed")
+    values = load_calibration(str(fit_path), "rigid")
+    ev = f.events
+    # plan on the recording's own clock and flick timing: fitted times (the table release) are
+    # times of that clock, so the plan keeps the rider's flick start and duration
+    exp = f.exp.with_flick(start_s=ev.flick_start_s, duration_s=ev.flick_end_s - ev.flick_start_s)
+    target = ev.flick_start_s + PAPER_TARGET_AFTER_START_S
+    problem = PlanProblem(exp, "rigid", DEFAULT_VARY, "peak-pitch", values, target_time_s=target)
+    result = solve_plan(problem, progress=_indented)
+    rep = plan_report(result)
+    rep["meta"] = str(f.toml_path)
+    path = write_json(demo.out / "plan.json", rep)
+    trajs = plan_trajectories(problem, rep, str(path))
+    demo.results["plan"] = (problem, result, rep, trajs)
+    fig = demo.figure(
+        "plan.png",
+        plan_figure(
+            trajs,
+            problem,
+            title=f"plan for the board calibrated on {f.name} (rigid + {', '.join(fit.effects) or 'none'})",
+        ),
+        "the plan's roll and pitch against time beside the seed paper's two plans in the same physics",
+    )
+    rows = [_plan_row("plan (least peak pitch)", rep)]
+    for name, p in rep["paper_plans"].items():
+        rows.append(_plan_row(name.replace("_", " "), p))
+    table = markdown_table(
+        (
+            "flick",
+            "force (N)",
+            "point (mm)",
+            "direction",
+            f"roll at {PAPER_TARGET_AFTER_START_S:.3f} s after the flick start (deg)",
+            "peak |pitch| (deg)",
+        ),
+        rows,
+    )
+    demo.sections.append(
+        Section(
+            "The perfect flip for the calibrated board",
+            (
+                f"Target: roll {problem.target_deg:.0f} deg {PAPER_TARGET_AFTER_START_S:.3f} s after the "
+                f"flick starts, with the least peak |pitch| over the flight; the flick starts and lasts as "
+                f"in {f.name} ({ev.flick_start_s:.3f} s, "
+                f"{1e3 * (ev.flick_end_s - ev.flick_start_s):.0f} ms); "
+                f"force, point and direction free within the experiment's [plan] bounds. "
+                f"{result.n_screened} starts screened in one batched evaluation, IPOPT from the best "
+                f"{len(result.locals)}: {result.total_s:.1f} s. Saved as `plan.json`.",
+            ),
+            (table,),
+            (fig,),
+        )
+    )
+
+
+def _plan_row(name: str, p: dict) -> tuple:
+    d = p["direction"]
+    tilt = np.degrees(np.arccos(min(1.0, -d[2])))
+    return (
+        name,
+        f"{p['force_N']:.2f}",
+        f"[{1e3 * p['point_m'][0]:.1f}, {1e3 * p['point_m'][1]:.1f}]",
+        f"{tilt:.1f} deg from straight down",
+        f"{p['roll_deg']:.1f}",
+        f"{p['max_abs_pitch_deg']:.1f}",
+    )
+
+
+# ----------------------------------------------------------------------------- stage 6: filmstrip
+
+
+def stage_filmstrip(demo: Demo) -> None:
+    from planner.planning import trajectory_of
+    from planner.plots.filmstrip import Flip, filmstrip_figure
+
+    rows, missing = [], []
+    flips = {f.name: f for f in demo.results.get("lab", [])}
+    atts = demo.results.get("attitude", {})
+    default = demo.results.get("default_filter", "")
+    f = flips.get(CALIBRATION_RECORDING)
+    if f is not None and f.name in atts:
+        att = atts[f.name][default]
+        keep = att.time_s <= _flight_end_s(f)
+        t0 = f.events.flick_start_s
+        rows.append(Flip(f"measured {f.name}\n({default} estimate)", att.time_s[keep] - t0, att.quat[keep]))
+    else:
+        missing.append(f"the measured flip (attitude of {CALIBRATION_RECORDING})")
+    if "plan" in demo.results:
+        problem, result, _, _ = demo.results["plan"]
+        t0 = problem.experiment.flick.start_s
+        # a little past the target, so that the -360 deg moment is inside the trajectory
+        tr = trajectory_of(problem, result.z, problem.target_s + 0.05)
+        rows.append(Flip("planned\n(simulated)", tr.time_s - t0, tr.quat, tr.euler_deg[:, 0]))
+    else:
+        missing.append("the planned flip (plan)")
+    if not rows:
+        raise StageNotRun("needs " + " and ".join(missing))
+    board = (f.exp if f is not None else default_experiment()).board
+    fig = filmstrip_figure(
+        rows,
+        board,
+        title="the board when its roll passes -90, -180, -270, -360 deg (times from the flick start)",
+    )
+    ref = demo.figure(
+        "filmstrip.png",
+        fig,
+        "the board at the moments its roll passes -90, -180, -270 and -360 deg: "
+        "measured (top) and planned (bottom), the seed paper's Figure 6 view",
+    )
+    demo.sections.append(
+        Section(
+            "Filmstrip: the measured and the planned flip",
+            (
+                "As in the seed paper's Figure 6: the board at the moments its roll passes -90, -180, -270 "
+                "and -360 deg; each frame gives the time since the flick started and the pitch and yaw "
+                "there.",
+            ),
+            (),
+            (ref,),
+        )
+    )
+    if missing:
+        raise StageNotRun("drawn without " + " and ".join(missing))
+
+
 # ----------------------------------------------------------------------------- the run
 
 
-STAGES: tuple[tuple[str, Callable[[Demo], None]], ...] = (("simulate the paper's flick", stage_simulate),)
+STAGES: tuple[tuple[str, Callable[[Demo], None]], ...] = (
+    ("simulate the paper's flick", stage_simulate),
+    ("load the lab recordings", stage_load),
+    ("estimate attitude", stage_attitude),
+    ("diagnose each recording", stage_diagnose),
+    ("calibrate the board", stage_calibrate),
+    ("plan the perfect flip", stage_plan),
+    ("draw the filmstrip", stage_filmstrip),
+)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -155,7 +585,8 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    demo = Demo(out, ())
+    names = tuple(n.strip() for n in args.recordings.split(",") if n.strip()) if args.recordings else ()
+    demo = Demo(out, names)
     t0 = time.perf_counter()
     for name, fn in STAGES:
         _run_stage(demo, name, fn)
