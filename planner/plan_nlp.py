@@ -30,6 +30,9 @@ from planner.plan_problem import IDX, PlanProblem
 VAR_SCALE = np.array([5.0, 0.05, 0.05, 0.3, 0.3, 0.02])
 #: roll constraint tolerance handed to IPOPT, rad (1e-6 rad = 6e-5 deg)
 ROLL_TOL_RAD = 1e-6
+#: expand the MX graph to SX inside IPOPT: 2.5x faster iterations, but ~0.5 s to build (not worth
+#: it for the default two local solves)
+EXPAND = False
 
 
 @dataclass(frozen=True)
@@ -48,9 +51,10 @@ class LocalSolution:
 class PlanNLP:
     """IPOPT on a `PlanProblem`; build once, solve from many starts."""
 
-    def __init__(self, problem: PlanProblem, max_iter: int = 150) -> None:
+    def __init__(self, problem: PlanProblem, max_iter: int = 80, hessian: str = "limited-memory") -> None:
         self.problem = problem
         self.max_iter = max_iter
+        self.hessian = hessian
 
     @cached_property
     def _solver(self) -> tuple[ca.Function, int]:
@@ -85,8 +89,9 @@ class PlanNLP:
             "ipopt.max_iter": self.max_iter,
             "ipopt.tol": 1e-8,
             "ipopt.constr_viol_tol": ROLL_TOL_RAD,
-            "ipopt.hessian_approximation": "limited-memory",
+            "ipopt.hessian_approximation": self.hessian,
             "ipopt.mu_strategy": "adaptive",
+            "expand": EXPAND,
         }
         self._lbg = np.concatenate([np.atleast_1d(v) for v in lbg])
         self._ubg = np.concatenate([np.atleast_1d(v) for v in ubg])

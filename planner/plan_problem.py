@@ -39,7 +39,7 @@ import numpy as np
 from dynamics.effects import EFFECTS, LAYOUT
 from dynamics.errors import InputError
 from dynamics.experiment import Experiment
-from dynamics.integrators import DEFAULT_MAX_STEP_S, trajectory_function
+from dynamics.integrators import trajectory_function
 from dynamics.model import get_model
 from dynamics.simulate import initial_state, theta_for
 
@@ -54,6 +54,9 @@ VARY_GROUPS: dict[str, tuple[str, ...]] = {
 }
 DEFAULT_VARY = ("force", "point", "direction")
 OBJECTIVES = ("peak-pitch", "pitch-at-target")
+#: planning integration step, s: RK4 at 2.5 ms is within 1e-4 deg of roll and pitch of DOP853 at
+#: rtol 1e-10 on the paper's flick (measured), and twice as fast as the 1 ms of ``simulate``
+PLAN_MAX_STEP_S = 2.5e-3
 #: bounds of a free flick duration, s (a toe flick lasts tens of milliseconds)
 DURATION_RANGE_S = (0.005, 0.080)
 
@@ -155,7 +158,7 @@ class PlanProblem:
     values: Mapping[str, float] = field(default_factory=dict)
     target_time_s: float | None = None
     target_roll_deg: float | None = None
-    max_step_s: float = DEFAULT_MAX_STEP_S
+    max_step_s: float = PLAN_MAX_STEP_S
 
     def __post_init__(self) -> None:
         get_model(self.model)
@@ -329,9 +332,12 @@ class PlanProblem:
         theta = ca.vertcat(*parts)
         n_pre, n_flick, n_post = self.steps
         n = self.n_steps
-        t0_list, h_list = self.grid_sym(dur)
-        t0 = ca.horzcat(*t0_list)
-        h = ca.horzcat(*h_list)
+        if "duration" in self.vary:  # step sizes are expressions of the free duration
+            t0_list, h_list = self.grid_sym(dur)
+            t0, h = ca.horzcat(*t0_list), ca.horzcat(*h_list)
+        else:  # numeric grid: a smaller graph, faster to build and expand
+            knots, steps = self.grid_numeric(self.experiment.flick.duration_s)
+            t0, h = ca.DM(knots[:-1]).T, ca.DM(steps).T
         pattern = np.zeros((3, n))
         pattern[:, n_pre : n_pre + n_flick] = 1.0
         traj = trajectory_function(self.model, n)

@@ -1,8 +1,9 @@
 """``plan``: screen, refine with IPOPT from the best starts, report the best.
 
-The report of a plan comes from `dynamics.simulate.simulate` (the same code as
-``kickflip simulate``) sampled at `REPORT_FS_HZ`, so a user re-simulating the
-planned flick gets the reported numbers.
+The report of a plan comes from `dynamics.simulate.simulate` (the same code and
+1 ms step as ``kickflip simulate``) sampled at `REPORT_FS_HZ`, so a user
+re-simulating the planned flick gets the reported numbers (the plan itself is
+optimised on a 2.5 ms grid, within 1e-4 deg of it).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dynamics.errors import SolverError
+from dynamics.integrators import DEFAULT_MAX_STEP_S
 from dynamics.simulate import Trajectory, simulate
 from planner.plan_nlp import LocalSolution, PlanNLP
 from planner.plan_problem import PlanProblem
@@ -47,8 +49,8 @@ class PlanResult:
 
 def solve_plan(
     problem: PlanProblem,
-    n_screen: int = 1024,
-    n_local: int = 3,
+    n_screen: int = 256,
+    n_local: int = 2,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> PlanResult:
@@ -96,7 +98,7 @@ def trajectory_of(problem: PlanProblem, z: np.ndarray, t_end_s: float | None = N
         problem.model,
         t_end_s=problem.target_s if t_end_s is None else t_end_s,
         fs_hz=REPORT_FS_HZ,
-        max_step_s=problem.max_step_s,
+        max_step_s=DEFAULT_MAX_STEP_S,
         theta=problem.theta(z),
     )
 

@@ -51,10 +51,10 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         help="plan with the effects fitted by 'kickflip fit'",
     )
     p.add_argument(
-        "--starts", type=int, default=1024, help="plans screened in the batched multi-start (default 1024)"
+        "--starts", type=int, default=256, help="plans screened in the batched multi-start (default 256)"
     )
     p.add_argument(
-        "--local", type=int, default=3, help="IPOPT runs from the best screened starts (default 3)"
+        "--local", type=int, default=2, help="IPOPT runs from the best screened starts (default 2)"
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the screen and Monte Carlo")
     p.add_argument(

@@ -1,0 +1,170 @@
+"""Planning: the multi-start IPOPT plan against an independent global search.
+
+The problem is the seed paper's experiment (flick at 0.029 s for 25 ms, paper
+board, target roll -360 deg at 0.329 s, the spec's ``[plan]`` bounds), all of
+force, point and direction free, objective the peak |pitch| over the flight.
+
+The independent global search is scipy's ``differential_evolution`` over the
+SAME simulator (`PlanProblem.evaluate_batch`, the one model on the same grid,
+its population evaluated in one batched call per generation), minimising
+``peak |pitch| + 1 deg per deg of roll error`` (an exact penalty: larger than
+the constraint's multiplier, ~0.1) plus a large penalty outside the cone, no
+polishing (no gradients).  A DE point counts as feasible when its roll is within
+0.01 deg of the target.  "Time to the same objective" is the time until DE's best
+feasible point is within the stated tolerance of the plan's objective.
+
+Timings are medians of repeated runs in this process (the plan includes building
+its CasADi functions each time).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from dynamics.experiment import default_experiment
+from planner.plan_problem import PlanProblem
+from planner.planning import flick_summary, paper_plan_vectors, solve_plan
+from planner.robust import ExecutionNoise, Success, monte_carlo
+from planner.screening import evaluate_batch
+
+TITLE = "Planning: multi-start IPOPT vs differential evolution"
+DE_FEASIBLE_DEG = 0.01
+TOLERANCES_DEG = (0.1, 0.01, 0.001)
+
+
+def _plan_times(repeats: int) -> tuple[float, object]:
+    times, res = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        res = solve_plan(PlanProblem(default_experiment(), "rigid"))
+        times.append(time.perf_counter() - t)
+    return float(np.median(times)), res
+
+
+def _de(problem: PlanProblem, maxiter: int, seed: int) -> dict:
+    lo, hi = problem.bounds()
+    free = problem.free_index
+    hist: list[tuple[float, int, float]] = []
+    nfev = [0]
+    t0 = time.perf_counter()
+
+    def f(w: np.ndarray) -> np.ndarray:
+        z = problem.full(w)
+        over = np.maximum(0.0, np.hypot(z[3], z[4]) / problem.tan_cone - 1.0)
+        ev = evaluate_batch(problem, z)
+        err = np.abs(ev["roll_target_deg"] - problem.target_deg)
+        obj = ev["max_abs_pitch_deg"]
+        nfev[0] += z.shape[1]
+        ok = (err <= DE_FEASIBLE_DEG) & (over <= 0)
+        if ok.any():
+            best = float(obj[ok].min())
+            if not hist or best < hist[-1][2]:
+                hist.append((time.perf_counter() - t0, nfev[0], best))
+        return obj + 1.0 * err + 1e3 * over
+
+    res = differential_evolution(
+        f,
+        list(zip(lo[free], hi[free], strict=True)),
+        vectorized=True,
+        updating="deferred",
+        popsize=15,
+        maxiter=maxiter,
+        tol=0,
+        seed=seed,
+        polish=False,
+    )
+    return {"time_s": time.perf_counter() - t0, "nfev": nfev[0], "hist": hist, "fun": float(res.fun)}
+
+
+def run(quick: bool) -> str:
+    problem = PlanProblem(default_experiment(), "rigid")
+    solve_plan(problem)  # warm-up: imports, first CasADi builds
+    t_plan, res = _plan_times(3 if quick else 5)
+    obj = res.objective_deg
+    lines = [
+        "Paper experiment, rigid model, all of force, point, direction free, objective peak |pitch| "
+        "(flick start to target time).",
+        "",
+        "| | value |",
+        "|---|---|",
+        f"| plan objective (peak pitch) | {obj:.4f} deg |",
+        f"| plan time (median, screen {res.n_screened} + {len(res.locals)} IPOPT runs) | {t_plan:.2f} s |",
+        f"| plan: F, point, direction | {res.z[0]:.3f} N, [{res.z[1] * 1e3:.1f}, {res.z[2] * 1e3:.1f}] mm, "
+        f"tilt ({res.z[3]:.3f}, {res.z[4]:.3f}) |",
+    ]
+
+    # the paper's plans in the same (rigid) physics
+    lines += [
+        "",
+        "| plan in rigid physics | roll at 0.329 s | pitch at 0.329 s | peak pitch | gain of the optimum |",
+    ]
+    lines += ["|---|---|---|---|---|"]
+    best = flick_summary(problem, res.z)
+    lines.append(
+        f"| optimum (this planner) | {best['roll_deg']:.2f} | {best['pitch_deg']:.2f} | "
+        f"{best['max_abs_pitch_deg']:.2f} | - |"
+    )
+    for name, z in paper_plan_vectors(problem).items():
+        s = flick_summary(problem, z)
+        gain = 1 - best["max_abs_pitch_deg"] / s["max_abs_pitch_deg"]
+        lines.append(
+            f"| {name} | {s['roll_deg']:.2f} | {s['pitch_deg']:.2f} | {s['max_abs_pitch_deg']:.2f} | "
+            f"{gain * 100:.0f} % less peak pitch |"
+        )
+
+    # the independent global search
+    maxiter = 200 if quick else 500
+    de = _de(problem, maxiter, seed=1)
+    de_best = de["hist"][-1][2] if de["hist"] else float("nan")
+    lines += [
+        "",
+        f"differential_evolution: popsize 15, {maxiter} generations, {de['nfev']} evaluations in "
+        f"{de['time_s']:.1f} s; best feasible (|roll error| <= {DE_FEASIBLE_DEG} deg) peak pitch "
+        f"{de_best:.4f} deg.  Objective gap plan - DE = {obj - de_best:+.5f} deg "
+        f"({'plan matches or beats DE' if obj <= de_best + 1e-6 else 'DE is better'}).",
+        "",
+        "| tolerance on the objective | DE time to reach it | DE evaluations | time ratio DE / plan |",
+        "|---|---|---|---|",
+    ]
+    for tol in TOLERANCES_DEG:
+        hit = next((h for h in de["hist"] if h[2] <= obj + tol), None)
+        if hit is None:
+            lines.append(
+                f"| {tol} deg | not reached in {de['time_s']:.1f} s | > {de['nfev']} | "
+                f"> {de['time_s'] / t_plan:.0f} |"
+            )
+        else:
+            lines.append(f"| {tol} deg | {hit[0]:.2f} s | {hit[1]} | {hit[0] / t_plan:.0f} |")
+
+    # the screen's reliability over seeds
+    seeds = range(3 if quick else 8)
+    objs = [solve_plan(PlanProblem(default_experiment(), "rigid"), seed=s).objective_deg for s in seeds]
+    lines += [
+        "",
+        f"Multi-start reliability: seeds {list(seeds)} give objectives "
+        f"{min(objs):.4f} .. {max(objs):.4f} deg.",
+    ]
+
+    # Monte Carlo robustness throughput
+    n = 10_000
+    monte_carlo(problem, res.z, n=n)  # compile
+    t = time.perf_counter()
+    rep = monte_carlo(problem, res.z, ExecutionNoise(), Success(), n=n)
+    dt = time.perf_counter() - t
+    lines += [
+        "",
+        f"Monte Carlo robustness of the optimum: {n} flips in {dt:.2f} s ({n / dt:.0f} flips/s, compiled "
+        f"batch), P(|roll - target| <= 30 deg and peak pitch <= 30 deg) = {rep.probability:.3f} "
+        f"+- {rep.stderr:.3f} under force 10 %, point 5 mm, direction 5 deg (1 sigma); roll std "
+        f"{rep.roll_std_deg:.1f} deg.",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(run("--quick" in sys.argv))
