@@ -98,7 +98,7 @@ def prepare(rec, exp: Experiment, rest, events, timing_sigma_s: float | None = N
         dur = float(end) - start if end is not None and float(end) > start else f.duration_s
         if "start_s" in exp.flick_keys and "duration_s" in exp.flick_keys and events is None:
             start, dur = f.start_s, f.duration_s
-        force = pulse_force_model(f.force_N, start, dur, period)
+        force = pulse_force_model(f.force_N, start, dur)
     return FitData(
         node_time_s=node_t,
         node_rates_rps=np.radians(gyro[nodes]),

@@ -9,9 +9,9 @@ nuisance parameters of the base model (never effects):
 * with a ``force_N`` column: ``F(t) = force.scale * record(t - force.shift_s - force_lag.lag_s)``,
   the record interpolated piecewise linearly; ``force.shift_s`` is bounded by
   one median sample period (a larger shift is the effect ``force_lag``);
-* without one: the experiment's rectangular pulse with its magnitude, start
-  and duration as nuisances (``pulse.force_N``, ``pulse.start_s``,
-  ``pulse.duration_s``).  Its magnitude trades off against the roll inertia,
+* without one: the experiment's rectangular pulse from the flick start to
+  the flick end detected in the recording, its magnitude a nuisance
+  (``pulse.force_N``).  The magnitude trades off against the roll inertia,
   which the covariance reports as not identifiable when both are free.
 
 Both are evaluated symbolically (CasADi MX) at the three RK4 points of every
@@ -59,8 +59,10 @@ class ForceModel:
     record_t_s: np.ndarray | None
     record_N: np.ndarray | None
     nuisances: tuple[Nuisance, ...]
-    #: the record's own end of flick (first zero after the peak), s, before shifts
+    #: the record's own end of flick (first zero after the peak, or the pulse end), s
     record_end_s: float
+    #: start of the rectangular pulse (no force record), s
+    pulse_start_s: float = 0.0
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -70,17 +72,14 @@ class ForceModel:
     def has_record(self) -> bool:
         return self.record_t_s is not None
 
-    def flick_end(self, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
-        """The time the flick force ends (drives ``flick_end_s`` of rebound), s."""
-        if self.has_record:
-            return self.record_end_s + nu["force.shift_s"] + lag
-        return nu["pulse.start_s"] + nu["pulse.duration_s"] + lag
+    def flick_end(self, lag):
+        """The time the flick ends (``flick_end_s``, the onset of ``rebound``), s: the record's
+        first zero sample after the flick (or the pulse's end), moved by the force lag only.
 
-    def numeric_end(self, values: dict[str, float], lag_s: float = 0.0) -> float:
-        """`flick_end` for numbers, s."""
-        if self.has_record:
-            return self.record_end_s + values["force.shift_s"] + lag_s
-        return values["pulse.start_s"] + values["pulse.duration_s"] + lag_s
+        The sub-sample shift nuisance does not move it: the rebound torque switches on
+        as a step, so an onset moving continuously between integration points would make
+        the cost discontinuous; at the record's own sample time it is an integration knot."""
+        return self.record_end_s + lag
 
     def step_forces(self, t0_s: np.ndarray, h_s: np.ndarray, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
         """Force at each step's three RK4 points: MX (3, N) for steps starting at ``t0_s``."""
@@ -90,8 +89,8 @@ class ForceModel:
                 for frac in _POINT_FRACTIONS
             ]
             return ca.vertcat(*rows)
-        start = nu["pulse.start_s"] + lag
-        end = start + nu["pulse.duration_s"]
+        start = self.pulse_start_s + lag
+        end = self.record_end_s + lag
         a = ca.DM(t0_s).T
         b = ca.DM(t0_s + h_s).T
         overlap = ca.fmax(0, ca.fmin(b, end) - ca.fmax(a, start))
@@ -118,8 +117,8 @@ class ForceModel:
             tk, fk = self.record_t_s, self.record_N
             scale, shift = values["force.scale"], values["force.shift_s"] + lag_s
             return lambda t: scale * np.interp(np.asarray(t, float) - shift, tk, fk, left=0.0, right=0.0)
-        start = values["pulse.start_s"] + lag_s
-        end = start + values["pulse.duration_s"]
+        start = self.pulse_start_s + lag_s
+        end = self.record_end_s + lag_s
         mag = values["pulse.force_N"]
         return lambda t: np.where((np.asarray(t) >= start) & (np.asarray(t) < end), mag, 0.0)
 
@@ -148,17 +147,12 @@ def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
     return ForceModel(tk, fk, nu, end)
 
 
-def pulse_force_model(force_N: float, start_s: float, duration_s: float, period_s: float) -> ForceModel:
-    """The force model of a recording without a force column: the experiment's pulse."""
-    dur_lo = max(0.25 * duration_s, period_s)
-    nu = (
-        Nuisance("pulse.force_N", "N", force_N, 0.05 * force_N, 20.0 * force_N, force_N, "pulse magnitude"),
-        Nuisance(
-            "pulse.start_s", "s", start_s, start_s - 3 * period_s, start_s + 3 * period_s, 1e-3, "pulse start"
-        ),
-        Nuisance("pulse.duration_s", "s", duration_s, dur_lo, 4.0 * duration_s, 1e-2, "pulse duration"),
-    )
-    return ForceModel(None, None, nu, start_s + duration_s)
+def pulse_force_model(force_N: float, start_s: float, duration_s: float) -> ForceModel:
+    """The force model of a recording without a force column: the experiment's pulse, its
+    magnitude a nuisance; start and duration are those detected in the recording (held fixed:
+    the pulse edges then never move across integration points, so the cost stays smooth)."""
+    nu = (Nuisance("pulse.force_N", "N", force_N, 0.05 * force_N, 20 * force_N, force_N, "pulse magnitude"),)
+    return ForceModel(None, None, nu, start_s + duration_s, start_s)
 
 
 #: LAYOUT index of the force lag (an input effect applied to the force, outside the ODE)

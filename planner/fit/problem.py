@@ -37,11 +37,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
-from dynamics.effects import BASE_PARAMS, EFFECTS, LAYOUT, effect_param_names, parse_effects, typical_values
+from dynamics.effects import BASE_PARAMS, LAYOUT, effect_param_names, parse_effects, typical_values
 from dynamics.errors import InputError, SolverError
 from dynamics.experiment import Experiment
 from dynamics.model import get_model
@@ -53,25 +54,41 @@ from planner.fit.force import LAG_INDEX
 from planner.fit.result import FitResult
 
 BASE_SIZE = len(BASE_PARAMS)
-#: largest RK4 substep, s (the integration error is far below the gyro noise)
-MAX_STEP_S = 2.5e-3
+#: largest RK4 substep, s: resolves the 1.5 ms table-contact switch (at 2.5 ms the cost ripples with
+#: the switch time and IPOPT cycles); the RK4 error is far below the gyro noise
+MAX_STEP_S = 1.25e-3
 _FLICK_END = LAYOUT.index["flick_end_s"]
 #: the base parameters (flick point and direction, inertia, mass, flick end) come first in LAYOUT and
 #: are constants of the NLP (from the experiment); the effect parameters are decision variables
 N_BASE = BASE_SIZE
 assert _FLICK_END < N_BASE
 _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-#: largest shooting gap (state units: quaternion, rad/s, m, m/s) of a usable unconverged solve
-FEASIBILITY_TOL = 1e-6
 IPOPT_OPTIONS = {
     "print_level": 0,
     "sb": "yes",
     "tol": 1e-8,
     "acceptable_tol": 1e-5,
     "acceptable_iter": 5,
-    "max_iter": 100,
+    "max_iter": 80,
     "mu_strategy": "adaptive",
 }
+
+
+class Run(NamedTuple):
+    """One IPOPT solve: the solution, its weighted SSR (single shooting), status, bounds."""
+
+    w: np.ndarray
+    cost: float
+    status: str
+    iterations: int
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def _best(runs: Sequence[Run]) -> Run:
+    """The lowest-cost converged run, else the lowest-cost run."""
+    ok = [r for r in runs if r.status in _OK_STATUS and np.isfinite(r.cost)]
+    return min(ok or runs, key=lambda r: r.cost)
 
 
 class FitSession:
@@ -111,6 +128,11 @@ class FitSession:
         self.nu_names = self.data.force.names
         self.nu_index = {n: i for i, n in enumerate(self.nu_names)}
         self._max_step = max_step_s
+        #: times are bounded by the recording: the board leaves the table between the flick start
+        #: and the end of the fit window (outside it the switch has no effect on the data)
+        self._window_bounds = {
+            "table_contact.release_s": (float(self.data.node_time_s[0]), float(self.data.node_time_s[-1]))
+        }
         self._build()
         self._base: FitResult | None = None
         self._base_w: np.ndarray | None = None
@@ -201,7 +223,7 @@ class FitSession:
         nu_vals = znu * ca.DM(self._nu_scale)
         nu = {n: nu_vals[i] for i, n in enumerate(self.nu_names)}
         lag = theta[LAG_INDEX]
-        end = self.data.force.flick_end(nu, lag)
+        end = self.data.force.flick_end(lag)
         theta_used = ca.vertcat(theta[:_FLICK_END], end, theta[_FLICK_END + 1 :])
         forces = self.data.force.step_forces(t0, h, nu, lag)
         return theta_used, forces
@@ -215,6 +237,8 @@ class FitSession:
         for name in free & set(LAYOUT.names):
             i = LAYOUT.index[name]
             lo_t[i], hi_t[i] = LAYOUT.lower[i], LAYOUT.upper[i]
+            if name in self._window_bounds:
+                lo_t[i], hi_t[i] = self._window_bounds[name]
         lo_n, hi_n = nu.copy(), nu.copy()
         for i, n in enumerate(self.data.force.nuisances):
             if n.name in free:
@@ -254,11 +278,7 @@ class FitSession:
 
     def _effect_starts(self, effects: Sequence[str], starts: int, fixed: Mapping[str, float]):
         """Starting values of the effect parameters: typical sizes, then random draws."""
-        end = (
-            self.data.force.record_end_s
-            if self.data.force.has_record
-            else self.data.force.flick_end({n.name: n.start for n in self.data.force.nuisances}, 0.0)
-        )
+        end = self.data.force.record_end_s
         typical: dict[str, float] = {}
         for e in effects:
             typical.update(typical_values(e, float(end)))
@@ -297,12 +317,16 @@ class FitSession:
         effects: Sequence[str] | str = (),
         starts: int = 1,
         fixed: Mapping[str, float] | None = None,
+        strict: bool = True,
     ) -> FitResult:
         """Fit the base model's nuisances plus the parameters of ``effects``.
 
         ``starts`` > 1 adds random starting values of the effect parameters and
         keeps the best converged fit; ``fixed`` holds named parameters (LAYOUT
-        or nuisance names) at given values.
+        or nuisance names) at given values.  A fit whose best start did not
+        converge raises `SolverError` when ``strict``, else it is returned with
+        its IPOPT status and a warning (its rates and cost are those of its
+        parameters, integrated in one piece, so they are consistent).
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         fixed = dict(fixed or {})
@@ -310,33 +334,37 @@ class FitSession:
             if k not in LAYOUT.index and k not in self.nu_index:
                 raise InputError(f"unknown parameter {k!r} to hold fixed")
         if self._base is None and (effects or fixed):
-            self.base()
+            self.base(strict)
         t_all = time.perf_counter()
         names = effect_param_names(effects)
         free = (set(names) | set(self.nu_names)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
         runs = [self._run(free, {**v, **fixed}, fixed) for v in starts_list]
         base_cost = self._base.cost if self._base is not None else np.inf
-
-        def usable(r) -> bool:
-            return r[2] in _OK_STATUS or r[5] <= FEASIBILITY_TOL
-
-        if effects and min((r[1] for r in runs if usable(r)), default=np.inf) > base_cost * (1 + 1e-9):
+        best = _best(runs)
+        if effects and best.cost > base_cost * (1 + 1e-9):
             # nested models: the base fit (effect switched off) is feasible and no worse, so start
             # from it too when the typical/random starts ended in a worse local minimum
             neutral = {n: LAYOUT.default[LAYOUT.index[n]] for n in names if n not in fixed}
             runs.append(self._run(free, {**neutral, **fixed}, fixed))
-        ok = [r for r in runs if r[2] in _OK_STATUS] or [r for r in runs if usable(r)]
-        if not ok:
-            raise SolverError(
-                f"the fit of {', '.join(effects) or 'the base model'} did not converge "
-                f"(IPOPT status {', '.join(sorted({r[2] for r in runs}))}); try more starts (--starts 5), "
-                "fewer effects, or check the recording's fit window and force column"
-            )
-        best = min(ok, key=lambda r: r[1])
-        w, f, status, iters, _, _, lo, hi = best
+            best = _best(runs)
+        notes: list[str] = []
+        if effects and best.cost > base_cost * (1 + 1e-9) and not fixed and self._base_w is not None:
+            # no start improved on the base model: report the base solution (effects at neutral)
+            _, lo, hi = self._z_bounds(free, {})
+            best = Run(self._base_w.copy(), base_cost, best.status, best.iterations, lo, hi)
+            notes.append(f"no start improved on the base model; {', '.join(effects)} left at neutral values")
+        if best.status not in _OK_STATUS:
+            if strict or not np.isfinite(best.cost):
+                raise SolverError(
+                    f"the fit of {', '.join(effects) or 'the base model'} did not converge "
+                    f"(IPOPT status {', '.join(sorted({r.status for r in runs}))}); try more starts "
+                    "(--starts 5), fewer effects, or check the recording's fit window and force column"
+                )
+            notes.append(f"IPOPT stopped with {best.status}: the fit is not proven optimal (try more starts)")
+        w, status, iters, lo, hi = best.w, best.status, best.iterations, best.lo, best.hi
         elapsed = time.perf_counter() - t_all
-        result = self._result(effects, w, lo, hi, status, iters, elapsed, fixed, len(runs))
+        result = self._result(effects, w, lo, hi, status, iters, elapsed, fixed, len(runs), notes)
         if not effects and not fixed and self._base is None:
             self._base, self._base_w = result, w
         return result
@@ -358,18 +386,21 @@ class FitSession:
         else:
             resid = np.asarray(self._jacobian(z0[: self._n_eff], z0[self._n_eff :])[1]).ravel()
             cost_ref = float(resid @ resid)
-        w, f, status, iters, dt, gmax = self._solve(w0, lo, hi, cost_ref)
-        return w, f, status, iters, dt, gmax, lo, hi
+        w, _, status, iters, _, _ = self._solve(w0, lo, hi, cost_ref)
+        z = w[self._n_x :]
+        resid = np.asarray(self._jacobian(z[: self._n_eff], z[self._n_eff :])[1]).ravel()
+        cost = float(resid @ resid)
+        return Run(w, cost if np.isfinite(cost) else np.inf, status, iters, lo, hi)
 
-    def base(self) -> FitResult:
+    def base(self, strict: bool = True) -> FitResult:
         """The base model with its nuisances only (fitted once per session)."""
         if self._base is None:
-            self.fit(())
+            self.fit((), strict=strict)
         assert self._base is not None
         return self._base
 
     # ------------------------------------------------------------------ results
-    def _result(self, effects, w, lo, hi, status, iters, solve_time, fixed, n_starts) -> FitResult:
+    def _result(self, effects, w, lo, hi, status, iters, solve_time, fixed, n_starts, notes) -> FitResult:
         d = self.data
         z = w[self._n_x :]
         zth, znu = z[: self._n_eff], z[self._n_eff :]
@@ -393,12 +424,7 @@ class FitSession:
             span = hi[i] - lo[i]
             if min(z[i] - lo[i], hi[i] - z[i]) <= 1e-5 * span:
                 at_bound.append(all_names[i])
-        warnings = list(cov.warnings)
-        if status not in _OK_STATUS:
-            warnings.append(
-                f"IPOPT stopped with {status} at a feasible point: the fit may not be fully converged "
-                "(try --starts 5)"
-            )
+        warnings = list(notes) + list(cov.warnings)
         for n in at_bound:
             k = all_names.index(n)
             side = "lower" if z[k] - lo[k] < hi[k] - z[k] else "upper"
@@ -409,8 +435,7 @@ class FitSession:
         base_dps = fitted if base is None else base.fitted_dps
         base_rms = float(np.sqrt(np.mean((base_dps - meas) ** 2)))
         theta = np.concatenate([self.theta0[:N_BASE], values[: self._n_eff]])
-        nu_values = dict(zip(self.nu_names, (float(v) for v in values[self._n_eff :]), strict=True))
-        theta[_FLICK_END] = self.data.force.numeric_end(nu_values, float(theta[LAG_INDEX]))
+        theta[_FLICK_END] = self.data.force.flick_end(float(theta[LAG_INDEX]))
         n_res = len(resid)
         return FitResult(
             effects=tuple(effects),
@@ -454,10 +479,9 @@ def fit_recording(
     events=None,
     starts: int = 1,
     fixed: Mapping[str, float] | None = None,
+    strict: bool = True,
 ) -> FitResult:
-    """Fit ``effects`` (plus the base model's force nuisances) to one recording."""
-    for e in effects if not isinstance(effects, str) else [effects]:
-        if e not in EFFECTS and isinstance(effects, str) is False:
-            parse_effects([e], model)
+    """Fit ``effects`` (plus the base model's force nuisances) to one recording (`FitSession.fit`)."""
+    effects = parse_effects(effects if isinstance(effects, str) else list(effects), model)
     session = FitSession(rec, exp, model, rest, events)
-    return session.fit(effects, starts, fixed)
+    return session.fit(effects, starts, fixed, strict)
