@@ -19,7 +19,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from dynamics.effects import LAYOUT
+from dynamics.effects import EFFECTS, LAYOUT, effect_param_names
 from dynamics.model import ONE_SIDED_EPS, Model, get_model
 
 #: default largest integration step, s (RK4 error well below sensor noise)
@@ -131,18 +131,64 @@ def _maybe_compile(fn: ca.Function, compiled: bool) -> ca.Function:
         return fn
 
 
+#: positions in theta of every effect parameter (neutral = effect off)
+_EFFECT_INDEX = np.array(LAYOUT.indices(effect_param_names(EFFECTS)), int)
+
+
+def effects_neutral(thetas: np.ndarray) -> bool:
+    """True when every effect parameter of every row of ``thetas`` is at its neutral default."""
+    th = np.atleast_2d(np.asarray(thetas, float))
+    return bool(
+        np.array_equal(
+            th[:, _EFFECT_INDEX],
+            np.broadcast_to(LAYOUT.default[_EFFECT_INDEX], (len(th), len(_EFFECT_INDEX))),
+        )
+    )
+
+
+@lru_cache(maxsize=4)
+def neutral_step(model_name: str) -> ca.Function:
+    """The model's RK4 ``step`` with every effect parameter fixed at its neutral value.
+
+    The same symbolic model, specialised: CasADi folds the constants, so the effect terms
+    (rebound, contact gate, drag, friction, inertia scales, ...) disappear from the code and
+    about a quarter of the operations go.  For a ``theta`` whose effects are neutral it gives
+    the same numbers as ``step`` (x * 1, x + 0 and saturated switches are exact); the theta
+    entries of the effects are still inputs, and ignored.
+    """
+    step = get_model(model_name).step
+    args = step.sx_in()
+    theta = args[6]
+    fixed = ca.SX(theta)
+    for k in _EFFECT_INDEX:
+        fixed[int(k)] = float(LAYOUT.default[k])
+    out = step(*args[:6], fixed)
+    name = step.name() + "_neutral"
+    try:  # common-subexpression elimination: identical expressions computed once (same values)
+        return ca.Function(name, args, [out], step.name_in(), step.name_out(), {"cse": True})
+    except RuntimeError:  # older CasADi without the option
+        return ca.Function(name, args, [out], step.name_in(), step.name_out())
+
+
 @lru_cache(maxsize=64)
 def trajectory_function(
-    model_name: str, steps: int, compiled: bool = False, select: tuple[int, ...] | None = None
+    model_name: str,
+    steps: int,
+    compiled: bool = False,
+    select: tuple[int, ...] | None = None,
+    neutral_effects: bool = False,
 ) -> ca.Function:
     """``traj(x0, F (3xN), t0 (1xN), h (1xN), theta, fscale) -> X``.
 
     ``F`` holds the force at each step's start, middle and end, multiplied by
     the scalar ``fscale``.  ``X`` is the state after every step (nx x N), or
     at the knots listed in ``select`` (knot 0 is the initial state).
+    ``neutral_effects=True`` uses `neutral_step` (faster; only valid when every
+    effect parameter is neutral).
     """
     model = get_model(model_name)
-    acc = model.step.mapaccum("acc", steps)
+    step = neutral_step(model_name) if neutral_effects else model.step
+    acc = step.mapaccum("acc", steps)
     x0 = ca.MX.sym("x0", model.nx)
     forces = ca.MX.sym("F", 3, steps)
     t0 = ca.MX.sym("t0", 1, steps)
@@ -161,7 +207,13 @@ def trajectory_function(
 
 @lru_cache(maxsize=32)
 def batch_function(
-    model_name: str, steps: int, select: tuple[int, ...], batch: int, threads: int = 2, compiled: bool = True
+    model_name: str,
+    steps: int,
+    select: tuple[int, ...],
+    batch: int,
+    threads: int = 2,
+    compiled: bool = True,
+    neutral_effects: bool = False,
 ) -> ca.Function:
     """Batched ``traj`` over ``batch`` flips sharing one grid and force pattern:
     ``(x0 (nx x B), F, t0, h, theta (ntheta x B), fscale (1 x B)) -> X (nx x B*len(select))``.
@@ -169,7 +221,7 @@ def batch_function(
     Each of ``threads`` threads runs a compiled serial loop over its share
     (CasADi's per-call thread map is slower than one compiled loop per core).
     """
-    traj = trajectory_function(model_name, steps, False, select)
+    traj = trajectory_function(model_name, steps, False, select, neutral_effects)
     threads = max(1, min(threads, batch))
     if batch % threads:
         threads = 1
@@ -209,12 +261,37 @@ def integrate_batch(
     the force pattern per flip (default 1).  Returns the states at the knots
     ``select``: array (B, len(select), nx).
     """
-    thetas = np.atleast_2d(np.asarray(thetas, float))
+    thetas = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, float)))
     b = thetas.shape[0]
     sel = tuple(int(k) for k in select)
-    fn = batch_function(model.name, grid.steps, sel, b, threads, compiled)
+    # every effect off (the common case of a batch): the specialised, leaner step, same numbers
+    fn = batch_function(model.name, grid.steps, sel, b, threads, compiled, effects_neutral(thetas))
     x0 = np.asarray(x0, float)
-    x0b = np.tile(x0[:, None], (1, b)) if x0.ndim == 1 else x0.T
-    fsc = np.ones((1, b)) if fscale is None else np.asarray(fscale, float).reshape(1, b)
-    out = np.asarray(fn(x0b, np.asarray(forces, float), grid.t0_s[None, :], grid.h_s[None, :], thetas.T, fsc))
-    return out.reshape(model.nx, b, len(sel)).transpose(1, 2, 0)
+    x0b = np.tile(x0[None, :], (b, 1)) if x0.ndim == 1 else np.ascontiguousarray(x0)  # (B, nx)
+    fsc = np.ones(b) if fscale is None else np.asarray(fscale, float).reshape(b)
+    forces = np.asarray(forces, float)
+    out = _call_buffered(fn, [x0b.T, forces, grid.t0_s[None, :], grid.h_s[None, :], thetas.T, fsc[None, :]])
+    if out is not None:  # column-major (nx, B*K) is row-major (B*K, nx)
+        return out.reshape(b, len(sel), model.nx)
+    res = np.asarray(fn(x0b.T, forces, grid.t0_s[None, :], grid.h_s[None, :], thetas.T, fsc[None, :]))
+    return res.reshape(model.nx, b, len(sel)).transpose(1, 2, 0)
+
+
+def _call_buffered(fn: ca.Function, args: Sequence[np.ndarray]) -> np.ndarray | None:
+    """Evaluate ``fn`` reading and writing numpy memory directly (CasADi's FunctionBuffer):
+    converting a large DM result to numpy costs more than the integration itself.  The single
+    output (r, c) is returned as a row-major array (c, r).  None if the buffer API is missing."""
+    if not hasattr(fn, "buffer"):
+        return None
+    # CasADi matrices are column-major: pass each (r, c) array as its column-major 1-D data
+    data = [np.ascontiguousarray(np.asarray(a, float).T).ravel() for a in args]
+    out = np.empty((fn.size2_out(0), fn.size1_out(0)))
+    try:
+        buf, evaluate = fn.buffer()
+        for i, a in enumerate(data):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(out.reshape(-1)))
+    except (NotImplementedError, TypeError, RuntimeError):
+        return None
+    evaluate()
+    return out
