@@ -471,3 +471,39 @@ def test_pulse_on_a_split_grid_is_constant_within_every_step(start, duration, ma
     assert np.all(f[1][inside] == force) and np.all(f[1][~inside] == 0.0)
     # the impulse is exact: sum of F h over the steps equals force * duration
     assert np.sum(f[1] * grid.h_s) == pytest.approx(force * duration, rel=1e-9)
+
+
+# ------------------------------------------------------------------ batch = one flip at a time
+
+
+@pytest.mark.parametrize(
+    "model,compiled,neutral",
+    [("rigid", True, True), ("rigid", False, False), ("paper", False, True), ("paper", False, False)],
+)
+def test_batch_integration_equals_single_flips(model, compiled, neutral):
+    """`integrate_batch` (threads, per-flip theta, x0 and force scale, selected knots, the
+    specialised step when every effect is neutral) gives each flip's `integrate` result.
+    Tolerance 1e-10 (state units): compiled C may contract a*b+c into one rounding (FMA), so the
+    two paths agree to rounding, not bit for bit."""
+    from dynamics.integrators import effects_neutral, integrate_batch
+
+    rng = np.random.default_rng(7)
+    b = 6
+    exp = default_experiment()
+    base = theta_for(exp, () if neutral else ("rebound", "air_drag"), None, model)
+    thetas = np.tile(base, (b, 1))
+    thetas[:, LAYOUT.index["point_x_m"]] = rng.uniform(0.06, 0.13, b)
+    thetas[:, LAYOUT.index["point_y_m"]] = rng.uniform(0.02, 0.055, b)
+    assert effects_neutral(thetas) == neutral
+    m = get_model(model)
+    x0 = np.array([m.initial_state(*rng.uniform(-0.3, 0.3, 3)) for _ in range(b)])
+    fscale = rng.uniform(0.5, 2.0, b)
+    grid = make_grid(np.linspace(0, 0.3, 31), [exp.flick.start_s, exp.flick.end_s], 2e-3)
+    forces = step_forces(pulse_force(exp.flick.force_N, exp.flick.start_s, exp.flick.duration_s), grid)
+    select = (0, *grid.out_index[5::5])
+    out = integrate_batch(m, x0, grid, forces, thetas, select, fscale, compiled=compiled)
+    assert out.shape == (b, len(select), m.nx)
+    for k in range(b):
+        xs = integrate(m, x0[k], grid, forces * fscale[k], thetas[k])
+        assert np.max(np.abs(out[k] - xs[list(select)])) < 1e-10
+    assert np.ptp(out[:, -1, 4 if model == "rigid" else 3]) > 0.1  # the flips really differ
