@@ -30,6 +30,8 @@ import numpy as np
 
 from dynamics.effects import LAYOUT
 
+#: width over which the force record's corners are rounded, s (see `ForceModel._record_at`)
+SMOOTHING_S = 1.0e-3
 #: RK4 evaluation points inside a step: just after the start, middle, just before the end
 _POINT_FRACTIONS = (1e-7, 0.5, 1.0 - 1e-7)
 
@@ -73,12 +75,12 @@ class ForceModel:
         return self.record_t_s is not None
 
     def flick_end(self, lag):
-        """The time the flick ends (``flick_end_s``, the onset of ``rebound``), s: the record's
-        first zero sample after the flick (or the pulse's end), moved by the force lag only.
+        """The time the flick ends (``flick_end_s``, the onset of ``rebound``), s: estimated
+        from the record's falling edge (or the pulse's end), moved by the force lag only.
 
         The sub-sample shift nuisance does not move it: the rebound torque switches on
         as a step, so an onset moving continuously between integration points would make
-        the cost discontinuous; at the record's own sample time it is an integration knot."""
+        the cost discontinuous; fixed, it is an integration knot (`FitSession` puts one there)."""
         return self.record_end_s + lag
 
     def step_forces(self, t0_s: np.ndarray, h_s: np.ndarray, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
@@ -98,25 +100,43 @@ class ForceModel:
         return ca.vertcat(mean, mean, mean)
 
     def _record_at(self, t_s: np.ndarray, shift: ca.MX) -> ca.MX:
-        """Piecewise-linear record at ``t_s - shift`` (row MX), zero outside its support."""
+        """The record at ``t_s - shift`` (row MX), zero outside its support, with its corners
+        rounded: the mean of the piecewise-linear record over a window of ``SMOOTHING_S``.
+
+        The rounding keeps the fit's cost continuously differentiable in the shift (a kink
+        of the linear record crossing an RK4 point would give the gradient jumps that make
+        Gauss-Newton cycle); it changes the shape only within the unknown between-samples
+        part (a fifth of a 200 Hz sample period)."""
+        w = SMOOTHING_S
+        hi = self._integral(ca.DM(t_s).T - shift + w / 2)
+        lo = self._integral(ca.DM(t_s).T - shift - w / 2)
+        return (hi - lo) / w
+
+    def _integral(self, tau: ca.MX) -> ca.MX:
+        """Antiderivative of the piecewise-linear record (N s), elementwise in ``tau``."""
         tk = np.asarray(self.record_t_s, float)
         fk = np.asarray(self.record_N, float)
-        tau = ca.DM(t_s).T - shift
-        total = ca.MX.zeros(1, len(t_s))
+        total = ca.MX.zeros(tau.shape)
         for j in range(1, len(tk) - 1):
             if fk[j] == 0.0:
                 continue
-            up = (tau - tk[j - 1]) / (tk[j] - tk[j - 1])
-            down = (tk[j + 1] - tau) / (tk[j + 1] - tk[j])
-            total = total + fk[j] * ca.fmax(0, ca.fmin(up, down))
+            a, b = tk[j] - tk[j - 1], tk[j + 1] - tk[j]
+            u = ca.fmin(ca.fmax(tau - tk[j - 1], 0), a)
+            v = ca.fmin(ca.fmax(tau - tk[j], 0), b)
+            total = total + fk[j] * (u * u / (2 * a) + v - v * v / (2 * b))
         return total
 
     def numeric(self, values: dict[str, float], lag_s: float = 0.0):
         """A numpy force function ``F(t)`` for the given nuisance values (plots, checks)."""
         if self.has_record:
-            tk, fk = self.record_t_s, self.record_N
             scale, shift = values["force.scale"], values["force.shift_s"] + lag_s
-            return lambda t: scale * np.interp(np.asarray(t, float) - shift, tk, fk, left=0.0, right=0.0)
+
+            def rounded(t):
+                t = np.atleast_1d(np.asarray(t, float))
+                out = self._record_at(t, ca.MX(shift))
+                return scale * np.asarray(ca.evalf(out)).ravel()
+
+            return rounded
         start = self.pulse_start_s + lag_s
         end = self.record_end_s + lag_s
         mag = values["pulse.force_N"]
@@ -139,7 +159,14 @@ def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
     dt = float(np.median(np.diff(t)))
     tk = np.concatenate([[tk[0] - dt], tk, [tk[-1] + dt]])
     fk = np.concatenate([[0.0], fk, [0.0]])
-    end = float(tk[np.flatnonzero(fk > 0)[-1] + 1])
+    # the flick's end: the falling edge (last two samples) extrapolated to zero, within the
+    # last sample interval (the first zero sample is up to one period after the true end)
+    j = int(np.flatnonzero(fk > 0)[-1])
+    t_last, t_zero = float(tk[j]), float(tk[j + 1])
+    end = t_zero
+    if fk[j - 1] > fk[j] > 0:
+        slope = (fk[j] - fk[j - 1]) / (tk[j] - tk[j - 1])
+        end = float(np.clip(t_last - fk[j] / slope, t_last, t_zero))
     nu = (
         Nuisance("force.scale", "1", 1.0, 0.5, 2.0, 0.1, "force-record magnitude scale"),
         Nuisance("force.shift_s", "s", 0.0, -dt, dt, 1e-3, "sub-sample shift of the force record"),

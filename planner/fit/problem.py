@@ -145,8 +145,17 @@ class FitSession:
         n_int = len(tn) - 1
         dt = np.diff(tn)
         nsub = max(1, int(np.ceil(dt.max() / self._max_step - 1e-9)))
-        h = np.repeat(dt / nsub, nsub)
-        t0 = (tn[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub)[None, :]).ravel()
+        knots = tn[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub + 1)[None, :]
+        # an integration knot at the flick end (the rebound torque switches on there)
+        t_on = self.data.force.record_end_s
+        j = int(np.searchsorted(tn, t_on) - 1)
+        if nsub >= 2 and 0 <= j < n_int and tn[j] + 1e-9 < t_on < tn[j + 1] - 1e-9:
+            k = int(np.clip(round(nsub * (t_on - tn[j]) / dt[j]), 1, nsub - 1))
+            knots[j] = np.concatenate(
+                [np.linspace(tn[j], t_on, k + 1)[:-1], np.linspace(t_on, tn[j + 1], nsub - k + 1)]
+            )
+        t0 = knots[:, :-1].ravel()
+        h = np.diff(knots, axis=1).ravel()
         self._nsub, self._n_int = nsub, n_int
         self._nu_scale = np.array([n.scale for n in d.force.nuisances])
         self._n_eff = nth - N_BASE
