@@ -283,6 +283,52 @@ def casadi_batch(flips: Flips, step_s: float, compiled: bool, model: str = "rigi
     )
 
 
+def step_study(quick: bool) -> list[str]:
+    """Error of ``simulate`` vs the largest integration step, to choose ``DEFAULT_MAX_STEP_S``.
+
+    Against the same simulation at a 0.05 ms step (RK4 converges as h^4: at 0.05 ms it is exact to
+    ~1e-9 deg/s here; the oracle tests check RK4 itself against closed forms and DOP853).  Output at
+    100 Hz (knots every 10 ms, so every step size is realised), flight to 0.453 s.  Effects at their
+    typical sizes; table_contact's 1.5 ms release switch and rebound's onset at the flick end are
+    the demanding ones.  Returns markdown table rows.
+    """
+    from dynamics.experiment import default_experiment
+    from dynamics.simulate import simulate
+
+    steps_ms = (2.0, 1.0) if quick else (4.0, 2.0, 1.0, 0.5)
+    cases = [
+        ("paper flick, 5 N", 5.0, "rigid", ()),
+        ("paper flick, 5 N", 5.0, "paper", ()),
+        ("strong flick, 11 N", 11.0, "rigid", ()),
+        ("strong flick, 11 N", 11.0, "paper", ()),
+        ("strong flick, 11 N", 11.0, "rigid", ("rebound",)),
+        ("strong flick, 11 N", 11.0, "rigid", ("table_contact",)),
+        ("strong flick, 11 N", 11.0, "rigid", ("rebound", "table_contact", "air_drag", "toe_friction")),
+    ]
+    if quick:
+        cases = [cases[2], cases[5]]
+    rows = [
+        "| flick | model | effects | peak rate (deg/s) | "
+        + " | ".join(f"{ms:g} ms" for ms in steps_ms)
+        + " |",
+        "|---|---|---|---|" + "---|" * len(steps_ms),
+    ]
+    for label, force, model, effects in cases:
+        exp = default_experiment().with_flick(force_N=force)
+        fine = simulate(exp, model, effects, t_end_s=T_END_S, fs_hz=FS_OUT_HZ, max_step_s=5e-5)
+        cells = []
+        for ms in steps_ms:
+            tr = simulate(exp, model, effects, t_end_s=T_END_S, fs_hz=FS_OUT_HZ, max_step_s=ms * 1e-3)
+            rate = np.max(np.abs(tr.rates_dps - fine.rates_dps))
+            angle = np.max(np.abs(tr.euler_deg - fine.euler_deg))
+            cells.append(f"{rate:.1e} / {angle:.1e}")
+        peak = np.max(np.abs(fine.rates_dps))
+        rows.append(
+            f"| {label} | {model} | {', '.join(effects) or 'none'} | {peak:.0f} | " + " | ".join(cells) + " |"
+        )
+    return rows
+
+
 def _fmt(x: float) -> str:
     return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
 
@@ -438,6 +484,20 @@ def run(quick: bool) -> str:
         "step (`dynamics.integrators.neutral_step`). The paper model is slower per step: its rotation "
         f"matrix costs six sin/cos per evaluation. Library default step `DEFAULT_MAX_STEP_S` = "
         f"{DEFAULT_MAX_STEP_S * 1e3:g} ms (chosen for the effects, see the test suite's step study).",
+    ]
+    lines += [
+        "",
+        "### The library's integration step (`DEFAULT_MAX_STEP_S`)",
+        "",
+        "Largest rate error (deg/s) / largest angle error (deg) of `simulate` over the flight, against "
+        "the same simulation at a 0.05 ms step, by largest step:",
+        "",
+        *step_study(quick),
+        "",
+        "The requirement is an integration error well below the MPU6050's gyro noise (0.05 deg/s) for "
+        "flicks up to the gyro range, with any effect on. 2 ms would do for the base model, but "
+        "table_contact's 1.5 ms switch then costs ~0.06 deg/s; at 1 ms every case stays at or below "
+        "~3e-3 deg/s (>= 15x under the noise), so `DEFAULT_MAX_STEP_S` = 1 ms.",
     ]
     return "\n".join(lines)
 

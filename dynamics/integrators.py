@@ -22,7 +22,10 @@ import numpy as np
 from dynamics.effects import EFFECTS, LAYOUT, effect_param_names
 from dynamics.model import ONE_SIDED_EPS, Model, get_model
 
-#: default largest integration step, s (RK4 error well below sensor noise)
+#: default largest integration step, s.  Chosen for an integration error well below the MPU6050's
+#: 0.05 deg/s gyro noise up to the +-2000 deg/s range with any effect on: at 1 ms the largest
+#: rate error is ~3e-3 deg/s (table_contact's 1.5 ms switch the worst case; 1e-4 deg/s without
+#: effects); at 2 ms that case reaches ~0.06 deg/s (benchmarks/simulation.py, step study).
 DEFAULT_MAX_STEP_S = 1.0e-3
 
 ForceFn = Callable[[np.ndarray], np.ndarray]
