@@ -59,13 +59,19 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 @dataclass
 class Demo:
-    """What the stages share: the output folder, the lab data, results and report parts."""
+    """What the stages share: the output folder, the lab data, results and report parts.
+
+    ``candidates`` (diagnosis candidates; None = all), ``plan_starts`` and ``plan_local``
+    (the planner's screen and IPOPT runs; None = its defaults) let tests run a reduced demo.
+    """
 
     out: Path
     names: tuple[str, ...]
+    candidates: tuple[str, ...] | None = None
+    plan_starts: int | None = None
+    plan_local: int | None = None
     results: dict = field(default_factory=dict)
     sections: list[Section] = field(default_factory=list)
-    summary_rows: list[tuple] = field(default_factory=list)
     stages: list[StageStatus] = field(default_factory=list)
 
     def figure(self, name: str, fig, caption: str) -> FigureRef:
@@ -308,15 +314,20 @@ def _need(demo: Demo, key: str, why: str):
 
 def stage_diagnose(demo: Demo) -> None:
     from planner.diagnosis import diagnose
+    from planner.fit import FitSession
     from planner.output import write_json
     from planner.plots.diagnose import diagnosis_figure
 
     flips = _need(demo, "lab", "the lab recordings, which did not load")
-    out = {}
+    out: dict = {}
+    sessions = demo.results.setdefault("fit_sessions", {})
     rows, figures = [], []
     for f in flips:
         t0 = time.perf_counter()
-        d = diagnose(f.rec, f.exp, "rigid", progress=_indented)
+        # one fit session per recording (its NLP built once), reused by the calibration
+        session = FitSession(f.rec, f.exp, "rigid", f.rest, f.events)
+        sessions[f.name] = session
+        d = diagnose(f.rec, f.exp, "rigid", candidates=demo.candidates, progress=_indented, session=session)
         seconds = time.perf_counter() - t0
         out[f.name] = d
         write_json(demo.out / f"diagnose-{f.name}.json", d.to_json())
@@ -396,7 +407,11 @@ def stage_calibrate(demo: Demo) -> None:
         raise StageNotRun(f"needs the recording {CALIBRATION_RECORDING} (not among --recordings)")
     f = flips[CALIBRATION_RECORDING]
     causes = tuple(diag[f.name].causes)
-    r = fit_recording(f.rec, f.exp, causes, model="rigid", rest=f.rest, events=f.events)
+    session = demo.results.get("fit_sessions", {}).get(f.name)
+    if session is not None:
+        r = session.fit(causes)  # the diagnosis' NLP, base model already fitted
+    else:
+        r = fit_recording(f.rec, f.exp, causes, model="rigid", rest=f.rest, events=f.events)
     path = write_json(demo.out / f"fit-{f.name}.json", r.to_json())
     demo.results["calibration"] = (f, r, path)
     rows = [
@@ -449,7 +464,8 @@ def stage_plan(demo: Demo) -> None:
     exp = f.exp.with_flick(start_s=ev.flick_start_s, duration_s=ev.flick_end_s - ev.flick_start_s)
     target = ev.flick_start_s + PAPER_TARGET_AFTER_START_S
     problem = PlanProblem(exp, "rigid", DEFAULT_VARY, "peak-pitch", values, target_time_s=target)
-    result = solve_plan(problem, progress=_indented)
+    sizes = {k: v for k, v in (("n_screen", demo.plan_starts), ("n_local", demo.plan_local)) if v}
+    result = solve_plan(problem, progress=_indented, **sizes)
     rep = plan_report(result)
     rep["meta"] = str(f.toml_path)
     path = write_json(demo.out / "plan.json", rep)
@@ -580,23 +596,121 @@ STAGES: tuple[tuple[str, Callable[[Demo], None]], ...] = (
 )
 
 
-def run(args: argparse.Namespace) -> int:
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder")
+def summary(demo: Demo) -> str:
+    """The summary: one row per recording (attitude, diagnosis), then the calibration and the plan."""
+    flips = demo.results.get("lab", [])
+    atts = demo.results.get("attitude", {})
+    diags = demo.results.get("diagnose", {})
+    default = demo.results.get("default_filter", "default")
+    rows = []
+    for f in flips:
+        row = [f.name]
+        if f.name in atts:
+            t_end = _flight_end_s(f)
+            r_def = _angle_at(atts[f.name][default], t_end)[0]
+            r_pap = _angle_at(atts[f.name]["complementary"], t_end)[0]
+            row.append(f"{r_def:.1f} / {r_pap:.1f}")
+        else:
+            row.append("not estimated")
+        if f.name in diags:
+            d = diags[f.name]
+            row += [
+                f"{d.baseline_rms_dps:.2f}",
+                ", ".join(d.causes) or "none",
+                f"{d.extended_rms_dps:.2f}",
+                f"{100 * d.gain:.1f} %",
+            ]
+        else:
+            row += ["not diagnosed"] + [""] * 3
+        rows.append(tuple(row))
+    parts = []
+    if rows:
+        parts.append(
+            markdown_table(
+                (
+                    "recording",
+                    f"roll before landing, {default} / paper filter (deg)",
+                    "base model rms (deg/s)",
+                    "causes",
+                    "extended rms (deg/s)",
+                    "gain",
+                ),
+                rows,
+            )
+        )
+    if "calibration" in demo.results:
+        f, r, _ = demo.results["calibration"]
+        parts.append(
+            f"- Calibrated on {f.name} with {', '.join(r.effects) or 'no effects'}: residual "
+            f"{r.rms_dps:.2f} deg/s = {100 * r.rms_relative_to_peak:.2f} % of the peak roll rate "
+            f"(base model {r.baseline_rms_dps:.1f} deg/s)."
+        )
+    if "plan" in demo.results:
+        _, _, rep, _ = demo.results["plan"]
+        paper = ", ".join(
+            f"{name.replace('_', ' ')} {p['max_abs_pitch_deg']:.1f} deg (roll {p['roll_deg']:.0f})"
+            for name, p in rep["paper_plans"].items()
+        )
+        _, force, point, direction, roll, peak = _plan_row("", rep)
+        parts.append(
+            f"- Plan: {force} N at {point} mm, {direction}: roll {roll} deg at the target, peak |pitch| "
+            f"{peak} deg; the paper's plans in the same physics: peak |pitch| {paper}."
+        )
+    bad = [st for st in demo.stages if st.status != "ok"]
+    for st in bad:
+        parts.append(f"- Stage '{st.name}' {st.status.upper()}: {st.detail}")
+    return "\n\n".join(parts)
+
+
+def run_demo(out: Path, names: tuple[str, ...] = (), **options) -> tuple[Report, str, Path]:
+    """Run every stage into ``out`` and write ``out/report.md``: ``(report, summary, path)``."""
     out.mkdir(parents=True, exist_ok=True)
-    names = tuple(n.strip() for n in args.recordings.split(",") if n.strip()) if args.recordings else ()
-    demo = Demo(out, names)
+    demo = Demo(out, names, **options)
     t0 = time.perf_counter()
     for name, fn in STAGES:
         _run_stage(demo, name, fn)
     total = time.perf_counter() - t0
+    text = summary(demo)
     report = Report(
         title="kickflip demo",
-        lead=f"Produced by `kickflip demo --out {out}` in {total:.0f} s.",
+        lead=(
+            f"Produced by `kickflip demo --out {out}` in {total:.0f} s on the lab recordings embedded in "
+            "the package: attitude, diagnosis, calibration and a plan for the calibrated board."
+        ),
+        summary=text,
         stages=tuple(demo.stages),
         sections=tuple(demo.sections),
     )
-    path = write_report(out, report)
-    print(f"report: {path}")
+    return report, text, write_report(out, report)
+
+
+def _check_names(names: tuple[str, ...]) -> None:
+    """Refuse unknown recording names before any work (when the lab data can be listed at all)."""
+    try:
+        from sensing.data import lab_names
+    except ModuleNotFoundError:
+        return  # the load stage reports the missing module
+    available = lab_names()
+    for n in names:
+        if n not in available:
+            raise InputError(f"--recordings: unknown lab recording {n!r}; choose from {', '.join(available)}")
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    names = tuple(n.strip() for n in args.recordings.split(",") if n.strip()) if args.recordings else ()
+    if args.recordings is not None and not names:
+        raise InputError("--recordings: give at least one recording name")
+    _check_names(names)
+    t0 = time.perf_counter()
+    report, text, path = run_demo(out, names)
+    print(text)
+    print(f"\nreport: {path} ({time.perf_counter() - t0:.0f} s)")
+    if not report.complete:
+        progress(
+            "kickflip demo: incomplete: "
+            + "; ".join(f"{st.name} {st.status}: {st.detail}" for st in report.stages if st.status != "ok")
+        )
     return 0 if report.complete else 1

@@ -183,7 +183,100 @@ def render_plan(data: dict, source: str, meta: str | None = None):
     return plan_figure(plan_trajectories(problem, data, source), problem, title=title)
 
 
-RENDERERS = {"plan": render_plan}
+def _recording_of(data: dict, source: str, meta: str | None):
+    """The recording a fit or diagnosis was made on (its ``source``) and its experiment."""
+    from planner.commands.common import experiment_for
+    from sensing.recording import load_recording
+
+    rec_path = data.get("source")
+    if not isinstance(rec_path, str) or not rec_path:
+        raise InputError(f"{source}: no 'source' recording named in the result; cannot redraw it")
+    if not Path(rec_path).is_file():
+        raise InputError(f"{source}: its recording {rec_path} is not there any more")
+    exp = experiment_for(meta, rec_path)
+    return load_recording(rec_path, exp.sensor), exp
+
+
+def _params(data: dict, key: str, source: str) -> dict[str, float]:
+    v = data.get(key)
+    if not isinstance(v, dict) or not all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in v.values()
+    ):
+        raise InputError(f"{source}: {key!r} must be an object of parameter values")
+    return {str(k): float(x) for k, x in v.items()}
+
+
+def refit_saved(data: dict, source: str, meta: str | None, effects, params: dict, model: str):
+    """The saved fit's rates again: the fit of the same effects with every saved parameter held
+    at its saved value (only the shooting nodes are solved for), and the base model's fit."""
+    from planner.fit import fit_recording
+
+    rec, exp = _recording_of(data, source, meta)
+    return fit_recording(rec, exp, tuple(effects), model=model, fixed=params), rec, exp
+
+
+def render_fit(data: dict, source: str, meta: str | None = None):
+    from planner.plots.fit import fit_figure
+
+    effects = data["effects"]
+    if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
+        raise InputError(f"{source}: 'effects' must be a list of effect names")
+    r, _, _ = refit_saved(
+        data, source, meta, effects, _params(data, "params", source), data.get("model", "rigid")
+    )
+    return fit_figure(r)
+
+
+def render_diagnose(data: dict, source: str, meta: str | None = None):
+    """The diagnosis figure: rates re-fitted with the saved extended parameters, scores as saved."""
+    from types import SimpleNamespace
+
+    from planner.plots.diagnose import diagnosis_figure
+    from sensing.events import detect_events
+    from sensing.rest import calibrate_rest
+
+    causes = data["causes"]
+    if not isinstance(causes, list) or not all(isinstance(c, str) for c in causes):
+        raise InputError(f"{source}: 'causes' must be a list of effect names")
+    cands = data["candidates"]
+    if not isinstance(cands, list) or not all(isinstance(c, dict) and "effect" in c for c in cands):
+        raise InputError(f"{source}: 'candidates' must be a list of objects with an 'effect'")
+    baseline = str(data.get("baseline", "rigid"))
+    params = _params(data, "extended_params", source) if "extended_params" in data else {}
+    r, rec, _ = refit_saved(data, source, meta, causes, params, baseline)
+    ev = detect_events(rec, calibrate_rest(rec))
+
+    def num(v) -> float:
+        return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else float("nan")
+
+    d = SimpleNamespace(
+        source=data["source"],
+        baseline=baseline,
+        causes=tuple(causes),
+        baseline_rms_dps=num(data["baseline_rms_dps"]),
+        extended_rms_dps=num(data["extended_rms_dps"]),
+        gain=num(data["gain"]),
+        noise_dps=num(data.get("noise_dps")),
+        noise_per_axis_dps=tuple(data.get("noise_per_axis_dps") or r.noise_dps),
+        candidates=tuple(
+            SimpleNamespace(effect=str(c["effect"]), score=num(c.get("score")), rms_dps=num(c.get("rms_dps")))
+            for c in cands
+        ),
+        not_identifiable=tuple(
+            SimpleNamespace(effects=tuple(c.get("effects", ())), collect=c.get("collect", ""))
+            for c in data.get("not_identifiable", [])
+        ),
+        rule=SimpleNamespace(decisive_score=num((data.get("selection") or {}).get("decisive_score", 10.0))),
+        time_s=r.time_s,
+        measured_dps=r.measured_dps,
+        base_dps=r.base_dps,
+        extended_dps=r.fitted_dps,
+        phases_s=(ev.flick_start_s, ev.flick_end_s, ev.flight_start_s),
+    )
+    return diagnosis_figure(d)
+
+
+RENDERERS = {"plan": render_plan, "fit": render_fit, "diagnose": render_diagnose}
 
 
 def render(kind: str, data: dict, source: str, meta: str | None = None):

@@ -218,7 +218,7 @@ def filmstrip_figure(
                 eul = _euler_near(flip, t)
                 _draw_deck(ax, board, q, view)
                 ax.set_title(
-                    f"roll {target:.0f}° at {t:.3f} s\npitch {eul[1]:.0f}°, yaw {eul[2]:.0f}°", fontsize=9
+                    f"roll {target:.0f}° at {t:.3f} s\npitch {_deg(eul[1])}°, yaw {_deg(eul[2])}°", fontsize=9
                 )
             if j == 0:
                 ax.text2D(
@@ -249,6 +249,11 @@ def filmstrip_figure(
         left=0.04, right=0.99, top=0.86 if len(flips) == 1 else 0.9, bottom=0.05, wspace=0.02, hspace=0.18
     )
     return fig
+
+
+def _deg(value: float) -> str:
+    """Whole degrees, without a "-0"."""
+    return f"{round(value) + 0:d}"
 
 
 def _euler_near(flip: Flip, t: float) -> np.ndarray:
