@@ -22,7 +22,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import differential_evolution
+from scipy.optimize import brentq, differential_evolution
 
 from dynamics.experiment import default_experiment
 from planner.plan_problem import PlanProblem
@@ -32,7 +32,7 @@ from planner.screening import evaluate_batch
 
 TITLE = "Planning: multi-start IPOPT vs differential evolution"
 DE_FEASIBLE_DEG = 0.01
-TOLERANCES_DEG = (0.1, 0.01, 0.001)
+TOLERANCES_DEG = (0.1, 0.01, 0.001, 0.0001)
 
 
 def _plan_times(repeats: int) -> tuple[float, object]:
@@ -44,31 +44,36 @@ def _plan_times(repeats: int) -> tuple[float, object]:
     return float(np.median(times)), res
 
 
-def _de(problem: PlanProblem, maxiter: int, seed: int) -> dict:
+def _de(problem: PlanProblem, maxiter: int, seed: int, vectorized: bool) -> dict:
     lo, hi = problem.bounds()
     free = problem.free_index
-    hist: list[tuple[float, int, float]] = []
+    hist: list[tuple[float, int, float, np.ndarray]] = []
     nfev = [0]
     t0 = time.perf_counter()
 
     def f(w: np.ndarray) -> np.ndarray:
-        z = problem.full(w)
+        z = problem.full(w) if vectorized else problem.full(w)[:, None]
         over = np.maximum(0.0, np.hypot(z[3], z[4]) / problem.tan_cone - 1.0)
-        ev = evaluate_batch(problem, z)
+        if vectorized:  # the whole population in one batched call
+            ev = evaluate_batch(problem, z)
+        else:  # one flight per candidate, the usual way to run DE
+            one = problem.evaluate(z[:, 0])
+            ev = {k: np.array([one[k]]) for k in ("roll_target_deg", "max_abs_pitch_deg")}
         err = np.abs(ev["roll_target_deg"] - problem.target_deg)
         obj = ev["max_abs_pitch_deg"]
         nfev[0] += z.shape[1]
         ok = (err <= DE_FEASIBLE_DEG) & (over <= 0)
         if ok.any():
-            best = float(obj[ok].min())
-            if not hist or best < hist[-1][2]:
-                hist.append((time.perf_counter() - t0, nfev[0], best))
-        return obj + 1.0 * err + 1e3 * over
+            k = int(np.argmin(np.where(ok, obj, np.inf)))
+            if not hist or obj[k] < hist[-1][2]:
+                hist.append((time.perf_counter() - t0, nfev[0], float(obj[k]), z[:, k].copy()))
+        out = obj + 1.0 * err + 1e3 * over
+        return out if vectorized else float(out[0])
 
     res = differential_evolution(
         f,
         list(zip(lo[free], hi[free], strict=True)),
-        vectorized=True,
+        vectorized=vectorized,
         updating="deferred",
         popsize=15,
         maxiter=maxiter,
@@ -77,6 +82,21 @@ def _de(problem: PlanProblem, maxiter: int, seed: int) -> dict:
         polish=False,
     )
     return {"time_s": time.perf_counter() - t0, "nfev": nfev[0], "hist": hist, "fun": float(res.fun)}
+
+
+def _repair(problem: PlanProblem, z: np.ndarray) -> tuple[float, float]:
+    """Put a DE point exactly on the roll constraint by its force (1-D root); its peak pitch and
+    the roll error it had (a point 0.01 deg short of the target may have slightly less pitch)."""
+    z = z.copy()
+    err0 = problem.evaluate(z)["roll_target_deg"] - problem.target_deg
+
+    def miss(force: float) -> float:
+        z[0] = force
+        return problem.evaluate(z)["roll_target_deg"] - problem.target_deg
+
+    f0 = float(z[0])
+    z[0] = brentq(miss, 0.98 * f0, min(1.02 * f0, problem.experiment.plan.force_max_N), xtol=1e-10)
+    return problem.evaluate(z)["max_abs_pitch_deg"], err0
 
 
 def run(quick: bool) -> str:
@@ -115,32 +135,37 @@ def run(quick: bool) -> str:
             f"{gain * 100:.0f} % less peak pitch |"
         )
 
-    # the independent global search
-    maxiter = 200 if quick else 500
-    de = _de(problem, maxiter, seed=1)
-    de_best = de["hist"][-1][2] if de["hist"] else float("nan")
-    lines += [
-        "",
-        f"differential_evolution: popsize 15, {maxiter} generations, {de['nfev']} evaluations in "
-        f"{de['time_s']:.1f} s; best feasible (|roll error| <= {DE_FEASIBLE_DEG} deg) peak pitch "
-        f"{de_best:.4f} deg.  Objective gap plan - DE = {obj - de_best:+.5f} deg "
-        f"({'plan matches or beats DE' if obj <= de_best + 1e-6 else 'DE is better'}).",
-        "",
-        "| tolerance on the objective | DE time to reach it | DE evaluations | time ratio DE / plan |",
-        "|---|---|---|---|",
-    ]
-    for tol in TOLERANCES_DEG:
-        hit = next((h for h in de["hist"] if h[2] <= obj + tol), None)
-        if hit is None:
-            lines.append(
-                f"| {tol} deg | not reached in {de['time_s']:.1f} s | > {de['nfev']} | "
-                f"> {de['time_s'] / t_plan:.0f} |"
-            )
-        else:
-            lines.append(f"| {tol} deg | {hit[0]:.2f} s | {hit[1]} | {hit[0] / t_plan:.0f} |")
+    # the independent global search, population batched and one flight per candidate
+    maxiter = 150 if quick else 800
+    for vectorized in (True, False):
+        de = _de(problem, maxiter, seed=1, vectorized=vectorized)
+        de_best = de["hist"][-1][2] if de["hist"] else float("nan")
+        repaired, err0 = _repair(problem, de["hist"][-1][3]) if de["hist"] else (float("nan"), 0.0)
+        how = "population in one batched call" if vectorized else "one flight per candidate"
+        lines += [
+            "",
+            f"differential_evolution ({how}): popsize 15, {maxiter} generations, {de['nfev']} "
+            f"evaluations in {de['time_s']:.1f} s; best feasible (|roll error| <= {DE_FEASIBLE_DEG} deg) "
+            f"peak pitch {de_best:.5f} deg at roll error {err0:+.4f} deg; put exactly on the target roll "
+            f"(force root) {repaired:.5f} deg.  Objective gap plan - DE (on the constraint) = "
+            f"{obj - repaired:+.5f} deg "
+            f"({'plan matches or beats DE' if obj <= repaired + 1e-6 else 'DE is better'}).",
+            "",
+            "| tolerance on the objective | DE time to reach it | DE evaluations | time ratio DE / plan |",
+            "|---|---|---|---|",
+        ]
+        for tol in TOLERANCES_DEG:
+            hit = next((h for h in de["hist"] if h[2] <= obj + tol), None)
+            if hit is None:
+                lines.append(
+                    f"| {tol} deg | not reached in {de['time_s']:.1f} s | > {de['nfev']} | "
+                    f"> {de['time_s'] / t_plan:.0f} |"
+                )
+            else:
+                lines.append(f"| {tol} deg | {hit[0]:.2f} s | {hit[1]} | {hit[0] / t_plan:.0f} |")
 
     # the screen's reliability over seeds
-    seeds = range(3 if quick else 8)
+    seeds = range(2 if quick else 8)
     objs = [solve_plan(PlanProblem(default_experiment(), "rigid"), seed=s).objective_deg for s in seeds]
     lines += [
         "",

@@ -39,7 +39,7 @@ import numpy as np
 from dynamics.effects import EFFECTS, LAYOUT
 from dynamics.errors import InputError
 from dynamics.experiment import Experiment
-from dynamics.integrators import trajectory_function
+from dynamics.integrators import effects_neutral, trajectory_function
 from dynamics.model import get_model
 from dynamics.simulate import initial_state, theta_for
 
@@ -340,7 +340,8 @@ class PlanProblem:
             t0, h = ca.DM(knots[:-1]).T, ca.DM(steps).T
         pattern = np.zeros((3, n))
         pattern[:, n_pre : n_pre + n_flick] = 1.0
-        traj = trajectory_function(self.model, n)
+        # with every effect off, the step with the effect terms folded away (same numbers, faster)
+        traj = trajectory_function(self.model, n, neutral_effects=effects_neutral(self.theta_base[None, :]))
         xs = ca.horzcat(ca.DM(self.x0), traj(ca.DM(self.x0), ca.DM(pattern), t0, h, theta, force))
         if self.model == "paper":
             roll = xs[0, :]

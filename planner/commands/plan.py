@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from planner.plots.plan import plan_figure
 
-        trajs = {"plan": trajectory_of(problem, result.z)}
+        trajs = {f"plan ({problem.objective})": trajectory_of(problem, result.z)}
         for name, z in paper_plan_vectors(problem).items():
             trajs[name] = trajectory_of(problem, z)
         fig = plan_figure(
