@@ -16,6 +16,11 @@
   rotation (the board's inertia, constants from the unsaturated flight
   samples); other short runs are refilled by a cubic spline; the process noise
   of refilled samples grows with the size of the refill.
+- In motion that is not free flight (a board carried or turned by hand), the
+  accelerometer is low-passed (zero-phase, time constant ``inertial_lowpass_s``)
+  in the frame of the gyro-integrated attitude, where linear accelerations
+  average out, and rotated back: a weak gravity reference (the idea of VQF,
+  Laidig and Seel 2023, done offline).
 - Timestamps: ``millis()`` jitter enters as process noise proportional to the
   rate (``timing_sigma_s``).
 
@@ -45,7 +50,10 @@ class EkfConfig:
     ``gate_g``: accelerometer used only where ``| |a| - 1 g |`` stays below this
     (and the rate below ``gate_rate_dps``) for ``gate_window_s`` either side;
     ``innovation_chi2``: updates further from the prediction than this many
-    variances are skipped; ``acc_sigma_g``: noise of the
+    variances are skipped; ``inertial_lowpass_s``: in motion (outside the
+    quasi-static samples and the flip window) the gravity direction comes from
+    the accelerometer low-passed with this time constant in the gyro-integrated
+    frame, with noise ``lowpass_sigma_g`` (None: no updates in motion); ``acc_sigma_g``: noise of the
     gravity direction (g, ~rad) at exactly 1 g, growing by ``deviation_gain``
     times the deviation; ``gyro_noise_dps``: per-sample gyro noise (None: the
     rest noise, at least ``min_gyro_noise_dps``); ``bias_walk_dps_per_sqrt_s``:
@@ -62,6 +70,8 @@ class EkfConfig:
     gate_window_s: float = 0.05
     gate_rate_dps: float = 50.0
     innovation_chi2: float = 16.0
+    inertial_lowpass_s: float | None = 3.0
+    lowpass_sigma_g: float = 0.05
     acc_sigma_g: float = 0.03
     deviation_gain: float = 3.0
     gyro_noise_dps: float | None = None
@@ -182,15 +192,37 @@ def accel_gate(
     ok = (dev < cfg.gate_g) & ~saturated.any(axis=1)
     ok &= speed_dps < cfg.gate_rate_dps
     # quasi-static: the condition holds over +-gate_window_s (a run of samples, via cumulative sums)
+    # (window in samples from the median interval: cheaper than a search on long recordings)
+    k = int(round(cfg.gate_window_s / float(np.median(np.diff(time_s[:100_000]))))) if len(time_s) > 1 else 0
     bad = np.concatenate([[0], np.cumsum(~ok)])
-    lo = np.searchsorted(time_s, time_s - cfg.gate_window_s, side="left")
-    hi = np.searchsorted(time_s, time_s + cfg.gate_window_s, side="right")
+    idx = np.arange(len(ok))
+    lo = np.maximum(idx - k, 0)
+    hi = np.minimum(idx + k + 1, len(ok))
     ok = (bad[hi] - bad[lo]) == 0
     if events is not None:
         end = events.landing_s + cfg.settle_s if events.landing_s is not None else np.inf
         ok &= ~((time_s >= events.flick_start_s) & (time_s < end))
     r_var = (cfg.acc_sigma_g + cfg.deviation_gain * dev) ** 2
     return ok, r_var
+
+
+def _rotate_back(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R(q)^T v`` for unit quaternions (N, 4) and vectors (N, 3), without building matrices."""
+    w, u = q[:, :1], -q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def inertial_lowpass(q: np.ndarray, a_frame: np.ndarray, tau_s: float, fs_hz: float) -> np.ndarray:
+    """Low-pass the accelerometer given in the frame of ``q`` (zero-phase 2nd-order Butterworth with
+    time constant ``tau_s``) and rotate it back to the sensor frame, g."""
+    from scipy.signal import butter, sosfiltfilt
+
+    fc = 1.0 / (2 * np.pi * tau_s)
+    if len(a_frame) < 16 or fc >= 0.45 * fs_hz:
+        return _rotate_back(q, a_frame)
+    sos = butter(2, fc, fs=fs_hz, output="sos")
+    return _rotate_back(q, sosfiltfilt(sos, a_frame, axis=0))
 
 
 def ekf_attitude(
@@ -263,6 +295,19 @@ def ekf_attitude(
     for i, v in enumerate(diag):
         x0[7 + ekf_kernel._IDX[(i, i)]] = v
     noise = (float(sig_g), float(np.radians(cfg.bias_walk_dps_per_sqrt_s)), cfg.innovation_chi2)
+    if cfg.inertial_lowpass_s is not None:
+        # gyro only: the frame the accelerometer is low-passed in
+        sd = ekf_kernel.run_strapdown(x0[0:4], np.hstack([u[:, 0:7], acc_c]), compiled=cfg.compiled)
+        a_low = inertial_lowpass(sd[:, 0:4], sd[:, 4:7], cfg.inertial_lowpass_s, rec.fs_hz)
+        low_dev = np.abs(np.linalg.norm(a_low, axis=1) - 1.0)
+        loose = ~use & (low_dev < cfg.gate_g) & ~rec.acc_saturated.any(axis=1)
+        if events is not None:
+            end = events.landing_s + cfg.settle_s if events.landing_s is not None else np.inf
+            loose &= ~((t >= events.flick_start_s) & (t < end))
+        u[loose, 7:10] = a_low[loose] / np.linalg.norm(a_low[loose], axis=1, keepdims=True)
+        u[loose, 10] = cfg.lowpass_sigma_g**2
+        u[loose, 11] = 1.0
+        use = use | loose
     y = ekf_kernel.run(x0, u, noise, compiled=cfg.compiled)
     bias = np.degrees(y[:, 4:7]) + rest.gyro_bias_dps
     return Attitude(t, y[:, 0:4], "ekf", gyro_bias_dps=bias, accel_used=use.astype(bool))

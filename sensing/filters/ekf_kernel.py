@@ -166,35 +166,77 @@ def chunk_function(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
     return _maybe_compile(fn, compiled)
 
 
-def run(
-    x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float], compiled: bool = True
+@lru_cache(maxsize=1)
+def strapdown_step() -> ca.Function:
+    """``step(q (4), u (10) = [w0, w1, dt, a]) -> (q_next, y (7) = [q_next, R(q_next) a])``:
+    gyro-only propagation (as in the filter) and the accelerometer turned into that frame."""
+    qs = ca.SX.sym("q", 4)
+    us = ca.SX.sym("u", 10)
+    q = [qs[i] for i in range(4)]
+    u = [us[i] for i in range(10)]
+    w0, w1, dt, a = u[0:3], u[3:6], u[6], u[7:10]
+    cr = [w0[1] * w1[2] - w0[2] * w1[1], w0[2] * w1[0] - w0[0] * w1[2], w0[0] * w1[1] - w0[1] * w1[0]]
+    phi = [0.5 * (w0[i] + w1[i]) * dt + cr[i] * dt * dt / 12 for i in range(3)]
+    q = _normalise(_qmul(q, _qexp(phi)))
+    r = _rot(q)
+    af = [sum(r[i][k] * a[k] for k in range(3)) for i in range(3)]
+    return ca.Function("strapdown_step", [qs, us], [ca.vertcat(*q), ca.vertcat(*q, *af)])
+
+
+@lru_cache(maxsize=4)
+def strapdown_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
+    """``chunk(q0 (4), U (10 x steps)) -> (Y (7 x steps), q_last (4))``."""
+    from dynamics.integrators import _maybe_compile
+
+    acc = strapdown_step().mapaccum("strapdown_chunk", steps, [0], [0])
+    q0 = ca.MX.sym("q0", 4)
+    U = ca.MX.sym("U", 10, steps)
+    Q, Y = acc(q0, U)
+    return _maybe_compile(ca.Function("strapdown_run", [q0, U], [Y, Q[:, steps - 1]]), compiled)
+
+
+def _run_chunks(
+    fn: ca.Function, x0: np.ndarray, inputs: np.ndarray, extra: list[np.ndarray], ny: int, pad_row: np.ndarray
 ) -> np.ndarray:
-    """Run the filter from state ``x0`` over ``inputs`` (N, NU); returns ``[q, b]`` after each step (N, 7)."""
-    inputs = np.asarray(inputs, float)
+    """Evaluate a chunk function ``(x0, U, *extra) -> (Y, x_last)`` over all rows of ``inputs``
+    through CasADi's buffer interface (numpy memory, no copies); padding rows are no-ops."""
     n = len(inputs)
-    fn = chunk_function(CHUNK, compiled)
     buf, evaluate = fn.buffer()
     x = np.array(x0, float)
-    noise_v = np.array(noise, float)
-    u = np.zeros((CHUNK, NU))
-    y = np.zeros((CHUNK, NY))
-    x_last = np.zeros(NX)
-    out = np.empty((n, NY))
-    # CasADi matrices are column-major: a (NU x CHUNK) matrix is a C-contiguous (CHUNK, NU) array
+    u = np.zeros((CHUNK, inputs.shape[1]))
+    y = np.zeros((CHUNK, ny))
+    x_last = np.zeros_like(x)
+    out = np.empty((n, ny))
+    # CasADi matrices are column-major: a (nu x CHUNK) matrix is a C-contiguous (CHUNK, nu) array
     buf.set_arg(0, memoryview(x))
     buf.set_arg(1, memoryview(u))
-    buf.set_arg(2, memoryview(noise_v))
+    for i, e in enumerate(extra):
+        buf.set_arg(2 + i, memoryview(e))
     buf.set_res(0, memoryview(y))
     buf.set_res(1, memoryview(x_last))
     for s in range(0, n, CHUNK):
         m = min(CHUNK, n - s)
         u[:m] = inputs[s : s + m]
-        if m < CHUNK:  # no-op padding: dt = 0, no update
-            u[m:] = 0.0
-            u[m:, 9] = 1.0
-            u[m:, 10] = 1.0
+        if m < CHUNK:
+            u[m:] = pad_row
         evaluate()
         out[s : s + m] = y[:m]
-        # padding steps are exact no-ops (dt = 0, use = 0): x_last is the state after the m real steps
-        x[:] = x_last
+        x[:] = x_last  # padding steps change nothing: the state after the m real steps
     return out
+
+
+def run(
+    x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float], compiled: bool = True
+) -> np.ndarray:
+    """Run the filter from state ``x0`` over ``inputs`` (N, NU); returns ``[q, b]`` after each step (N, 7)."""
+    pad = np.zeros(NU)
+    pad[9] = 1.0  # z = e_z, r_var = 1, dt = 0, use = 0: a no-op step
+    pad[10] = 1.0
+    noise_v = np.array(noise, float)
+    return _run_chunks(chunk_function(CHUNK, compiled), x0, np.asarray(inputs, float), [noise_v], NY, pad)
+
+
+def run_strapdown(q0: np.ndarray, inputs: np.ndarray, compiled: bool = True) -> np.ndarray:
+    """Gyro-only quaternions and the accelerometer in their frame: inputs (N, 10) = [w0, w1, dt, a],
+    returns (N, 7) = [q, R(q) a]."""
+    return _run_chunks(strapdown_chunk(CHUNK, compiled), q0, np.asarray(inputs, float), [], 7, np.zeros(10))

@@ -1,0 +1,302 @@
+"""Attitude estimation: accuracy on synthetic kickflips and on the BROAD trials, and throughput.
+
+Filters: the default EKF (``sensing.filters.ekf``), the seed paper's complementary and
+Kalman filters, gyro-only integration, and, when pip-installed (benchmark only, never
+required by the package), established libraries: ``ahrs`` (Madgwick), ``imufusion``
+(Fusion AHRS, no magnetometer) and ``vqf`` (offline VQF, 6D).  The libraries get the
+same gyro with the rest bias removed (the paper filters get it too).
+
+- Synthetic flips: the dynamics model through the MPU6050 recorder (noise 0.05 deg/s,
+  gyro bias up to +-20 deg/s, 1 ms jitter, ``millis()`` stamps, 4 cm lever arm, landing
+  impact), 5 N flicks and 12 N flicks whose flight saturates the +-2000 deg/s gyro.
+  Metric: rotation angle between estimate and truth, RMS over the flight (flick start to
+  the landing), per recording; the table gives the median and worst over the seeds.
+- BROAD (``../shared/data/broad``, real IMU with optical ground truth; skipped with a
+  note when the folder is absent): the dataset's metric, the inclination part of
+  ``q_est (x) q_truth^-1`` (heading ignored), RMS over the samples the dataset marks as
+  motion and where tracking is valid.
+- Throughput: samples per second of each filter on a long recording (median of repeats),
+  and the default filter's ratio to the others in the same process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from dynamics.experiment import default_experiment
+from dynamics.model import GRAVITY_MPS2
+from sensing.events import detect_events
+from sensing.filters import attitude_error_deg, estimate, inclination_error_deg, rms
+from sensing.filters.ekf import EkfConfig, ekf_attitude
+from sensing.recorder import RecorderConfig, full_truth, record, truth_from_model
+from sensing.recording import Recording, load_recording
+from sensing.rest import RestCalibration, calibrate_rest
+
+TITLE = "Attitude estimation (synthetic kickflips, BROAD, throughput)"
+
+BROAD_DIR = Path(
+    os.environ.get("KICKFLIP_BROAD_DIR", Path(__file__).resolve().parents[2] / "shared/data/broad")
+)
+BROAD_TRIALS = (
+    "02_undisturbed_slow_rotation_B",
+    "06_undisturbed_fast_rotation_A",
+    "15_undisturbed_fast_translation_A",
+)
+LEVER_M = (0.04, 0.0, 0.0)
+OWN = ("ekf", "complementary", "kalman", "gyro")
+
+
+# ----------------------------------------------------------------------------- libraries
+
+
+def _lib_madgwick(rec: Recording, rest: RestCalibration) -> np.ndarray:
+    import ahrs
+
+    g = np.radians(rec.gyro_dps - rest.gyro_bias_dps)
+    a = rec.acc_g * GRAVITY_MPS2
+    return np.asarray(ahrs.filters.Madgwick(gyr=g, acc=a, frequency=rec.fs_hz).Q)
+
+
+def _lib_fusion(rec: Recording, rest: RestCalibration) -> np.ndarray:
+    import imufusion
+
+    ahrs_ = imufusion.Ahrs()
+    settings = imufusion.AhrsSettings()
+    settings.gyroscope_range = 2000.0
+    settings.sample_rate = int(round(rec.fs_hz))
+    ahrs_.set_settings(settings)
+    g = rec.gyro_dps - rest.gyro_bias_dps
+    dt = np.diff(rec.time_s, prepend=rec.time_s[0] - 1 / rec.fs_hz)
+    out = np.empty((rec.n, 4))
+    for k in range(rec.n):
+        ahrs_.set_sample_period(float(dt[k]))
+        ahrs_.update_no_magnetometer(g[k], rec.acc_g[k])
+        out[k] = ahrs_.get_quaternion()
+    return out
+
+
+def _lib_vqf(rec: Recording, rest: RestCalibration) -> np.ndarray:
+    from vqf import offlineVQF
+
+    g = np.ascontiguousarray(np.radians(rec.gyro_dps - rest.gyro_bias_dps))
+    a = np.ascontiguousarray(rec.acc_g * GRAVITY_MPS2)
+    return np.asarray(offlineVQF(g, a, None, 1.0 / rec.fs_hz)["quat6D"])
+
+
+LIBRARIES: dict[str, tuple[str, Callable[[Recording, RestCalibration], np.ndarray]]] = {
+    "ahrs Madgwick": ("ahrs", _lib_madgwick),
+    "imufusion": ("imufusion", _lib_fusion),
+    "vqf (offline, 6D)": ("vqf", _lib_vqf),
+}
+
+
+def _available() -> dict[str, bool]:
+    out = {}
+    for name, (module, _) in LIBRARIES.items():
+        try:
+            __import__(module)
+            out[name] = True
+        except Exception:  # not installed, or broken: reported as such
+            out[name] = False
+    return out
+
+
+def _run_all(rec: Recording, exp, rest, events, libs: dict[str, bool], config: EkfConfig | None = None):
+    """Quaternions of every filter (None: library not installed) and their run times, s."""
+    quats, times = {}, {}
+    for f in OWN:
+        t0 = time.perf_counter()
+        if f == "ekf" and config is not None:
+            quats[f] = ekf_attitude(rec, rest, events, config).quat
+        else:
+            quats[f] = estimate(rec, exp, f, rest, events).quat
+        times[f] = time.perf_counter() - t0
+    for name, (_, fn) in LIBRARIES.items():
+        if not libs[name]:
+            quats[name] = None
+            continue
+        t0 = time.perf_counter()
+        quats[name] = fn(rec, rest)
+        times[name] = time.perf_counter() - t0
+    return quats, times
+
+
+def _label(name: str) -> str:
+    return {
+        "ekf": "**default EKF**",
+        "complementary": "paper complementary (eq 25)",
+        "kalman": "paper Kalman (filterpy)",
+        "gyro": "gyro only",
+    }.get(name, name)
+
+
+# ----------------------------------------------------------------------------- synthetic flips
+
+
+def _synthetic(quick: bool, libs: dict[str, bool]) -> str:
+    seeds = range(2) if quick else range(8)
+    cases = [(5.0, 200.0), (5.0, 500.0), (12.0, 500.0)]
+    if not quick:
+        cases += [(12.0, 200.0), (5.0, 100.0), (5.0, 1000.0), (12.0, 1000.0), (14.0, 500.0)]
+    names = list(OWN) + list(LIBRARIES)
+    lines = []
+    for force, fs in cases:
+        exp = default_experiment().with_flick(force_N=force)
+        exp = dataclasses.replace(exp, sensor=dataclasses.replace(exp.sensor, position_m=LEVER_M))
+        truth = truth_from_model(exp)
+        err: dict[str, list[float]] = {n: [] for n in names}
+        inc: dict[str, list[float]] = {n: [] for n in names}
+        sat = []
+        for seed in seeds:
+            rng = np.random.default_rng(1000 + seed)
+            cfg = RecorderConfig(
+                fs_hz=fs,
+                jitter_ms=1.0,
+                gyro_bias_dps=tuple(rng.uniform(-20, 20, 3)),
+                sensor_position_m=LEVER_M,
+            )
+            rec = record(truth, cfg, rng)
+            q_true = full_truth(truth, cfg).at(rec.true_time_s).quat
+            rest = calibrate_rest(rec)
+            ev = detect_events(rec, rest)
+            flight = (rec.time_s >= ev.flick_start_s) & (np.arange(rec.n) < ev.fit_end_index)
+            sat.append(rec.gyro_saturated[flight].any(axis=1).mean())
+            quats, _ = _run_all(rec, exp, rest, ev, libs)
+            for n, q in quats.items():
+                if q is not None:
+                    err[n].append(rms(attitude_error_deg(q, q_true)[flight]))
+                    inc[n].append(rms(inclination_error_deg(q, q_true)[flight]))
+        head = f"{force:.0f} N, {fs:.0f} Hz ({100 * np.mean(sat):.0f} % of flight samples saturated)"
+        row = [head]
+        for n in names:
+            if not err[n]:
+                row.append("not installed")
+            else:
+                row.append(f"{np.median(err[n]):.2f} / {np.max(err[n]):.2f} ({np.median(inc[n]):.2f})")
+        lines.append("| " + " | ".join(row) + " |")
+    header = "| flick, rate | " + " | ".join(_label(n) for n in names) + " |"
+    sep = "|" + "---|" * (len(names) + 1)
+    return (
+        f"Synthetic kickflips: {len(seeds)} seeded recordings per row (noise, bias up to +-20 deg/s, 1 ms "
+        "jitter, millis() stamps up to 500 Hz, micros() above, 4 cm lever arm, landing impact). Cells: "
+        "attitude error (rotation angle to the truth) RMS over the flight, deg: median / worst over the "
+        "seeds (median inclination-only error in brackets).\n\n" + "\n".join([header, sep, *lines])
+    )
+
+
+# ----------------------------------------------------------------------------- BROAD
+
+
+def _broad(quick: bool, libs: dict[str, bool]) -> str:
+    if not BROAD_DIR.is_dir():
+        return f"BROAD trials: folder `{BROAD_DIR}` is absent; skipped."
+    names = list(OWN) + list(LIBRARIES)
+    header = "| trial | samples | " + " | ".join(_label(n) for n in names) + " |"
+    sep = "|" + "---|" * (len(names) + 2)
+    lines = []
+    # --quick: the fast-rotation trial only (the slow filterpy and ahrs loops take ~10 s per trial)
+    trials = BROAD_TRIALS[1:2] if quick else BROAD_TRIALS
+    for trial in trials:
+        csv = BROAD_DIR / f"{trial}.csv"
+        truth_csv = BROAD_DIR / f"{trial}.truth.csv"
+        if not csv.exists() or not truth_csv.exists():
+            lines.append(f"| {trial} | absent | " + " | ".join("-" for _ in names) + " |")
+            continue
+        rec = load_recording(csv)
+        tr = np.genfromtxt(truth_csv, delimiter=",", names=True)
+        q_true = np.stack([tr["qw"], tr["qx"], tr["qy"], tr["qz"]], axis=1)
+        motion = (tr["movement"] > 0) & np.all(np.isfinite(q_true), axis=1)
+        rest = calibrate_rest(rec)
+        # not a flip: no events, the accelerometer gate alone decides
+        quats, _ = _run_all(rec, None, rest, None, libs, config=EkfConfig())
+        row = [trial.replace("_", " "), f"{rec.n}"]
+        for n in names:
+            q = quats[n]
+            if q is None:
+                row.append("not installed")
+                continue
+            e = inclination_error_deg(q, np.where(np.isfinite(q_true), q_true, 1.0))
+            row.append(f"{rms(e[motion]):.2f}")
+        lines.append("| " + " | ".join(row) + " |")
+    return (
+        "BROAD trials (Laidig et al., Data 2021; real IMU at 285.7 Hz, optical truth): inclination error "
+        "of `q_est (x) q_truth^-1` (heading ignored), RMS over the dataset's motion phases with valid "
+        "tracking, deg. The default filter runs without flip events here (the |a| and rate gates alone)."
+        + (" `--quick`: the fast-rotation trial only." if quick else "")
+        + "\n\n"
+        + "\n".join([header, sep, *lines])
+    )
+
+
+# ----------------------------------------------------------------------------- throughput
+
+
+def _throughput(quick: bool, libs: dict[str, bool]) -> str:
+    n = 200_000 if quick else 1_000_000
+    fs = 1000.0
+    rng = np.random.default_rng(7)
+    t = np.arange(n) / fs + rng.uniform(0, 2e-4, n)
+    t[0] = 0.0
+    # at rest, then tumbling at a few hundred deg/s: a long recording with every code path used
+    moving = t > 1.0
+    gyro = np.where(moving[:, None], 300 * np.sin(np.outer(t, [1.1, 0.7, 0.3])), 0.0) + rng.normal(
+        0, 0.05, (n, 3)
+    )
+    acc = np.tile([0.0, 0.0, 1.0], (n, 1)) + rng.normal(0, 0.004, (n, 3))
+    rec = Recording(t, acc, gyro, source="<throughput>")
+    rest = calibrate_rest(rec)
+    repeats = 3
+    rates: dict[str, float] = {}
+    ekf_runs = []
+    ekf_attitude(rec, rest, None, EkfConfig())  # compile once
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ekf_attitude(rec, rest, None, EkfConfig())
+        ekf_runs.append(time.perf_counter() - t0)
+    rates["ekf"] = n / float(np.median(ekf_runs))
+    short = Recording(t[:20_000], acc[:20_000], gyro[:20_000], source="<throughput>")
+    for name in ("complementary", "kalman", "gyro"):
+        t0 = time.perf_counter()
+        estimate(short, None, name, rest)
+        rates[name] = short.n / (time.perf_counter() - t0)
+    for name, (_, fn) in LIBRARIES.items():
+        if libs[name]:
+            t0 = time.perf_counter()
+            fn(short, rest)
+            rates[name] = short.n / (time.perf_counter() - t0)
+    lines = ["| filter | samples/s | default EKF is ... times faster |", "|---|---|---|"]
+    for name, r in rates.items():
+        ratio = "1" if name == "ekf" else f"{rates['ekf'] / r:.1f}"
+        lines.append(f"| {_label(name)} | {r:,.0f} | {ratio} |")
+    for name, ok in libs.items():
+        if not ok:
+            lines.append(f"| {name} | not installed | - |")
+    return (
+        f"Throughput: the default filter on {n:,} samples at 1 kHz (median of {repeats} runs after one "
+        "compile; preprocessing included), the others on 20,000 samples. Requirement: at least 200,000 "
+        f"samples/s; measured {rates['ekf']:,.0f}.\n\n" + "\n".join(lines)
+    )
+
+
+def run(quick: bool) -> str:
+    libs = _available()
+    missing = [n for n, ok in libs.items() if not ok]
+    note = (
+        "Optional libraries not installed (reported as such): " + ", ".join(missing) + "."
+        if missing
+        else "Optional libraries installed: " + ", ".join(libs) + "."
+    )
+    parts = [note, _synthetic(quick, libs), _broad(quick, libs), _throughput(quick, libs)]
+    return "\n\n".join(parts)
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(run("--quick" in sys.argv))
