@@ -93,3 +93,15 @@ def test_figure_titles_name_the_moments_and_the_missing_ones():
     assert len(titles) == 2 * len(ROLL_MOMENTS_DEG)
     assert titles[3].startswith("roll -360° at 0.360 s")
     assert "not reached" in titles[7] and "not reached" not in titles[6]
+
+
+def test_end_frame_shows_how_a_short_flip_ended():
+    t = np.linspace(0.0, 0.4, 201)
+    short = Flip("measured", t, _roll_about_x(-700.0 * t), end_label="landing")
+    full = Flip("planned", t, _roll_about_x(-1000.0 * t))
+    fig = filmstrip_figure([short, full], PAPER_BOARD)
+    titles = [ax.get_title() for ax in fig.axes]
+    n = len(ROLL_MOMENTS_DEG) + 1
+    assert len(titles) == 2 * n
+    assert titles[n - 1] == "landing at 0.400 s\nroll -280°, pitch 0°"
+    assert titles[2 * n - 1] == ""  # no end frame for the flip without an end label

@@ -129,6 +129,8 @@ def stage_simulate(demo: Demo) -> None:
         title="seed paper's flick (5 N at [89.5, 42.5] mm): rigid body (solid) vs paper model (dashed)",
         flick=(exp.flick.start_s, exp.flick.end_s),
     )
+    # the rates panel's legend where no line runs (the roll rate sits near -850 deg/s in flight)
+    fig.axes[1].legend(fontsize=8, ncol=2, loc="center right")
     ref = demo.figure("simulate.png", fig, "the seed paper's flick simulated with both models")
     t_target = exp.plan.target_time_s
     rows = []
@@ -192,8 +194,12 @@ def _angle_at(att, t: float) -> np.ndarray:
 
 
 def _flight_end_s(f: LabFlip) -> float:
-    """Last instant of free flight: the landing impact if detected, else the end of the recording."""
-    return f.events.landing_s if f.events.landing_s is not None else float(f.rec.time_s[-1])
+    """The last sample of free flight (s): the one before the landing impact, else the recording's last."""
+    t = f.rec.time_s
+    if f.events.landing_s is None:
+        return float(t[-1])
+    before = t[t < f.events.landing_s]
+    return float(before[-1]) if len(before) else float(t[0])
 
 
 def stage_load(demo: Demo) -> None:
@@ -541,7 +547,15 @@ def stage_filmstrip(demo: Demo) -> None:
         att = atts[f.name][default]
         keep = att.time_s <= _flight_end_s(f)
         t0 = f.events.flick_start_s
-        rows.append(Flip(f"measured {f.name}\n({default} estimate)", att.time_s[keep] - t0, att.quat[keep]))
+        end = "landing" if f.events.landing_s is not None else "end of recording"
+        rows.append(
+            Flip(
+                f"measured {f.name}\n({default} estimate)",
+                att.time_s[keep] - t0,
+                att.quat[keep],
+                end_label=end,
+            )
+        )
     else:
         missing.append(f"the measured flip (attitude of {CALIBRATION_RECORDING})")
     if "plan" in demo.results:

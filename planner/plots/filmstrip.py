@@ -51,13 +51,17 @@ class Flip:
     """An attitude history to draw: ``time_s`` (N,) s, ``quat`` (N, 4) body to world.
 
     ``roll_deg`` (N,) is the unwrapped ZYX roll used to find the moments; it is
-    computed from ``quat`` when not given.
+    computed from ``quat`` when not given.  With ``end_label`` the filmstrip adds
+    a last frame at the final sample, so a flip that stops short of -360 deg
+    (a landing after less than a full turn) still shows how it ended.
     """
 
     label: str
     time_s: np.ndarray
     quat: np.ndarray
     roll_deg: np.ndarray | None = None
+    #: an extra frame at the end of the history (e.g. "landing"), drawn when any flip has one
+    end_label: str | None = None
 
     def roll(self) -> np.ndarray:
         if self.roll_deg is not None:
@@ -190,18 +194,20 @@ def filmstrip_figure(
 
     Each frame shows the deck at the first moment its roll reaches the target,
     titled with the time and the ZYX pitch and yaw there; a flip that never
-    reaches a target gets an empty frame saying so.  ``view`` is the camera's
+    reaches a target gets an empty frame saying so.  A last column shows the
+    final sample of the flips that have an ``end_label``.  ``view`` is the camera's
     (elevation, azimuth) in degrees; the default looks obliquely at the nose.
     """
     if not flips:
         raise ValueError("filmstrip_figure needs at least one flip")
-    n_cols = len(targets_deg)
+    with_end = any(f.end_label for f in flips)
+    n_cols = len(targets_deg) + int(with_end)
     fig = plt.figure(figsize=(2.7 * n_cols + 0.8, 2.9 * len(flips) + 0.7))
     half = 0.5 * board.length_m
     for i, flip in enumerate(flips):
         roll = flip.roll()
         times = crossing_times(flip.time_s, roll, targets_deg)
-        for j, (target, t) in enumerate(zip(targets_deg, times, strict=True)):
+        for j in range(n_cols):
             ax = fig.add_subplot(len(flips), n_cols, i * n_cols + j + 1, projection="3d")
             ax.set_xlim(-half, half)
             ax.set_ylim(-half, half)
@@ -209,6 +215,18 @@ def filmstrip_figure(
             ax.set_box_aspect((1, 1, 1))
             ax.view_init(elev=view[0], azim=view[1])
             ax.set_axis_off()
+            if j == len(targets_deg):  # the end frame
+                if flip.end_label:
+                    t = float(flip.time_s[-1])
+                    eul = _euler_near(flip, t)
+                    _draw_deck(ax, board, flip.quat[-1], view)
+                    ax.set_title(
+                        f"{flip.end_label} at {t:.3f} s\nroll {_deg(roll[-1])}°, pitch {_deg(eul[1])}°",
+                        fontsize=9,
+                        color="tab:blue",
+                    )
+                continue
+            target, t = targets_deg[j], times[j]
             if t is None:
                 ax.set_title(
                     f"roll {target:.0f}°\nnot reached (min {roll.min():.0f}°)", fontsize=9, color="tab:red"
