@@ -197,3 +197,19 @@ def test_inclination_error_ignores_heading():
     assert inclination_error_deg(yawed, q) == pytest.approx(0.0, abs=1e-6)
     tilted = quat_multiply(euler_to_quat(np.radians(5.0), 0.0, 0.0), q)
     assert inclination_error_deg(tilted, q) == pytest.approx(5.0, abs=1e-6)
+
+
+def test_tilt_relevels_after_a_flight_the_gyro_could_not_follow():
+    # 14 N: the whole flight is beyond +-2000 deg/s, so the attitude is lost in flight; once the
+    # board rests after landing, gravity must re-level roll and pitch (yaw stays unobservable)
+    from sensing.recorder import LandingImpact
+
+    exp = experiment(14.0)
+    truth = truth_from_model(exp)
+    rec, q_true, rest, ev, _ = synthetic(truth, 200.0, 8, landing=LandingImpact(after_s=1.0))
+    incl = inclination_error_deg(estimate(rec, exp, "ekf", rest, ev).quat, q_true)
+    incl_gyro = inclination_error_deg(estimate(rec, exp, "gyro", rest, ev).quat, q_true)
+    late = rec.time_s > ev.landing_s + 0.7
+    assert np.median(incl_gyro[late]) > 10.0
+    # at rest the accelerometer gives the tilt to its noise (0.004 g ~ 0.2 deg per sample)
+    assert np.max(incl[late]) < 0.5

@@ -50,7 +50,8 @@ class EkfConfig:
     ``gate_g``: accelerometer used only where ``| |a| - 1 g |`` stays below this
     (and the rate below ``gate_rate_dps``) for ``gate_window_s`` either side;
     ``innovation_chi2``: updates further from the prediction than this many
-    variances are skipped; ``inertial_lowpass_s``: in motion (outside the
+    variances are skipped, but after ``reset_s`` of such disagreement the tilt
+    is re-levelled from gravity; ``inertial_lowpass_s``: in motion (outside the
     quasi-static samples and the flip window) the gravity direction comes from
     the accelerometer low-passed with this time constant in the gyro-integrated
     frame, with noise ``lowpass_sigma_g`` (None: no updates in motion); ``acc_sigma_g``: noise of the
@@ -70,6 +71,7 @@ class EkfConfig:
     gate_window_s: float = 0.05
     gate_rate_dps: float = 50.0
     innovation_chi2: float = 16.0
+    reset_s: float = 0.2
     inertial_lowpass_s: float | None = 3.0
     lowpass_sigma_g: float = 0.05
     acc_sigma_g: float = 0.03
@@ -294,7 +296,7 @@ def ekf_attitude(
     diag = [tilt_var, tilt_var, 1e-8, *([np.radians(bias_sigma) ** 2] * 3)]
     for i, v in enumerate(diag):
         x0[7 + ekf_kernel._IDX[(i, i)]] = v
-    noise = (float(sig_g), float(np.radians(cfg.bias_walk_dps_per_sqrt_s)), cfg.innovation_chi2)
+    noise = (float(sig_g), float(np.radians(cfg.bias_walk_dps_per_sqrt_s)), cfg.innovation_chi2, cfg.reset_s)
     if cfg.inertial_lowpass_s is not None:
         # gyro only: the frame the accelerometer is low-passed in
         sd = ekf_kernel.run_strapdown(x0[0:4], np.hstack([u[:, 0:7], acc_c]), compiled=cfg.compiled)

@@ -17,7 +17,10 @@ component), ``use`` (1 to apply the accelerometer update, 0 to skip it) and
   ``Phi = [[R(phi)^T, -dt I], [0, I]]``;
 - update with ``h = R(q)^T e_z``, ``H = [[h]x, 0]``, processed as three
   scalar updates (the noise is isotropic), in symmetric form, skipped when the
-  innovation is implausibly large (a chi-square-like gate on ``|z - h|^2``).
+  innovation is implausibly large (a chi-square-like gate on ``|z - h|^2``);
+  after ``reset_s`` seconds of offered-but-rejected updates the tilt variance
+  is inflated so that gravity re-levels the estimate (recovery from a gross
+  error, e.g. after a flight the gyro could not follow).
 
 The step is written as scalar expressions (about 600 operations).  A chunk of
 `CHUNK` steps is one Function (``mapaccum``), compiled to C when a compiler
@@ -33,7 +36,8 @@ import casadi as ca
 import numpy as np
 
 NP = 21
-NX = 4 + 3 + NP
+#: q (4), b (3), P (21), seconds of consecutive rejected updates (1)
+NX = 4 + 3 + NP + 1
 NY = 7
 #: steps per compiled chunk (the last chunk is padded with no-op steps)
 CHUNK = 8192
@@ -86,16 +90,17 @@ def _rot(q: list) -> list:
 def step_function() -> ca.Function:
     """``step(x (NX), u (NU), noise (2)) -> (x_next (NX), y (7) = [q, b])``.
 
-    ``noise = [gyro noise, rad/s per sample; bias random walk, rad/s/sqrt(s); innovation gate chi2]``.
+    ``noise = [gyro noise, rad/s per sample; bias random walk, rad/s/sqrt(s); innovation gate chi2;
+    reset_s]``.
     """
     xs = ca.SX.sym("x", NX)
     us = ca.SX.sym("u", NU)
-    ns = ca.SX.sym("noise", 3)
+    ns = ca.SX.sym("noise", 4)
     x = [xs[i] for i in range(NX)]
     u = [us[i] for i in range(NU)]
-    q, b, p = x[0:4], x[4:7], x[7:]
+    q, b, p, rejected_s = x[0:4], x[4:7], x[7 : 7 + NP], x[7 + NP]
     w0, w1, dt, z, r_var, use, q_scale = u[0:3], u[3:6], u[6], u[7:10], u[10], u[11], u[12]
-    sig_g, sig_b, chi2 = ns[0], ns[1], ns[2]
+    sig_g, sig_b, chi2, reset_s = ns[0], ns[1], ns[2], ns[3]
 
     # --- propagation
     a0 = [w0[i] - b[i] for i in range(3)]
@@ -135,7 +140,13 @@ def step_function() -> ca.Function:
     # predicted one than chi2 times its variance (tilt covariance plus measurement noise) allows
     d2 = sum((z[i] - h[i]) ** 2 for i in range(3))
     p_tilt = _pget(p, 0, 0) + _pget(p, 1, 1) + _pget(p, 2, 2)
+    offered = use
     use = ca.if_else(d2 < chi2 * (r_var + p_tilt), use, 0)
+    # recovery: when gravity has disagreed with the estimate for reset_s seconds of offered
+    # updates, the tilt is declared unknown (its variance inflated) so the next update re-levels it
+    rejected_s = ca.if_else(use > 0, 0, rejected_s + offered * dt)
+    reset = rejected_s > reset_s
+    rejected_s = ca.if_else(reset, 0, rejected_s)
     dx = [0.0] * 6
     for m in range(3):
         hr = skew[m]
@@ -147,7 +158,9 @@ def step_function() -> ca.Function:
         p = [p[_IDX[(i, j)]] - g * ph[i] * ph[j] for (i, j) in sorted(_IDX, key=_IDX.get)]
     q = _normalise(_qmul(q, _qexp(dx[0:3])))
     b = [b[i] + dx[3 + i] for i in range(3)]
-    xn = ca.vertcat(*q, *b, *p)
+    for i in range(3):
+        p[_IDX[(i, i)]] = p[_IDX[(i, i)]] + ca.if_else(reset, 1.0, 0.0)
+    xn = ca.vertcat(*q, *b, *p, rejected_s)
     return ca.Function("ekf_step", [xs, us, ns], [xn, ca.vertcat(*q, *b)], ["x", "u", "noise"], ["xn", "y"])
 
 
@@ -160,7 +173,7 @@ def chunk_function(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
     acc = step.mapaccum("ekf_chunk", steps, [0], [0])
     x0 = ca.MX.sym("x0", NX)
     U = ca.MX.sym("U", NU, steps)
-    noise = ca.MX.sym("noise", 3)
+    noise = ca.MX.sym("noise", 4)
     X, Y = acc(x0, U, ca.repmat(noise, 1, steps))
     fn = ca.Function("ekf_run", [x0, U, noise], [Y, X[:, steps - 1]], ["x0", "U", "noise"], ["Y", "x_last"])
     return _maybe_compile(fn, compiled)
@@ -226,7 +239,7 @@ def _run_chunks(
 
 
 def run(
-    x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float], compiled: bool = True
+    x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float, float], compiled: bool = True
 ) -> np.ndarray:
     """Run the filter from state ``x0`` over ``inputs`` (N, NU); returns ``[q, b]`` after each step (N, 7)."""
     pad = np.zeros(NU)
