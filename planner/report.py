@@ -35,7 +35,7 @@ class Section:
 
 @dataclass(frozen=True)
 class StageStatus:
-    """How a stage went: ``status`` is ``ok``, ``failed`` or ``not run``; ``detail`` says why."""
+    """How a stage went: ``status`` is ``ok``, ``partial``, ``failed`` or ``not run``; ``detail`` says why."""
 
     name: str
     status: str

@@ -81,11 +81,12 @@ def test_a_missing_stage_module_is_named_not_skipped(tmp_path, monkeypatch, caps
     assert rc == 1
     captured = capsys.readouterr()
     md = (tmp_path / "report.md").read_text()
-    status = {m[0]: m[1] for m in re.findall(r"^\| ([^|]+?) \| (ok|failed|not run) \|", md, re.M)}
+    status = {m[0]: m[1] for m in re.findall(r"^\| ([^|]+?) \| (ok|partial|failed|not run) \|", md, re.M)}
     assert status["diagnose each recording"] == "not run"
     assert status["calibrate the board"] == "not run"  # it needs the causes
     assert status["plan the perfect flip"] == "not run"
     assert status["estimate attitude"] == "ok"
+    assert status["draw the filmstrip"] == "partial"  # the measured flip only
     assert "module planner.diagnosis is missing" in md
     assert "**Incomplete run.**" in md
     assert "diagnose each recording NOT RUN: module planner.diagnosis is missing" in captured.err

@@ -83,6 +83,10 @@ class StageNotRun(Exception):
     """A stage could not run because an earlier stage it needs did not succeed."""
 
 
+class StagePartial(Exception):
+    """A stage did part of its work (what is missing is the message)."""
+
+
 def _run_stage(demo: Demo, name: str, fn: Callable[[Demo], None]) -> None:
     progress(f"kickflip demo: {name} ...")
     t0 = time.perf_counter()
@@ -96,6 +100,8 @@ def _run_stage(demo: Demo, name: str, fn: Callable[[Demo], None]) -> None:
         status, detail = "not run", f"module {exc.name} is missing"
     except StageNotRun as exc:
         status, detail = "not run", str(exc)
+    except StagePartial as exc:
+        status, detail = "partial", str(exc)
     except (InputError, SolverError) as exc:
         if debug:
             raise
@@ -593,7 +599,7 @@ def stage_filmstrip(demo: Demo) -> None:
         )
     )
     if missing:
-        raise StageNotRun("drawn without " + " and ".join(missing))
+        raise StagePartial("drawn without " + " and ".join(missing))
 
 
 # ----------------------------------------------------------------------------- the run
@@ -677,7 +683,10 @@ def summary(demo: Demo) -> str:
 
 
 def run_demo(out: Path, names: tuple[str, ...] = (), **options) -> tuple[Report, str, Path]:
-    """Run every stage into ``out`` and write ``out/report.md``: ``(report, summary, path)``."""
+    """Run every stage into ``out`` and write ``out/report.md``: ``(report, summary, path)``.
+
+    ``names`` selects lab recordings (default: all); ``options`` are `Demo`'s reduction knobs.
+    """
     out.mkdir(parents=True, exist_ok=True)
     demo = Demo(out, names, **options)
     t0 = time.perf_counter()
@@ -685,11 +694,14 @@ def run_demo(out: Path, names: tuple[str, ...] = (), **options) -> tuple[Report,
         _run_stage(demo, name, fn)
     total = time.perf_counter() - t0
     text = summary(demo)
+    command = f"kickflip demo --out {out}" + (f" --recordings {','.join(names)}" if names else "")
+    if options:
+        command += " (reduced: " + ", ".join(f"{k}={v}" for k, v in options.items()) + ")"
     report = Report(
         title="kickflip demo",
         lead=(
-            f"Produced by `kickflip demo --out {out}` in {total:.0f} s on the lab recordings embedded in "
-            "the package: attitude, diagnosis, calibration and a plan for the calibrated board."
+            f"Produced by `{command}` in {total:.0f} s on the lab recordings embedded in the package: "
+            "attitude, diagnosis, calibration and a plan for the calibrated board."
         ),
         summary=text,
         stages=tuple(demo.stages),
