@@ -111,7 +111,9 @@ def repair_saturation(
     In free flight (``flight`` mask, with the board's principal inertia) a sample with one
     axis at full scale is solved from the two conserved quantities of torque-free
     rotation, the energy ``sum I_i w_i^2`` and the squared angular momentum
-    ``sum I_i^2 w_i^2``, whose values come from the unsaturated flight samples.  Other
+    ``sum I_i^2 w_i^2``, whose values come from the unsaturated flight samples (or, when
+    the whole flight is saturated, from Euler's torque-free equations of the two measured
+    axes, which are linear in the clipped rate: `_constants_from_euler`).  Other
     runs up to ``max_spline_s`` long are refilled by a cubic spline through the
     unsaturated samples; longer ones stay at full scale (a lower bound of the rate).
     Refills never fall below full scale.
@@ -127,10 +129,17 @@ def repair_saturation(
         inertia = np.asarray(inertia_kgm2, float)
         free = flight & ~saturated.any(axis=1)
         target = flight & one_axis
+        w = np.radians(out)
+        constants = None
         if free.sum() >= 3 and target.any():
-            w = np.radians(out)
-            energy = np.median((inertia * w[free] ** 2).sum(axis=1))
-            momentum = np.median(((inertia * w[free]) ** 2).sum(axis=1))
+            constants = (
+                np.median((inertia * w[free] ** 2).sum(axis=1)),
+                np.median(((inertia * w[free]) ** 2).sum(axis=1)),
+            )
+        elif target.sum() >= 5:
+            constants = _constants_from_euler(time_s, w, inertia, saturated, target)
+        if constants is not None:
+            energy, momentum = constants
             for k in np.nonzero(target)[0]:
                 i = int(np.argmax(saturated[k]))
                 others = [j for j in range(3) if j != i]
@@ -157,6 +166,42 @@ def repair_saturation(
             out[a:b, axis] = sign * np.maximum(np.abs(guess) * (np.sign(guess) == sign), full_scale_dps)
     refill = np.abs(out - clipped)
     return out, refill
+
+
+def _constants_from_euler(
+    time_s: np.ndarray, w: np.ndarray, inertia: np.ndarray, saturated: np.ndarray, target: np.ndarray
+) -> tuple[float, float] | None:
+    """Energy and squared momentum of a flight whose every sample has one axis clipped.
+
+    Torque-free, ``I_j w_dot_j = (I_{j+1} - I_{j+2}) w_{j+1} w_{j+2}``: the two equations of the
+    measured axes are linear in the clipped rate; their least-squares solution per sample gives
+    the totals, whose medians are returned (rad/s units, kg m^2)."""
+    # derivative over +-3 ms: millis() stamps make sample-to-sample differences too noisy
+    n = len(time_s)
+    h = max(1, int(round(0.003 / float(np.median(np.diff(time_s))))))
+    lo, hi = np.maximum(np.arange(n) - h, 0), np.minimum(np.arange(n) + h, n - 1)
+    wd = (w[hi] - w[lo]) / (time_s[hi] - time_s[lo])[:, None]
+    energies, momenta = [], []
+    for k in np.nonzero(target)[0]:
+        i = int(np.argmax(saturated[k]))
+        num = den = 0.0
+        for j in range(3):
+            if j == i:
+                continue
+            a, b = (j + 1) % 3, (j + 2) % 3
+            m = b if a == i else a  # the measured rate in the product w_a w_b
+            coef = (inertia[a] - inertia[b]) * w[k, m]
+            num += inertia[j] * wd[k, j] * coef
+            den += coef * coef
+        if den <= 0:
+            continue
+        wk = w[k].copy()
+        wk[i] = num / den
+        energies.append(float(np.sum(inertia * wk**2)))
+        momenta.append(float(np.sum((inertia * wk) ** 2)))
+    if len(energies) < 5:
+        return None
+    return float(np.median(energies)), float(np.median(momenta))
 
 
 def _moving_average(x: np.ndarray, width: int) -> np.ndarray:
