@@ -61,7 +61,7 @@ class ForceModel:
     record_t_s: np.ndarray | None
     record_N: np.ndarray | None
     nuisances: tuple[Nuisance, ...]
-    #: the record's own end of flick (first zero after the peak, or the pulse end), s
+    #: start value of the flick end (middle of the record's last interval, or the pulse end), s
     record_end_s: float
     #: start of the rectangular pulse (no force record), s
     pulse_start_s: float = 0.0
@@ -74,17 +74,29 @@ class ForceModel:
     def has_record(self) -> bool:
         return self.record_t_s is not None
 
-    def flick_end(self, lag):
-        """The time the flick ends (``flick_end_s``, the onset of ``rebound``), s: estimated
-        from the record's falling edge (or the pulse's end), moved by the force lag only.
+    def flick_end(self, nu: dict, lag):
+        """The time the flick ends (``flick_end_s``, the onset of ``rebound``), s.
 
-        The sub-sample shift nuisance does not move it: the rebound torque switches on
-        as a step, so an onset moving continuously between integration points would make
-        the cost discontinuous; fixed, it is an integration knot (`FitSession` puts one there)."""
+        With a record it is the nuisance ``force.end_s``, between the last non-zero and the
+        first zero sample of the flick (the toe leaves somewhere in that interval; `FitSession`
+        moves an integration knot with it, so the step-like rebound onset keeps the cost
+        smooth); without one, the pulse's end detected in the recording.  The force lag moves it.
+        """
+        if self.has_record:
+            return nu["force.end_s"] + lag
         return self.record_end_s + lag
 
-    def step_forces(self, t0_s: np.ndarray, h_s: np.ndarray, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
-        """Force at each step's three RK4 points: MX (3, N) for steps starting at ``t0_s``."""
+    @property
+    def end_interval_s(self) -> tuple[float, float] | None:
+        """The sample interval holding the flick end (record only), s."""
+        if not self.has_record:
+            return None
+        end = next(n for n in self.nuisances if n.name == "force.end_s")
+        return end.lower, end.upper
+
+    def step_forces(self, t0_s, h_s, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
+        """Force at each step's three RK4 points: MX (3, N) for steps starting at ``t0_s``
+        (row vectors, numbers or MX when the grid moves with a nuisance)."""
         if self.has_record:
             rows = [
                 self._record_at(t0_s + frac * h_s, nu["force.shift_s"] + lag) * nu["force.scale"]
@@ -93,10 +105,10 @@ class ForceModel:
             return ca.vertcat(*rows)
         start = self.pulse_start_s + lag
         end = self.record_end_s + lag
-        a = ca.DM(t0_s).T
-        b = ca.DM(t0_s + h_s).T
+        a = ca.DM(np.asarray(t0_s, float)).T
+        b = ca.DM(np.asarray(t0_s + h_s, float)).T
         overlap = ca.fmax(0, ca.fmin(b, end) - ca.fmax(a, start))
-        mean = nu["pulse.force_N"] * overlap / ca.DM(h_s).T
+        mean = nu["pulse.force_N"] * overlap / ca.DM(np.asarray(h_s, float)).T
         return ca.vertcat(mean, mean, mean)
 
     def _record_at(self, t_s: np.ndarray, shift: ca.MX) -> ca.MX:
@@ -108,8 +120,9 @@ class ForceModel:
         Gauss-Newton cycle); it changes the shape only within the unknown between-samples
         part (a fifth of a 200 Hz sample period)."""
         w = SMOOTHING_S
-        hi = self._integral(ca.DM(t_s).T - shift + w / 2)
-        lo = self._integral(ca.DM(t_s).T - shift - w / 2)
+        t = t_s if isinstance(t_s, ca.MX) else ca.DM(np.asarray(t_s, float)).T
+        hi = self._integral(t - shift + w / 2)
+        lo = self._integral(t - shift - w / 2)
         return (hi - lo) / w
 
     def _integral(self, tau: ca.MX) -> ca.MX:
@@ -159,8 +172,8 @@ def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
     dt = float(np.median(np.diff(t)))
     tk = np.concatenate([[tk[0] - dt], tk, [tk[-1] + dt]])
     fk = np.concatenate([[0.0], fk, [0.0]])
-    # the flick's end: the falling edge (last two samples) extrapolated to zero, within the
-    # last sample interval (the first zero sample is up to one period after the true end)
+    # the flick ends (the toe leaves) between the last non-zero and the first zero sample;
+    # start value: the falling edge (last two samples) extrapolated to zero, within that interval
     j = int(np.flatnonzero(fk > 0)[-1])
     t_last, t_zero = float(tk[j]), float(tk[j + 1])
     end = t_zero
@@ -170,6 +183,7 @@ def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
     nu = (
         Nuisance("force.scale", "1", 1.0, 0.5, 2.0, 0.1, "force-record magnitude scale"),
         Nuisance("force.shift_s", "s", 0.0, -dt, dt, 1e-3, "sub-sample shift of the force record"),
+        Nuisance("force.end_s", "s", end, t_last, t_zero, 1e-3, "time the flick ends (rebound onset)"),
     )
     return ForceModel(tk, fk, nu, end)
 

@@ -54,6 +54,8 @@ from planner.fit.force import LAG_INDEX
 from planner.fit.result import FitResult
 
 BASE_SIZE = len(BASE_PARAMS)
+#: release times scanned for the table-contact start value
+SCAN_POINTS = 36
 #: largest RK4 substep, s: resolves the 1.5 ms table-contact switch (at 2.5 ms the cost ripples with
 #: the switch time and IPOPT cycles); the RK4 error is far below the gyro noise
 MAX_STEP_S = 1.25e-3
@@ -109,7 +111,9 @@ class FitSession:
         max_step_s: float = MAX_STEP_S,
         hessian: str = "gauss-newton",
         jit: bool = False,
+        fit_flick_end: bool = False,
     ) -> None:
+        self._fit_end = fit_flick_end
         self._hessian = hessian
         self._jit = jit
         if rest is None:
@@ -146,14 +150,6 @@ class FitSession:
         dt = np.diff(tn)
         nsub = max(1, int(np.ceil(dt.max() / self._max_step - 1e-9)))
         knots = tn[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub + 1)[None, :]
-        # an integration knot at the flick end (the rebound torque switches on there)
-        t_on = self.data.force.record_end_s
-        j = int(np.searchsorted(tn, t_on) - 1)
-        if nsub >= 2 and 0 <= j < n_int and tn[j] + 1e-9 < t_on < tn[j + 1] - 1e-9:
-            k = int(np.clip(round(nsub * (t_on - tn[j]) / dt[j]), 1, nsub - 1))
-            knots[j] = np.concatenate(
-                [np.linspace(tn[j], t_on, k + 1)[:-1], np.linspace(t_on, tn[j + 1], nsub - k + 1)]
-            )
         t0 = knots[:, :-1].ravel()
         h = np.diff(knots, axis=1).ravel()
         self._nsub, self._n_int = nsub, n_int
@@ -163,7 +159,7 @@ class FitSession:
         xn = ca.MX.sym("X", nx, n_int)
         zth = ca.MX.sym("ztheta", nth - N_BASE)
         znu = ca.MX.sym("znu", nnu)
-        theta_used, forces = self._symbolic_inputs(zth, znu, t0, h)
+        theta_used, forces, t0_row, h_row = self._symbolic_inputs(zth, znu, t0, h, nsub)
 
         # one shooting interval: nsub RK4 steps of the shared model
         xs = ca.MX.sym("x0", nx)
@@ -176,9 +172,7 @@ class FitSession:
         shoot_all = shoot.map("intervals", "serial", n_int, [6], [])
 
         x_all = ca.horzcat(ca.DM(self.x0), xn)
-        x_next = shoot_all(
-            x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], ca.DM(t0).T, ca.DM(h).T, theta_used
-        )
+        x_next = shoot_all(x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used)
         gaps = ca.vec(xn - x_next)
 
         k = d.n_samples
@@ -215,8 +209,8 @@ class FitSession:
             forces[0, :],
             forces[1, :],
             forces[2, :],
-            ca.DM(t0).T,
-            ca.DM(h).T,
+            t0_row,
+            h_row,
             ca.repmat(theta_used, 1, n_int * nsub),
         )
         nodes_ss = ca.horzcat(ca.DM(self.x0), x_ss[:, nsub - 1 :: nsub])
@@ -225,17 +219,36 @@ class FitSession:
         z = ca.vertcat(zth, znu)
         self._simulate = ca.Function("fit_simulate", [zth, znu], [rates_ss, nodes_ss[:, 1:]])
         self._jacobian = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid_ss, z), resid_ss])
+        cost_ss = ca.sumsqr(resid_ss)
+        self._cost_batch = ca.Function("fit_cost", [zth, znu], [cost_ss]).map(SCAN_POINTS, "serial")
 
-    def _symbolic_inputs(self, zth: ca.MX, znu: ca.MX, t0: np.ndarray, h: np.ndarray):
-        """theta as the model sees it (flick end from the force nuisances) and the step forces."""
+    def _symbolic_inputs(self, zth: ca.MX, znu: ca.MX, t0: np.ndarray, h: np.ndarray, nsub: int):
+        """theta as the model sees it, the step forces and the step grid (rows, MX).
+
+        With a force record the flick end ``force.end_s`` is a nuisance inside one sample
+        interval; that interval's substep knots move with it (half before, half after), so
+        the rebound onset is always an integration knot and the cost stays smooth."""
         theta = ca.vertcat(ca.DM(self.theta0[:N_BASE]), zth * ca.DM(LAYOUT.scale[N_BASE:]))
         nu_vals = znu * ca.DM(self._nu_scale)
         nu = {n: nu_vals[i] for i, n in enumerate(self.nu_names)}
         lag = theta[LAG_INDEX]
-        end = self.data.force.flick_end(lag)
+        end = self.data.force.flick_end(nu, lag)
         theta_used = ca.vertcat(theta[:_FLICK_END], end, theta[_FLICK_END + 1 :])
-        forces = self.data.force.step_forces(t0, h, nu, lag)
-        return theta_used, forces
+        t0_row, h_row = ca.DM(t0).T, ca.DM(h).T
+        span = self.data.force.end_interval_s
+        tn = self.data.node_time_s
+        if span is not None and nsub >= 2:
+            j = int(np.argmin(np.abs(tn - span[0])))
+            if j < len(tn) - 1 and abs(tn[j] - span[0]) < 1e-9 and abs(tn[j + 1] - span[1]) < 1e-9:
+                e, m = nu["force.end_s"], nsub // 2
+                kn = [tn[j] + (e - tn[j]) * (k / m) for k in range(m + 1)]
+                kn += [e + (tn[j + 1] - e) * (k / (nsub - m)) for k in range(1, nsub - m + 1)]
+                kn_row = ca.horzcat(*kn)
+                a, b = j * nsub, (j + 1) * nsub
+                t0_row = ca.horzcat(ca.DM(t0[:a]).T, kn_row[:, :-1], ca.DM(t0[b:]).T)
+                h_row = ca.horzcat(ca.DM(h[:a]).T, kn_row[:, 1:] - kn_row[:, :-1], ca.DM(h[b:]).T)
+        forces = self.data.force.step_forces(t0_row, h_row, nu, lag)
+        return theta_used, forces, t0_row, h_row
 
     # ------------------------------------------------------------------ helpers
     def _z_bounds(self, free: set[str], values: dict[str, float]) -> tuple[np.ndarray, ...]:
@@ -292,6 +305,8 @@ class FitSession:
         for e in effects:
             typical.update(typical_values(e, float(end)))
         typical = {k: v for k, v in typical.items() if k not in fixed}
+        if "table_contact.release_s" in typical:
+            typical["table_contact.release_s"] = self._scan_release(typical, fixed)
         out = [typical]
         rng = np.random.default_rng(20240531)
         for _ in range(max(starts, 1) - 1):
@@ -303,6 +318,24 @@ class FitSession:
                 draw[name] = float(rng.uniform(lo, hi))
             out.append(draw)
         return out
+
+    def _scan_release(self, values: dict[str, float], fixed: Mapping[str, float]) -> float:
+        """The table-release time that starts the fit: the best of a scan over the window.
+
+        The cost is multimodal in the release time (its signature is a short hold of the
+        pitch acceleration), so a start at the flick end often ends in the wrong minimum;
+        a scan of single-shooting costs (one batched call) picks the basin."""
+        lo, hi = self._window_bounds["table_contact.release_s"]
+        t_end = self.data.force.record_end_s
+        grid = np.linspace(max(lo, t_end - 0.01), min(hi, t_end + 0.06), SCAN_POINTS)
+        z0, _, _ = self._z_bounds(set(), {**values, **fixed})
+        if self._base_w is not None:
+            z0[self._n_eff :] = self._base_w[self._n_x + self._n_eff :]
+        zs = np.tile(z0[:, None], (1, SCAN_POINTS))
+        i = LAYOUT.index["table_contact.release_s"] - N_BASE
+        zs[i, :] = grid / LAYOUT.scale[N_BASE + i]
+        cost = np.asarray(self._cost_batch(zs[: self._n_eff], zs[self._n_eff :])).ravel()
+        return float(grid[int(np.nanargmin(cost))])
 
     # ------------------------------------------------------------------ solving
     def _solve(self, w0: np.ndarray, lo: np.ndarray, hi: np.ndarray, cost_ref: float):
@@ -346,7 +379,12 @@ class FitSession:
             self.base(strict)
         t_all = time.perf_counter()
         names = effect_param_names(effects)
-        free = (set(names) | set(self.nu_names)) - set(fixed)
+        # the flick end is held at its falling-edge estimate unless asked (freed, it trades off
+        # against the rebound torque on the synthetic benchmark: worse coverage, see the report)
+        nuisances = [
+            n for n in self.nu_names if n != "force.end_s" or ("rebound" in effects and self._fit_end)
+        ]
+        free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
         runs = [self._run(free, {**v, **fixed}, fixed) for v in starts_list]
         base_cost = self._base.cost if self._base is not None else np.inf
@@ -444,7 +482,8 @@ class FitSession:
         base_dps = fitted if base is None else base.fitted_dps
         base_rms = float(np.sqrt(np.mean((base_dps - meas) ** 2)))
         theta = np.concatenate([self.theta0[:N_BASE], values[: self._n_eff]])
-        theta[_FLICK_END] = self.data.force.flick_end(float(theta[LAG_INDEX]))
+        nu_values = dict(zip(self.nu_names, (float(v) for v in values[self._n_eff :]), strict=True))
+        theta[_FLICK_END] = self.data.force.flick_end(nu_values, float(theta[LAG_INDEX]))
         n_res = len(resid)
         return FitResult(
             effects=tuple(effects),

@@ -64,8 +64,10 @@ def synthetic_case(
     fs_hz: float = 200.0,
     model: str = "rigid",
     values: dict[str, float] | None = None,
+    **recorder: object,
 ) -> SyntheticCase:
-    """One seeded flip of the paper's board with the given effects hidden in it."""
+    """One seeded flip of the paper's board with the given effects hidden in it
+    (``recorder``: `sensing.recorder.RecorderConfig` fields to change)."""
     from sensing.recorder import RecorderConfig, record, truth_from_model
 
     rng = np.random.default_rng(seed)
@@ -85,7 +87,7 @@ def synthetic_case(
     truth = truth_from_model(
         exp, model, theta=theta, force=(force_fn, [start, start + dur]), t_end_s=start + 0.42, fs_hz=2000.0
     )
-    cfg = RecorderConfig(fs_hz=fs_hz, gyro_noise_dps=noise_dps)
+    cfg = RecorderConfig(fs_hz=fs_hz, gyro_noise_dps=noise_dps, **recorder)
     rec = record(truth, cfg, rng, source=f"<synthetic seed {seed}: {', '.join(effects) or 'base'}>")
     # the recorder prepends its rest: the true effect times move with it
     shifted = {
