@@ -213,3 +213,16 @@ def test_tilt_relevels_after_a_flight_the_gyro_could_not_follow():
     assert np.median(incl_gyro[late]) > 10.0
     # at rest the accelerometer gives the tilt to its noise (0.004 g ~ 0.2 deg per sample)
     assert np.max(incl[late]) < 0.5
+
+
+def test_whole_flight_saturated_is_rebuilt_from_euler_equations():
+    # 16 N: ~2700 deg/s, x clipped on every flight sample; the clipped rate is recovered from
+    # the measured y, z rates through the torque-free Euler equations (derivatives over +-3 ms)
+    exp = experiment(16.0)
+    truth = truth_from_model(exp)
+    rec, q_true, rest, ev, flight = synthetic(truth, 500.0, 9)
+    assert rec.gyro_saturated[flight & (rec.time_s > ev.flight_start_s)].any(axis=1).all()
+    err = attitude_error_deg(estimate(rec, exp, "ekf", rest, ev).quat, q_true)
+    err_gyro = attitude_error_deg(estimate(rec, exp, "gyro", rest, ev).quat, q_true)
+    assert rms(err_gyro[flight]) > 20.0
+    assert rms(err[flight]) < 2.0
