@@ -247,6 +247,61 @@ def integrate(
     return np.vstack([np.asarray(x0, float)[None, :], xs.T])
 
 
+#: flips integrated side by side in one compiled step function: independent instruction streams
+#: keep the core busy while one flip's RK4 stages wait on each other (~1.3x, same numbers)
+BATCH_WIDTH = 4
+
+
+@lru_cache(maxsize=8)
+def _wide_step(model_name: str, width: int, neutral_effects: bool) -> ca.Function:
+    """``width`` independent copies of the RK4 step in one Function:
+    ``(x (nx x W), F0, Fm, F1 (1 x W), t0, h, theta (ntheta x W)) -> xn (nx x W)``."""
+    step = neutral_step(model_name) if neutral_effects else get_model(model_name).step
+    nx = step.size1_in(0)
+    x = ca.SX.sym("x", nx, width)
+    f0, fm, f1 = (ca.SX.sym(n, 1, width) for n in ("F0", "Fm", "F1"))
+    t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
+    theta = ca.SX.sym("theta", LAYOUT.size, width)
+    cols = [step(x[:, j], f0[j], fm[j], f1[j], t0, h, theta[:, j]) for j in range(width)]
+    args, names = [x, f0, fm, f1, t0, h, theta], step.name_in()
+    try:
+        return ca.Function("step_wide", args, [ca.horzcat(*cols)], names, ["xn"], {"cse": True})
+    except RuntimeError:  # older CasADi without the option
+        return ca.Function("step_wide", args, [ca.horzcat(*cols)], names, ["xn"])
+
+
+@lru_cache(maxsize=32)
+def _wide_batch_function(
+    model_name: str,
+    steps: int,
+    select: tuple[int, ...],
+    batch: int,
+    width: int,
+    threads: int,
+    compiled: bool,
+    neutral_effects: bool,
+) -> ca.Function:
+    """``(x0 (nx x B), F (3 x N), t0, h, theta (ntheta x B), fscale (1 x B)) -> X`` with
+    ``batch`` a multiple of ``width * threads``; X holds, per group of ``width`` flips, the
+    selected knots in order, each as ``width`` columns (nx x B*K)."""
+    nx = get_model(model_name).nx
+    acc = _wide_step(model_name, width, neutral_effects).mapaccum("acc", steps)
+    x0 = ca.MX.sym("x0", nx, width)
+    forces = ca.MX.sym("F", 3, steps)
+    t0 = ca.MX.sym("t0", 1, steps)
+    h = ca.MX.sym("h", 1, steps)
+    theta = ca.MX.sym("theta", LAYOUT.size, width)
+    fscale = ca.MX.sym("fscale", 1, width)
+    # per step the W flips' forces, step-major: (W x N) flattened column-major
+    fs = [ca.reshape(ca.mtimes(fscale.T, forces[i, :]), 1, width * steps) for i in range(3)]
+    xs = acc(x0, fs[0], fs[1], fs[2], t0, h, ca.repmat(theta, 1, steps))
+    xs = ca.horzcat(*[x0 if k == 0 else xs[:, (k - 1) * width : k * width] for k in select])
+    group = ca.Function("traj_wide", [x0, forces, t0, h, theta, fscale], [xs])
+    groups = batch // width
+    inner = _maybe_compile(group.map("chunk", "serial", groups // threads, [1, 2, 3], []), compiled)
+    return inner if threads == 1 else inner.map("batch", "thread", threads, [1, 2, 3], [])
+
+
 def integrate_batch(
     model: Model,
     x0: np.ndarray,
@@ -264,20 +319,40 @@ def integrate_batch(
     the force pattern per flip (default 1).  Returns the states at the knots
     ``select``: array (B, len(select), nx).
     """
-    thetas = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, float)))
+    thetas = np.atleast_2d(np.asarray(thetas, float))
     b = thetas.shape[0]
     sel = tuple(int(k) for k in select)
-    # every effect off (the common case of a batch): the specialised, leaner step, same numbers
-    fn = batch_function(model.name, grid.steps, sel, b, threads, compiled, effects_neutral(thetas))
     x0 = np.asarray(x0, float)
-    x0b = np.tile(x0[None, :], (b, 1)) if x0.ndim == 1 else np.ascontiguousarray(x0)  # (B, nx)
+    x0b = np.tile(x0[None, :], (b, 1)) if x0.ndim == 1 else np.asarray(x0).reshape(b, model.nx)
     fsc = np.ones(b) if fscale is None else np.asarray(fscale, float).reshape(b)
-    forces = np.asarray(forces, float)
-    out = _call_buffered(fn, [x0b.T, forces, grid.t0_s[None, :], grid.h_s[None, :], thetas.T, fsc[None, :]])
-    if out is not None:  # column-major (nx, B*K) is row-major (B*K, nx)
-        return out.reshape(b, len(sel), model.nx)
-    res = np.asarray(fn(x0b.T, forces, grid.t0_s[None, :], grid.h_s[None, :], thetas.T, fsc[None, :]))
-    return res.reshape(model.nx, b, len(sel)).transpose(1, 2, 0)
+    # groups of BATCH_WIDTH flips side by side (small batches one by one), split over the threads;
+    # the batch is padded with copies of its last flip to fill the groups
+    threads = max(1, int(threads))
+    width = BATCH_WIDTH if b >= BATCH_WIDTH * threads else 1
+    threads = min(threads, b)
+    unit = width * threads
+    padded = -(-b // unit) * unit
+    pad = np.r_[np.arange(b), np.full(padded - b, b - 1)]
+    thetas_p, x0_p, fsc_p = (np.ascontiguousarray(a[pad]) for a in (thetas, x0b, fsc))
+    # every effect off (the common case of a batch): the specialised, leaner step, same numbers
+    fn = _wide_batch_function(
+        model.name, grid.steps, sel, padded, width, threads, compiled, effects_neutral(thetas)
+    )
+    args = [
+        x0_p.T,
+        np.asarray(forces, float),
+        grid.t0_s[None, :],
+        grid.h_s[None, :],
+        thetas_p.T,
+        fsc_p[None, :],
+    ]
+    out = _call_buffered(fn, args)
+    if out is None:  # no buffer API: through a DM
+        out = np.asarray(fn(*args)).T
+    # columns: group, knot, flip within the group
+    k = len(sel)
+    out = out.reshape(padded // width, k, width, model.nx).transpose(0, 2, 1, 3).reshape(padded, k, model.nx)
+    return out[:b]
 
 
 def _call_buffered(fn: ca.Function, args: Sequence[np.ndarray]) -> np.ndarray | None:

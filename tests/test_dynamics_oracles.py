@@ -481,14 +481,15 @@ def test_pulse_on_a_split_grid_is_constant_within_every_step(start, duration, ma
     [("rigid", True, True), ("rigid", False, False), ("paper", False, True), ("paper", False, False)],
 )
 def test_batch_integration_equals_single_flips(model, compiled, neutral):
-    """`integrate_batch` (threads, per-flip theta, x0 and force scale, selected knots, the
-    specialised step when every effect is neutral) gives each flip's `integrate` result.
+    """`integrate_batch` (threads, groups of flips side by side, per-flip theta, x0 and force
+    scale, selected knots, the specialised step when every effect is neutral) gives each flip's
+    `integrate` result.
     Tolerance 1e-10 (state units): compiled C may contract a*b+c into one rounding (FMA), so the
     two paths agree to rounding, not bit for bit."""
     from dynamics.integrators import effects_neutral, integrate_batch
 
     rng = np.random.default_rng(7)
-    b = 6
+    b = 11  # not a multiple of the group width times the threads: the padding is exercised
     exp = default_experiment()
     base = theta_for(exp, () if neutral else ("rebound", "air_drag"), None, model)
     thetas = np.tile(base, (b, 1))
@@ -503,6 +504,9 @@ def test_batch_integration_equals_single_flips(model, compiled, neutral):
     select = (0, *grid.out_index[5::5])
     out = integrate_batch(m, x0, grid, forces, thetas, select, fscale, compiled=compiled)
     assert out.shape == (b, len(select), m.nx)
+    # one thread, or a batch too small for groups, gives the same
+    one = integrate_batch(m, x0[:3], grid, forces, thetas[:3], select, fscale[:3], compiled=False, threads=1)
+    assert np.max(np.abs(one - out[:3])) < 1e-10
     for k in range(b):
         xs = integrate(m, x0[k], grid, forces * fscale[k], thetas[k])
         assert np.max(np.abs(out[k] - xs[list(select)])) < 1e-10
