@@ -54,7 +54,8 @@ class EkfConfig:
     is re-levelled from gravity; ``inertial_lowpass_s``: in motion (outside the
     quasi-static samples and the flip window) the gravity direction comes from
     the accelerometer low-passed with this time constant in the gyro-integrated
-    frame, with noise ``lowpass_sigma_g`` (None: no updates in motion); ``acc_sigma_g``: noise of the
+    frame, with noise ``lowpass_sigma_g`` (None: no updates in motion; never
+    used on a flip, i.e. when events are given); ``acc_sigma_g``: noise of the
     gravity direction (g, ~rad) at exactly 1 g, growing by ``deviation_gain``
     times the deviation; ``gyro_noise_dps``: per-sample gyro noise (None: the
     rest noise, at least ``min_gyro_noise_dps``); ``bias_walk_dps_per_sqrt_s``:
@@ -342,15 +343,14 @@ def ekf_attitude(
     for i, v in enumerate(diag):
         x0[7 + ekf_kernel._IDX[(i, i)]] = v
     noise = (float(sig_g), float(np.radians(cfg.bias_walk_dps_per_sqrt_s)), cfg.innovation_chi2, cfg.reset_s)
-    if cfg.inertial_lowpass_s is not None:
+    # the low-passed reference is for motion without free fall; in a flip recording (events
+    # given) the flight's 0 g and the flick would leak into it, and rest/landing suffice
+    if cfg.inertial_lowpass_s is not None and events is None:
         # gyro only: the frame the accelerometer is low-passed in
         sd = ekf_kernel.run_strapdown(x0[0:4], np.hstack([u[:, 0:7], acc_c]), compiled=cfg.compiled)
         a_low = inertial_lowpass(sd[:, 0:4], sd[:, 4:7], cfg.inertial_lowpass_s, rec.fs_hz)
         low_dev = np.abs(np.linalg.norm(a_low, axis=1) - 1.0)
         loose = ~use & (low_dev < cfg.gate_g) & ~rec.acc_saturated.any(axis=1)
-        if events is not None:
-            end = events.landing_s + cfg.settle_s if events.landing_s is not None else np.inf
-            loose &= ~((t >= events.flick_start_s) & (t < end))
         u[loose, 7:10] = a_low[loose] / np.linalg.norm(a_low[loose], axis=1, keepdims=True)
         u[loose, 10] = cfg.lowpass_sigma_g**2
         u[loose, 11] = 1.0
