@@ -127,8 +127,9 @@ def _maybe_compile(fn: ca.Function, compiled: bool) -> ca.Function:
     if not compiled:
         return fn
     try:
+        args = fn.mx_in()  # one set of symbols: a Map's mx_in() makes fresh ones per call
         return ca.Function(
-            fn.name() + "_jit", fn.mx_in(), fn.call(fn.mx_in()), fn.name_in(), fn.name_out(), _jit_options()
+            fn.name() + "_jit", args, fn.call(args), fn.name_in(), fn.name_out(), _jit_options()
         )
     except RuntimeError:  # no working C compiler: the virtual machine is exact, only slower
         return fn
