@@ -105,10 +105,10 @@ class ForceModel:
             return ca.vertcat(*rows)
         start = self.pulse_start_s + lag
         end = self.record_end_s + lag
-        a = ca.DM(np.asarray(t0_s, float)).T
-        b = ca.DM(np.asarray(t0_s + h_s, float)).T
+        a, h = _row(t0_s), _row(h_s)
+        b = a + h
         overlap = ca.fmax(0, ca.fmin(b, end) - ca.fmax(a, start))
-        mean = nu["pulse.force_N"] * overlap / ca.DM(np.asarray(h_s, float)).T
+        mean = nu["pulse.force_N"] * overlap / h
         return ca.vertcat(mean, mean, mean)
 
     def _record_at(self, t_s: np.ndarray, shift: ca.MX) -> ca.MX:
@@ -120,7 +120,7 @@ class ForceModel:
         Gauss-Newton cycle); it changes the shape only within the unknown between-samples
         part (a fifth of a 200 Hz sample period)."""
         w = SMOOTHING_S
-        t = t_s if isinstance(t_s, ca.MX) else ca.DM(np.asarray(t_s, float)).T
+        t = _row(t_s)
         hi = self._integral(t - shift + w / 2)
         lo = self._integral(t - shift - w / 2)
         return (hi - lo) / w
@@ -154,6 +154,13 @@ class ForceModel:
         end = self.record_end_s + lag_s
         mag = values["pulse.force_N"]
         return lambda t: np.where((np.asarray(t) >= start) & (np.asarray(t) < end), mag, 0.0)
+
+
+def _row(x):
+    """A CasADi row vector from a numpy array (N,) or a CasADi row (1, N)."""
+    if isinstance(x, ca.MX | ca.DM):
+        return x
+    return ca.DM(np.asarray(x, float).ravel()).T
 
 
 def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:

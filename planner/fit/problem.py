@@ -510,7 +510,7 @@ class FitSession:
             measured_dps=meas,
             fitted_dps=fitted,
             base_dps=base_dps,
-            fixed=tuple(sorted(fixed)),
+            fixed=tuple(n for n in report if n not in free_names),
             stderr_scale=cov.stderr_scale,
             starts=n_starts,
             source=str(getattr(self.rec, "source", "")),

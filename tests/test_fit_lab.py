@@ -1,0 +1,109 @@
+"""``kickflip fit`` on the lab flip of the seed paper: the paper's story, the JSON contract, bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from dynamics.effects import LAYOUT
+from planner.cli import main
+from planner.fit import FitSession
+from sensing.data import lab_paths, load_lab
+
+
+@pytest.fixture(scope="module")
+def session():
+    rec, exp = load_lab("flip-5N")
+    return FitSession(rec, exp)
+
+
+@pytest.fixture()
+def lab(tmp_path):
+    csv, toml = lab_paths("flip-5N")
+    dst = tmp_path / "flip.csv"
+    shutil.copy(csv, dst)
+    shutil.copy(toml, tmp_path / "flip.toml")
+    return dst
+
+
+def test_paper_story_base_model_misses_then_two_extensions_reach_the_noise(session):
+    base = session.base()
+    both = session.fit(("rebound", "table_contact"))
+    # the base model has no table edge holding pitch and no deck rebound: the paper's Figure 11
+    # shows it far off (pitch rates of hundreds of deg/s that the board never had)
+    assert base.rms_dps > 0.10 * base.peak_roll_dps
+    # the paper's corrected model was within +-5 %; the fitted one must be well inside that
+    assert both.rms_dps < 0.01 * both.peak_roll_dps
+    assert both.rms_dps < base.rms_dps / 10
+    # pitch and yaw are at the gyro noise measured at rest (2x: the remaining roll misfit couples in)
+    for k in (1, 2):
+        assert both.rms_per_axis_dps[k] < 2 * both.noise_dps[k]
+    # physics: the rebound adds to the roll (same sign as the flick's negative roll rate); the board
+    # leaves the table after the flick started and within 0.1 s of its end
+    assert both.params["rebound.torque_Nm"] < 0
+    assert 0.298 < both.params["table_contact.release_s"] < 0.331 + 0.1
+    assert both.baseline_rms_dps == pytest.approx(base.rms_dps)
+    assert both.fixed == ("force.end_s",)  # held at its falling-edge estimate
+    for name, se in both.stderr.items():
+        assert name in both.fixed or (np.isfinite(se) and se > 0), name
+
+
+def test_adding_an_effect_never_fits_worse_than_the_base(session):
+    base = session.base()
+    for effect in ("gyro_scale", "force_lag"):
+        r = session.fit((effect,), strict=False)
+        # nested models: the effect at its neutral value is the base model
+        assert r.cost <= base.cost * (1 + 1e-6)
+
+
+def test_cli_fit_writes_the_spec_json_and_a_plot(lab, tmp_path, capsys):
+    before = lab.read_bytes()
+    out, fig = tmp_path / "fit.json", tmp_path / "fit.png"
+    assert (
+        main(["fit", str(lab), "--effects", "rebound,table_contact", "--json", str(out), "--plot", str(fig)])
+        == 0
+    )
+    assert lab.read_bytes() == before
+    data = json.loads(out.read_text())
+    for key in ("effects", "params", "stderr", "rms_dps", "baseline_rms_dps"):
+        assert key in data
+    assert data["effects"] == ["rebound", "table_contact"]
+    effect_params = [k for k in data["params"] if not k.startswith("force.")]
+    assert sorted(effect_params) == ["rebound.decay_s", "rebound.torque_Nm", "table_contact.release_s"]
+    assert all(k in LAYOUT.index for k in effect_params)
+    assert set(data["stderr"]) == set(data["params"])
+    assert data["rms_dps"] < data["baseline_rms_dps"] / 10
+    assert fig.stat().st_size > 20_000
+    assert "rebound.torque_Nm" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--effects", "warp_drive"],
+        ["--effects", "gyroscopic_coupling"],  # paper model only
+        ["--starts", "0"],
+    ],
+)
+def test_cli_fit_bad_input_is_exit_2_one_line(lab, capsys, args):
+    assert main(["fit", str(lab), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("kickflip: error:")
+
+
+def test_cli_fit_missing_recording_is_exit_2(tmp_path, capsys):
+    assert main(["fit", str(tmp_path / "none.csv"), "--effects", "rebound"]) == 2
+    assert capsys.readouterr().err.startswith("kickflip: error:")
+
+
+def test_cli_fit_solver_failure_is_exit_1_with_advice(lab, capsys, monkeypatch):
+    import planner.fit.problem as problem
+
+    # an iteration budget no fit can meet: IPOPT stops with Maximum_Iterations_Exceeded
+    monkeypatch.setitem(problem.IPOPT_OPTIONS, "max_iter", 1)
+    assert main(["fit", str(lab), "--effects", "rebound"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Maximum_Iterations_Exceeded" in err[0] and "try" in err[0]
