@@ -282,9 +282,8 @@ def _wide_batch_function(
     compiled: bool,
     neutral_effects: bool,
 ) -> ca.Function:
-    """``(x0 (nx x B), F (3 x N), t0, h, theta (ntheta x B), fscale (1 x B)) -> X`` with
-    ``batch`` a multiple of ``width * threads``; X holds, per group of ``width`` flips, the
-    selected knots in order, each as ``width`` columns (nx x B*K)."""
+    """``(x0 (nx x B), F (3 x N), t0, h, theta (ntheta x B), fscale (1 x B)) -> X (nx x B*K)``
+    with ``batch`` a multiple of ``width * threads``: flip after flip, its selected knots in order."""
     nx = get_model(model_name).nx
     acc = _wide_step(model_name, width, neutral_effects).mapaccum("acc", steps)
     x0 = ca.MX.sym("x0", nx, width)
@@ -296,7 +295,10 @@ def _wide_batch_function(
     # per step the W flips' forces, step-major: (W x N) flattened column-major
     fs = [ca.reshape(ca.mtimes(fscale.T, forces[i, :]), 1, width * steps) for i in range(3)]
     xs = acc(x0, fs[0], fs[1], fs[2], t0, h, ca.repmat(theta, 1, steps))
-    xs = ca.horzcat(*[x0 if k == 0 else xs[:, (k - 1) * width : k * width] for k in select])
+    # flip-major output, as the caller wants it (the copy is cheaper here, in the threads)
+    xs = ca.horzcat(
+        *[x0[:, j] if k == 0 else xs[:, (k - 1) * width + j] for j in range(width) for k in select]
+    )
     group = ca.Function("traj_wide", [x0, forces, t0, h, theta, fscale], [xs])
     groups = batch // width
     inner = _maybe_compile(group.map("chunk", "serial", groups // threads, [1, 2, 3], []), compiled)
@@ -350,10 +352,7 @@ def integrate_batch(
     out = _call_buffered(fn, args)
     if out is None:  # no buffer API: through a DM
         out = np.asarray(fn(*args)).T
-    # columns: group, knot, flip within the group
-    k = len(sel)
-    out = out.reshape(padded // width, k, width, model.nx).transpose(0, 2, 1, 3).reshape(padded, k, model.nx)
-    return out[:b]
+    return out.reshape(padded, len(sel), model.nx)[:b]
 
 
 def _call_buffered(fn: ca.Function, args: Sequence[np.ndarray]) -> np.ndarray | None:
