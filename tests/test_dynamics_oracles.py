@@ -146,10 +146,10 @@ def test_energy_and_world_momentum_conserved_in_free_flight(flick):
     """After the flick (no torque, gravity acts at the centre of mass) kinetic energy and the
     world-frame angular momentum stay constant: relative drift < 1e-9 over the flight.
 
-    Step 0.1 ms: RK4's relative drift per unit time is ~ omega (omega h)^4, i.e. over 0.4 s at
-    omega <= 20 rad/s about 8 * (2e-3)^4 ~ 1e-10, 10x below the bound; at the default 1 ms it
-    would be ~1e-6, so this is a test of the equations (gyroscopic term, quaternion kinematics),
-    not a claim about the default step."""
+    Step 0.1 ms: RK4's relative drift per unit time is ~ omega (omega h)^4; measured over the
+    flight: energy <= 6e-14, momentum <= 2e-12 at 0.1 ms, but momentum up to 2e-8 at the default
+    1 ms (tilted flick), above the bound.  So this tests the equations (gyroscopic term,
+    quaternion kinematics), not the default step."""
     exp = default_experiment()
     f = FLICKS[flick]
     if f:
@@ -307,15 +307,15 @@ def test_pure_roll_flick_paper_equals_rigid_and_obeys_first_integral():
 
     During the flick I p' = -y F cos(roll) (the force stays vertical in the world), whose first
     integral from rest is p^2 = -2 y F sin(roll) / Ix.  Tolerances: the rigid model integrates a
-    quaternion, the paper model the angle itself; the two RK4 discretisations differ by
-    ~(p h)^4 ~ 1e-7 rad at 1 ms and p = 15 rad/s, so 1e-4 deg and 1e-3 deg/s are safe; the first
-    integral is met to RK4 accuracy (~1e-8 relative) at the flick end."""
+    quaternion, the paper model the angle itself; the two RK4 discretisations differ by at most
+    ~(p h)^4 ~ 5e-8 rad at 1 ms and p = 15 rad/s (measured: 5e-9 deg, 7e-9 deg/s), so 1e-6 deg and
+    1e-6 deg/s are safe; the first integral is met to RK4 accuracy at the flick end."""
     y, f_n = 0.0425, 5.0
     exp = default_experiment().with_flick(point_m=(0.0, y, 0.0), force_N=f_n)
     rigid = simulate(exp, "rigid")
     paper = simulate(exp, "paper")
-    assert np.max(np.abs(rigid.euler_deg - paper.euler_deg)) < 1e-4
-    assert np.max(np.abs(rigid.rates_dps - paper.rates_dps)) < 1e-3
+    assert np.max(np.abs(rigid.euler_deg - paper.euler_deg)) < 1e-6
+    assert np.max(np.abs(rigid.rates_dps - paper.rates_dps)) < 1e-6
     assert np.max(np.abs(rigid.euler_deg[:, 1:])) < 1e-6 and np.max(np.abs(rigid.rates_dps[:, 1:])) < 1e-6
     assert rigid.euler_deg[-1, 0] < -300  # close to a full kickflip (the roll is negative)
 
