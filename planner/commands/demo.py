@@ -265,14 +265,18 @@ def stage_attitude(demo: Demo) -> None:
             for name in (DEFAULT_FILTER, "complementary")
         }
         out[f.name] = atts
+        # a third opinion that trusts no accelerometer at all: bias-corrected gyro integration
+        gyro = estimate(f.rec, f.exp, "gyro", rest=f.rest, events=f.events)
         t_end = _flight_end_s(f)
-        a_def, a_pap = (_angle_at(atts[n], t_end) for n in (DEFAULT_FILTER, "complementary"))
+        a_def, a_pap, a_gyr = (
+            _angle_at(a, t_end) for a in (atts[DEFAULT_FILTER], atts["complementary"], gyro)
+        )
         rows.append(
             (
                 f.name,
                 f"{a_def[0]:.1f} / {a_def[1]:.1f} / {a_def[2]:.1f}",
                 f"{a_pap[0]:.1f} / {a_pap[1]:.1f} / {a_pap[2]:.1f}",
-                f"{abs(a_def[0] - a_pap[0]):.1f}",
+                f"{a_gyr[0]:.1f} / {a_gyr[1]:.1f} / {a_gyr[2]:.1f}",
             )
         )
         figures.append(
@@ -288,9 +292,9 @@ def stage_attitude(demo: Demo) -> None:
     table = markdown_table(
         (
             "recording",
-            f"{DEFAULT_FILTER}: roll / pitch / yaw before landing (deg)",
+            f"{DEFAULT_FILTER} (default): roll / pitch / yaw before landing (deg)",
             "paper's complementary filter (deg)",
-            "roll difference (deg)",
+            "gyro integration only (deg)",
         ),
         rows,
     )
@@ -300,7 +304,9 @@ def stage_attitude(demo: Demo) -> None:
             (
                 f"The default filter ({DEFAULT_FILTER}) beside the seed paper's complementary filter "
                 "(alpha = 0.96), which trusts the accelerometer even in free flight, where it reads about "
-                "0 g. Angles are ZYX, roll and yaw unwrapped, at the last sample before the landing impact.",
+                "0 g. Angles are ZYX, roll and yaw unwrapped, at the last sample before the landing impact; "
+                "the bias-corrected gyro integration alone (no accelerometer) is a third opinion over a "
+                "flight this short.",
             ),
             (table,),
             tuple(figures),
