@@ -256,9 +256,14 @@ def accel_gate(
 
 def _rotate_back(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``R(q)^T v`` for unit quaternions (N, 4) and vectors (N, 3), without building matrices."""
-    w, u = q[:, :1], -q[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    w, ux, uy, uz = q[:, 0], -q[:, 1], -q[:, 2], -q[:, 3]
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+    # t = 2 u x v; v' = v + w t + u x t (explicit components: np.cross is slow on long arrays)
+    tx, ty, tz = 2 * (uy * vz - uz * vy), 2 * (uz * vx - ux * vz), 2 * (ux * vy - uy * vx)
+    return np.stack(
+        [vx + w * tx + uy * tz - uz * ty, vy + w * ty + uz * tx - ux * tz, vz + w * tz + ux * ty - uy * tx],
+        axis=1,
+    )
 
 
 def inertial_lowpass(q: np.ndarray, a_frame: np.ndarray, tau_s: float, fs_hz: float) -> np.ndarray:
