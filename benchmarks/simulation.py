@@ -255,16 +255,23 @@ def errors(states: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
 # ----------------------------------------------------------------------------- timing
 
 
-def interleaved_medians(jobs: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median wall time of each job over ``repeats`` rounds; each round runs every job once, so
-    a change in machine load affects all methods alike."""
-    times: dict[str, list[float]] = {name: [] for name in jobs}
+def interleaved_medians(
+    jobs: dict[str, Callable[[], object]], repeats: int
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Median wall time and median process CPU time (all threads) of each job over ``repeats``
+    rounds; each round runs every job once, so a change in machine load affects all alike."""
+    wall: dict[str, list[float]] = {name: [] for name in jobs}
+    cpu: dict[str, list[float]] = {name: [] for name in jobs}
     for _ in range(repeats):
         for name, job in jobs.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             job()
-            times[name].append(time.perf_counter() - t0)
-    return {name: float(np.median(v)) for name, v in times.items()}
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    return (
+        {name: float(np.median(v)) for name, v in wall.items()},
+        {name: float(np.median(v)) for name, v in cpu.items()},
+    )
 
 
 def _grid(step_s: float):
@@ -352,10 +359,11 @@ def run(quick: bool) -> str:
     t_out = output_times(T_END_S, FS_OUT_HZ)
     ref = reference(sample, t_out)
 
-    # 1. RK4 step: error vs step on the sample (CasADi compiled; the numpy RK4 is the same scheme)
+    # 1. RK4 step: error vs step on the sample (the CasADi VM; compiled code and the numpy RK4 are
+    #    the same scheme, equal to rounding, as the errors at the chosen step below show)
     step_rows, rk4_errors = [], {}
     for ms in STEPS_MS:
-        err = errors(casadi_batch(sample, ms * 1e-3, compiled=True), ref)
+        err = errors(casadi_batch(sample, ms * 1e-3, compiled=False), ref)
         rk4_errors[ms] = err
         steps = _grid(ms * 1e-3)[1].steps
         step_rows.append(f"| {ms:g} | {steps} | {err[0]:.2e} | {err[1]:.2e} |")
@@ -376,12 +384,12 @@ def run(quick: bool) -> str:
     # 3. errors of the batch methods at the chosen step, and a first (compiling) call
     sub_scipy, sub_vm = flips.subset(n_scipy), flips.subset(n_vm)
     t0 = time.perf_counter()
-    casadi_batch(flips, step_s, compiled=True)
+    full = casadi_batch(flips, step_s, compiled=True)
     compile_s = time.perf_counter() - t0
     casadi_batch(flips, step_s, compiled=True, model="paper")
     casadi_batch(sub_vm, step_s, compiled=False)
     _, grid, _ = _grid(step_s)
-    err_batch = errors(casadi_batch(sample, step_s, compiled=True), ref)
+    err_batch = errors(full[:n_ref], ref)  # the sample is the batch's first flips
     err_vm = errors(casadi_batch(sample, step_s, compiled=False), ref)
     err_np = errors(rk4_numpy(sample, grid.t_s, grid.out_index), ref)
     rtol_rk45, err_rk45 = scipy_choice["RK45"]
@@ -402,7 +410,9 @@ def run(quick: bool) -> str:
     }
     for method, (rtol, _) in scipy_choice.items():
         jobs[f"scipy_{method}"] = _scipy_loop(sub_scipy, t_out, method, rtol)
-    med = interleaved_medians(jobs, repeats)
+    load_before = os.getloadavg()[0]
+    med, med_cpu = interleaved_medians(jobs, repeats)
+    load_after = os.getloadavg()[0]
     counts = {
         "batch": n_flips,
         "batch_paper": n_flips,
@@ -412,8 +422,10 @@ def run(quick: bool) -> str:
         **{f"scipy_{m}": n_scipy for m in scipy_choice},
     }
     rate = {k: counts[k] / med[k] for k in jobs}
+    cpu_us = {k: med_cpu[k] / counts[k] * 1e6 for k in jobs}
     best = max(scipy_choice, key=lambda m: rate[f"scipy_{m}"])
     base = rate[f"scipy_{best}"]
+    base_cpu = med_cpu[f"scipy_{best}"] / counts[f"scipy_{best}"] * 1e6
 
     rows = [
         ("CasADi compiled batch (`integrate_batch`), rigid", "batch", f"{step_ms:g} ({n_steps})", err_batch),
@@ -449,7 +461,7 @@ def run(quick: bool) -> str:
         "the quaternions). Rate errors are the largest over all samples and flips; the MPU6050's "
         "noise is 0.05 deg/s.",
         "",
-        "### RK4 error vs step (CasADi compiled, model rigid)",
+        "### RK4 error vs step (CasADi, model rigid)",
         "",
         "| max step (ms) | steps per flip | max end-attitude error (deg) | max rate error (deg/s) |",
         "|---|---|---|---|",
@@ -462,28 +474,31 @@ def run(quick: bool) -> str:
         "### Throughput at matched accuracy",
         "",
         "| method | flips timed | step, ms (steps) | max end-attitude error (deg) | max rate error (deg/s) "
-        "| flips/s | vs scipy loop |",
-        "|---|---|---|---|---|---|---|",
+        "| flips/s | vs scipy loop | CPU time per flip (us) | CPU vs scipy loop |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, key, step, e in rows:
         es = ("-", "-") if e is None else (f"{e[0]:.2e}", f"{e[1]:.2e}")
         lines.append(
             f"| {name} | {counts[key]:,} | {step} | {es[0]} | {es[1]} | {_fmt(rate[key])} "
-            f"| {rate[key] / base:.1f}x |"
+            f"| {rate[key] / base:.1f}x | {_fmt(cpu_us[key])} | {base_cpu / cpu_us[key]:.1f}x |"
         )
     lines += [
         "",
         f"Baseline (1.0x): the faster scipy loop ({best}, loosest rtol meeting the target, atol = rtol/100, "
         "a hand-written float right-hand side, integrated piecewise between the pulse edges). Loops are "
         "timed on a subset and scaled to flips/s (the time per flip does not depend on the count). "
-        f"Timings: medians of {repeats} interleaved rounds (each round runs every method once).",
+        f"Timings: medians of {repeats} interleaved rounds (each round runs every method once). "
+        f"Machine load average (1 min) before / after the timings: {load_before:.1f} / {load_after:.1f} "
+        "on 2 cores (other work on the machine slows every method; the ratios are less affected).",
         "",
         f"**Compiled batch: {_fmt(compiled_rate)} flips/s = {compiled_rate / base:.0f}x the scipy loop** "
+        f"in wall time; {base_cpu / cpu_us['batch']:.0f}x less CPU time per flip "
         f"(targets: >= 10,000 flips/s and >= 150x). First call (C code generation and compilation): "
         f"{compile_s:.1f} s, not included. With every effect neutral the batch uses the specialised "
         "step (`dynamics.integrators.neutral_step`). The paper model is slower per step: its rotation "
         f"matrix costs six sin/cos per evaluation. Library default step `DEFAULT_MAX_STEP_S` = "
-        f"{DEFAULT_MAX_STEP_S * 1e3:g} ms (chosen for the effects, see the test suite's step study).",
+        f"{DEFAULT_MAX_STEP_S * 1e3:g} ms (chosen for the effects, see below).",
     ]
     lines += [
         "",
