@@ -59,6 +59,9 @@ def make_grid(
     if t_out.ndim != 1 or len(t_out) < 2 or np.any(np.diff(t_out) <= 0):
         raise ValueError("output times must be strictly increasing, at least two")
     bp = np.asarray([b for b in breakpoints_s if t_out[0] < b < t_out[-1]], float)
+    # a breakpoint within 1 ns of an output time is that output time (outputs stay exact)
+    if len(bp):
+        bp = bp[np.min(np.abs(bp[:, None] - t_out[None, :]), axis=1) > 1e-9]
     knots = np.unique(np.concatenate([t_out, bp]))
     # merge knots closer than 1 ns (floating-point duplicates)
     keep = np.concatenate([[True], np.diff(knots) > 1e-9])
