@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.special import ellipj
 
@@ -429,6 +429,8 @@ TIMES = st.lists(st.floats(0.0, 1.0), min_size=2, max_size=15, unique=True)
 
 @settings(max_examples=150, deadline=None)
 @given(TIMES, st.lists(st.floats(-0.2, 1.2), max_size=6), st.floats(1e-3, 0.2))
+# found by hypothesis: a breakpoint 1e-16 s before the last output time used to replace it
+@example(t_out=[0.0, 1.0], breakpoints=[0.9999999999999999], max_step=0.125)
 def test_make_grid_invariants(t_out, breakpoints, max_step):
     t_out = np.sort(np.array(t_out))
     assume(np.min(np.diff(t_out)) > 1e-6)
