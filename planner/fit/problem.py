@@ -97,7 +97,10 @@ class FitSession:
     """The calibration NLP of one recording, built once, solved for any set of effects.
 
     ``rest``/``events`` default to `sensing.rest.calibrate_rest` and
-    `sensing.events.detect_events` of the recording.
+    `sensing.events.detect_events` of the recording.  ``jit`` compiles each NLP to C
+    (about 4x faster iterations, but 20-30 s of compiling per NLP size on this machine:
+    only worth it for hundreds of fits of one recording).  ``fit_flick_end`` frees the
+    flick end (rebound onset) within its sample interval when rebound is fitted.
     """
 
     def __init__(
@@ -148,7 +151,9 @@ class FitSession:
         tn = d.node_time_s
         n_int = len(tn) - 1
         dt = np.diff(tn)
-        nsub = max(1, int(np.ceil(dt.max() / self._max_step - 1e-9)))
+        # substeps per sample interval from the median interval (with 1 ms jitter the rare
+        # longest intervals take slightly longer substeps instead of slowing every one)
+        nsub = max(1, int(np.ceil(np.median(dt) / self._max_step - 1e-9)))
         knots = tn[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub + 1)[None, :]
         t0 = knots[:, :-1].ravel()
         h = np.diff(knots, axis=1).ravel()
@@ -156,7 +161,6 @@ class FitSession:
         self._nu_scale = np.array([n.scale for n in d.force.nuisances])
         self._n_eff = nth - N_BASE
 
-        xn = ca.MX.sym("X", nx, n_int)
         zth = ca.MX.sym("ztheta", nth - N_BASE)
         znu = ca.MX.sym("znu", nnu)
         theta_used, forces, t0_row, h_row = self._symbolic_inputs(zth, znu, t0, h, nsub)
@@ -169,38 +173,19 @@ class FitSession:
         acc = m.step.mapaccum("substeps", nsub)
         xend = acc(xs, f0, fm, f1, ts, hs, ca.repmat(th, 1, nsub))[:, -1]
         shoot = ca.Function("shoot", [xs, f0, fm, f1, ts, hs, th], [xend])
-        shoot_all = shoot.map("intervals", "serial", n_int, [6], [])
-
-        x_all = ca.horzcat(ca.DM(self.x0), xn)
-        x_next = shoot_all(x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used)
-        gaps = ca.vec(xn - x_next)
-
+        self._shoot_all = shoot.map("intervals", "serial", n_int, [6], [])
+        # the model inputs as one Function of (z_theta, z_nu): reused by every NLP
+        self._inputs = ca.Function("fit_inputs", [zth, znu], [theta_used, forces, t0_row, h_row])
+        self._solvers: dict[int, ca.Function] = {}
+        # nodes hold the rotational state only (rigid: q, omega; paper: angles, omega): the
+        # rotation never depends on the position and velocity (the last 6 states), so they are
+        # carried as zeros and never enter the fit (fewer variables and Jacobian columns)
+        self._n_rot = nx - 6
+        self._n_x = self._n_rot * n_int
         k = d.n_samples
         gyro = m.gyro.map(k)
         sel = [int(i) for i in d.residual_nodes]
-        rates = gyro(x_all[:, sel], ca.repmat(theta_used, 1, k))
-        resid = ca.vec((rates - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
-        w = ca.vertcat(ca.vec(xn), zth, znu)
-        # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
-        # infeasibility test is relative: fits far from the noise still terminate cleanly
-        p = ca.MX.sym("objective_scale")
-        objective = p * 0.5 * ca.sumsqr(resid)
-
-        jr = ca.jacobian(resid, w)
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", gaps.numel())
-        hess = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * p * ca.triu(jr.T @ jr)])
-        opts = {"print_time": False, "ipopt": dict(IPOPT_OPTIONS), "error_on_fail": False}
-        if self._jit:
-            from dynamics.integrators import _jit_options
-
-            opts.update(_jit_options())
-            opts["jit_options"]["flags"] = ["-O1"]
-        if self._hessian == "gauss-newton":
-            opts["hess_lag"] = hess
-        self._solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
-        self._n_w, self._n_g = w.numel(), gaps.numel()
-        self._n_x = nx * n_int
+        self._sel = sel
 
         # single shooting on the same grid: rates at the samples, all node states, residual Jacobian
         traj = m.step.mapaccum("trajectory", n_int * nsub)
@@ -221,6 +206,59 @@ class FitSession:
         self._jacobian = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid_ss, z), resid_ss])
         cost_ss = ca.sumsqr(resid_ss)
         self._cost_batch = ca.Function("fit_cost", [zth, znu], [cost_ss]).map(SCAN_POINTS, "serial")
+
+    def _solver_for(self, n_free: int) -> ca.Function:
+        """The NLP with ``n_free`` free parameters (built once per size, then cached).
+
+        Decision variables: the nodes and the free parameters ``zf``; the parameter vector
+        is ``z = z_fixed + S zf`` with ``z_fixed`` and the selection ``S`` NLP parameters, so
+        one NLP serves every effect set of that size and its derivatives carry only the free
+        columns (the constraint Jacobian, the main cost per iteration, has nx + n_free columns)."""
+        if n_free in self._solvers:
+            return self._solvers[n_free]
+        d, m = self.data, self.model
+        nr, n_int, nz = self._n_rot, self._n_int, self._n_eff + len(self.nu_names)
+        xn = ca.MX.sym("X", nr, n_int)
+        zf = ca.MX.sym("zf", n_free)
+        z_fixed = ca.MX.sym("z_fixed", nz)
+        select = ca.MX.sym("select", nz, n_free)
+        scale = ca.MX.sym("objective_scale")
+        z = z_fixed + select @ zf
+        theta_used, forces, t0_row, h_row = self._inputs(z[: self._n_eff], z[self._n_eff :])
+        x_rot = ca.horzcat(ca.DM(self.x0[:nr]), xn)
+        x_all = ca.vertcat(x_rot, ca.DM.zeros(6, n_int + 1))
+        x_next = self._shoot_all(
+            x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used
+        )
+        gaps = ca.vec(xn - x_next[:nr, :])
+        k = d.n_samples
+        rates = m.gyro.map(k)(x_all[:, self._sel], ca.repmat(theta_used, 1, k))
+        resid = ca.vec((rates - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
+        w = ca.vertcat(ca.vec(xn), zf)
+        p = ca.vertcat(scale, z_fixed, ca.vec(select))
+        # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
+        # infeasibility test is relative: fits far from the noise still terminate cleanly
+        objective = scale * 0.5 * ca.sumsqr(resid)
+        jr = ca.jacobian(resid, w)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", gaps.numel())
+        hess = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * scale * ca.triu(jr.T @ jr)])
+        opts = {
+            "print_time": False,
+            "ipopt": dict(IPOPT_OPTIONS),
+            "error_on_fail": False,
+            "show_eval_warnings": False,
+        }
+        if self._jit:
+            from dynamics.integrators import _jit_options
+
+            opts.update(_jit_options())
+            opts["jit_options"]["flags"] = ["-O1"]
+        if self._hessian == "gauss-newton":
+            opts["hess_lag"] = hess
+        solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
+        self._solvers[n_free] = solver
+        return solver
 
     def _symbolic_inputs(self, zth: ca.MX, znu: ca.MX, t0: np.ndarray, h: np.ndarray, nsub: int):
         """theta as the model sees it, the step forces and the step grid (rows, MX).
@@ -274,7 +312,7 @@ class FitSession:
     def _initial_nodes(self, z: np.ndarray) -> np.ndarray:
         """Nodes from the measured rates and the attitude integrated from them (rigid: quaternion,
         paper: Euler angles as integrated body rates); position and velocity from single shooting."""
-        d, nx = self.data, self.model.nx
+        d = self.data
         _, states = self._simulate(z[: self._n_eff], z[self._n_eff :])
         states = np.asarray(states).copy()
         w_meas = d.node_rates_rps
@@ -291,7 +329,7 @@ class FitSession:
         else:
             states[0:3, :] = self.x0[0:3][:, None] + np.cumsum(mid * dt[:, None], axis=0).T
             states[3:6, :] = w_meas[1:].T
-        return states.reshape(nx * self._n_int, order="F")
+        return states[: self._n_rot].reshape(self._n_rot * self._n_int, order="F")
 
     def _base_start(self, z: np.ndarray) -> np.ndarray:
         if self._base_w is not None:
@@ -339,19 +377,31 @@ class FitSession:
 
     # ------------------------------------------------------------------ solving
     def _solve(self, w0: np.ndarray, lo: np.ndarray, hi: np.ndarray, cost_ref: float):
-        lbx = np.concatenate([np.full(self._n_x, -np.inf), lo])
-        ubx = np.concatenate([np.full(self._n_x, np.inf), hi])
-        t = time.perf_counter()
+        """IPOPT from ``w0 = (nodes, z)``; free parameters are those with ``hi > lo``."""
+        z0 = w0[self._n_x :]
+        free = np.flatnonzero(hi > lo)
+        solver = self._solver_for(len(free))
+        select = np.zeros((len(z0), len(free)))
+        select[free, np.arange(len(free))] = 1.0
+        z_fixed = z0.copy()
+        z_fixed[free] = 0.0
         scale = 1.0 / max(cost_ref, self.data.n_samples * 3.0)
-        sol = self._solver(x0=w0, p=scale, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-        stats = self._solver.stats()
+        p = np.concatenate([[scale], z_fixed, select.ravel(order="F")])
+        lbx = np.concatenate([np.full(self._n_x, -np.inf), lo[free]])
+        ubx = np.concatenate([np.full(self._n_x, np.inf), hi[free]])
+        x0 = np.concatenate([w0[: self._n_x], np.clip(z0[free], lo[free], hi[free])])
+        t = time.perf_counter()
+        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        stats = solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        z = z_fixed.copy()
+        z[free] = x[self._n_x :]
         return (
-            np.asarray(sol["x"]).ravel(),
+            np.concatenate([x[: self._n_x], z]),
             2.0 * float(sol["f"]) / scale,
             str(stats.get("return_status", "unknown")),
             int(stats.get("iter_count", -1)),
             time.perf_counter() - t,
-            float(np.max(np.abs(np.asarray(sol["g"])))) if self._n_g else 0.0,
         )
 
     def fit(
@@ -433,7 +483,7 @@ class FitSession:
         else:
             resid = np.asarray(self._jacobian(z0[: self._n_eff], z0[self._n_eff :])[1]).ravel()
             cost_ref = float(resid @ resid)
-        w, _, status, iters, _, _ = self._solve(w0, lo, hi, cost_ref)
+        w, _, status, iters, _ = self._solve(w0, lo, hi, cost_ref)
         z = w[self._n_x :]
         resid = np.asarray(self._jacobian(z[: self._n_eff], z[self._n_eff :])[1]).ravel()
         cost = float(resid @ resid)
