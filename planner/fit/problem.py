@@ -101,6 +101,7 @@ class FitSession:
     (about 4x faster iterations, but 20-30 s of compiling per NLP size on this machine:
     only worth it for hundreds of fits of one recording).  ``fit_flick_end`` frees the
     flick end (rebound onset) within its sample interval when rebound is fitted.
+    ``ipopt`` overrides `IPOPT_OPTIONS` (e.g. ``{"max_iter": 60}``) for this session's solves.
     """
 
     def __init__(
@@ -115,8 +116,11 @@ class FitSession:
         hessian: str = "gauss-newton",
         jit: bool = False,
         fit_flick_end: bool = False,
+        ipopt: Mapping[str, object] | None = None,
     ) -> None:
         self._fit_end = fit_flick_end
+        # IPOPT options are fixed when the session is made (module defaults, then ``ipopt``)
+        self._ipopt = {**IPOPT_OPTIONS, **dict(ipopt or {})}
         self._hessian = hessian
         self._jit = jit
         if rest is None:
@@ -245,7 +249,7 @@ class FitSession:
         hess = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * scale * ca.triu(jr.T @ jr)])
         opts = {
             "print_time": False,
-            "ipopt": dict(IPOPT_OPTIONS),
+            "ipopt": dict(self._ipopt),
             "error_on_fail": False,
             "show_eval_warnings": False,
         }
