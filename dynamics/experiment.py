@@ -204,12 +204,14 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
         inertia = _vector(b, "board", "inertia_kgm2", source, 3, None)
     elif base is not None:
         inertia = base.inertia_kgm2
-    board = Board(
-        length_m=_number(b, "board", "length_m", source, base.length_m if base else None),
-        width_m=_number(b, "board", "width_m", source, base.width_m if base else None),
-        mass_kg=_number(b, "board", "mass_kg", source, base.mass_kg if base else None),
-        inertia_kgm2=inertia,
-    )
+    dims = {
+        key: _number(b, "board", key, source, getattr(base, key) if base else None)
+        for key in ("length_m", "width_m", "mass_kg")
+    }
+    try:
+        board = Board(**dims, inertia_kgm2=inertia)
+    except InputError as exc:  # say which file
+        raise InputError(f"{source}: {exc}") from None
 
     f = _section(data, "flick", source, required=False)
     defaults = Flick()
