@@ -176,7 +176,7 @@ def test_bad_experiment_file_is_one_line_exit_2(tmp_path, capsys, name):
     meta.write_text(BAD_FILES[name], encoding="utf-8")
     out = tmp_path / "traj.csv"
     line = _assert_one_line_error(capsys, main(["simulate", "--meta", str(meta), "--out", str(out)]))
-    assert "bad.toml" in line or "[" in line  # says which file or which key
+    assert "bad.toml" in line  # says which file
     assert not out.exists()
     assert meta.read_text(encoding="utf-8") == BAD_FILES[name]
 

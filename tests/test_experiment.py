@@ -198,6 +198,7 @@ def test_bad_experiment_file_is_an_input_error_naming_the_fault(tmp_path, name):
         load_experiment(_write(tmp_path, text))
     message = str(info.value)
     assert fragment in message, message
+    assert "exp.toml" in message  # and which file
     assert "\n" not in message.strip()  # one line, for `kickflip: error: ...`
 
 
