@@ -82,7 +82,9 @@ def prepare(rec, exp: Experiment, rest, events, timing_sigma_s: float | None = N
     noise = np.maximum(np.asarray(rest.gyro_noise_dps, float), MIN_SIGMA_DPS)
     if timing_sigma_s is None:
         timing_sigma_s = 1e-3 / np.sqrt(12.0) if _on_millisecond_grid(t) else 0.0
-    slope = np.gradient(gyro, t, axis=0)
+    # slope within the window only (the landing impact right after it must not widen the weights)
+    slope = np.zeros_like(gyro)
+    slope[i_a:i_fit1] = np.gradient(gyro[i_a:i_fit1], t[i_a:i_fit1], axis=0)
     sigma = np.sqrt(noise[None, :] ** 2 + (timing_sigma_s * slope) ** 2)
     sat = np.asarray(getattr(rec, "gyro_saturated", np.zeros_like(gyro, bool)), bool)
     keep = np.arange(i_fit0, i_fit1)

@@ -564,6 +564,7 @@ class FitSession:
             measured_dps=meas,
             fitted_dps=fitted,
             base_dps=base_dps,
+            sigma_dps=np.degrees(d.sigma_rps),
             fixed=tuple(n for n in report if n not in free_names),
             stderr_scale=cov.stderr_scale,
             starts=n_starts,

@@ -47,6 +47,9 @@ class FitResult:
     measured_dps: np.ndarray
     fitted_dps: np.ndarray
     base_dps: np.ndarray
+    #: per-sample standard deviations used as weights (N, 3), deg/s: rest noise and time-stamp
+    #: uncertainty times the rate's slope (`planner.fit.data`)
+    sigma_dps: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     fixed: tuple[str, ...] = ()
     stderr_scale: float = 1.0
     starts: int = 1

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -27,12 +29,14 @@ def fit_figure(r: FitResult, title: str | None = None):
         res_fit = r.fitted_dps[:, k] - r.measured_dps[:, k]
         res_base = r.base_dps[:, k] - r.measured_dps[:, k]
         noise = r.noise_dps[k]
-        b.axhspan(-3 * noise, 3 * noise, color="0.85", label="+-3 sigma rest noise")
+        band = 3 * (r.sigma_dps[:, k] if r.sigma_dps is not None else np.full(len(t_ms), noise))
+        b.fill_between(t_ms, -band, band, color="0.85", step="mid", label="+-3 sigma (noise + time stamp)")
         b.plot(
             t_ms, res_fit, ".-", color="tab:blue", ms=3, lw=0.8, label=f"fit rms {r.rms_per_axis_dps[k]:.2f}"
         )
         # the base residual is usually far larger: show it on its own scale only if it fits the panel
         span = max(np.max(np.abs(res_fit)) * 1.3, 6 * noise)
+        span = min(span, max(np.max(band), np.max(np.abs(res_fit))) * 1.1)
         if np.max(np.abs(res_base)) <= 5 * span:
             b.plot(t_ms, res_base, "-", color="tab:orange", lw=0.8, alpha=0.7, label="base model")
             span = max(span, np.max(np.abs(res_base)) * 1.1)
@@ -45,7 +49,8 @@ def fit_figure(r: FitResult, title: str | None = None):
     fig.suptitle(
         title
         or (
-            f"{r.source or 'recording'}: {label} ({r.model}) - rms {r.rms_dps:.2f} deg/s "
+            f"{Path(r.source).name if r.source else 'recording'}: {label} ({r.model}) - "
+            f"rms {r.rms_dps:.2f} deg/s "
             f"({100 * r.rms_relative_to_peak:.2f} % of peak roll {r.peak_roll_dps:.0f} deg/s), "
             f"base model {r.baseline_rms_dps:.1f} deg/s"
         ),
