@@ -342,13 +342,26 @@ def stage_diagnose(demo: Demo) -> None:
     rows, figures = [], []
     for f in flips:
         t0 = time.perf_counter()
-        # one fit session per recording (its NLP built once), reused by the calibration
-        session = FitSession(f.rec, f.exp, "rigid", f.rest, f.events)
-        sessions[f.name] = session
-        d = diagnose(f.rec, f.exp, "rigid", candidates=demo.candidates, progress=_indented, session=session)
+        twin = next((g for g in flips if g.name in out and same_samples(f, g)), None)
+        if twin is not None:
+            # the raw int16 log of a flip already diagnosed: the same samples (to the CSV's rounding,
+            # far below the noise) and experiment give the same fits, so the diagnosis is reused
+            progress(f"    {f.name}: the same samples as {twin.name}; its diagnosis applies")
+            d = out[twin.name]
+            sessions[f.name] = sessions[twin.name]
+            note = f"same samples as {twin.name} (max difference {_max_difference(f, twin):.1g} deg/s)"
+        else:
+            # one fit session per recording (its NLP built once), reused by the calibration
+            session = FitSession(f.rec, f.exp, "rigid", f.rest, f.events)
+            sessions[f.name] = session
+            d = diagnose(
+                f.rec, f.exp, "rigid", candidates=demo.candidates, progress=_indented, session=session
+            )
+            note = ""
         seconds = time.perf_counter() - t0
         out[f.name] = d
-        write_json(demo.out / f"diagnose-{f.name}.json", d.to_json())
+        if twin is None:
+            write_json(demo.out / f"diagnose-{f.name}.json", d.to_json())
         ph, ax, xn = d.base_misfit.worst()
         worst = f"{ph.replace('_', ' ')}, axis {ax} ({xn:.0f}x noise)" if ph else "-"
         unclear = "; ".join(
@@ -364,9 +377,11 @@ def stage_diagnose(demo: Demo) -> None:
                 f"{d.extended_rms_dps:.2f}",
                 f"{100 * d.gain:.1f} %",
                 unclear or "-",
-                f"{seconds:.1f}",
+                f"{seconds:.1f}" + (f" ({note}: the diagnosis above applies)" if note else ""),
             )
         )
+        if twin is not None:
+            continue  # its figure is the twin's
         figures.append(
             demo.figure(
                 f"diagnose-{f.name}.png",
@@ -404,6 +419,28 @@ def stage_diagnose(demo: Demo) -> None:
             (table,),
             tuple(figures),
         )
+    )
+
+
+def _max_difference(f: LabFlip, g: LabFlip) -> float:
+    return float(np.max(np.abs(f.rec.gyro_dps - g.rec.gyro_dps)))
+
+
+def same_samples(f: LabFlip, g: LabFlip) -> bool:
+    """Whether two recordings hold the same flip: same experiment, sample times and force, and
+    gyro and accelerometer readings equal to within half an MPU6050 count (e.g. a CSV and the
+    raw int16 log it was converted from)."""
+    a, b = f.rec, g.rec
+    if a.n != b.n or f.exp.board != g.exp.board or f.exp.flick != g.exp.flick or f.exp.sensor != g.exp.sensor:
+        return False
+    if (a.force_N is None) != (b.force_N is None):
+        return False
+    sensor = f.exp.sensor
+    return bool(
+        np.allclose(a.time_s, b.time_s, rtol=0, atol=1e-9)
+        and np.all(np.abs(a.gyro_dps - b.gyro_dps) <= 0.5 / sensor.gyro_lsb_per_dps)
+        and np.all(np.abs(a.acc_g - b.acc_g) <= 0.5 / sensor.accel_lsb_per_g)
+        and (a.force_N is None or np.allclose(a.force_N, b.force_N, rtol=0, atol=1e-9))
     )
 
 
