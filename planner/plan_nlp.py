@@ -24,15 +24,15 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from planner.plan_problem import IDX, PlanProblem
-
-#: typical sizes of the decision variables (N, m, m, 1, 1, s), for scaling inside IPOPT
-VAR_SCALE = np.array([5.0, 0.05, 0.05, 0.3, 0.3, 0.02])
-#: roll constraint tolerance handed to IPOPT, rad (1e-6 rad = 6e-5 deg)
-ROLL_TOL_RAD = 1e-6
-#: expand the MX graph to SX inside IPOPT: 2.5x faster iterations, but ~0.5 s to build (not worth
-#: it for the default two local solves)
-EXPAND = False
+from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
+    ROLL_TOL_RAD,
+    VAR_SCALE,
+    NlpStructure,
+    nlp_params,
+    nlp_solver,
+    use_compiled,
+)
+from planner.plan_problem import PlanProblem
 
 
 @dataclass(frozen=True)
@@ -51,57 +51,27 @@ class LocalSolution:
 class PlanNLP:
     """IPOPT on a `PlanProblem`; build once, solve from many starts."""
 
-    def __init__(self, problem: PlanProblem, max_iter: int = 80, hessian: str = "limited-memory") -> None:
+    def __init__(self, problem: PlanProblem, max_iter: int = 80) -> None:
         self.problem = problem
         self.max_iter = max_iter
-        self.hessian = hessian
 
     @cached_property
-    def _solver(self) -> tuple[ca.Function, int]:
+    def _solver(self) -> tuple[ca.Function, np.ndarray, np.ndarray]:
         pr = self.problem
-        free = pr.free_index
-        nf = len(free)
-        scale = VAR_SCALE[free]
-        ws = ca.MX.sym("w", nf)  # scaled free variables
-        zeta = ca.MX.sym("zeta")
-        nominal = pr.nominal()
-        parts = [ca.MX(float(v)) for v in nominal]
-        for j, k in enumerate(free):
-            parts[k] = ws[j] * float(scale[j])
-        z = ca.vertcat(*parts)
-        roll, measure, _ = pr.flight(z)
-        k0 = pr.flight_start_knot
-        m = measure[0, -1] if pr.objective == "pitch-at-target" else measure[0, k0:]
-        target = math.radians(pr.target_deg)
-        g = [roll[0, -1] - target, (m + zeta).T, (zeta - m).T]
-        lbg = [0.0, np.zeros(m.numel()), np.zeros(m.numel())]
-        ubg = [0.0, np.full(m.numel(), np.inf), np.full(m.numel(), np.inf)]
-        if "tilt_x" in pr.free or "tilt_y" in pr.free:
-            tilt2 = z[IDX["tilt_x"]] ** 2 + z[IDX["tilt_y"]] ** 2
-            g.append(tilt2 / pr.tan_cone**2 if pr.tan_cone > 0 else tilt2)
-            lbg.append(-np.inf)
-            ubg.append(1.0 if pr.tan_cone > 0 else 0.0)
-        nlp = {"x": ca.vertcat(ws, zeta), "f": zeta, "g": ca.vertcat(*g)}
-        opts = {
-            "ipopt.print_level": 0,
-            "print_time": False,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": self.max_iter,
-            "ipopt.tol": 1e-8,
-            "ipopt.constr_viol_tol": ROLL_TOL_RAD,
-            "ipopt.hessian_approximation": self.hessian,
-            "ipopt.mu_strategy": "adaptive",
-            "expand": EXPAND,
-        }
-        self._lbg = np.concatenate([np.atleast_1d(v) for v in lbg])
-        self._ubg = np.concatenate([np.atleast_1d(v) for v in ubg])
-        return ca.nlpsol("plan", "ipopt", nlp, opts), nf
+        ns = NlpStructure(pr.structure, tuple(int(k) for k in pr.free_index), pr.objective, pr.has_cone)
+        return nlp_solver(ns, use_compiled(), self.max_iter)
+
+    @cached_property
+    def _p(self) -> np.ndarray:
+        pr = self.problem
+        return nlp_params(pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone)
 
     def solve(self, w0: np.ndarray) -> LocalSolution:
         """IPOPT from the free values ``w0`` (unscaled, `PlanProblem.free` order)."""
         pr = self.problem
-        solver, nf = self._solver
+        solver, lbg, ubg = self._solver
         free = pr.free_index
+        nf = len(free)
         scale = VAR_SCALE[free]
         lo, hi = pr.bounds()
         w0 = np.clip(np.asarray(w0, float), lo[free], hi[free])
@@ -113,7 +83,7 @@ class PlanNLP:
         lbx = np.append(lo[free] / scale, 0.0)
         ubx = np.append(hi[free] / scale, np.inf)
         t = time.perf_counter()
-        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
+        sol = solver(x0=x0, p=self._p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         dt = time.perf_counter() - t
         stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()

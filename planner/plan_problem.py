@@ -39,9 +39,16 @@ import numpy as np
 from dynamics.effects import EFFECTS, LAYOUT
 from dynamics.errors import InputError
 from dynamics.experiment import Experiment
-from dynamics.integrators import effects_neutral, trajectory_function
+from dynamics.integrators import effects_neutral
 from dynamics.model import get_model
 from dynamics.simulate import initial_state, theta_for
+from planner.plan_functions import (
+    Structure,
+    flight_function,
+    flight_params,
+    simulation_functions,
+    use_compiled,
+)
 
 VARIABLES: tuple[str, ...] = ("force_N", "point_x_m", "point_y_m", "tilt_x", "tilt_y", "duration_s")
 IDX = {n: i for i, n in enumerate(VARIABLES)}
@@ -204,6 +211,11 @@ class PlanProblem:
         return np.array([IDX[n] for n in self.free], int)
 
     @property
+    def has_cone(self) -> bool:
+        """Whether the direction is free (then the cone is a constraint of the NLP)."""
+        return "tilt_x" in self.free or "tilt_y" in self.free
+
+    @property
     def tan_cone(self) -> float:
         return math.tan(math.radians(self.experiment.plan.cone_deg))
 
@@ -306,62 +318,32 @@ class PlanProblem:
         return np.asarray(initial_state(self.experiment, self.model), float)
 
     @cached_property
+    def structure(self) -> Structure:
+        """What the planning functions depend on besides numbers (`planner.plan_functions`)."""
+        return Structure(self.model, self.steps, effects_neutral(self.theta_base[None, :]))
+
+    @cached_property
+    def flight_p(self) -> np.ndarray:
+        """The parameter vector of the structure's flight function for this problem."""
+        return flight_params(self.theta_base, self.x0, self.experiment.flick.start_s, self.target_s)
+
+    @cached_property
     def flight(self) -> ca.Function:
         """``flight(z (6)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
         ``pitch_sin`` is sin(pitch) for the rigid model (the epigraph measure:
         monotone in pitch, smooth) and the pitch itself for the paper model.
-        MX, callable symbolically inside the NLP and mappable for screening.
+        MX (`planner.plan_functions.flight_function` with this problem's
+        parameters), callable symbolically.
         """
         z = ca.MX.sym("z", len(VARIABLES))
-        force, px, py, tx, ty, dur = (z[i] for i in range(6))
-        nrm = ca.sqrt(tx**2 + ty**2 + 1)
-        th = ca.MX(ca.DM(self.theta_base))
-        ix = LAYOUT.index
-        updates = {
-            "point_x_m": px,
-            "point_y_m": py,
-            "dir_x": tx / nrm,
-            "dir_y": ty / nrm,
-            "dir_z": -1 / nrm,
-            "flick_end_s": self.experiment.flick.start_s + dur,
-        }
-        parts = [th[k] for k in range(LAYOUT.size)]
-        for name, expr in updates.items():
-            parts[ix[name]] = expr
-        theta = ca.vertcat(*parts)
-        n_pre, n_flick, n_post = self.steps
-        n = self.n_steps
-        if "duration" in self.vary:  # step sizes are expressions of the free duration
-            t0_list, h_list = self.grid_sym(dur)
-            t0, h = ca.horzcat(*t0_list), ca.horzcat(*h_list)
-        else:  # numeric grid: a smaller graph, faster to build and expand
-            knots, steps = self.grid_numeric(self.experiment.flick.duration_s)
-            t0, h = ca.DM(knots[:-1]).T, ca.DM(steps).T
-        pattern = np.zeros((3, n))
-        pattern[:, n_pre : n_pre + n_flick] = 1.0
-        # with every effect off, the step with the effect terms folded away (same numbers, faster)
-        traj = trajectory_function(self.model, n, neutral_effects=effects_neutral(self.theta_base[None, :]))
-        xs = ca.horzcat(ca.DM(self.x0), traj(ca.DM(self.x0), ca.DM(pattern), t0, h, theta, force))
-        if self.model == "paper":
-            roll = xs[0, :]
-            pitch = xs[1, :]
-            measure = pitch
-        else:
-            w, qx, qy, qz = xs[0, :], xs[1, :], xs[2, :], xs[3, :]
-            s = 2 * (w * qx + qy * qz)
-            c = 1 - 2 * (qx**2 + qy**2)
-            s0, c0, s1, c1 = s[:, :-1], c[:, :-1], s[:, 1:], c[:, 1:]
-            ds = ca.atan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
-            roll0 = _roll0(self.x0)
-            roll = ca.horzcat(ca.MX(roll0), roll0 + ca.cumsum(ds, 1))
-            measure = ca.fmin(1.0, ca.fmax(-1.0, 2 * (w * qy - qx * qz)))
-            pitch = ca.asin(measure)
-        return ca.Function("flight", [z], [roll, measure, pitch], ["z"], ["roll", "pitch_sin", "pitch"])
+        out = flight_function(self.structure)(z, ca.DM(self.flight_p))
+        return ca.Function("flight", [z], out, ["z"], ["roll", "pitch_sin", "pitch"])
 
     def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray]:
         """Numeric flight of plan ``z`` (6,): roll and pitch (deg) at every knot, and summary numbers."""
-        roll, _, pitch = self.flight(np.asarray(z, float))
+        flight = simulation_functions(self.structure, use_compiled())[0]
+        roll, _, pitch = flight(np.asarray(z, float), self.flight_p)
         roll = np.degrees(np.asarray(roll).ravel())
         pitch = np.degrees(np.asarray(pitch).ravel())
         t, _ = self.grid_numeric(float(z[5]))
@@ -374,8 +356,3 @@ class PlanProblem:
             "pitch_target_deg": float(pitch[-1]),
             "max_abs_pitch_deg": float(np.max(np.abs(pitch[k0:]))),
         }
-
-
-def _roll0(x0: np.ndarray) -> float:
-    w, qx, qy, qz = x0[:4]
-    return math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx**2 + qy**2))

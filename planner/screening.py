@@ -1,53 +1,24 @@
 """Batched evaluation of many plans at once, and the multi-start screen.
 
-`summary_function` maps the planning flight function (`PlanProblem.flight`,
-the one model's mapaccum'd step) over a batch of plans in ONE call: per plan
-the unwrapped roll at the target (rad), the peak |pitch measure| over the
-flight and the pitch measure at the target (sin(pitch) for the rigid model,
-pitch in rad for the paper model).  Uncompiled it runs in CasADi's virtual
-machine on two threads (about 2,000 flips/s, no start-up cost: used by the
-screen); compiled (a map of a mapaccum is a C loop, small code) about
-30,000 flips/s after a ~2 s compile (used by Monte Carlo robustness).
+`evaluate_batch` maps the structure's summary function
+(`planner.plan_functions`: the planning flight, the one model's mapaccum'd
+step) over a batch of plans in ONE call on two threads: per plan the unwrapped
+roll at the target, the peak |pitch| over the flight and the pitch at the
+target.  Compiled (default; the library is cached on disk, see
+`dynamics.compiled`) it runs ~20,000 flips/s on two loaded cores; in CasADi's
+virtual machine (``compiled=False`` or ``KICKFLIP_COMPILE=0``) ~2,000 flips/s.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from functools import lru_cache
 
-import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
-from dynamics.integrators import _jit_options
+from planner.plan_functions import batch_summary, use_compiled
 from planner.plan_problem import IDX, PlanProblem
-
-#: plans per thread-chunk of a compiled batch (batches are padded to a multiple)
-CHUNK = 2048
-
-
-def _summary(problem: PlanProblem) -> ca.Function:
-    z = ca.MX.sym("z", 6)
-    roll, measure, _ = problem.flight(z)
-    k0 = problem.flight_start_knot
-    out = ca.vertcat(roll[0, -1], ca.mmax(ca.fabs(measure[0, k0:])), measure[0, -1])
-    return ca.Function("summary", [z], [out], ["z"], ["s"])
-
-
-@lru_cache(maxsize=16)
-def summary_function(problem: PlanProblem, batch: int, compiled: bool) -> ca.Function:
-    """``f(Z (6 x batch)) -> S (3 x batch)``: roll at target, peak measure, measure at target."""
-    summ = _summary(problem)
-    if not compiled:
-        return summ.map(batch, "thread", 2)
-    inner = summ.map(batch // 2 if batch % 2 == 0 else batch, "serial")
-    xin = inner.mx_in()
-    try:
-        inner = ca.Function("summary_jit", xin, inner.call(xin), _jit_options())
-    except RuntimeError:  # no working C compiler: the virtual machine gives the same numbers
-        pass
-    return inner.map(2, "thread", 2) if batch % 2 == 0 else inner
 
 
 def measure_to_deg(problem: PlanProblem, m: np.ndarray) -> np.ndarray:
@@ -56,22 +27,14 @@ def measure_to_deg(problem: PlanProblem, m: np.ndarray) -> np.ndarray:
     return np.degrees(np.arcsin(np.clip(m, -1, 1)) if problem.model == "rigid" else m)
 
 
-def evaluate_batch(
-    problem: PlanProblem, zs: np.ndarray, compiled: bool = False, chunk: int = CHUNK
-) -> dict[str, np.ndarray]:
-    """Roll at the target, peak |pitch| and pitch at the target (deg) of plans ``zs`` (6, B)."""
+def evaluate_batch(problem: PlanProblem, zs: np.ndarray, compiled: bool = True) -> dict[str, np.ndarray]:
+    """Roll at the target, peak |pitch| and pitch at the target (deg) of plans ``zs`` (6, B), in one
+    call of the structure's summary mapped over the batch on two threads (compiled unless
+    ``compiled=False`` or compiling is off)."""
     zs = np.asarray(zs, float)
     b = zs.shape[1]
-    size = min(chunk, b + (b % 2)) if compiled else b
-    fn = summary_function(problem, size, compiled)
-    outs = []
-    for start in range(0, b, size):
-        part = zs[:, start : start + size]
-        n = part.shape[1]
-        if n < size:
-            part = np.hstack([part, np.tile(part[:, -1:], (1, size - n))])
-        outs.append(np.asarray(fn(part))[:, :n])
-    s = np.hstack(outs)
+    fn = batch_summary(problem.structure, b, use_compiled(compiled))
+    s = np.asarray(fn(zs, np.tile(problem.flight_p[:, None], (1, b))))
     return {
         "roll_target_deg": np.degrees(s[0]),
         "max_abs_pitch_deg": measure_to_deg(problem, s[1]),
@@ -122,7 +85,7 @@ def screen(
     zs = np.hstack([problem.nominal()[:, None], sample_plans(problem, n, seed)])
     if progress:
         progress(f"plan: screening {zs.shape[1]} starts in one batched evaluation")
-    ev = evaluate_batch(problem, zs, compiled=False)
+    ev = evaluate_batch(problem, zs)
     merit = objective_deg(problem, ev) + roll_weight * np.abs(ev["roll_target_deg"] - problem.target_deg)
     merit = np.where(np.isfinite(merit), merit, np.inf)
     order = np.argsort(merit)

@@ -12,6 +12,14 @@ from dynamics.simulate import simulate
 from planner.cli import main
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _cold_compile_cache(tmp_path_factory):
+    # CI starts with no compiled planning libraries: compile into a fresh folder, never the user's cache
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("KICKFLIP_CACHE_DIR", str(tmp_path_factory.mktemp("kickflip-cache")))
+        yield
+
+
 def _error_line(capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
     assert err, "expected an error message"

@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.optimize import brentq
 
 from dynamics.experiment import default_experiment
 from planner.plan_problem import PlanProblem
 from planner.planning import solve_plan
 from planner.sweep import sweep
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _cold_compile_cache(tmp_path_factory):
+    # CI starts with no compiled planning libraries: compile into a fresh folder, never the user's cache
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("KICKFLIP_CACHE_DIR", str(tmp_path_factory.mktemp("kickflip-cache")))
+        yield
 
 
 def test_pitch_at_target_hides_a_large_sway_that_peak_pitch_avoids():

@@ -26,6 +26,15 @@ from scipy.integrate import solve_ivp
 
 from planner.cli import main
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _cold_compile_cache(tmp_path_factory):
+    # CI starts with no compiled planning libraries: compile into a fresh folder, never the user's cache
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("KICKFLIP_CACHE_DIR", str(tmp_path_factory.mktemp("kickflip-cache")))
+        yield
+
+
 G = 9.80665
 
 

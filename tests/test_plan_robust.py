@@ -13,6 +13,15 @@ from planner.planning import solve_plan
 from planner.robust import ExecutionNoise, Success, draws, monte_carlo, optimise_robust, perturb
 from planner.screening import evaluate_batch
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _cold_compile_cache(tmp_path_factory):
+    # CI starts with no compiled planning libraries: compile into a fresh folder, never the user's cache
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("KICKFLIP_CACHE_DIR", str(tmp_path_factory.mktemp("kickflip-cache")))
+        yield
+
+
 N = 512  # one compiled batch size for the whole module (one compile)
 
 

@@ -1,0 +1,173 @@
+"""Compiled CasADi functions, cached on disk between runs.
+
+`cached_compile(fn)` generates C for a CasADi Function (and the functions it
+calls), compiles it once with the system C compiler into a shared library in
+the cache folder, and returns the loaded library function (`casadi.external`):
+same inputs, outputs and numbers, evaluated as native code.  `cached_compile_all`
+puts several functions into one library (one compiler run).
+
+The library file is named by a SHA-256 of the generated C source, the CasADi
+version, the compiler command and flags, so any change of the model, the
+problem structure or CasADi compiles afresh and a stale library is never
+loaded.  A new library is written under a temporary name and renamed into
+place (atomic: concurrent processes never see half a file).
+
+Cache folder: ``$KICKFLIP_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/kickflip``,
+else ``~/.cache/kickflip``.  ``KICKFLIP_COMPILE=0`` disables compiling; when no
+C compiler works the functions are returned uncompiled (CasADi's virtual
+machine gives the same numbers, slower), with one warning.
+
+Only compile functions whose graph is small: loops built with ``map`` /
+``mapaccum`` stay loops in the generated C (code the size of one step and its
+derivatives); an unrolled graph of thousands of steps is not small (its C can
+take minutes and gigabytes to compile).  `MAX_SOURCE_BYTES` guards this.
+
+The compiled functions have no derivatives of their own: compile the
+derivative functions you need alongside (e.g. an NLP's gradient, Jacobian and
+Hessian of the Lagrangian, handed to ``nlpsol`` as options).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import subprocess
+import tempfile
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+#: refuse to compile generated C larger than this (bytes): a sign of an unrolled graph
+MAX_SOURCE_BYTES = 20_000_000
+
+
+@dataclass(frozen=True)
+class CompileOptions:
+    """C compiler command (``$CC`` or ``cc``) and flags; part of the cache key."""
+
+    compiler: str = ""
+    flags: tuple[str, ...] = ("-O2", "-march=native", "-fPIC", "-shared")
+    timeout_s: float = 600.0
+
+    def command(self) -> list[str]:
+        cc = self.compiler or os.environ.get("CC", "cc")
+        return [*shlex.split(cc), *self.flags]
+
+
+DEFAULT_OPTIONS = CompileOptions()
+
+#: what the last compile of this process did: ("hit" | "compiled" | "uncompiled", seconds, path)
+LAST: dict[str, object] = {}
+_warned = False
+_loaded: dict[tuple[str, str], ca.Function] = {}
+
+
+def cache_dir() -> Path:
+    """The folder of the compiled libraries (created on first use)."""
+    if os.environ.get("KICKFLIP_CACHE_DIR"):
+        return Path(os.environ["KICKFLIP_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "kickflip"
+
+
+def compiling_enabled() -> bool:
+    return os.environ.get("KICKFLIP_COMPILE", "1").strip().lower() not in ("0", "no", "false", "off")
+
+
+def _warn_once(msg: str) -> None:
+    global _warned
+    if not _warned:
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+        _warned = True
+
+
+def source_of(fns: Sequence[ca.Function], libname: str) -> str:
+    """The C source of ``fns`` in one translation unit (deterministic for the same graphs)."""
+    cg = ca.CodeGenerator(libname + ".c")
+    for f in fns:
+        cg.add(f)
+    return cg.dump()
+
+
+def library_key(source: str, opts: CompileOptions = DEFAULT_OPTIONS) -> str:
+    h = hashlib.sha256()
+    for part in (source, ca.__version__, " ".join(opts.command())):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:24]
+
+
+def _compile(source: str, target: Path, opts: CompileOptions) -> None:
+    """Compile ``source`` into the shared library ``target`` (temporary name, then rename)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
+        c_file = Path(tmp) / (target.stem + ".c")
+        c_file.write_text(source)
+        out = target.parent / f".{target.name}.{os.getpid()}.tmp"
+        try:
+            proc = subprocess.run(
+                [*opts.command(), str(c_file), "-o", str(out), "-lm"],
+                capture_output=True,
+                text=True,
+                timeout=opts.timeout_s,
+            )
+            if proc.returncode != 0:
+                raise RuntimeError(f"C compiler failed: {proc.stderr.strip()[:500]}")
+            os.replace(out, target)
+        finally:
+            if out.exists():
+                out.unlink()
+
+
+def cached_compile_all(
+    fns: Sequence[ca.Function], opts: CompileOptions | None = None, prefix: str = "kickflip"
+) -> list[ca.Function]:
+    """Compile ``fns`` into one cached library; the loaded functions, in order.
+
+    Function names must be distinct.  Falls back to ``fns`` themselves (with
+    one warning per process) when compiling is disabled or no C compiler works.
+    """
+    opts = opts or DEFAULT_OPTIONS
+    fns = list(fns)
+    names = [f.name() for f in fns]
+    if len(set(names)) != len(names):
+        raise ValueError(f"function names must be distinct: {names}")
+    if not compiling_enabled():
+        LAST.update(status="uncompiled", seconds=0.0, path=None)
+        return fns
+    t = time.perf_counter()
+    libname = f"{prefix}_{'_'.join(names)}"[:60]
+    source = source_of(fns, libname)
+    if len(source) > MAX_SOURCE_BYTES:
+        raise ValueError(
+            f"generated C of {names} is {len(source) / 1e6:.0f} MB: an unrolled graph? "
+            "build it with map/mapaccum instead"
+        )
+    target = cache_dir() / f"{libname}_{library_key(source, opts)}.so"
+    status = "hit"
+    if not target.is_file():
+        try:
+            _compile(source, target, opts)
+            status = "compiled"
+        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+            _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+            LAST.update(status="uncompiled", seconds=time.perf_counter() - t, path=None)
+            return fns
+    out = []
+    for name in names:
+        key = (str(target), name)
+        if key not in _loaded:
+            _loaded[key] = ca.external(name, str(target))
+        out.append(_loaded[key])
+    LAST.update(status=status, seconds=time.perf_counter() - t, path=str(target))
+    return out
+
+
+def cached_compile(fn: ca.Function, opts: CompileOptions | None = None) -> ca.Function:
+    """``fn`` compiled to native code through the on-disk cache (see the module docstring)."""
+    return cached_compile_all([fn], opts)[0]

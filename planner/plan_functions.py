@@ -1,0 +1,253 @@
+"""The planning problem's CasADi functions: built once per problem *structure*, compiled, cached.
+
+Every number of a `PlanProblem` (board mass and inertia, initial attitude,
+effect values, flick start, target time and roll, the fixed decision values,
+the cone) enters these functions as a parameter vector ``p``, so a function
+depends only on the problem's `Structure`: the model, the step counts
+(before, inside and after the flick) and whether every effect is neutral; the
+NLP also on the free variables and the objective.  A new problem with the same
+structure (another board, another target roll, another calibration of the same
+effects, ...) reuses the functions already built in this process, and the
+compiled library on disk (`dynamics.compiled`) in a new process.
+
+Compiled (default, when a C compiler works; ``KICKFLIP_COMPILE=0`` turns it
+off): the flight and the batch summary, and the NLP's objective/constraints,
+objective gradient and constraint Jacobian handed to IPOPT (L-BFGS Hessian:
+the exact one's C is ~1 MB and takes ~40 s to compile, and costs more per
+iteration than it saves).  The Jacobian is generated with one forward
+direction per sweep (``max_num_dir`` 1): a quarter of the C of the vectorised
+sweep (about 1 s to compile instead of 5 s) at about the same speed.  The
+trajectory is a ``mapaccum`` of the one model's step, so the C is a loop the
+size of one step and its derivative.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from dynamics.compiled import cached_compile_all, compiling_enabled
+from dynamics.effects import LAYOUT
+from dynamics.integrators import trajectory_function
+from dynamics.model import get_model
+
+#: typical sizes of the decision variables (N, m, m, 1, 1, s), for scaling inside IPOPT
+VAR_SCALE = np.array([5.0, 0.05, 0.05, 0.3, 0.3, 0.02])
+#: roll constraint tolerance handed to IPOPT, rad (1e-6 rad = 6e-5 deg)
+ROLL_TOL_RAD = 1e-6
+#: IPOPT settings shared by the compiled and the interpreted solver
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "print_time": False,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-8,
+    "ipopt.constr_viol_tol": ROLL_TOL_RAD,
+    "ipopt.mu_strategy": "monotone",
+}
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What a planning function depends on besides its parameters."""
+
+    model: str
+    steps: tuple[int, int, int]
+    neutral: bool
+
+    @property
+    def n_steps(self) -> int:
+        return sum(self.steps)
+
+    @property
+    def n_params(self) -> int:
+        return LAYOUT.size + get_model(self.model).nx + 2
+
+
+def flight_params(theta_base: np.ndarray, x0: np.ndarray, start_s: float, target_s: float) -> np.ndarray:
+    """The flight's parameter vector: nominal theta, initial state, flick start (s), target time (s)."""
+    return np.concatenate([np.asarray(theta_base, float), np.asarray(x0, float), [start_s, target_s]])
+
+
+@lru_cache(maxsize=32)
+def flight_function(st: Structure) -> ca.Function:
+    """``flight(z (6), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
+
+    Knots: ``n_pre`` equal steps from 0 to the flick start, ``n_flick`` over
+    the flick (their size is the duration ``z[5]``), ``n_post`` from the flick
+    end to the target time.  ``pitch_sin`` is sin(pitch) for the rigid model
+    and the pitch itself for the paper model (see `planner.plan_problem` for
+    the smooth unwrapped roll).  MX: symbolic-callable inside the NLP.
+    """
+    model = get_model(st.model)
+    nx = model.nx
+    z = ca.MX.sym("z", 6)
+    p = ca.MX.sym("p", st.n_params)
+    th, x0 = p[: LAYOUT.size], p[LAYOUT.size : LAYOUT.size + nx]
+    start, target = p[st.n_params - 2], p[st.n_params - 1]
+    force, px, py, tx, ty, dur = (z[i] for i in range(6))
+    nrm = ca.sqrt(tx**2 + ty**2 + 1)
+    parts = [th[k] for k in range(LAYOUT.size)]
+    updates = {
+        "point_x_m": px,
+        "point_y_m": py,
+        "dir_x": tx / nrm,
+        "dir_y": ty / nrm,
+        "dir_z": -1 / nrm,
+        "flick_end_s": start + dur,
+    }
+    for name, expr in updates.items():
+        parts[LAYOUT.index[name]] = expr
+    theta = ca.vertcat(*parts)
+    n_pre, n_flick, n_post = st.steps
+    end = start + dur
+    t0_parts, h_parts = [], []
+    if n_pre:
+        t0_parts.append(start * ca.DM(np.arange(n_pre) / n_pre).T)
+        h_parts.append(ca.repmat(start / n_pre, 1, n_pre))
+    t0_parts.append(start + dur * ca.DM(np.arange(n_flick) / n_flick).T)
+    h_parts.append(ca.repmat(dur / n_flick, 1, n_flick))
+    t0_parts.append(end + (target - end) * ca.DM(np.arange(n_post) / n_post).T)
+    h_parts.append(ca.repmat((target - end) / n_post, 1, n_post))
+    t0, h = ca.horzcat(*t0_parts), ca.horzcat(*h_parts)
+    pattern = np.zeros((3, st.n_steps))
+    pattern[:, n_pre : n_pre + n_flick] = 1.0
+    traj = trajectory_function(st.model, st.n_steps, neutral_effects=st.neutral)
+    xs = ca.horzcat(x0, traj(x0, ca.DM(pattern), t0, h, theta, force))
+    if st.model == "paper":
+        roll, measure = xs[0, :], xs[1, :]
+        pitch = measure
+    else:
+        w, qx, qy, qz = xs[0, :], xs[1, :], xs[2, :], xs[3, :]
+        s = 2 * (w * qx + qy * qz)
+        c = 1 - 2 * (qx**2 + qy**2)
+        s0, c0, s1, c1 = s[:, :-1], c[:, :-1], s[:, 1:], c[:, 1:]
+        ds = ca.atan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
+        roll0 = ca.atan2(s[0, 0], c[0, 0])
+        roll = ca.horzcat(roll0, roll0 + ca.cumsum(ds, 1))
+        measure = ca.fmin(1.0, ca.fmax(-1.0, 2 * (w * qy - qx * qz)))
+        pitch = ca.asin(measure)
+    return ca.Function(
+        "plan_flight", [z, p], [roll, measure, pitch], ["z", "p"], ["roll", "pitch_sin", "pitch"]
+    )
+
+
+def _summary_function(st: Structure) -> ca.Function:
+    """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
+    z = ca.MX.sym("z", 6)
+    p = ca.MX.sym("p", st.n_params)
+    roll, measure, _ = flight_function(st)(z, p)
+    k0 = st.steps[0]
+    out = ca.vertcat(roll[0, -1], ca.mmax(ca.fabs(measure[0, k0:])), measure[0, -1])
+    return ca.Function("plan_summary", [z, p], [out], ["z", "p"], ["s"])
+
+
+@lru_cache(maxsize=32)
+def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca.Function]:
+    """(flight, summary) of `flight_function` / the summary, compiled through the disk cache or not."""
+    fns = [flight_function(st), _summary_function(st)]
+    if compiled:
+        fns = cached_compile_all(fns, prefix=f"kickflip_sim_{st.model}")
+    return fns[0], fns[1]
+
+
+@lru_cache(maxsize=64)
+def batch_summary(st: Structure, batch: int, compiled: bool) -> ca.Function:
+    """``f(Z (6 x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
+    summary = simulation_functions(st, compiled)[1]
+    return summary.map(batch, "thread", 2)
+
+
+def use_compiled(requested: bool = True) -> bool:
+    """Compile when asked and enabled (``KICKFLIP_COMPILE``)."""
+    return bool(requested) and compiling_enabled()
+
+
+# ---------------------------------------------------------------------------------------------- NLP
+@dataclass(frozen=True)
+class NlpStructure:
+    structure: Structure
+    free: tuple[int, ...]
+    objective: str
+    cone: bool
+
+    @property
+    def n_measure(self) -> int:
+        return (
+            1 if self.objective == "pitch-at-target" else self.structure.n_steps + 1 - self.structure.steps[0]
+        )
+
+
+def nlp_params(
+    flight_p: np.ndarray, nominal: np.ndarray, target_roll_deg: float, tan_cone: float
+) -> np.ndarray:
+    """The NLP's parameter vector: flight parameters, fixed decision values, target roll (rad), cone."""
+    cone_c = 1.0 / tan_cone**2 if tan_cone > 0 else 1.0
+    return np.concatenate([flight_p, nominal, [math.radians(target_roll_deg), cone_c]])
+
+
+def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
+    """Variables ``(w scaled free values, zeta)``, objective ``zeta``, constraints: roll at the
+    target equals the target; ``-zeta <= m_k <= zeta`` (epigraph of the peak measure); the cone."""
+    st = ns.structure
+    nf = len(ns.free)
+    scale = VAR_SCALE[list(ns.free)]
+    ws = ca.MX.sym("w", nf)
+    zeta = ca.MX.sym("zeta")
+    npf = st.n_params
+    p = ca.MX.sym("p", npf + 6 + 2)
+    pf, nominal, target, cone_c = p[:npf], p[npf : npf + 6], p[npf + 6], p[npf + 7]
+    parts = [nominal[k] for k in range(6)]
+    for j, k in enumerate(ns.free):
+        parts[k] = ws[j] * float(scale[j])
+    z = ca.vertcat(*parts)
+    roll, measure, _ = flight_function(st)(z, pf)
+    m = measure[0, -1] if ns.objective == "pitch-at-target" else measure[0, st.steps[0] :]
+    g = [roll[0, -1] - target, (m + zeta).T, (zeta - m).T]
+    mm = ns.n_measure
+    lbg = [np.zeros(1), np.zeros(mm), np.zeros(mm)]
+    ubg = [np.zeros(1), np.full(mm, np.inf), np.full(mm, np.inf)]
+    if ns.cone:
+        g.append((z[3] ** 2 + z[4] ** 2) * cone_c)
+        lbg.append(np.array([-np.inf]))
+        ubg.append(np.ones(1))
+    nlp = {"x": ca.vertcat(ws, zeta), "p": p, "f": zeta, "g": ca.vertcat(*g)}
+    return nlp, np.concatenate(lbg), np.concatenate(ubg)
+
+
+@lru_cache(maxsize=32)
+def nlp_solver(
+    ns: NlpStructure, compiled: bool, max_iter: int = 80
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``."""
+    nlp, lbg, ubg = _nlp(ns)
+    opts = {
+        **IPOPT_OPTIONS,
+        "ipopt.max_iter": max_iter,
+        "ipopt.hessian_approximation": "limited-memory",
+        "oracle_options": {"max_num_dir": 1},
+    }
+    solver = ca.nlpsol("plan", "ipopt", nlp, opts)
+    if not compiled:
+        return solver, lbg, ubg
+    oracle = ca.Function("plan_nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
+    fns = [oracle, solver.get_function("nlp_grad_f"), solver.get_function("nlp_jac_g")]
+    out = cached_compile_all(fns, prefix=f"kickflip_nlp_{ns.structure.model}")
+    if out[0] is oracle:  # no compiler: the interpreted solver
+        return solver, lbg, ubg
+    copts = {
+        **opts,
+        "grad_f": out[1],
+        "jac_g": out[2],
+        # the compiled oracle has no derivatives of its own: no multiplier post-processing
+        "no_nlp_grad": True,
+        "calc_lam_p": False,
+        "calc_lam_x": False,
+        "calc_f": False,
+        "calc_g": False,
+    }
+    copts.pop("oracle_options")
+    return ca.nlpsol("plan", "ipopt", out[0], copts), lbg, ubg
