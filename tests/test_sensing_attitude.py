@@ -174,10 +174,11 @@ def test_complementary_filter_trusts_free_fall_accelerometer():
     assert rms(e_ekf[spin]) < 0.5
 
 
-def test_ekf_compiled_and_virtual_machine_agree(flip_truth):
+@pytest.mark.parametrize("smoother", [False, True])
+def test_ekf_compiled_and_virtual_machine_agree(flip_truth, smoother):
     rec, _, rest, ev, _ = synthetic(flip_truth, 200.0, 3)
-    a = ekf_attitude(rec, rest, ev, EkfConfig(compiled=True))
-    b = ekf_attitude(rec, rest, ev, EkfConfig(compiled=False))
+    a = ekf_attitude(rec, rest, ev, EkfConfig(compiled=True, smoother=smoother))
+    b = ekf_attitude(rec, rest, ev, EkfConfig(compiled=False, smoother=smoother))
     np.testing.assert_allclose(a.quat, b.quat, atol=1e-10)
 
 
@@ -226,3 +227,40 @@ def test_whole_flight_saturated_is_rebuilt_from_euler_equations():
     err_gyro = attitude_error_deg(estimate(rec, exp, "gyro", rest, ev).quat, q_true)
     assert rms(err_gyro[flight]) > 20.0
     assert rms(err[flight]) < 2.0
+
+
+def _scaled_gyro_flight(fs: float = 500.0, scale: float = 1.003):
+    """Rest 1 s, a smooth 360 deg roll in 0.5 s of free fall (0 g), rest 1 s; the gyro reads
+    ``scale`` times the rate (a scale error the rest window cannot reveal)."""
+    t = np.arange(0.0, 2.5, 1.0 / fs)
+    s = np.clip((t - 1.0) / 0.5, 0.0, 1.0)
+    angle = 2 * np.pi * (s - np.sin(2 * np.pi * s) / (2 * np.pi))
+    rate = np.where(s < 1, 2 * np.pi / 0.5 * (1 - np.cos(2 * np.pi * s)), 0.0) * (s > 0)
+    q_true = np.stack([np.cos(angle / 2), np.sin(angle / 2), 0 * t, 0 * t], axis=1)
+    up = quat_to_matrix(q_true)[:, 2, :]  # R^T e_z: gravity's reaction in sensor axes
+    flight = (s > 0) & (s < 1)
+    acc = np.where(flight[:, None], 0.0, up)
+    gyro = np.zeros((len(t), 3))
+    gyro[:, 0] = scale * np.degrees(rate)
+    rng = np.random.default_rng(3)
+    rec = Recording(t, acc + rng.normal(0, 0.002, acc.shape), gyro + rng.normal(0, 0.05, gyro.shape))
+    return rec, q_true, flight
+
+
+def test_smoother_carries_the_landing_tilt_back_through_the_flight():
+    # filtered, a 0.3 % scale error tilts the estimate about the roll axis (always horizontal here)
+    # by 1.1 deg at the end of the flight, growing with the angle turned (RMS ~0.6 deg); the rest
+    # after it reveals the final error, and the backward (Rauch-Tung-Striebel) pass spreads the
+    # correction over the flight in proportion to the variance the gyro accumulated (which, like
+    # the error, grows with the motion): most of the error is removed
+    rec, q_true, flight = _scaled_gyro_flight()
+    rest = calibrate_rest(rec)
+    cfg = EkfConfig(inertial_lowpass_s=None)
+    filt = ekf_attitude(rec, rest, None, cfg)
+    smooth = ekf_attitude(rec, rest, None, dataclasses.replace(cfg, smoother=True))
+    e_f = rms(attitude_error_deg(filt.quat, q_true)[flight])
+    e_s = rms(attitude_error_deg(smooth.quat, q_true)[flight])
+    assert 0.3 < e_f < 1.0
+    assert e_s < 0.5 * e_f
+    # at the end both have seen everything: the same estimate
+    assert attitude_error_deg(smooth.quat[-1:], filt.quat[-1:])[0] < 1e-6

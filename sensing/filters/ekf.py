@@ -23,6 +23,8 @@
   Laidig and Seel 2023, done offline).
 - Timestamps: ``millis()`` jitter enters as process noise proportional to the
   rate (``timing_sigma_s``).
+- Optionally (``smoother``) a Rauch-Tung-Striebel backward pass over the forward
+  pass's stored gains (offline smoothing).
 
 The per-sample recursion is a compiled CasADi step under ``mapaccum``
 (`sensing.filters.ekf_kernel`); everything else is vectorised numpy.
@@ -65,7 +67,12 @@ class EkfConfig:
     landing impact the accelerometer stays off this long; ``smooth_samples``:
     moving-average width for omega_dot; ``sensor_position_m``: lever arm, body
     frame, m; ``gyro_range_dps``: full scale; ``inertia_kgm2``: principal inertia
-    of the board (repairs saturated samples in free flight; None: spline only).
+    of the board (repairs saturated samples in free flight; None: spline only);
+    ``smoother``: after the forward pass, a backward Rauch-Tung-Striebel pass so that
+    every sample uses the whole recording (offline; about 2.5 times the cost, off by
+    default: on the BROAD trials and the synthetic flips it changes the error by a few
+    hundredths of a degree, it matters when an error accumulated without accelerometer
+    help, e.g. a gyro scale error through a flight, is revealed by the rest after it).
     """
 
     gate_g: float = 0.1
@@ -88,6 +95,7 @@ class EkfConfig:
     sensor_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gyro_range_dps: float = 2000.0
     inertia_kgm2: tuple[float, float, float] | None = None
+    smoother: bool = False
     compiled: bool = True
 
 
@@ -360,6 +368,7 @@ def ekf_attitude(
         u[loose, 10] = cfg.lowpass_sigma_g**2
         u[loose, 11] = 1.0
         use = use | loose
-    y = ekf_kernel.run(x0, u, noise, compiled=cfg.compiled)
+    run = ekf_kernel.run_smoothed if cfg.smoother else ekf_kernel.run
+    y = run(x0, u, noise, compiled=cfg.compiled)
     bias = np.degrees(y[:, 4:7]) + rest.gyro_bias_dps
     return Attitude(t, y[:, 0:4], "ekf", gyro_bias_dps=bias, accel_used=use.astype(bool))

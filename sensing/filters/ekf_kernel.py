@@ -39,6 +39,9 @@ NP = 21
 #: q (4), b (3), P (21), seconds of consecutive rejected updates (1)
 NX = 4 + 3 + NP + 1
 NY = 7
+#: outputs per step with the smoother's data: q, b, phi (3, the propagation rotation vector), the RTS
+#: gain of the previous step G (36, row-major)
+NY_SMOOTH = 7 + 3 + 36
 #: steps per compiled chunk (the last chunk is padded with no-op steps)
 CHUNK = 8192
 #: inputs per step: w0 (3), w1 (3), dt, z (3), r_var, use, q_scale
@@ -86,9 +89,15 @@ def _rot(q: list) -> list:
     ]
 
 
-@lru_cache(maxsize=1)
-def step_function() -> ca.Function:
-    """``step(x (NX), u (NU), noise (2)) -> (x_next (NX), y (7) = [q, b])``.
+def _pmat(p: list) -> ca.SX:
+    return ca.vertcat(*[ca.horzcat(*[_pget(p, i, j) for j in range(6)]) for i in range(6)])
+
+
+@lru_cache(maxsize=2)
+def step_function(smoother: bool = False) -> ca.Function:
+    """``step(x (NX), u (NU), noise (4)) -> (x_next (NX), y)``, ``y = [q, b]`` (7), or with
+    ``smoother`` (NY_SMOOTH) also the propagation rotation vector ``phi`` of this step and the
+    Rauch-Tung-Striebel gain of the previous one, ``G = P_prev Phi^T P_pred^-1`` (6 x 6, row-major).
 
     ``noise = [gyro noise, rad/s per sample; bias random walk, rad/s/sqrt(s); innovation gate chi2;
     reset_s]``.
@@ -130,7 +139,16 @@ def step_function() -> ca.Function:
     for i in range(3):
         for j in range(i, 3):
             pn[(3 + i, 3 + j)] = C[i][j] + (qb if i == j else 0)
+    p_prev = p
     p = [pn[key] for key in sorted(_IDX, key=_IDX.get)]
+    if smoother:
+        # RTS gain G = P_prev Phi^T P_pred^-1, i.e. G^T = P_pred^-1 (Phi P_prev)
+        phi_m = ca.SX.eye(6)
+        for i in range(3):
+            phi_m[i, 3 + i] = -dt
+            for j in range(3):
+                phi_m[i, j] = rt[i][j]
+        gain = ca.solve(_pmat(p), phi_m @ _pmat(p_prev)).T
 
     # --- accelerometer update: three scalar updates with H_i = row i of [[h]x, 0]
     rq = _rot(q)
@@ -161,22 +179,75 @@ def step_function() -> ca.Function:
     for i in range(3):
         p[_IDX[(i, i)]] = p[_IDX[(i, i)]] + ca.if_else(reset, 1.0, 0.0)
     xn = ca.vertcat(*q, *b, *p, rejected_s)
-    return ca.Function("ekf_step", [xs, us, ns], [xn, ca.vertcat(*q, *b)], ["x", "u", "noise"], ["xn", "y"])
+    y = ca.vertcat(*q, *b)
+    if smoother:
+        y = ca.vertcat(y, *phi, ca.reshape(gain.T, 36, 1))
+    return ca.Function("ekf_step", [xs, us, ns], [xn, y], ["x", "u", "noise"], ["xn", "y"])
 
 
 @lru_cache(maxsize=4)
-def chunk_function(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
-    """``chunk(x0 (NX), U (NU x steps), noise (2)) -> (Y (7 x steps), x_last (NX))``."""
+def chunk_function(steps: int = CHUNK, compiled: bool = True, smoother: bool = False) -> ca.Function:
+    """``chunk(x0 (NX), U (NU x steps), noise (4)) -> (Y (NY or NY_SMOOTH x steps), x_last (NX))``."""
     from dynamics.integrators import _maybe_compile
 
-    step = step_function()
+    step = step_function(smoother)
     acc = step.mapaccum("ekf_chunk", steps, [0], [0])
     x0 = ca.MX.sym("x0", NX)
     U = ca.MX.sym("U", NU, steps)
     noise = ca.MX.sym("noise", 4)
     X, Y = acc(x0, U, ca.repmat(noise, 1, steps))
-    fn = ca.Function("ekf_run", [x0, U, noise], [Y, X[:, steps - 1]], ["x0", "U", "noise"], ["Y", "x_last"])
+    fn = ca.Function(
+        "ekf_run_s" if smoother else "ekf_run",
+        [x0, U, noise],
+        [Y, X[:, steps - 1]],
+        ["x0", "U", "noise"],
+        ["Y", "x_last"],
+    )
     return _maybe_compile(fn, compiled)
+
+
+def _qlog_err(qa: list, qb: list) -> list:
+    """Rotation vector of ``qa^-1 (x) qb`` (body-frame error of ``qb`` relative to ``qa``), rad."""
+    e = _qmul([qa[0], -qa[1], -qa[2], -qa[3]], qb)
+    sign = ca.if_else(e[0] < 0, -1.0, 1.0)
+    vn = ca.sqrt(e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + 1e-300)
+    k = ca.if_else(vn > 1e-9, 2 * ca.atan2(vn, sign * e[0]) / vn, 2.0) * sign
+    return [k * e[1], k * e[2], k * e[3]]
+
+
+@lru_cache(maxsize=1)
+def smoother_step() -> ca.Function:
+    """One backward Rauch-Tung-Striebel step of the error-state filter.
+
+    ``step(s (7) = smoothed [q, b] at k+1, u (46) = [filtered q, b at k, phi of k -> k+1,
+    G_k row-major]) -> (s_k, y = s_k)``: the predicted nominal state at k+1 is
+    ``q_k (x) exp(phi)``, ``b_k``; the smoothed error relative to it, ``(log(q_pred^-1 q_s),
+    b_s - b_k)``, mapped back by ``G_k`` corrects the filtered state at k."""
+    ss = ca.SX.sym("s", 7)
+    us = ca.SX.sym("u", NY_SMOOTH)
+    qs, bs = [ss[i] for i in range(4)], [ss[4 + i] for i in range(3)]
+    qf, bf = [us[i] for i in range(4)], [us[4 + i] for i in range(3)]
+    phi = [us[7 + i] for i in range(3)]
+    gain = [[us[10 + 6 * i + j] for j in range(6)] for i in range(6)]
+    q_pred = _normalise(_qmul(qf, _qexp(phi)))
+    err = _qlog_err(q_pred, qs) + [bs[i] - bf[i] for i in range(3)]
+    dx = [sum(gain[i][j] * err[j] for j in range(6)) for i in range(6)]
+    q = _normalise(_qmul(qf, _qexp(dx[0:3])))
+    b = [bf[i] + dx[3 + i] for i in range(3)]
+    sn = ca.vertcat(*q, *b)
+    return ca.Function("ekf_smooth_step", [ss, us], [sn, sn])
+
+
+@lru_cache(maxsize=4)
+def smoother_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
+    """``chunk(s0 (7), U (46 x steps)) -> (Y (7 x steps), s_last (7))`` (rows in backward order)."""
+    from dynamics.integrators import _maybe_compile
+
+    acc = smoother_step().mapaccum("ekf_smooth_chunk", steps, [0], [0])
+    s0 = ca.MX.sym("s0", 7)
+    U = ca.MX.sym("U", NY_SMOOTH, steps)
+    S, Y = acc(s0, U)
+    return _maybe_compile(ca.Function("ekf_smooth_run", [s0, U], [Y, S[:, steps - 1]]), compiled)
 
 
 @lru_cache(maxsize=1)
@@ -247,6 +318,39 @@ def run(
     pad[10] = 1.0
     noise_v = np.array(noise, float)
     return _run_chunks(chunk_function(CHUNK, compiled), x0, np.asarray(inputs, float), [noise_v], NY, pad)
+
+
+def run_smoothed(
+    x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float, float], compiled: bool = True
+) -> np.ndarray:
+    """The filter forward, then the Rauch-Tung-Striebel pass backward: the smoothed ``[q, b]`` at every
+    step (N, 7), each using the whole recording (offline analysis)."""
+    pad = np.zeros(NU)
+    pad[9] = 1.0
+    pad[10] = 1.0
+    fwd = _run_chunks(
+        chunk_function(CHUNK, compiled, True),
+        x0,
+        np.asarray(inputs, float),
+        [np.array(noise, float)],
+        NY_SMOOTH,
+        pad,
+    )
+    n = len(fwd)
+    if n < 2:
+        return fwd[:, :NY]
+    # backward input for step k (from k+1 to k): filtered q, b at k, phi and G of row k+1
+    back = np.empty((n - 1, NY_SMOOTH))
+    back[:, 0:NY] = fwd[-2::-1, 0:NY]
+    back[:, NY:] = fwd[:0:-1, NY:]
+    out = np.empty((n, NY))
+    out[-1] = fwd[-1, 0:NY]
+    del fwd
+    # padding rows (G = 0, identity quaternion) only follow the last real step: their output is dropped
+    pad_b = np.zeros(NY_SMOOTH)
+    pad_b[0] = 1.0
+    out[-2::-1] = _run_chunks(smoother_chunk(CHUNK, compiled), out[-1].copy(), back, [], NY, pad_b)
+    return out
 
 
 def run_strapdown(q0: np.ndarray, inputs: np.ndarray, compiled: bool = True) -> np.ndarray:
