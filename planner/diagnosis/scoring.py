@@ -1,0 +1,100 @@
+"""The model-selection score: a BIC with the measured noise, robust to model error.
+
+For a fit with weighted residuals ``r_k = (model_k - measured_k) / sigma_k``
+(``sigma_k`` from the rest noise, `planner.fit.data`), ``cost = sum r^2`` over
+the ``N`` residuals (samples x 3 axes) and ``k`` free parameters (effect
+parameters plus the base model's force nuisances), adding a candidate to a
+reference model scores
+
+    score = (cost_ref - cost_cand) / phi_cand - (k_cand - k_ref) ln N
+
+with ``phi = max(1, chi2_red) (1 + rho) / (1 - rho)``, ``rho`` the lag-1
+autocorrelation of the candidate fit's weighted residuals.
+
+Why ``phi``.  With white residuals at the noise (``chi2_red`` = 1, ``rho`` = 0)
+this is exactly the BIC difference with the measured sigma.  When the
+candidate model still misses (residuals dominated by model error, smooth in
+time), a plain BIC over-selects: any extra parameter that soaks up a few per
+cent of a large, autocorrelated residual "wins" by thousands.  Dividing by the
+remaining misfit (quasi-likelihood scale ``chi2_red``) and by the number of
+samples per independent residual (``(1 + rho)/(1 - rho)`` for an AR(1)
+process) measures the improvement in units of what is still unexplained,
+sample correlations counted once.
+
+Decisions (`SelectionRule`): a candidate is accepted when its score exceeds
+``decisive_score`` (10: "very strong" evidence on the Kass-Raftery BIC scale),
+the search stops when the reduced chi-square of the current model is at most
+``floor_chi2`` (the residual has reached the noise floor).  Both values are
+checked against null simulations in `benchmarks.diagnosis` (hidden-effect
+cases with no effect), where no candidate may pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SelectionRule:
+    """Thresholds of the forward selection (dimensionless; see module docstring)."""
+
+    #: a candidate must improve the score by more than this (Kass-Raftery "very strong": 10)
+    decisive_score: float = 10.0
+    #: stop when the current model's reduced chi-square is at or below this (noise floor)
+    floor_chi2: float = 1.5
+    #: two candidates whose scores differ by less than this explain the data equally well
+    confound_margin: float = 10.0
+    #: |correlation| between two effects' parameters in a joint fit that makes them confounded
+    strong_correlation: float = 0.95
+    #: largest lag-1 autocorrelation used in phi (keeps phi finite)
+    max_rho: float = 0.98
+
+
+@dataclass(frozen=True)
+class FitStats:
+    """What the score needs from one fit."""
+
+    cost: float
+    n_params: int
+    n_residuals: int
+    chi2: float
+    rho: float
+
+    def phi(self, rule: SelectionRule) -> float:
+        rho = float(np.clip(self.rho, 0.0, rule.max_rho))
+        return max(1.0, self.chi2) * (1.0 + rho) / (1.0 - rho)
+
+
+def lag1_autocorrelation(weighted_residual: np.ndarray) -> float:
+    """Lag-1 autocorrelation of (K, 3) weighted residuals, pooled over the axes (mean removed)."""
+    r = np.asarray(weighted_residual, float)
+    if r.shape[0] < 3:
+        return 0.0
+    r = r - r.mean(axis=0, keepdims=True)
+    den = float(np.sum(r * r))
+    if den <= 0:
+        return 0.0
+    return float(np.sum(r[1:] * r[:-1]) / den)
+
+
+def fit_stats(result, sigma_dps: np.ndarray) -> FitStats:
+    """`FitStats` of a `planner.fit.FitResult`; ``sigma_dps`` (K, 3) the per-sample weights."""
+    res = (np.asarray(result.fitted_dps) - np.asarray(result.measured_dps)) / np.asarray(sigma_dps)
+    n = res.size
+    k = int(result.n_params)
+    cost = float(result.cost)
+    return FitStats(cost, k, n, cost / max(n - k, 1), lag1_autocorrelation(res))
+
+
+def score(reference: FitStats, candidate: FitStats, rule: SelectionRule) -> float:
+    """Score of ``candidate`` (a model with more parameters) against ``reference``: > 0 is better."""
+    gain = (reference.cost - candidate.cost) / candidate.phi(rule)
+    extra = candidate.n_params - reference.n_params
+    return float(gain - extra * np.log(candidate.n_residuals))
+
+
+def bic(stats: FitStats, phi: float) -> float:
+    """Quasi-BIC of one fit on the scale ``phi`` (lower is better): cost/phi + k ln N."""
+    return float(stats.cost / phi + stats.n_params * np.log(stats.n_residuals))

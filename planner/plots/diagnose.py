@@ -1,0 +1,88 @@
+"""The diagnosis figure: measured, base and extended rates per axis, and the candidates' scores."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+import planner.plots  # noqa: F401  (selects the Agg backend)
+
+_AXES = ("roll rate x", "pitch rate y", "yaw rate z")
+
+
+def diagnosis_figure(d) -> Figure:
+    """Left: the three gyro axes (measured, base model, extended model) and their residuals;
+    right: each candidate's score against the base model (symmetric log scale) with the
+    decisive threshold; causes in the title."""
+    fig = plt.figure(figsize=(13, 8.5))
+    gs = fig.add_gridspec(6, 2, width_ratios=(2.2, 1), height_ratios=(3, 1.2) * 3, hspace=0.15, wspace=0.28)
+    t = d.time_s
+    t0, t1, tf = d.phases_s
+    ext_label = "extended (" + (", ".join(d.causes) if d.causes else "= base") + ")"
+    ax0 = None
+    for k in range(3):
+        ax = fig.add_subplot(gs[2 * k, 0], sharex=ax0)
+        ax0 = ax0 or ax
+        ax.plot(t, d.measured_dps[:, k], ".", ms=3, color="0.2", label="measured")
+        ax.plot(t, d.base_dps[:, k], "-", color="tab:red", lw=1.2, label="base model")
+        ax.plot(t, d.extended_dps[:, k], "--", color="tab:blue", lw=1.2, label=ext_label)
+        ax.axvspan(t0, t1, color="0.88", zorder=0)
+        ax.set_ylabel(f"{_AXES[k]}\n(deg/s)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelbottom=False)
+        if k == 0:
+            ax.legend(fontsize=8, loc="best")
+        axr = fig.add_subplot(gs[2 * k + 1, 0], sharex=ax0)
+        axr.plot(t, d.base_dps[:, k] - d.measured_dps[:, k], "-", color="tab:red", lw=1)
+        axr.plot(t, d.extended_dps[:, k] - d.measured_dps[:, k], "-", color="tab:blue", lw=1)
+        n = d.noise_per_axis_dps[k]
+        axr.axhspan(-3 * n, 3 * n, color="tab:green", alpha=0.2, zorder=0)
+        axr.axvspan(t0, t1, color="0.88", zorder=0)
+        axr.set_ylabel("resid.", fontsize=8)
+        axr.grid(alpha=0.3)
+        lim = max(10 * n, float(np.percentile(np.abs(d.extended_dps[:, k] - d.measured_dps[:, k]), 98)) * 1.5)
+        base_lim = float(np.max(np.abs(d.base_dps[:, k] - d.measured_dps[:, k])))
+        axr.set_ylim(-min(max(lim, 1e-3), base_lim * 1.1 + 1e-3), min(max(lim, 1e-3), base_lim * 1.1 + 1e-3))
+        if k < 2:
+            axr.tick_params(labelbottom=False)
+    axr.set_xlabel("time (s); grey: flick; green band: +-3x rest noise")
+
+    axb = fig.add_subplot(gs[:, 1])
+    cands = [c for c in d.candidates]
+    names = [c.effect for c in cands]
+    scores = np.array([c.score if np.isfinite(c.score) else np.nan for c in cands], float)
+    colors = []
+    confounded = {e for c in d.not_identifiable for e in c.effects}
+    for c in cands:
+        if c.effect in d.causes:
+            colors.append("tab:blue")
+        elif c.effect in confounded:
+            colors.append("tab:orange")
+        else:
+            colors.append("0.6")
+    y = np.arange(len(names))[::-1]
+    axb.barh(y, np.nan_to_num(scores, nan=0.0), color=colors)
+    for yi, s, c in zip(y, scores, cands, strict=True):
+        txt = "fit failed" if not np.isfinite(s) else f"{s:.3g}"
+        axb.text(
+            0,
+            yi,
+            f" {txt}  ({c.rms_dps:.2f} deg/s)" if np.isfinite(c.rms_dps) else f" {txt}",
+            va="center",
+            fontsize=7.5,
+        )
+    axb.set_yticks(y, names, fontsize=8.5)
+    axb.set_xscale("symlog", linthresh=10.0)
+    axb.axvline(d.rule.decisive_score, color="k", ls=":", lw=1)
+    axb.set_xlabel("score vs base model (symlog; dotted: decisive)\nblue: cause, orange: not identifiable")
+    axb.grid(alpha=0.3, axis="x")
+    title = (
+        f"{d.source} ({d.baseline} baseline): causes {', '.join(d.causes) or 'none'}; "
+        f"rms {d.baseline_rms_dps:.2f} -> {d.extended_rms_dps:.2f} deg/s (gain {100 * d.gain:.0f} %), "
+        f"noise {d.noise_dps:.2f} deg/s"
+    )
+    if d.not_identifiable:
+        title += "\nnot identifiable: " + "; ".join(" / ".join(c.effects) for c in d.not_identifiable)
+    fig.suptitle(title, fontsize=10)
+    return fig

@@ -1,0 +1,80 @@
+"""Hide an effect in a synthetic recording, require `diagnose` to find exactly it.
+
+Every case comes from `sensing.hidden_effects.draw_case` (seeded, so CI is
+deterministic): an independent SciPy truth with effect shapes that are not the
+fitted candidates' (rebound as a damped ring, friction falling from static to
+kinetic, drag with exponent 1.85, inertia from two point masses, flick as a
+smooth pulse), recorded through the MPU6050 model, sized 3-10x the per-sample
+noise in the effect's own signature.  Each test asserts the EXACT set of
+causes: a missing cause and a false one both fail.  The benchmark
+(`benchmarks/diagnosis.py`) runs 108 fresh cases, 9 seeds per effect; here a
+subset within the test budget: nulls, several effects, a pair, the confounded
+pair and the paper baseline.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from planner.diagnosis import diagnose
+from sensing.hidden_effects import draw_case
+
+
+def _diagnose(case, baseline: str = "rigid"):
+    return diagnose(case.recording, case.experiment, baseline)
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_null_recording_names_no_cause(seed: int) -> None:
+    case = draw_case(seed, ())
+    d = _diagnose(case)
+    assert d.causes == ()
+    assert d.not_identifiable == ()
+    # the base model fits to within the noise: the reduced chi-square is at the floor
+    assert d.base_chi2 <= d.rule.floor_chi2
+    assert d.gain == 0.0
+
+
+@pytest.mark.parametrize(
+    "seed, effect",
+    [(22, "air_drag"), (22, "inertia"), (22, "force_lag"), (21, "table_contact"), (21, "gyro_misalignment")],
+)
+def test_single_hidden_effect_is_found_exactly(seed: int, effect: str) -> None:
+    case = draw_case(seed, (effect,))
+    d = _diagnose(case)
+    assert d.causes == (effect,), case.describe()
+    assert d.not_identifiable == ()
+    # the extended model explains the misfit: its reduced chi-square is near the floor (the effect
+    # shapes differ from the candidates', so not exactly 1) and far below the base model's
+    assert d.extended_chi2 < 3.0 < d.base_chi2
+    assert d.gain > 0.3
+
+
+def test_a_pair_of_hidden_effects_is_found_exactly() -> None:
+    case = draw_case(23, ("table_contact", "toe_friction"))
+    d = _diagnose(case)
+    assert set(d.causes) == {"table_contact", "toe_friction"}, case.describe()
+    assert d.not_identifiable == ()
+
+
+def test_confounded_pair_is_reported_not_identifiable_with_what_to_collect() -> None:
+    # roll-only drag on a short flight: a slowly decaying rebound explains it equally well
+    case = draw_case(32, ("air_drag",), variant="roll_drag", size_x_noise=(3.0, 5.0))
+    d = _diagnose(case)
+    assert d.causes == ()  # not picked at random
+    assert len(d.not_identifiable) == 1
+    c = d.not_identifiable[0]
+    assert set(c.effects) == {"rebound", "air_drag"}
+    assert "flick" in c.collect or "flight" in c.collect
+    js = d.to_json()["not_identifiable"][0]
+    assert set(js["effects"]) == {"rebound", "air_drag"} and js["collect"] == c.collect
+
+
+def test_paper_baseline_names_the_gyroscopic_coupling_on_rigid_body_data() -> None:
+    case = draw_case(42, ())  # rigid-body truth, no effect: the paper model lacks only w x Iw
+    d = _diagnose(case, "paper")
+    assert d.causes == ("gyroscopic_coupling",)
+    # its errors are in pitch and yaw (roll is nearly decoupled during the flick)
+    fl = d.base_misfit.x_noise["free_flight"]
+    assert max(fl["y"], fl["z"]) > 10 * max(1.0, fl["x"] / 10)
+    assert d.extended_params["gyroscopic_coupling.gain"] == pytest.approx(1.0, abs=0.1)

@@ -1,0 +1,64 @@
+"""The model-selection score and the confounding table (no fitting: fast)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from planner.diagnosis.confounding import separating_measurement
+from planner.diagnosis.phases import phase_misfit
+from planner.diagnosis.scoring import FitStats, SelectionRule, lag1_autocorrelation, score
+from planner.diagnosis.search import PAPER_CANDIDATES, RIGID_CANDIDATES
+
+RULE = SelectionRule()
+
+
+def test_score_is_the_bic_difference_for_white_residuals_at_the_noise() -> None:
+    n = 300
+    ref = FitStats(cost=420.0, n_params=2, n_residuals=n, chi2=420.0 / 298, rho=0.0)
+    cand = FitStats(cost=295.0, n_params=4, n_residuals=n, chi2=295.0 / 296, rho=0.0)
+    # chi2 < 1 and rho = 0: phi = 1, so the score is BIC(ref) - BIC(cand) with the measured sigma
+    assert np.isclose(score(ref, cand, RULE), (420.0 - 295.0) - 2 * np.log(n))
+
+
+def test_score_discounts_gains_on_autocorrelated_model_error() -> None:
+    # the same 10 % cost reduction of a large, smooth (autocorrelated) misfit: a plain BIC would call
+    # it decisive (thousands), the scaled score does not
+    n = 240
+    ref = FitStats(cost=24000.0, n_params=2, n_residuals=n, chi2=100.0, rho=0.9)
+    cand = FitStats(cost=21600.0, n_params=5, n_residuals=n, chi2=21600.0 / 235, rho=0.9)
+    plain = (ref.cost - cand.cost) - 3 * np.log(n)
+    assert plain > 1000
+    assert score(ref, cand, RULE) < RULE.decisive_score
+
+
+def test_lag1_autocorrelation() -> None:
+    rng = np.random.default_rng(1)
+    white = rng.normal(size=(4000, 3))
+    assert abs(lag1_autocorrelation(white)) < 0.05  # 1/sqrt(12000) ~ 0.01 sampling spread
+    ar = np.zeros((4000, 3))
+    for k in range(1, 4000):
+        ar[k] = 0.8 * ar[k - 1] + white[k]
+    assert abs(lag1_autocorrelation(ar) - 0.8) < 0.05
+
+
+def test_every_pair_has_a_separating_measurement() -> None:
+    for a, b in itertools.combinations(PAPER_CANDIDATES, 2):
+        text = separating_measurement(a, b)
+        assert isinstance(text, str) and len(text) > 20
+        assert separating_measurement(b, a) == text
+    assert "gyroscopic_coupling" in PAPER_CANDIDATES and "gyroscopic_coupling" not in RIGID_CANDIDATES
+
+
+def test_phase_misfit_splits_flick_contact_and_flight() -> None:
+    t = np.arange(0.0, 0.5, 0.005)
+    res = np.zeros((len(t), 3))
+    res[(t >= 0.1) & (t <= 0.13), 0] = 2.0  # a roll miss during the flick only
+    res[t > 0.2, 2] = -1.0  # a yaw bias in free flight
+    m = phase_misfit(t, res, np.array([0.2, 0.2, 0.2]), 0.1, 0.13, 0.15)
+    assert np.isclose(m.rms_dps["flick"]["x"], 2.0)
+    assert np.isclose(m.x_noise["flick"]["x"], 10.0)
+    assert m.rms_dps["contact"]["x"] == 0.0
+    assert m.mean_dps["free_flight"]["z"] < -0.5
+    assert m.worst()[:2] == ("flick", "x")
