@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "demo": "planner.commands.demo",
     "estimate": "planner.commands.estimate",
     "report": "planner.commands.report",
+    "diagnose": "planner.commands.diagnose",
     "fit": "planner.commands.fit",
 }
 
