@@ -133,6 +133,7 @@ def _label(name: str) -> str:
         "complementary": "paper complementary (eq 25)",
         "kalman": "paper Kalman (filterpy)",
         "gyro": "gyro only",
+        "ekf+rts": "EKF + RTS smoother",
     }.get(name, name)
 
 
@@ -193,13 +194,66 @@ def _synthetic(quick: bool, libs: dict[str, bool]) -> str:
 # ----------------------------------------------------------------------------- BROAD
 
 
+def _truth_rate_rps(q_true: np.ndarray, fs_hz: float, half: int = 2) -> np.ndarray:
+    """Body rate of the optical truth at every row from ``log(q_{k-h}^-1 q_{k+h}) / (2 h dt)``, rad/s
+    (nan where a row is missing)."""
+    from dynamics.rotations import quat_conjugate, quat_multiply, quat_to_rotvec
+
+    n = len(q_true)
+    out = np.full((n, 3), np.nan)
+    a, b = q_true[: n - 2 * half], q_true[2 * half :].copy()
+    b[np.sum(a * b, axis=1) < 0] *= -1
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    d = np.full((len(a), 3), np.nan)
+    d[ok] = quat_to_rotvec(quat_multiply(quat_conjugate(a[ok]), b[ok])) * fs_hz / (2 * half)
+    out[half : n - half] = d
+    return out
+
+
+def truth_lag_samples(q_true: np.ndarray, gyro_rps: np.ndarray, fs_hz: float, max_lag: int = 6) -> float:
+    """How many samples the IMU lags the optical truth, from the rates alone (no filter involved):
+    the lag ``L`` minimising the mean squared difference between the truth's rate at ``k`` and the
+    gyro at ``k + L``, refined by a parabola through the best integer lag and its neighbours."""
+    wt = _truth_rate_rps(q_true, fs_hz)
+    n = len(wt)
+    lags = np.arange(-max_lag, max_lag + 1)
+    cost = []
+    for lag in lags:
+        a = wt[max(0, -lag) : n - max(0, lag)]
+        b = gyro_rps[max(0, lag) : n - max(0, -lag)]
+        ok = np.all(np.isfinite(a), axis=1)
+        cost.append(float(np.mean(np.sum((a[ok] - b[ok]) ** 2, axis=1))))
+    c = np.array(cost)
+    i = int(np.clip(np.argmin(c), 1, len(c) - 2))
+    den = c[i - 1] - 2 * c[i] + c[i + 1]
+    return float(lags[i] + (0.5 * (c[i - 1] - c[i + 1]) / den if den > 0 else 0.0))
+
+
+def delayed_truth(q_true: np.ndarray, lag: float) -> np.ndarray:
+    """The truth ``lag`` samples earlier at every row (slerp between rows; nan next to missing rows)."""
+    from dynamics.rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_to_rotvec
+
+    n = len(q_true)
+    x = np.arange(n) - lag
+    i0 = np.clip(np.floor(x).astype(int), 0, n - 2)
+    f = (x - i0)[:, None]
+    qa, qb = q_true[i0], q_true[i0 + 1].copy()
+    qb[np.sum(qa * qb, axis=1) < 0] *= -1
+    ok = np.all(np.isfinite(qa), axis=1) & np.all(np.isfinite(qb), axis=1) & (x >= 0) & (x <= n - 1)
+    out = np.full((n, 4), np.nan)
+    out[ok] = quat_multiply(
+        qa[ok], quat_from_rotvec(f[ok] * quat_to_rotvec(quat_multiply(quat_conjugate(qa[ok]), qb[ok])))
+    )
+    return out
+
+
 def _broad(quick: bool, libs: dict[str, bool]) -> str:
     if not BROAD_DIR.is_dir():
         return f"BROAD trials: folder `{BROAD_DIR}` is absent; skipped."
-    names = list(OWN) + list(LIBRARIES)
+    names = list(OWN) + ["ekf+rts"] + list(LIBRARIES)
     header = "| trial | samples | " + " | ".join(_label(n) for n in names) + " |"
     sep = "|" + "---|" * (len(names) + 2)
-    lines = []
+    lines, aligned_lines, lag_notes = [], [], []
     # --quick: the fast-rotation trial only (the slow filterpy and ahrs loops take ~10 s per trial)
     trials = BROAD_TRIALS[1:2] if quick else BROAD_TRIALS
     for trial in trials:
@@ -211,26 +265,42 @@ def _broad(quick: bool, libs: dict[str, bool]) -> str:
         rec = load_recording(csv)
         tr = np.genfromtxt(truth_csv, delimiter=",", names=True)
         q_true = np.stack([tr["qw"], tr["qx"], tr["qy"], tr["qz"]], axis=1)
-        motion = (tr["movement"] > 0) & np.all(np.isfinite(q_true), axis=1)
+        motion = tr["movement"] > 0
         rest = calibrate_rest(rec)
         # not a flip: no events, the accelerometer gate alone decides
         quats, _ = _run_all(rec, None, rest, None, libs, config=EkfConfig())
-        row = [trial.replace("_", " "), f"{rec.n}"]
-        for n in names:
-            q = quats[n]
-            if q is None:
-                row.append("not installed")
-                continue
-            e = inclination_error_deg(q, np.where(np.isfinite(q_true), q_true, 1.0))
-            row.append(f"{rms(e[motion]):.2f}")
-        lines.append("| " + " | ".join(row) + " |")
+        quats["ekf+rts"] = ekf_attitude(rec, rest, None, EkfConfig(smoother=True)).quat
+        lag = truth_lag_samples(q_true, np.radians(rec.gyro_dps - rest.gyro_bias_dps), rec.fs_hz)
+        lag_notes.append(f"{trial.split('_')[0]}: {lag:.2f} samples ({1000 * lag / rec.fs_hz:.1f} ms)")
+        for truth, out in ((q_true, lines), (delayed_truth(q_true, lag), aligned_lines)):
+            valid = motion & np.all(np.isfinite(truth), axis=1)
+            row = [trial.replace("_", " "), f"{rec.n}"]
+            for n in names:
+                q = quats[n]
+                if q is None:
+                    row.append("not installed")
+                    continue
+                e = inclination_error_deg(q, np.where(np.isfinite(truth), truth, 1.0))
+                row.append(f"{rms(e[valid]):.2f}")
+            out.append("| " + " | ".join(row) + " |")
     return (
         "BROAD trials (Laidig et al., Data 2021; real IMU at 285.7 Hz, optical truth): inclination error "
         "of `q_est (x) q_truth^-1` (heading ignored), RMS over the dataset's motion phases with valid "
-        "tracking, deg. The default filter runs without flip events here (the |a| and rate gates alone)."
+        "tracking, deg. The default filter runs without flip events here (the |a| and rate gates alone); "
+        "`EKF + RTS smoother` is the same filter with `EkfConfig(smoother=True)`."
         + (" `--quick`: the fast-rotation trial only." if quick else "")
         + "\n\n"
         + "\n".join([header, sep, *lines])
+        + "\n\nTime alignment. The gyro lags the optical truth: the lag minimising the difference between "
+        "the truth's rate (quaternion differences over +-2 rows) and the gyro, found from the rates alone "
+        "(no filter involved), is " + "; ".join(lag_notes) + ". At 935 deg/s one sample (3.5 ms) is "
+        "3.3 deg, so on the fast trials this offset dominates the metric above, and it favours filters "
+        "whose integration rule puts the estimate half a sample ahead (VQF turns by each new sample over "
+        "the whole interval ending at it; ours, the trapezoid between samples, is exact for instantaneous "
+        "samples as "
+        "the MPU6050 recorder makes them). The same metric against the truth delayed by the measured "
+        "lag (one number per trial, the same for every filter):\n\n"
+        + "\n".join([header, sep, *aligned_lines])
     )
 
 
