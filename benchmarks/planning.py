@@ -5,20 +5,33 @@ board, target roll -360 deg at 0.329 s, the spec's ``[plan]`` bounds), all of
 force, point and direction free, objective the peak |pitch| over the flight.
 
 The independent global search is scipy's ``differential_evolution`` over the
-SAME simulator (`PlanProblem.evaluate_batch`, the one model on the same grid,
-its population evaluated in one batched call per generation), minimising
+SAME simulator (`planner.screening.evaluate_batch`, the one model on the same
+grid: the structure's summary function COMPILED to C and mapped over the whole
+population on two threads, one call per generation: the fastest batched
+evaluator there is; and, for comparison, one compiled flight per candidate), minimising
 ``peak |pitch| + 1 deg per deg of roll error`` (an exact penalty: larger than
 the constraint's multiplier, ~0.1) plus a large penalty outside the cone, no
 polishing (no gradients).  A DE point counts as feasible when its roll is within
 0.01 deg of the target.  "Time to the same objective" is the time until DE's best
 feasible point is within the stated tolerance of the plan's objective.
 
-Timings are medians of repeated runs in this process (the plan includes building
-its CasADi functions each time).
+Timings are medians of repeated runs in this process.  The plan's time is the
+steady state: a NEW `PlanProblem` each run, whose functions (built once per
+problem structure and compiled through the on-disk cache of
+`dynamics.compiled`) are already loaded, just as DE's compiled evaluator is.
+The one-off costs are measured separately in fresh processes of
+``kickflip plan``: cold (empty cache folder: generate C, compile, load), warm
+(library on disk: build the graphs, generate and hash the C, load) and
+interpreted (``KICKFLIP_COMPILE=0``).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -42,6 +55,41 @@ def _plan_times(repeats: int) -> tuple[float, object]:
         res = solve_plan(PlanProblem(default_experiment(), "rigid"))
         times.append(time.perf_counter() - t)
     return float(np.median(times)), res
+
+
+def _cli_run(env: dict[str, str]) -> tuple[float, float]:
+    """Wall time of a fresh ``kickflip plan`` process (s) and the plan's own solve time in it (s)."""
+    with tempfile.TemporaryDirectory(prefix="kickflip-bench-") as tmp:
+        out = os.path.join(tmp, "plan.json")
+        t = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-c", "import sys; from planner.cli import main; sys.exit(main(sys.argv[1:]))"]
+            + ["plan", "--json", out],
+            env={**os.environ, **env},
+            check=True,
+            capture_output=True,
+        )
+        wall = time.perf_counter() - t
+        with open(out, encoding="utf-8") as fh:
+            return wall, float(json.load(fh)["solve_time_s"])
+
+
+def _first_run_costs(repeats: int) -> list[str]:
+    """Fresh-process ``kickflip plan`` wall times: cold cache, warm cache, interpreter (medians)."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="kickflip-cache-") as cache:
+        cold = [_cli_run({"KICKFLIP_CACHE_DIR": os.path.join(cache, str(k))}) for k in range(repeats)]
+        warm = [_cli_run({"KICKFLIP_CACHE_DIR": os.path.join(cache, "0")}) for _ in range(repeats)]
+    interp = [_cli_run({"KICKFLIP_COMPILE": "0"}) for _ in range(repeats)]
+    for label, runs in (
+        ("cold cache (compiles the planning libraries)", cold),
+        ("warm cache (libraries on disk)", warm),
+        ("interpreter (KICKFLIP_COMPILE=0)", interp),
+    ):
+        wall = float(np.median([r[0] for r in runs]))
+        solve = float(np.median([r[1] for r in runs]))
+        rows.append(f"| {label} | {wall:.2f} s | {solve:.3f} s |")
+    return rows
 
 
 def _de(problem: PlanProblem, maxiter: int, seed: int, vectorized: bool) -> dict:
@@ -101,8 +149,8 @@ def _repair(problem: PlanProblem, z: np.ndarray) -> tuple[float, float]:
 
 def run(quick: bool) -> str:
     problem = PlanProblem(default_experiment(), "rigid")
-    solve_plan(problem)  # warm-up: imports, first CasADi builds
-    t_plan, res = _plan_times(3 if quick else 5)
+    solve_plan(problem)  # warm-up: imports, first CasADi builds, compiled libraries loaded
+    t_plan, res = _plan_times(5 if quick else 9)
     obj = res.objective_deg
     lines = [
         "Paper experiment, rigid model, all of force, point, direction free, objective peak |pitch| "
@@ -111,9 +159,23 @@ def run(quick: bool) -> str:
         "| | value |",
         "|---|---|",
         f"| plan objective (peak pitch) | {obj:.4f} deg |",
-        f"| plan time (median, screen {res.n_screened} + {len(res.locals)} IPOPT runs) | {t_plan:.2f} s |",
+        f"| plan time, steady state (median; screen {res.n_screened} + {len(res.locals)} IPOPT runs) "
+        f"| {t_plan * 1e3:.0f} ms (screen {res.screen_s * 1e3:.0f} ms, IPOPT {res.solve_s * 1e3:.0f} ms: "
+        f"{', '.join(str(s.iterations) for s in res.locals)} iterations) |",
         f"| plan: F, point, direction | {res.z[0]:.3f} N, [{res.z[1] * 1e3:.1f}, {res.z[2] * 1e3:.1f}] mm, "
         f"tilt ({res.z[3]:.3f}, {res.z[4]:.3f}) |",
+    ]
+
+    # one-off costs in fresh processes
+    lines += [
+        "",
+        "`kickflip plan` (all of force, point, direction free) in a fresh process, median of "
+        f"{2 if quick else 3}: wall time including Python start-up and imports, and the plan's "
+        "`solve_time_s` (screen + IPOPT, including building and loading its functions):",
+        "",
+        "| fresh process | wall time | solve_time_s |",
+        "|---|---|---|",
+        *_first_run_costs(2 if quick else 3),
     ]
 
     # the paper's plans in the same (rigid) physics
@@ -135,34 +197,46 @@ def run(quick: bool) -> str:
             f"{gain * 100:.0f} % less peak pitch |"
         )
 
-    # the independent global search, population batched and one flight per candidate
+    # the independent global search, population batched (several seeds) and one flight per candidate
     maxiter = 150 if quick else 800
     for vectorized in (True, False):
-        de = _de(problem, maxiter, seed=1, vectorized=vectorized)
+        seeds = (1,) if quick or not vectorized else (1, 2, 3)
+        runs = [_de(problem, maxiter, seed=sd, vectorized=vectorized) for sd in seeds]
+        de = runs[0]
         de_best = de["hist"][-1][2] if de["hist"] else float("nan")
         repaired, err0 = _repair(problem, de["hist"][-1][3]) if de["hist"] else (float("nan"), 0.0)
-        how = "population in one batched call" if vectorized else "one flight per candidate"
+        how = (
+            "population in one batched call of the compiled summary"
+            if vectorized
+            else "one compiled flight per candidate"
+        )
         lines += [
             "",
-            f"differential_evolution ({how}): popsize 15, {maxiter} generations, {de['nfev']} "
-            f"evaluations in {de['time_s']:.1f} s; best feasible (|roll error| <= {DE_FEASIBLE_DEG} deg) "
+            f"differential_evolution ({how}), seeds {list(seeds)}: popsize 15, {maxiter} generations, "
+            f"{de['nfev']} evaluations in {np.median([r['time_s'] for r in runs]):.1f} s (median); seed "
+            f"{seeds[0]}: best feasible (|roll error| <= {DE_FEASIBLE_DEG} deg) "
             f"peak pitch {de_best:.5f} deg at roll error {err0:+.4f} deg; put exactly on the target roll "
             f"(force root) {repaired:.5f} deg.  Objective gap plan - DE (on the constraint) = "
             f"{obj - repaired:+.5f} deg "
             f"({'plan matches or beats DE' if obj <= repaired + 1e-6 else 'DE is better'}).",
             "",
-            "| tolerance on the objective | DE time to reach it | DE evaluations | time ratio DE / plan |",
+            "| tolerance on the objective | DE time to reach it (median over seeds) | DE evaluations | "
+            "time ratio DE / plan (steady state) |",
             "|---|---|---|---|",
         ]
         for tol in TOLERANCES_DEG:
-            hit = next((h for h in de["hist"] if h[2] <= obj + tol), None)
-            if hit is None:
+            hits = [next((h for h in r["hist"] if h[2] <= obj + tol), None) for r in runs]
+            if any(h is None for h in hits):
+                t_max = max(r["time_s"] for r in runs)
+                reached = sum(h is not None for h in hits)
                 lines.append(
-                    f"| {tol} deg | not reached in {de['time_s']:.1f} s | > {de['nfev']} | "
-                    f"> {de['time_s'] / t_plan:.0f} |"
+                    f"| {tol} deg | not reached by {len(hits) - reached} of {len(hits)} runs in "
+                    f"{t_max:.1f} s | > {de['nfev']} | > {t_max / t_plan:.0f} |"
                 )
             else:
-                lines.append(f"| {tol} deg | {hit[0]:.2f} s | {hit[1]} | {hit[0] / t_plan:.0f} |")
+                t_hit = float(np.median([h[0] for h in hits]))
+                n_hit = int(np.median([h[1] for h in hits]))
+                lines.append(f"| {tol} deg | {t_hit:.2f} s | {n_hit} | {t_hit / t_plan:.0f} |")
 
     # the screen's reliability over seeds
     seeds = range(2 if quick else 8)

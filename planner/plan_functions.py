@@ -169,24 +169,42 @@ def use_compiled(requested: bool = True) -> bool:
 # ---------------------------------------------------------------------------------------------- NLP
 @dataclass(frozen=True)
 class NlpStructure:
+    """``n_active`` > 0: the peak epigraph on that many selected knots (a 0/1 selection matrix in
+    the parameters) instead of every knot; see `planner.plan_nlp`."""
+
     structure: Structure
     free: tuple[int, ...]
     objective: str
     cone: bool
+    n_active: int = 0
+
+    @property
+    def n_knots(self) -> int:
+        """Knots of the peak epigraph: flick start to target time."""
+        return self.structure.n_steps + 1 - self.structure.steps[0]
 
     @property
     def n_measure(self) -> int:
-        return (
-            1 if self.objective == "pitch-at-target" else self.structure.n_steps + 1 - self.structure.steps[0]
-        )
+        """Epigraph constraints per side."""
+        if self.objective == "pitch-at-target":
+            return 1
+        return self.n_active if self.n_active else self.n_knots
 
 
 def nlp_params(
-    flight_p: np.ndarray, nominal: np.ndarray, target_roll_deg: float, tan_cone: float
+    flight_p: np.ndarray,
+    nominal: np.ndarray,
+    target_roll_deg: float,
+    tan_cone: float,
+    select: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The NLP's parameter vector: flight parameters, fixed decision values, target roll (rad), cone."""
+    """The NLP's parameter vector: flight parameters, fixed decision values, target roll (rad), cone,
+    and for an ``n_active`` structure the 0/1 knot selection (n_active x n_knots)."""
     cone_c = 1.0 / tan_cone**2 if tan_cone > 0 else 1.0
-    return np.concatenate([flight_p, nominal, [math.radians(target_roll_deg), cone_c]])
+    parts = [flight_p, nominal, [math.radians(target_roll_deg), cone_c]]
+    if select is not None:
+        parts.append(np.asarray(select, float).ravel(order="F"))
+    return np.concatenate(parts)
 
 
 def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
@@ -198,7 +216,8 @@ def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
     ws = ca.MX.sym("w", nf)
     zeta = ca.MX.sym("zeta")
     npf = st.n_params
-    p = ca.MX.sym("p", npf + 6 + 2)
+    active = ns.n_active if ns.objective == "peak-pitch" else 0
+    p = ca.MX.sym("p", npf + 6 + 2 + active * ns.n_knots)
     pf, nominal, target, cone_c = p[:npf], p[npf : npf + 6], p[npf + 6], p[npf + 7]
     parts = [nominal[k] for k in range(6)]
     for j, k in enumerate(ns.free):
@@ -206,6 +225,9 @@ def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
     z = ca.vertcat(*parts)
     roll, measure, _ = flight_function(st)(z, pf)
     m = measure[0, -1] if ns.objective == "pitch-at-target" else measure[0, st.steps[0] :]
+    if active:  # the selected knots only
+        select = ca.reshape(p[npf + 8 :], active, ns.n_knots)
+        m = ca.mtimes(select, m.T).T
     g = [roll[0, -1] - target, (m + zeta).T, (zeta - m).T]
     mm = ns.n_measure
     lbg = [np.zeros(1), np.zeros(mm), np.zeros(mm)]

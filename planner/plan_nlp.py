@@ -19,9 +19,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from functools import cached_property
 
-import casadi as ca
 import numpy as np
 
 from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
@@ -33,6 +31,14 @@ from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-
     use_compiled,
 )
 from planner.plan_problem import PlanProblem
+
+#: knots in the active epigraph (0: every knot): the peaks of |pitch| and their neighbours (a minimax
+#: optimum in 5 free variables with one equality has at most 5 active peaks)
+N_ACTIVE = 8
+#: re-selections of the active knots before the full epigraph takes over
+MAX_ROUNDS = 4
+#: a knot outside the selection may exceed the epigraph variable by this (sin pitch; 6e-6 deg)
+ACTIVE_TOL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -51,42 +57,101 @@ class LocalSolution:
 class PlanNLP:
     """IPOPT on a `PlanProblem`; build once, solve from many starts."""
 
-    def __init__(self, problem: PlanProblem, max_iter: int = 80) -> None:
+    def __init__(self, problem: PlanProblem, max_iter: int = 80, n_active: int = N_ACTIVE) -> None:
         self.problem = problem
         self.max_iter = max_iter
+        self.n_active = n_active
 
-    @cached_property
-    def _solver(self) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    def _structure(self, n_active: int) -> NlpStructure:
         pr = self.problem
-        ns = NlpStructure(pr.structure, tuple(int(k) for k in pr.free_index), pr.objective, pr.has_cone)
-        return nlp_solver(ns, use_compiled(), self.max_iter)
+        free = tuple(int(k) for k in pr.free_index)
+        return NlpStructure(pr.structure, free, pr.objective, pr.has_cone, n_active)
 
-    @cached_property
-    def _p(self) -> np.ndarray:
+    def _params(self, select: np.ndarray | None = None) -> np.ndarray:
         pr = self.problem
-        return nlp_params(pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone)
+        return nlp_params(pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone, select)
+
+    def _active(self) -> bool:
+        pr = self.problem
+        return (
+            self.n_active > 0 and pr.objective == "peak-pitch" and self.n_active < self._structure(0).n_knots
+        )
+
+    def _select(self, z: np.ndarray) -> np.ndarray:
+        """0/1 matrix (n_active x n_knots) picking the knots around the highest peaks of |pitch| at ``z``:
+        the local maxima (highest first), then their neighbours, then the highest other knots."""
+        pr = self.problem
+        m = np.abs(pr.evaluate(z)["pitch_deg"][pr.flight_start_knot :])
+        n, k = len(m), self.n_active
+        left = np.concatenate([[-np.inf], m[:-1]])
+        right = np.concatenate([m[1:], [-np.inf]])
+        peaks = [int(i) for i in np.argsort(-m) if m[i] >= left[i] and m[i] >= right[i]]
+        chosen: list[int] = []
+        for j in [*peaks, *(i + d for i in peaks for d in (-1, 1))]:
+            if 0 <= j < n and j not in chosen and len(chosen) < k:
+                chosen.append(j)
+        for j in np.argsort(-m):
+            if len(chosen) == k:
+                break
+            if int(j) not in chosen:
+                chosen.append(int(j))
+        sel = np.zeros((k, n))
+        sel[np.arange(k), chosen] = 1.0
+        return sel
+
+    def _run(self, n_active: int, x0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, dict, float]:
+        pr = self.problem
+        free = pr.free_index
+        scale = VAR_SCALE[free]
+        lo, hi = pr.bounds()
+        solver, lbg, ubg = nlp_solver(self._structure(n_active), use_compiled(), self.max_iter)
+        lbx = np.append(lo[free] / scale, 0.0)
+        ubx = np.append(hi[free] / scale, np.inf)
+        t = time.perf_counter()
+        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        dt = time.perf_counter() - t
+        return np.asarray(sol["x"]).ravel(), dict(solver.stats()), dt
 
     def solve(self, w0: np.ndarray) -> LocalSolution:
-        """IPOPT from the free values ``w0`` (unscaled, `PlanProblem.free` order)."""
+        """IPOPT from the free values ``w0`` (unscaled, `PlanProblem.free` order).
+
+        Peak objective with ``n_active``: the epigraph on the knots around the
+        highest peaks of |pitch| at the current point; after each solve the
+        whole flight is checked, and if a knot outside the selection is above
+        the epigraph variable the knots are re-selected there and IPOPT
+        restarts from that point (so the result satisfies every knot's
+        constraint, and is a KKT point of the full problem: the knots left out
+        are inactive).  After `MAX_ROUNDS` the full epigraph finishes the job.
+        """
         pr = self.problem
-        solver, lbg, ubg = self._solver
         free = pr.free_index
         nf = len(free)
         scale = VAR_SCALE[free]
         lo, hi = pr.bounds()
         w0 = np.clip(np.asarray(w0, float), lo[free], hi[free])
-        z0 = pr.full(w0)
-        ev = pr.evaluate(z0)
+        z = pr.full(w0)
+        ev = pr.evaluate(z)
         zeta0 = abs(ev["pitch_target_deg"]) if pr.objective == "pitch-at-target" else ev["max_abs_pitch_deg"]
         zeta0 = math.sin(math.radians(min(zeta0, 89.0))) if pr.model == "rigid" else math.radians(zeta0)
-        x0 = np.append(w0 / scale, zeta0 * 1.01)
-        lbx = np.append(lo[free] / scale, 0.0)
-        ubx = np.append(hi[free] / scale, np.inf)
-        t = time.perf_counter()
-        sol = solver(x0=x0, p=self._p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        dt = time.perf_counter() - t
-        stats = solver.stats()
-        x = np.asarray(sol["x"]).ravel()
+        x = np.append(w0 / scale, zeta0 * 1.01)
+        iters, dt, stats = 0, 0.0, {}
+        rounds = MAX_ROUNDS if self._active() else 0
+        done = False
+        for _ in range(rounds):
+            x, stats, t = self._run(self.n_active, x, self._params(self._select(z)))
+            iters += int(stats.get("iter_count", 0))
+            dt += t
+            z = pr.full(np.clip(x[:nf] * scale, lo[free], hi[free]))
+            m = np.abs(pr.evaluate(z)["pitch_deg"][pr.flight_start_knot :])
+            peak = np.max(np.sin(np.radians(m))) if pr.model == "rigid" else np.radians(np.max(m))
+            if peak <= x[-1] + ACTIVE_TOL:
+                done = True
+                break
+            x = np.append(x[:nf], peak * 1.001)  # restart feasible in the new knots
+        if not done:
+            x, stats, t = self._run(0, x, self._params())
+            iters += int(stats.get("iter_count", 0))
+            dt += t
         w = np.clip(x[:nf] * scale, lo[free], hi[free])
         z = pr.full(w)
         ev = pr.evaluate(z)
@@ -97,6 +162,6 @@ class PlanNLP:
             roll_error_deg=float(ev["roll_target_deg"] - pr.target_deg),
             success=bool(stats.get("success", False)),
             status=str(stats.get("return_status", "unknown")),
-            iterations=int(stats.get("iter_count", -1)),
+            iterations=iters,
             solve_s=dt,
         )
