@@ -49,7 +49,7 @@ BROAD_TRIALS = (
     "15_undisturbed_fast_translation_A",
 )
 LEVER_M = (0.04, 0.0, 0.0)
-OWN = ("ekf", "complementary", "kalman", "gyro")
+OWN = ("ekf", "complementary", "kalman", "gyro", "ekf+rts")
 
 
 # ----------------------------------------------------------------------------- libraries
@@ -112,7 +112,13 @@ def _run_all(rec: Recording, exp, rest, events, libs: dict[str, bool], config: E
     quats, times = {}, {}
     for f in OWN:
         t0 = time.perf_counter()
-        if f == "ekf" and config is not None:
+        if f == "ekf+rts":
+            smooth = dataclasses.replace(config or EkfConfig(), smoother=True)
+            if config is not None:
+                quats[f] = ekf_attitude(rec, rest, events, smooth).quat
+            else:
+                quats[f] = estimate(rec, exp, "ekf", rest, events, config=smooth).quat
+        elif f == "ekf" and config is not None:
             quats[f] = ekf_attitude(rec, rest, events, config).quat
         else:
             quats[f] = estimate(rec, exp, f, rest, events).quat
@@ -250,7 +256,7 @@ def delayed_truth(q_true: np.ndarray, lag: float) -> np.ndarray:
 def _broad(quick: bool, libs: dict[str, bool]) -> str:
     if not BROAD_DIR.is_dir():
         return f"BROAD trials: folder `{BROAD_DIR}` is absent; skipped."
-    names = list(OWN) + ["ekf+rts"] + list(LIBRARIES)
+    names = list(OWN) + list(LIBRARIES)
     header = "| trial | samples | " + " | ".join(_label(n) for n in names) + " |"
     sep = "|" + "---|" * (len(names) + 2)
     lines, aligned_lines, lag_notes = [], [], []
@@ -269,7 +275,6 @@ def _broad(quick: bool, libs: dict[str, bool]) -> str:
         rest = calibrate_rest(rec)
         # not a flip: no events, the accelerometer gate alone decides
         quats, _ = _run_all(rec, None, rest, None, libs, config=EkfConfig())
-        quats["ekf+rts"] = ekf_attitude(rec, rest, None, EkfConfig(smoother=True)).quat
         lag = truth_lag_samples(q_true, np.radians(rec.gyro_dps - rest.gyro_bias_dps), rec.fs_hz)
         lag_notes.append(f"{trial.split('_')[0]}: {lag:.2f} samples ({1000 * lag / rec.fs_hz:.1f} ms)")
         for truth, out in ((q_true, lines), (delayed_truth(q_true, lag), aligned_lines)):
@@ -304,6 +309,70 @@ def _broad(quick: bool, libs: dict[str, bool]) -> str:
     )
 
 
+SENSITIVITY_FIELDS = (
+    "acc_sigma_g",
+    "deviation_gain",
+    "lowpass_sigma_g",
+    "inertial_lowpass_s",
+    "gate_g",
+    "gate_window_s",
+    "gate_rate_dps",
+    "bias_walk_dps_per_sqrt_s",
+    "timing_sigma_s",
+    "innovation_chi2",
+)
+
+
+def _sensitivity(quick: bool) -> str:
+    """The default filter on BROAD with each setting halved and doubled (the defaults were chosen
+    with these trials in view: a result on a knife edge of one setting would be overfitted)."""
+    if not BROAD_DIR.is_dir():
+        return ""
+    trials = BROAD_TRIALS[1:2] if quick else BROAD_TRIALS
+    data = []
+    for trial in trials:
+        csv, truth_csv = BROAD_DIR / f"{trial}.csv", BROAD_DIR / f"{trial}.truth.csv"
+        if not csv.exists() or not truth_csv.exists():
+            continue
+        rec = load_recording(csv)
+        tr = np.genfromtxt(truth_csv, delimiter=",", names=True)
+        q_true = np.stack([tr["qw"], tr["qx"], tr["qy"], tr["qz"]], axis=1)
+        rest = calibrate_rest(rec)
+        lag = truth_lag_samples(q_true, np.radians(rec.gyro_dps - rest.gyro_bias_dps), rec.fs_hz)
+        truths = []
+        for truth in (q_true, delayed_truth(q_true, lag)):
+            valid = (tr["movement"] > 0) & np.all(np.isfinite(truth), axis=1)
+            truths.append((np.where(np.isfinite(truth), truth, 1.0), valid))
+        data.append((trial, rec, rest, truths))
+    if not data:
+        return ""
+
+    def errors(cfg: EkfConfig) -> list[str]:
+        out = []
+        for _, rec, rest, truths in data:
+            q = ekf_attitude(rec, rest, None, cfg).quat
+            out.append(" / ".join(f"{rms(inclination_error_deg(q, t)[v]):.2f}" for t, v in truths))
+        return out
+
+    base = EkfConfig()
+    lines = [
+        "| setting | value | " + " | ".join(t.split("_")[0] for t, *_ in data) + " |",
+        "|" + "---|" * (len(data) + 2),
+        "| (defaults) | - | " + " | ".join(errors(base)) + " |",
+    ]
+    for field in SENSITIVITY_FIELDS:
+        for k in (0.5, 2.0):
+            value = getattr(base, field) * k
+            row = errors(dataclasses.replace(base, **{field: value}))
+            lines.append(f"| `{field}` x{k:g} | {value:g} | " + " | ".join(row) + " |")
+    return (
+        "Sensitivity of the default filter on BROAD: each setting of `EkfConfig` halved and doubled, the "
+        "others at their defaults (one parameter set for every trial; gyro noise and bias always come from "
+        "the rest window). Cells: the dataset's metric / against the lag-aligned truth, deg.\n\n"
+        + "\n".join(lines)
+    )
+
+
 # ----------------------------------------------------------------------------- throughput
 
 
@@ -323,13 +392,14 @@ def _throughput(quick: bool, libs: dict[str, bool]) -> str:
     rest = calibrate_rest(rec)
     repeats = 3
     rates: dict[str, float] = {}
-    ekf_runs = []
-    ekf_attitude(rec, rest, None, EkfConfig())  # compile once
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        ekf_attitude(rec, rest, None, EkfConfig())
-        ekf_runs.append(time.perf_counter() - t0)
-    rates["ekf"] = n / float(np.median(ekf_runs))
+    for name, cfg in (("ekf", EkfConfig()), ("ekf+rts", EkfConfig(smoother=True))):
+        runs = []
+        ekf_attitude(rec, rest, None, cfg)  # compile once
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            ekf_attitude(rec, rest, None, cfg)
+            runs.append(time.perf_counter() - t0)
+        rates[name] = n / float(np.median(runs))
     short = Recording(t[:20_000], acc[:20_000], gyro[:20_000], source="<throughput>")
     for name in ("complementary", "kalman", "gyro"):
         t0 = time.perf_counter()
@@ -348,9 +418,10 @@ def _throughput(quick: bool, libs: dict[str, bool]) -> str:
         if not ok:
             lines.append(f"| {name} | not installed | - |")
     return (
-        f"Throughput: the default filter on {n:,} samples at 1 kHz (median of {repeats} runs after one "
-        "compile; preprocessing included), the others on 20,000 samples. Requirement: at least 200,000 "
-        f"samples/s; measured {rates['ekf']:,.0f}.\n\n" + "\n".join(lines)
+        f"Throughput: the default filter (and with the smoother) on {n:,} samples at 1 kHz (median of "
+        f"{repeats} runs after one compile; preprocessing included), the others on 20,000 samples. "
+        f"Requirement: at least 200,000 samples/s; measured {rates['ekf']:,.0f} (with the smoother "
+        f"{rates['ekf+rts']:,.0f}).\n\n" + "\n".join(lines)
     )
 
 
@@ -362,7 +433,14 @@ def run(quick: bool) -> str:
         if missing
         else "Optional libraries installed: " + ", ".join(libs) + "."
     )
-    parts = [note, _synthetic(quick, libs), _broad(quick, libs), _throughput(quick, libs)]
+    parts = [
+        note,
+        _synthetic(quick, libs),
+        _broad(quick, libs),
+        _sensitivity(quick),
+        _throughput(quick, libs),
+    ]
+    parts = [p for p in parts if p]
     return "\n\n".join(parts)
 
 

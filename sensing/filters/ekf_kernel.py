@@ -39,9 +39,9 @@ NP = 21
 #: q (4), b (3), P (21), seconds of consecutive rejected updates (1)
 NX = 4 + 3 + NP + 1
 NY = 7
-#: outputs per step with the smoother's data: q, b, phi (3, the propagation rotation vector), the RTS
-#: gain of the previous step G (36, row-major)
-NY_SMOOTH = 7 + 3 + 36
+#: outputs per step with the smoother's data: q, b, phi (3, the propagation rotation vector), dt,
+#: the process noise added to the tilt and bias variances (2), the predicted covariance (NP)
+NY_SMOOTH = 7 + 3 + 3 + NP
 #: steps per compiled chunk (the last chunk is padded with no-op steps)
 CHUNK = 8192
 #: inputs per step: w0 (3), w1 (3), dt, z (3), r_var, use, q_scale
@@ -89,15 +89,11 @@ def _rot(q: list) -> list:
     ]
 
 
-def _pmat(p: list) -> ca.SX:
-    return ca.vertcat(*[ca.horzcat(*[_pget(p, i, j) for j in range(6)]) for i in range(6)])
-
-
 @lru_cache(maxsize=2)
 def step_function(smoother: bool = False) -> ca.Function:
     """``step(x (NX), u (NU), noise (4)) -> (x_next (NX), y)``, ``y = [q, b]`` (7), or with
-    ``smoother`` (NY_SMOOTH) also the propagation rotation vector ``phi`` of this step and the
-    Rauch-Tung-Striebel gain of the previous one, ``G = P_prev Phi^T P_pred^-1`` (6 x 6, row-major).
+    ``smoother`` (NY_SMOOTH) also what the backward pass needs of this step: the propagation
+    rotation vector ``phi``, ``dt``, the process noise ``qg, qb`` and the predicted covariance.
 
     ``noise = [gyro noise, rad/s per sample; bias random walk, rad/s/sqrt(s); innovation gate chi2;
     reset_s]``.
@@ -139,16 +135,8 @@ def step_function(smoother: bool = False) -> ca.Function:
     for i in range(3):
         for j in range(i, 3):
             pn[(3 + i, 3 + j)] = C[i][j] + (qb if i == j else 0)
-    p_prev = p
     p = [pn[key] for key in sorted(_IDX, key=_IDX.get)]
-    if smoother:
-        # RTS gain G = P_prev Phi^T P_pred^-1, i.e. G^T = P_pred^-1 (Phi P_prev)
-        phi_m = ca.SX.eye(6)
-        for i in range(3):
-            phi_m[i, 3 + i] = -dt
-            for j in range(3):
-                phi_m[i, j] = rt[i][j]
-        gain = ca.solve(_pmat(p), phi_m @ _pmat(p_prev)).T
+    p_pred = p
 
     # --- accelerometer update: three scalar updates with H_i = row i of [[h]x, 0]
     rq = _rot(q)
@@ -181,7 +169,7 @@ def step_function(smoother: bool = False) -> ca.Function:
     xn = ca.vertcat(*q, *b, *p, rejected_s)
     y = ca.vertcat(*q, *b)
     if smoother:
-        y = ca.vertcat(y, *phi, ca.reshape(gain.T, 36, 1))
+        y = ca.vertcat(y, *phi, dt, qg, qb, *p_pred)
     return ca.Function("ekf_step", [xs, us, ns], [xn, y], ["x", "u", "noise"], ["xn", "y"])
 
 
@@ -215,23 +203,50 @@ def _qlog_err(qa: list, qb: list) -> list:
     return [k * e[1], k * e[2], k * e[3]]
 
 
+def _cholesky_solve(p: list, v: list) -> list:
+    """``P^-1 v`` for the symmetric positive definite 6 x 6 ``P`` (upper triangle ``p``)."""
+    low = [[None] * 6 for _ in range(6)]
+    for j in range(6):
+        d = _pget(p, j, j) - sum(low[j][k] * low[j][k] for k in range(j))
+        low[j][j] = ca.sqrt(d)
+        for i in range(j + 1, 6):
+            low[i][j] = (_pget(p, i, j) - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+    z = [None] * 6
+    for i in range(6):
+        z[i] = (v[i] - sum(low[i][k] * z[k] for k in range(i))) / low[i][i]
+    y = [None] * 6
+    for i in reversed(range(6)):
+        y[i] = (z[i] - sum(low[k][i] * y[k] for k in range(i + 1, 6))) / low[i][i]
+    return y
+
+
 @lru_cache(maxsize=1)
 def smoother_step() -> ca.Function:
     """One backward Rauch-Tung-Striebel step of the error-state filter.
 
-    ``step(s (7) = smoothed [q, b] at k+1, u (46) = [filtered q, b at k, phi of k -> k+1,
-    G_k row-major]) -> (s_k, y = s_k)``: the predicted nominal state at k+1 is
-    ``q_k (x) exp(phi)``, ``b_k``; the smoothed error relative to it, ``(log(q_pred^-1 q_s),
-    b_s - b_k)``, mapped back by ``G_k`` corrects the filtered state at k."""
+    ``step(s (7) = smoothed [q, b] at k+1, u (NY_SMOOTH) = [filtered q, b at k; phi, dt, qg, qb and
+    the predicted covariance P_pred of the step k -> k+1]) -> (s_k, y = s_k)``.
+
+    The predicted nominal state at k+1 is ``q_k (x) exp(phi)``, ``b_k``; the smoothed error
+    relative to it, ``e = (log(q_pred^-1 q_s), b_s - b_k)``, maps back through the gain
+    ``G = P_k Phi^T P_pred^-1``.  As ``P_pred = Phi P_k Phi^T + Q`` (``Q`` diagonal),
+    ``G e = Phi^-1 (e - Q P_pred^-1 e)`` with ``Phi^-1 = [[R, dt R], [0, I]]`` (``R`` the rotation
+    of ``phi``): one Cholesky solve, no stored gain matrix."""
     ss = ca.SX.sym("s", 7)
     us = ca.SX.sym("u", NY_SMOOTH)
     qs, bs = [ss[i] for i in range(4)], [ss[4 + i] for i in range(3)]
     qf, bf = [us[i] for i in range(4)], [us[4 + i] for i in range(3)]
     phi = [us[7 + i] for i in range(3)]
-    gain = [[us[10 + 6 * i + j] for j in range(6)] for i in range(6)]
-    q_pred = _normalise(_qmul(qf, _qexp(phi)))
+    dt, qg, qb = us[10], us[11], us[12]
+    p_pred = [us[13 + i] for i in range(NP)]
+    dq = _qexp(phi)
+    q_pred = _normalise(_qmul(qf, dq))
     err = _qlog_err(q_pred, qs) + [bs[i] - bf[i] for i in range(3)]
-    dx = [sum(gain[i][j] * err[j] for j in range(6)) for i in range(6)]
+    y = _cholesky_solve(p_pred, err)
+    v = [err[i] - (qg if i < 3 else qb) * y[i] for i in range(6)]
+    r = _rot(dq)
+    w = [v[i] + dt * v[3 + i] for i in range(3)]
+    dx = [sum(r[i][k] * w[k] for k in range(3)) for i in range(3)] + v[3:6]
     q = _normalise(_qmul(qf, _qexp(dx[0:3])))
     b = [bf[i] + dx[3 + i] for i in range(3)]
     sn = ca.vertcat(*q, *b)
@@ -339,16 +354,19 @@ def run_smoothed(
     n = len(fwd)
     if n < 2:
         return fwd[:, :NY]
-    # backward input for step k (from k+1 to k): filtered q, b at k, phi and G of row k+1
+    # backward input for step k (from k+1 to k): filtered q, b at k, the propagation data of row k+1
     back = np.empty((n - 1, NY_SMOOTH))
     back[:, 0:NY] = fwd[-2::-1, 0:NY]
     back[:, NY:] = fwd[:0:-1, NY:]
     out = np.empty((n, NY))
     out[-1] = fwd[-1, 0:NY]
     del fwd
-    # padding rows (G = 0, identity quaternion) only follow the last real step: their output is dropped
+    # padding rows (identity quaternion, P_pred = I) only follow the last real step: their output is
+    # dropped
     pad_b = np.zeros(NY_SMOOTH)
     pad_b[0] = 1.0
+    for i in range(6):
+        pad_b[13 + _IDX[(i, i)]] = 1.0
     out[-2::-1] = _run_chunks(smoother_chunk(CHUNK, compiled), out[-1].copy(), back, [], NY, pad_b)
     return out
 
