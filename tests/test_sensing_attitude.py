@@ -264,3 +264,18 @@ def test_smoother_carries_the_landing_tilt_back_through_the_flight():
     assert e_s < 0.5 * e_f
     # at the end both have seen everything: the same estimate
     assert attitude_error_deg(smooth.quat[-1:], filt.quat[-1:])[0] < 1e-6
+
+
+@pytest.mark.parametrize("smoother", [False, True])
+def test_chunk_boundaries_change_nothing(monkeypatch, smoother):
+    # the same recording in chunks of 8192 steps (one chunk) and of 256 (five, the last padded):
+    # forward and backward passes must carry their state across boundaries exactly
+    from sensing.filters import ekf_kernel
+
+    rec, _, _ = _scaled_gyro_flight()
+    cfg = EkfConfig(smoother=smoother, compiled=False)
+    one = ekf_attitude(rec, None, None, cfg)
+    monkeypatch.setattr(ekf_kernel, "CHUNK", 256)
+    many = ekf_attitude(rec, None, None, cfg)
+    np.testing.assert_allclose(many.quat, one.quat, atol=1e-12)
+    np.testing.assert_allclose(many.gyro_bias_dps, one.gyro_bias_dps, atol=1e-12)

@@ -208,7 +208,9 @@ def _cholesky_solve(p: list, v: list) -> list:
     low = [[None] * 6 for _ in range(6)]
     for j in range(6):
         d = _pget(p, j, j) - sum(low[j][k] * low[j][k] for k in range(j))
-        low[j][j] = ca.sqrt(d)
+        # floor relative to the diagonal: a covariance that rounding left barely definite gives a
+        # large but finite correction instead of a nan that the backward pass would carry everywhere
+        low[j][j] = ca.sqrt(ca.fmax(d, 1e-12 * _pget(p, j, j) + 1e-300))
         for i in range(j + 1, 6):
             low[i][j] = (_pget(p, i, j) - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
     z = [None] * 6
