@@ -584,7 +584,6 @@ def _plan_row(name: str, p: dict) -> tuple:
 
 
 def stage_filmstrip(demo: Demo) -> None:
-    from planner.planning import trajectory_of
     from planner.plots.filmstrip import Flip, filmstrip_figure
 
     rows, missing = [], []
@@ -608,6 +607,8 @@ def stage_filmstrip(demo: Demo) -> None:
     else:
         missing.append(f"the measured flip (attitude of {CALIBRATION_RECORDING})")
     if "plan" in demo.results:
+        from planner.planning import trajectory_of
+
         problem, result, _, _ = demo.results["plan"]
         t0 = problem.experiment.flick.start_s
         # a little past the target, so that the -360 deg moment is inside the trajectory
