@@ -54,6 +54,8 @@ from planner.fit.force import LAG_INDEX
 from planner.fit.result import FitResult
 
 BASE_SIZE = len(BASE_PARAMS)
+#: extra random starts when no start converged
+RETRY_STARTS = 2
 #: release times scanned for the table-contact start value
 SCAN_POINTS = 36
 #: largest RK4 substep, s: resolves the 1.5 ms table-contact switch (at 2.5 ms the cost ripples with
@@ -441,6 +443,13 @@ class FitSession:
         free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
         runs = [self._run(free, {**v, **fixed}, fixed) for v in starts_list]
+        if effects and not any(r.status in _OK_STATUS for r in runs):
+            # no start converged: two more random starts before giving up
+            extra = self._effect_starts(effects, len(starts_list) + RETRY_STARTS, fixed)[len(starts_list) :]
+            for v in extra:
+                runs.append(self._run(free, {**v, **fixed}, fixed))
+                if runs[-1].status in _OK_STATUS:
+                    break
         base_cost = self._base.cost if self._base is not None else np.inf
         best = _best(runs)
         if effects and best.cost > base_cost * (1 + 1e-9):
