@@ -279,3 +279,16 @@ def test_chunk_boundaries_change_nothing(monkeypatch, smoother):
     many = ekf_attitude(rec, None, None, cfg)
     np.testing.assert_allclose(many.quat, one.quat, atol=1e-12)
     np.testing.assert_allclose(many.gyro_bias_dps, one.gyro_bias_dps, atol=1e-12)
+
+
+def test_ekf_rts_by_name_is_the_smoothed_default_and_survives_a_flip(flip_truth):
+    # the same < 1 deg budget as the forward filter (the smoother only adds information)
+    rec, q_true, rest, ev, flight = synthetic(flip_truth, 200.0, 11)
+    exp = experiment()
+    att = estimate(rec, exp, "ekf-rts", rest, ev)
+    assert att.filter == "ekf-rts"
+    assert rms(attitude_error_deg(att.quat, q_true)[flight]) < 1.0
+    fwd = estimate(rec, exp, "ekf", rest, ev)
+    own = estimate(rec, exp, "ekf", rest, ev, config=EkfConfig(smoother=True))
+    np.testing.assert_allclose(att.quat, own.quat, atol=1e-12)
+    assert np.max(attitude_error_deg(att.quat, fwd.quat)[flight]) > 1e-3  # the backward pass did act

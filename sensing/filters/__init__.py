@@ -3,6 +3,8 @@
 =================  ==========================================================
 ``ekf``            the default: error-state quaternion EKF with gyro bias,
                    gated accelerometer, lever-arm correction, saturation repair
+``ekf-rts``        the same filter followed by a Rauch-Tung-Striebel backward
+                   pass (offline smoothing: every sample uses the whole recording)
 ``complementary``  the seed paper's complementary filter (eq 25, alpha 0.96)
 ``kalman``         the seed paper's Kalman variant (filterpy)
 ``gyro``           gyro-only quaternion integration (exact per-sample rotation)
@@ -31,7 +33,7 @@ from sensing.recording import Recording
 from sensing.rest import RestCalibration, calibrate_rest
 
 #: names accepted by `estimate` (and ``kickflip estimate --filter``)
-FILTERS = ("ekf", "complementary", "kalman", "gyro", "tilt")
+FILTERS = ("ekf", "complementary", "kalman", "gyro", "tilt", "ekf-rts")
 DEFAULT_FILTER = "ekf"
 
 __all__ = [
@@ -65,14 +67,16 @@ def estimate(
 
     ``exp`` gives the sensor position (lever arm) and range and the initial yaw
     (yaw is not observable from gravity); ``rest`` and ``events`` are detected
-    when not given (events: only used by ``ekf``).
+    when not given (events: only used by ``ekf`` and ``ekf-rts``).
     """
     if filter not in FILTERS:
         raise InputError(f"unknown filter {filter!r}; choose from {', '.join(FILTERS)}")
     rest = rest or calibrate_rest(rec)
     yaw = float(np.radians(exp.initial.yaw_deg)) if exp is not None else 0.0
-    if filter == "ekf":
+    if filter in ("ekf", "ekf-rts"):
         cfg = config or EkfConfig()
+        if filter == "ekf-rts":
+            cfg = replace(cfg, smoother=True)
         if exp is not None:
             cfg = replace(
                 cfg,

@@ -371,4 +371,5 @@ def ekf_attitude(
     run = ekf_kernel.run_smoothed if cfg.smoother else ekf_kernel.run
     y = run(x0, u, noise, compiled=cfg.compiled)
     bias = np.degrees(y[:, 4:7]) + rest.gyro_bias_dps
-    return Attitude(t, y[:, 0:4], "ekf", gyro_bias_dps=bias, accel_used=use.astype(bool))
+    name = "ekf-rts" if cfg.smoother else "ekf"
+    return Attitude(t, y[:, 0:4], name, gyro_bias_dps=bias, accel_used=use.astype(bool))
