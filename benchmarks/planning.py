@@ -48,13 +48,20 @@ DE_FEASIBLE_DEG = 0.01
 TOLERANCES_DEG = (0.1, 0.01, 0.001, 0.0001)
 
 
-def _plan_times(repeats: int) -> tuple[float, object]:
-    times, res = [], None
+#: a leaner multi-start than the default (screen, local solves), timed and checked alongside it
+LEAN = (64, 1)
+
+
+def _plan_times(repeats: int, n_screen: int = 256, n_local: int = 2) -> tuple[float, float, float, object]:
+    """Medians of the total, screen and IPOPT times (s) of ``repeats`` plans (a new problem each)."""
+    times, screens, solves, res = [], [], [], None
     for _ in range(repeats):
         t = time.perf_counter()
-        res = solve_plan(PlanProblem(default_experiment(), "rigid"))
+        res = solve_plan(PlanProblem(default_experiment(), "rigid"), n_screen, n_local)
         times.append(time.perf_counter() - t)
-    return float(np.median(times)), res
+        screens.append(res.screen_s)
+        solves.append(res.solve_s)
+    return float(np.median(times)), float(np.median(screens)), float(np.median(solves)), res
 
 
 def _cli_run(env: dict[str, str]) -> tuple[float, float]:
@@ -150,7 +157,9 @@ def _repair(problem: PlanProblem, z: np.ndarray) -> tuple[float, float]:
 def run(quick: bool) -> str:
     problem = PlanProblem(default_experiment(), "rigid")
     solve_plan(problem)  # warm-up: imports, first CasADi builds, compiled libraries loaded
-    t_plan, res = _plan_times(5 if quick else 9)
+    t_plan, t_screen, t_ipopt, res = _plan_times(5 if quick else 9)
+    solve_plan(PlanProblem(default_experiment(), "rigid"), *LEAN)  # its structure is the same: no build
+    t_lean, _, _, res_lean = _plan_times(5 if quick else 9, *LEAN)
     obj = res.objective_deg
     lines = [
         "Paper experiment, rigid model, all of force, point, direction free, objective peak |pitch| "
@@ -160,8 +169,10 @@ def run(quick: bool) -> str:
         "|---|---|",
         f"| plan objective (peak pitch) | {obj:.4f} deg |",
         f"| plan time, steady state (median; screen {res.n_screened} + {len(res.locals)} IPOPT runs) "
-        f"| {t_plan * 1e3:.0f} ms (screen {res.screen_s * 1e3:.0f} ms, IPOPT {res.solve_s * 1e3:.0f} ms: "
+        f"| {t_plan * 1e3:.0f} ms (screen {t_screen * 1e3:.0f} ms, IPOPT {t_ipopt * 1e3:.0f} ms: "
         f"{', '.join(str(s.iterations) for s in res.locals)} iterations) |",
+        f"| lean multi-start (--starts {LEAN[0]} --local {LEAN[1]}), steady state | {t_lean * 1e3:.0f} ms, "
+        f"objective {res_lean.objective_deg:.4f} deg |",
         f"| plan: F, point, direction | {res.z[0]:.3f} N, [{res.z[1] * 1e3:.1f}, {res.z[2] * 1e3:.1f}] mm, "
         f"tilt ({res.z[3]:.3f}, {res.z[4]:.3f}) |",
     ]
@@ -221,8 +232,9 @@ def run(quick: bool) -> str:
             f"({'plan matches or beats DE' if obj <= repaired + 1e-6 else 'DE is better'}).",
             "",
             "| tolerance on the objective | DE time to reach it (median over seeds) | DE evaluations | "
-            "time ratio DE / plan (steady state) |",
-            "|---|---|---|---|",
+            "time ratio DE / plan (steady state) | "
+            f"ratio DE / lean plan ({LEAN[0]} starts, {LEAN[1]} IPOPT) |",
+            "|---|---|---|---|---|",
         ]
         for tol in TOLERANCES_DEG:
             hits = [next((h for h in r["hist"] if h[2] <= obj + tol), None) for r in runs]
@@ -231,20 +243,26 @@ def run(quick: bool) -> str:
                 reached = sum(h is not None for h in hits)
                 lines.append(
                     f"| {tol} deg | not reached by {len(hits) - reached} of {len(hits)} runs in "
-                    f"{t_max:.1f} s | > {de['nfev']} | > {t_max / t_plan:.0f} |"
+                    f"{t_max:.1f} s | > {de['nfev']} | > {t_max / t_plan:.0f} | > {t_max / t_lean:.0f} |"
                 )
             else:
                 t_hit = float(np.median([h[0] for h in hits]))
                 n_hit = int(np.median([h[1] for h in hits]))
-                lines.append(f"| {tol} deg | {t_hit:.2f} s | {n_hit} | {t_hit / t_plan:.0f} |")
+                lines.append(
+                    f"| {tol} deg | {t_hit:.2f} s | {n_hit} | {t_hit / t_plan:.0f} | {t_hit / t_lean:.0f} |"
+                )
 
     # the screen's reliability over seeds
     seeds = range(2 if quick else 8)
     objs = [solve_plan(PlanProblem(default_experiment(), "rigid"), seed=s).objective_deg for s in seeds]
+    lean = [
+        solve_plan(PlanProblem(default_experiment(), "rigid"), *LEAN, seed=s).objective_deg for s in seeds
+    ]
     lines += [
         "",
         f"Multi-start reliability: seeds {list(seeds)} give objectives "
-        f"{min(objs):.4f} .. {max(objs):.4f} deg.",
+        f"{min(objs):.4f} .. {max(objs):.4f} deg (default), {min(lean):.4f} .. {max(lean):.4f} deg "
+        f"(lean: {LEAN[0]} starts, {LEAN[1]} IPOPT run).",
     ]
 
     # Monte Carlo robustness throughput

@@ -102,26 +102,112 @@ def library_key(source: str, opts: CompileOptions = DEFAULT_OPTIONS) -> str:
     return h.hexdigest()[:24]
 
 
-def _compile(source: str, target: Path, opts: CompileOptions) -> None:
-    """Compile ``source`` into the shared library ``target`` (temporary name, then rename)."""
+def _start_compile(
+    source: str, target: Path, opts: CompileOptions, tmp: str
+) -> tuple[subprocess.Popen, Path]:
+    """Start the compiler on ``source`` (output under a temporary name next to ``target``)."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
-        c_file = Path(tmp) / (target.stem + ".c")
-        c_file.write_text(source)
-        out = target.parent / f".{target.name}.{os.getpid()}.tmp"
-        try:
-            proc = subprocess.run(
-                [*opts.command(), str(c_file), "-o", str(out), "-lm"],
-                capture_output=True,
-                text=True,
-                timeout=opts.timeout_s,
+    c_file = Path(tmp) / (target.stem + ".c")
+    c_file.write_text(source)
+    out = target.parent / f".{target.name}.{os.getpid()}.tmp"
+    proc = subprocess.Popen(
+        [*opts.command(), str(c_file), "-o", str(out), "-lm"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    return proc, out
+
+
+def _finish_compile(proc: subprocess.Popen, out: Path, target: Path, opts: CompileOptions) -> None:
+    """Wait for the compiler, then rename its output into place (atomic)."""
+    try:
+        _, err = proc.communicate(timeout=opts.timeout_s)
+        if proc.returncode != 0:
+            raise RuntimeError(f"C compiler failed: {(err or '').strip()[:500]}")
+        os.replace(out, target)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise RuntimeError(f"C compiler timed out after {opts.timeout_s} s") from None
+    finally:
+        if out.exists():
+            out.unlink()
+
+
+#: generated sources of this process, by the identities of the functions (kept alive here)
+_sources: dict[tuple[int, ...], tuple[list[ca.Function], str, str]] = {}
+
+
+def _source_and_target(fns: list[ca.Function], prefix: str, opts: CompileOptions) -> tuple[str, Path]:
+    key = tuple(id(f) for f in fns)
+    if key not in _sources:
+        names = [f.name() for f in fns]
+        if len(set(names)) != len(names):
+            raise ValueError(f"function names must be distinct: {names}")
+        libname = f"{prefix}_{'_'.join(names)}"[:60]
+        source = source_of(fns, libname)
+        if len(source) > MAX_SOURCE_BYTES:
+            raise ValueError(
+                f"generated C of {names} is {len(source) / 1e6:.0f} MB: an unrolled graph? "
+                "build it with map/mapaccum instead"
             )
-            if proc.returncode != 0:
-                raise RuntimeError(f"C compiler failed: {proc.stderr.strip()[:500]}")
-            os.replace(out, target)
-        finally:
-            if out.exists():
-                out.unlink()
+        _sources[key] = (fns, source, libname)
+    _, source, libname = _sources[key]
+    return source, cache_dir() / f"{libname}_{library_key(source, opts)}.so"
+
+
+def cached_compile_groups(
+    groups: Sequence[Sequence[ca.Function]],
+    opts: CompileOptions | None = None,
+    prefixes: Sequence[str] | None = None,
+) -> list[list[ca.Function]]:
+    """Several libraries at once: one library per group of functions, the missing ones compiled
+    concurrently (one compiler process each); the loaded functions, group by group.
+
+    A group whose compile fails comes back uncompiled (one warning per process).
+    """
+    opts = opts or DEFAULT_OPTIONS
+    groups = [list(g) for g in groups]
+    prefixes = list(prefixes) if prefixes is not None else ["kickflip"] * len(groups)
+    if not compiling_enabled():
+        LAST.update(status="uncompiled", seconds=0.0, path=None)
+        return groups
+    t = time.perf_counter()
+    targets = [_source_and_target(g, pre, opts) for g, pre in zip(groups, prefixes, strict=True)]
+    status = ["hit" if target.is_file() else "compiled" for _, target in targets]
+    failed: set[int] = set()
+    with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
+        running = {}
+        for k, (source, target) in enumerate(targets):
+            if status[k] == "compiled" and target not in [targets[j][1] for j in running]:
+                try:
+                    running[k] = _start_compile(source, target, opts, tmp)
+                except OSError as exc:
+                    failed.add(k)
+                    _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+        for k, (proc, out) in running.items():
+            try:
+                _finish_compile(proc, out, targets[k][1], opts)
+            except (OSError, RuntimeError) as exc:
+                failed.add(k)
+                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+    result = []
+    for k, g in enumerate(groups):
+        target = targets[k][1]
+        if k in failed or not target.is_file():
+            result.append(g)
+            continue
+        loaded = []
+        for f in g:
+            key = (str(target), f.name())
+            if key not in _loaded:
+                _loaded[key] = ca.external(f.name(), str(target))
+            loaded.append(_loaded[key])
+        result.append(loaded)
+    worst = "uncompiled" if failed else ("compiled" if "compiled" in status else "hit")
+    LAST.update(status=worst, seconds=time.perf_counter() - t, path=str(targets[-1][1]) if targets else None)
+    return result
 
 
 def cached_compile_all(
@@ -132,40 +218,7 @@ def cached_compile_all(
     Function names must be distinct.  Falls back to ``fns`` themselves (with
     one warning per process) when compiling is disabled or no C compiler works.
     """
-    opts = opts or DEFAULT_OPTIONS
-    fns = list(fns)
-    names = [f.name() for f in fns]
-    if len(set(names)) != len(names):
-        raise ValueError(f"function names must be distinct: {names}")
-    if not compiling_enabled():
-        LAST.update(status="uncompiled", seconds=0.0, path=None)
-        return fns
-    t = time.perf_counter()
-    libname = f"{prefix}_{'_'.join(names)}"[:60]
-    source = source_of(fns, libname)
-    if len(source) > MAX_SOURCE_BYTES:
-        raise ValueError(
-            f"generated C of {names} is {len(source) / 1e6:.0f} MB: an unrolled graph? "
-            "build it with map/mapaccum instead"
-        )
-    target = cache_dir() / f"{libname}_{library_key(source, opts)}.so"
-    status = "hit"
-    if not target.is_file():
-        try:
-            _compile(source, target, opts)
-            status = "compiled"
-        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-            _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
-            LAST.update(status="uncompiled", seconds=time.perf_counter() - t, path=None)
-            return fns
-    out = []
-    for name in names:
-        key = (str(target), name)
-        if key not in _loaded:
-            _loaded[key] = ca.external(name, str(target))
-        out.append(_loaded[key])
-    LAST.update(status=status, seconds=time.perf_counter() - t, path=str(target))
-    return out
+    return cached_compile_groups([fns], opts, [prefix])[0]
 
 
 def cached_compile(fn: ca.Function, opts: CompileOptions | None = None) -> ca.Function:

@@ -30,7 +30,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from dynamics.compiled import cached_compile_all, compiling_enabled
+from dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
 from dynamics.effects import LAYOUT
 from dynamics.integrators import trajectory_function
 from dynamics.model import get_model
@@ -135,7 +135,8 @@ def flight_function(st: Structure) -> ca.Function:
     )
 
 
-def _summary_function(st: Structure) -> ca.Function:
+@lru_cache(maxsize=32)
+def _summary_function_cached(st: Structure) -> ca.Function:
     """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
     z = ca.MX.sym("z", 6)
     p = ca.MX.sym("p", st.n_params)
@@ -148,7 +149,7 @@ def _summary_function(st: Structure) -> ca.Function:
 @lru_cache(maxsize=32)
 def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca.Function]:
     """(flight, summary) of `flight_function` / the summary, compiled through the disk cache or not."""
-    fns = [flight_function(st), _summary_function(st)]
+    fns = [flight_function(st), _summary_function_cached(st)]
     if compiled:
         fns = cached_compile_all(fns, prefix=f"kickflip_sim_{st.model}")
     return fns[0], fns[1]
@@ -240,28 +241,61 @@ def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
     return nlp, np.concatenate(lbg), np.concatenate(ubg)
 
 
-@lru_cache(maxsize=32)
-def nlp_solver(
-    ns: NlpStructure, compiled: bool, max_iter: int = 80
-) -> tuple[ca.Function, np.ndarray, np.ndarray]:
-    """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``."""
-    nlp, lbg, ubg = _nlp(ns)
-    opts = {
+def _ipopt_options(max_iter: int) -> dict:
+    return {
         **IPOPT_OPTIONS,
         "ipopt.max_iter": max_iter,
         "ipopt.hessian_approximation": "limited-memory",
         "oracle_options": {"max_num_dir": 1},
     }
-    solver = ca.nlpsol("plan", "ipopt", nlp, opts)
+
+
+@lru_cache(maxsize=32)
+def _nlp_parts(
+    ns: NlpStructure, max_iter: int
+) -> tuple[ca.Function, list[ca.Function], np.ndarray, np.ndarray]:
+    """The interpreted solver, the functions to compile (oracle, gradient, Jacobian), ``lbg``, ``ubg``."""
+    nlp, lbg, ubg = _nlp(ns)
+    solver = ca.nlpsol("plan", "ipopt", nlp, _ipopt_options(max_iter))
+    oracle = ca.Function("plan_nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
+    return solver, [oracle, solver.get_function("nlp_grad_f"), solver.get_function("nlp_jac_g")], lbg, ubg
+
+
+def _nlp_prefix(ns: NlpStructure) -> str:
+    return f"kickflip_nlp_{ns.structure.model}"
+
+
+_prepared: set = set()
+
+
+def prepare(st: Structure, ns: NlpStructure | None = None, max_iter: int = 80) -> None:
+    """Make sure the compiled libraries of the simulation functions and the NLP exist, compiling the
+    missing ones concurrently (a cold start then waits for the slower compile only)."""
+    key = (st, ns, max_iter, str(cache_dir()))
+    if not use_compiled() or key in _prepared:
+        return
+    _prepared.add(key)
+    groups = [[flight_function(st), _summary_function_cached(st)]]
+    prefixes = [f"kickflip_sim_{st.model}"]
+    if ns is not None:
+        groups.append(_nlp_parts(ns, max_iter)[1])
+        prefixes.append(_nlp_prefix(ns))
+    cached_compile_groups(groups, prefixes=prefixes)
+
+
+@lru_cache(maxsize=32)
+def nlp_solver(
+    ns: NlpStructure, compiled: bool, max_iter: int = 80
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``."""
+    solver, fns, lbg, ubg = _nlp_parts(ns, max_iter)
     if not compiled:
         return solver, lbg, ubg
-    oracle = ca.Function("plan_nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
-    fns = [oracle, solver.get_function("nlp_grad_f"), solver.get_function("nlp_jac_g")]
-    out = cached_compile_all(fns, prefix=f"kickflip_nlp_{ns.structure.model}")
-    if out[0] is oracle:  # no compiler: the interpreted solver
+    out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
+    if out[0] is fns[0]:  # no compiler: the interpreted solver
         return solver, lbg, ubg
     copts = {
-        **opts,
+        **_ipopt_options(max_iter),
         "grad_f": out[1],
         "jac_g": out[2],
         # the compiled oracle has no derivatives of its own: no multiplier post-processing

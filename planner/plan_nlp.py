@@ -28,6 +28,7 @@ from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-
     NlpStructure,
     nlp_params,
     nlp_solver,
+    prepare,
     use_compiled,
 )
 from planner.plan_problem import PlanProblem
@@ -70,6 +71,11 @@ class PlanNLP:
     def _params(self, select: np.ndarray | None = None) -> np.ndarray:
         pr = self.problem
         return nlp_params(pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone, select)
+
+    def prepare(self) -> None:
+        """Build (and compile, see `planner.plan_functions.prepare`) what `solve` needs first."""
+        n_active = self.n_active if self._active() else 0
+        prepare(self.problem.structure, self._structure(n_active), self.max_iter)
 
     def _active(self) -> bool:
         pr = self.problem

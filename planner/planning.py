@@ -56,9 +56,10 @@ def solve_plan(
 ) -> PlanResult:
     """Multi-start: one batched screen of ``n_screen`` plans, IPOPT from the ``n_local`` best."""
     t_all = time.perf_counter()
+    nlp = PlanNLP(problem)
+    nlp.prepare()  # a cold start compiles the screen's and the NLP's libraries side by side
     starts, _ = screen(problem, n_screen, n_local, seed, progress=progress)
     t_screen = time.perf_counter() - t_all
-    nlp = PlanNLP(problem)
     sols = []
     for j in range(starts.shape[1]):
         sol = nlp.solve(starts[problem.free_index, j])

@@ -69,7 +69,9 @@ def test_unreachable_target_is_a_solver_error_saying_what_to_try(capsys):
     assert line.startswith("kickflip: error: ") and "try" in line
 
 
-def test_calibrated_plan_uses_the_fitted_effects(tmp_path):
+def test_calibrated_plan_uses_the_fitted_effects(tmp_path, monkeypatch):
+    # two structures of their own (effects on, force only): interpreted, not compiled cold (the same graphs)
+    monkeypatch.setenv("KICKFLIP_COMPILE", "0")
     fitted = {"rebound.torque_Nm": -0.008, "rebound.decay_s": 0.06}
     fit = {
         "effects": ["rebound"],

@@ -226,7 +226,10 @@ def test_papers_force_plan_overshoots_in_rigid_physics(tmp_path):
         (("--target-roll", "-720", "--target-time", "0.45"), "rigid"),
     ],
 )
-def test_plans_reach_their_target_in_an_independent_integrator(tmp_path, args, model):
+def test_plans_reach_their_target_in_an_independent_integrator(tmp_path, monkeypatch, args, model):
+    # each variant is its own problem structure: in CasADi's interpreter (the same graphs as the compiled
+    # libraries, test_plan_compiled.py checks they agree) instead of a cold ~2 s compile per variant
+    monkeypatch.setenv("KICKFLIP_COMPILE", "0")
     # a smaller screen and one IPOPT run: this checks the reported physics, not global optimality
     plan = run_plan(tmp_path, *args, "--starts", "256", "--local", "1")
     check_plan(plan, PAPER_INERTIA, model)
