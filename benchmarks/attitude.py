@@ -1,6 +1,7 @@
 """Attitude estimation: accuracy on synthetic kickflips and on the BROAD trials, and throughput.
 
-Filters: the default EKF (``sensing.filters.ekf``), the seed paper's complementary and
+Filters: the default estimator ``ekf-rts`` (the EKF of ``sensing.filters.ekf`` and its
+Rauch-Tung-Striebel backward pass), the EKF alone (forward only), the seed paper's complementary and
 Kalman filters, gyro-only integration, and, when pip-installed (benchmark only, never
 required by the package), established libraries: ``ahrs`` (Madgwick), ``imufusion``
 (Fusion AHRS, no magnetometer) and ``vqf`` (offline VQF, 6D).  The libraries get the
@@ -15,8 +16,9 @@ same gyro with the rest bias removed (the paper filters get it too).
   note when the folder is absent): the dataset's metric, the inclination part of
   ``q_est (x) q_truth^-1`` (heading ignored), RMS over the samples the dataset marks as
   motion and where tracking is valid.
+- Sensitivity: the default on BROAD with each setting of ``EkfConfig`` halved and doubled.
 - Throughput: samples per second of each filter on a long recording (median of repeats),
-  and the default filter's ratio to the others in the same process.
+  and the default's ratio to the others in the same process.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ BROAD_TRIALS = (
     "15_undisturbed_fast_translation_A",
 )
 LEVER_M = (0.04, 0.0, 0.0)
-OWN = ("ekf", "complementary", "kalman", "gyro", "ekf+rts")
+OWN = ("ekf+rts", "ekf", "complementary", "kalman", "gyro")
 
 
 # ----------------------------------------------------------------------------- libraries
@@ -135,11 +137,11 @@ def _run_all(rec: Recording, exp, rest, events, libs: dict[str, bool], config: E
 
 def _label(name: str) -> str:
     return {
-        "ekf": "**default EKF**",
+        "ekf": "EKF (forward only)",
         "complementary": "paper complementary (eq 25)",
         "kalman": "paper Kalman (filterpy)",
         "gyro": "gyro only",
-        "ekf+rts": "EKF + RTS smoother",
+        "ekf+rts": "**default: EKF + RTS smoother**",
     }.get(name, name)
 
 
@@ -291,8 +293,8 @@ def _broad(quick: bool, libs: dict[str, bool]) -> str:
     return (
         "BROAD trials (Laidig et al., Data 2021; real IMU at 285.7 Hz, optical truth): inclination error "
         "of `q_est (x) q_truth^-1` (heading ignored), RMS over the dataset's motion phases with valid "
-        "tracking, deg. The default filter runs without flip events here (the |a| and rate gates alone); "
-        "`EKF + RTS smoother` is the same filter with `EkfConfig(smoother=True)`."
+        "tracking, deg. The EKF runs without flip events here (the |a| and rate gates alone); the "
+        "default estimator is the EKF with `EkfConfig(smoother=True)` (`ekf-rts`)."
         + (" `--quick`: the fast-rotation trial only." if quick else "")
         + "\n\n"
         + "\n".join([header, sep, *lines])
@@ -324,7 +326,7 @@ SENSITIVITY_FIELDS = (
 
 
 def _sensitivity(quick: bool) -> str:
-    """The default filter on BROAD with each setting halved and doubled (the defaults were chosen
+    """The default estimator on BROAD with each setting halved and doubled (the defaults were chosen
     with these trials in view: a result on a knife edge of one setting would be overfitted)."""
     if not BROAD_DIR.is_dir():
         return ""
@@ -354,7 +356,7 @@ def _sensitivity(quick: bool) -> str:
             out.append(" / ".join(f"{rms(inclination_error_deg(q, t)[v]):.2f}" for t, v in truths))
         return out
 
-    base = EkfConfig()
+    base = EkfConfig(smoother=True)
     lines = [
         "| setting | value | " + " | ".join(t.split("_")[0] for t, *_ in data) + " |",
         "|" + "---|" * (len(data) + 2),
@@ -366,10 +368,10 @@ def _sensitivity(quick: bool) -> str:
             row = errors(dataclasses.replace(base, **{field: value}))
             lines.append(f"| `{field}` x{k:g} | {value:g} | " + " | ".join(row) + " |")
     return (
-        "Sensitivity of the default filter on BROAD: each setting of `EkfConfig` halved and doubled, the "
-        "others at their defaults (one parameter set for every trial; gyro noise and bias always come from "
-        "the rest window). Cells: the dataset's metric / against the lag-aligned truth, deg.\n\n"
-        + "\n".join(lines)
+        "Sensitivity of the default estimator (EKF + RTS smoother) on BROAD: each setting of `EkfConfig` "
+        "halved and doubled, the others at their defaults (one parameter set for every trial; gyro noise "
+        "and bias always come from the rest window). Cells: the dataset's metric / against the "
+        "lag-aligned truth, deg.\n\n" + "\n".join(lines)
     )
 
 
@@ -410,18 +412,18 @@ def _throughput(quick: bool, libs: dict[str, bool]) -> str:
             t0 = time.perf_counter()
             fn(short, rest)
             rates[name] = short.n / (time.perf_counter() - t0)
-    lines = ["| filter | samples/s | default EKF is ... times faster |", "|---|---|---|"]
+    lines = ["| filter | samples/s | the default is ... times faster |", "|---|---|---|"]
     for name, r in rates.items():
-        ratio = "1" if name == "ekf" else f"{rates['ekf'] / r:.1f}"
+        ratio = "1" if name == "ekf+rts" else f"{rates['ekf+rts'] / r:.1f}"
         lines.append(f"| {_label(name)} | {r:,.0f} | {ratio} |")
     for name, ok in libs.items():
         if not ok:
             lines.append(f"| {name} | not installed | - |")
     return (
-        f"Throughput: the default filter (and with the smoother) on {n:,} samples at 1 kHz (median of "
-        f"{repeats} runs after one compile; preprocessing included), the others on 20,000 samples. "
-        f"Requirement: at least 200,000 samples/s; measured {rates['ekf']:,.0f} (with the smoother "
-        f"{rates['ekf+rts']:,.0f}).\n\n" + "\n".join(lines)
+        f"Throughput: the default (EKF + RTS smoother) and the forward EKF on {n:,} samples at 1 kHz "
+        f"(median of {repeats} runs after one compile; preprocessing included), the others on 20,000 "
+        f"samples. Requirement: at least 200,000 samples/s; measured {rates['ekf+rts']:,.0f} (forward "
+        f"only {rates['ekf']:,.0f}).\n\n" + "\n".join(lines)
     )
 
 

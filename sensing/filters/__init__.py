@@ -1,10 +1,13 @@
 """Attitude estimators for IMU recordings.
 
 =================  ==========================================================
-``ekf``            the default: error-state quaternion EKF with gyro bias,
-                   gated accelerometer, lever-arm correction, saturation repair
-``ekf-rts``        the same filter followed by a Rauch-Tung-Striebel backward
-                   pass (offline smoothing: every sample uses the whole recording)
+``ekf-rts``        the default: ``ekf`` followed by a Rauch-Tung-Striebel
+                   backward pass (offline smoothing: every sample uses the whole
+                   recording, so the tilt seen after a landing also corrects the
+                   flight before it)
+``ekf``            error-state quaternion EKF with gyro bias, gated
+                   accelerometer, lever-arm correction, saturation repair
+                   (causal: each sample uses the samples up to it)
 ``complementary``  the seed paper's complementary filter (eq 25, alpha 0.96)
 ``kalman``         the seed paper's Kalman variant (filterpy)
 ``gyro``           gyro-only quaternion integration (exact per-sample rotation)
@@ -34,7 +37,7 @@ from sensing.rest import RestCalibration, calibrate_rest
 
 #: names accepted by `estimate` (and ``kickflip estimate --filter``)
 FILTERS = ("ekf", "complementary", "kalman", "gyro", "tilt", "ekf-rts")
-DEFAULT_FILTER = "ekf"
+DEFAULT_FILTER = "ekf-rts"
 
 __all__ = [
     "FILTERS",

@@ -1,4 +1,5 @@
-"""The default attitude filter: an error-state quaternion EKF that survives a kickflip.
+"""The attitude filter that survives a kickflip: an error-state quaternion EKF (the default
+estimator, ``ekf-rts``, is this filter with its Rauch-Tung-Striebel backward pass).
 
 - State: attitude quaternion and gyro bias; covariance of the 6 error states.
 - Propagation: the gyro (rest bias removed, saturated runs repaired) through
@@ -69,10 +70,10 @@ class EkfConfig:
     frame, m; ``gyro_range_dps``: full scale; ``inertia_kgm2``: principal inertia
     of the board (repairs saturated samples in free flight; None: spline only);
     ``smoother``: after the forward pass, a backward Rauch-Tung-Striebel pass so that
-    every sample uses the whole recording (offline; about 2.5 times the cost, off by
-    default: on the BROAD trials and the synthetic flips it changes the error by a few
-    hundredths of a degree, it matters when an error accumulated without accelerometer
-    help, e.g. a gyro scale error through a flight, is revealed by the rest after it).
+    every sample uses the whole recording (offline; 1.5-2 times the cost; the default
+    estimator ``ekf-rts`` sets it: it matters when an error accumulated without
+    accelerometer help, e.g. a saturated gyro or a scale error through a flight, is
+    revealed by the tilt after the landing).
     """
 
     gate_g: float = 0.1

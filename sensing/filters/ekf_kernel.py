@@ -257,14 +257,22 @@ def smoother_step() -> ca.Function:
 
 @lru_cache(maxsize=4)
 def smoother_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
-    """``chunk(s0 (7), U (46 x steps)) -> (Y (7 x steps), s_last (7))`` (rows in backward order)."""
+    """``chunk(s (7), F (NY_SMOOTH x (steps + 1))) -> (Y (7 x steps), s_first (7))``.
+
+    ``F`` holds ``steps + 1`` consecutive rows of the forward pass's output in time order; the
+    chunk runs the backward step from its last row to its first (step ``j`` combines the filtered
+    state of row ``j`` with the propagation data of row ``j + 1``) starting from the smoothed state
+    ``s`` of the row after it, and returns the smoothed states in time order and the earliest."""
     from dynamics.integrators import _maybe_compile
 
     acc = smoother_step().mapaccum("ekf_smooth_chunk", steps, [0], [0])
     s0 = ca.MX.sym("s0", 7)
-    U = ca.MX.sym("U", NY_SMOOTH, steps)
-    S, Y = acc(s0, U)
-    return _maybe_compile(ca.Function("ekf_smooth_run", [s0, U], [Y, S[:, steps - 1]]), compiled)
+    F = ca.MX.sym("F", NY_SMOOTH, steps + 1)
+    U = ca.vertcat(F[0:NY, 0:steps], F[NY:, 1 : steps + 1])
+    rev = list(range(steps - 1, -1, -1))
+    S, Y = acc(s0, U[:, rev])
+    fn = ca.Function("ekf_smooth_run", [s0, F], [Y[:, rev], S[:, steps - 1]])
+    return _maybe_compile(fn, compiled)
 
 
 @lru_cache(maxsize=1)
@@ -300,28 +308,32 @@ def _run_chunks(
     fn: ca.Function, x0: np.ndarray, inputs: np.ndarray, extra: list[np.ndarray], ny: int, pad_row: np.ndarray
 ) -> np.ndarray:
     """Evaluate a chunk function ``(x0, U, *extra) -> (Y, x_last)`` over all rows of ``inputs``
-    through CasADi's buffer interface (numpy memory, no copies); padding rows are no-ops."""
+    through CasADi's buffer interface: full chunks read and write the numpy arrays in place, the
+    last, partial one goes through padded buffers (padding rows are no-ops)."""
     n = len(inputs)
+    inputs = np.ascontiguousarray(inputs, float)
     buf, evaluate = fn.buffer()
     x = np.array(x0, float)
-    u = np.zeros((CHUNK, inputs.shape[1]))
-    y = np.zeros((CHUNK, ny))
     x_last = np.zeros_like(x)
     out = np.empty((n, ny))
     # CasADi matrices are column-major: a (nu x CHUNK) matrix is a C-contiguous (CHUNK, nu) array
     buf.set_arg(0, memoryview(x))
-    buf.set_arg(1, memoryview(u))
     for i, e in enumerate(extra):
         buf.set_arg(2 + i, memoryview(e))
-    buf.set_res(0, memoryview(y))
     buf.set_res(1, memoryview(x_last))
     for s in range(0, n, CHUNK):
         m = min(CHUNK, n - s)
-        u[:m] = inputs[s : s + m]
-        if m < CHUNK:
+        if m == CHUNK:
+            u, y = inputs[s : s + m], out[s : s + m]
+        else:
+            u, y = np.empty((CHUNK, inputs.shape[1])), np.empty((CHUNK, ny))
+            u[:m] = inputs[s:]
             u[m:] = pad_row
+        buf.set_arg(1, memoryview(u))
+        buf.set_res(0, memoryview(y))
         evaluate()
-        out[s : s + m] = y[:m]
+        if m < CHUNK:
+            out[s:] = y[:m]
         x[:] = x_last  # padding steps change nothing: the state after the m real steps
     return out
 
@@ -354,22 +366,39 @@ def run_smoothed(
         pad,
     )
     n = len(fwd)
-    if n < 2:
-        return fwd[:, :NY]
-    # backward input for step k (from k+1 to k): filtered q, b at k, the propagation data of row k+1
-    back = np.empty((n - 1, NY_SMOOTH))
-    back[:, 0:NY] = fwd[-2::-1, 0:NY]
-    back[:, NY:] = fwd[:0:-1, NY:]
     out = np.empty((n, NY))
     out[-1] = fwd[-1, 0:NY]
-    del fwd
-    # padding rows (identity quaternion, P_pred = I) only follow the last real step: their output is
-    # dropped
-    pad_b = np.zeros(NY_SMOOTH)
-    pad_b[0] = 1.0
+    if n < 2:
+        return out
+    fn = smoother_chunk(CHUNK, compiled)
+    buf, evaluate = fn.buffer()
+    s = out[-1].copy()
+    s_first = np.zeros(NY)
+    buf.set_arg(0, memoryview(s))
+    buf.set_res(1, memoryview(s_first))
+    # the padded block of the earliest, partial chunk: identity quaternions and P_pred = I ahead of
+    # the real rows (processed last, their output dropped)
+    pad = np.zeros(NY_SMOOTH)
+    pad[0] = 1.0
     for i in range(6):
-        pad_b[13 + _IDX[(i, i)]] = 1.0
-    out[-2::-1] = _run_chunks(smoother_chunk(CHUNK, compiled), out[-1].copy(), back, [], NY, pad_b)
+        pad[13 + _IDX[(i, i)]] = 1.0
+    end = n - 1  # backward steps k = end - 1 ... 0 remain
+    while end > 0:
+        start = max(0, end - CHUNK)
+        m = end - start
+        if m == CHUNK:
+            block, y = fwd[start : end + 1], out[start:end]
+        else:
+            block, y = np.empty((CHUNK + 1, NY_SMOOTH)), np.empty((CHUNK, NY))
+            block[: CHUNK - m] = pad
+            block[CHUNK - m :] = fwd[start : end + 1]
+        buf.set_arg(1, memoryview(block))
+        buf.set_res(0, memoryview(y))
+        evaluate()
+        if m < CHUNK:
+            out[start:end] = y[CHUNK - m :]
+        s[:] = s_first
+        end = start
     return out
 
 
