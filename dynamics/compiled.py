@@ -4,10 +4,19 @@
 calls), compiles it once with the system C compiler into a shared library in
 the cache folder, and returns the loaded library function (`casadi.external`):
 same inputs, outputs and numbers, evaluated as native code.  `cached_compile_all`
-puts several functions into one library (one compiler run).
+puts several functions into one library (one compiler run);
+`cached_compile_groups` makes several libraries, compiling the missing ones
+concurrently.  ``LAST`` says what the latest call did (``hit``, ``compiled``
+or ``uncompiled``, seconds, library path).
+
+Usage::
+
+    from dynamics.compiled import cached_compile
+    fast = cached_compile(casadi_function)      # same signature, native code
+    fast_map = fast.map(n, "thread", 2)         # maps of it are cheap to build
 
 The library file is named by a SHA-256 of the generated C source, the CasADi
-version, the compiler command and flags, so any change of the model, the
+version, the compiler command and flags and the CPU (``-march=native``), so any change of the model, the
 problem structure or CasADi compiles afresh and a stale library is never
 loaded.  A new library is written under a temporary name and renamed into
 place (atomic: concurrent processes never see half a file).
@@ -31,6 +40,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shlex
 import subprocess
 import tempfile
@@ -38,6 +48,7 @@ import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -94,9 +105,24 @@ def source_of(fns: Sequence[ca.Function], libname: str) -> str:
     return cg.dump()
 
 
+@lru_cache(maxsize=1)
+def _machine_id() -> str:
+    """The CPU the code is built for (``-march=native``): a cache shared between machines never loads
+    another CPU's library."""
+    cpu = platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            lines = fh.read().splitlines()
+        cpu += "".join(sorted({ln for ln in lines if ln.startswith(("model name", "flags"))}))
+    except OSError:
+        cpu += platform.processor()
+    return cpu
+
+
 def library_key(source: str, opts: CompileOptions = DEFAULT_OPTIONS) -> str:
+    """SHA-256 (24 hex digits) of the source, CasADi version, compiler command and CPU."""
     h = hashlib.sha256()
-    for part in (source, ca.__version__, " ".join(opts.command())):
+    for part in (source, ca.__version__, " ".join(opts.command()), _machine_id()):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()[:24]
