@@ -73,7 +73,7 @@ def _coverage_section(quick: bool) -> str:
     from planner.fit import FitSession
     from planner.fit.synthetic import synthetic_case
 
-    n = 4 if quick else 36
+    n = 3 if quick else 36
     inside = total = 0
     per: dict[str, list[float]] = {}
     rel, ratio, chi2 = [], [], []
@@ -143,7 +143,7 @@ def _timing_section(quick: bool) -> str:
 
     singles = [(e,) for e in EFFECT_NAMES if e != "gyroscopic_coupling"]
     pairs = [("rebound", e) for e in EFFECT_NAMES if e not in ("rebound", "gyroscopic_coupling")]
-    sets = (singles + pairs)[: 8 if quick else 19]
+    sets = (singles + pairs)[: 4 if quick else 19]
     t, c = time.perf_counter(), time.process_time()
     s.base(strict=False)
     statuses = [s.fit(eff, strict=False).status for eff in sets]
