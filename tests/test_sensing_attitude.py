@@ -15,6 +15,7 @@ from dynamics.experiment import default_experiment
 from dynamics.rotations import euler_to_quat, quat_from_rotvec, quat_multiply, quat_to_matrix
 from sensing.events import detect_events
 from sensing.filters import (
+    DEFAULT_FILTER,
     EkfConfig,
     accel_tilt,
     attitude_error_deg,
@@ -68,19 +69,21 @@ def synthetic(truth, fs, seed, exp=None, **changes):
 def test_default_filter_under_1_deg_and_5x_better_than_paper(flip_truth, fs, seed):
     rec, q_true, rest, ev, flight = synthetic(flip_truth, fs, seed)
     exp = experiment()
-    err = attitude_error_deg(estimate(rec, exp, "ekf", rest, ev).quat, q_true)
     err_cf = attitude_error_deg(estimate(rec, exp, "complementary", rest, ev).quat, q_true)
-    # budget: millis() stamps are up to 1 ms early, ~0.4 ms RMS between two stamps, at
-    # ~900 deg/s that is ~0.4 deg; gyro noise 0.05 deg/s and quantisation add little
-    assert rms(err[flight]) < 1.0
-    assert rms(err_cf[flight]) > 5 * rms(err[flight])
+    for name in (DEFAULT_FILTER, "ekf"):
+        err = attitude_error_deg(estimate(rec, exp, name, rest, ev).quat, q_true)
+        # budget: millis() stamps are up to 1 ms early, ~0.4 ms RMS between two stamps, at
+        # ~900 deg/s that is ~0.4 deg; gyro noise 0.05 deg/s and quantisation add little
+        assert rms(err[flight]) < 1.0, name
+        assert rms(err_cf[flight]) > 5 * rms(err[flight]), name
 
 
 @pytest.mark.parametrize("fs", [100.0, 1000.0])
 def test_default_filter_at_100_and_1000_hz(flip_truth, fs):
     rec, q_true, rest, ev, flight = synthetic(flip_truth, fs, 21)
-    err = attitude_error_deg(estimate(rec, experiment(), "ekf", rest, ev).quat, q_true)
-    assert rms(err[flight]) < 1.0
+    for name in (DEFAULT_FILTER, "ekf"):
+        err = attitude_error_deg(estimate(rec, experiment(), name, rest, ev).quat, q_true)
+        assert rms(err[flight]) < 1.0, name
 
 
 def test_saturated_gyro_in_flight_is_repaired():
@@ -90,10 +93,11 @@ def test_saturated_gyro_in_flight_is_repaired():
     truth = truth_from_model(exp)
     rec, q_true, rest, ev, flight = synthetic(truth, 500.0, 5)
     assert rec.gyro_saturated[flight].any(axis=1).mean() > 0.3
-    err = attitude_error_deg(estimate(rec, exp, "ekf", rest, ev).quat, q_true)
     err_gyro = attitude_error_deg(estimate(rec, exp, "gyro", rest, ev).quat, q_true)
     assert rms(err_gyro[flight]) > 3.0
-    assert rms(err[flight]) < 1.0
+    for name in (DEFAULT_FILTER, "ekf"):
+        err = attitude_error_deg(estimate(rec, exp, name, rest, ev).quat, q_true)
+        assert rms(err[flight]) < 1.0, name
 
 
 def test_lever_arm_ignored_would_feed_the_filter_wrong_gravity():
@@ -208,12 +212,13 @@ def test_tilt_relevels_after_a_flight_the_gyro_could_not_follow():
     exp = experiment(14.0)
     truth = truth_from_model(exp)
     rec, q_true, rest, ev, _ = synthetic(truth, 200.0, 8, landing=LandingImpact(after_s=1.0))
-    incl = inclination_error_deg(estimate(rec, exp, "ekf", rest, ev).quat, q_true)
     incl_gyro = inclination_error_deg(estimate(rec, exp, "gyro", rest, ev).quat, q_true)
     late = rec.time_s > ev.landing_s + 0.7
     assert np.median(incl_gyro[late]) > 10.0
-    # at rest the accelerometer gives the tilt to its noise (0.004 g ~ 0.2 deg per sample)
-    assert np.max(incl[late]) < 0.5
+    for name in (DEFAULT_FILTER, "ekf"):
+        incl = inclination_error_deg(estimate(rec, exp, name, rest, ev).quat, q_true)
+        # at rest the accelerometer gives the tilt to its noise (0.004 g ~ 0.2 deg per sample)
+        assert np.max(incl[late]) < 0.5, name
 
 
 def test_whole_flight_saturated_is_rebuilt_from_euler_equations():
@@ -223,10 +228,11 @@ def test_whole_flight_saturated_is_rebuilt_from_euler_equations():
     truth = truth_from_model(exp)
     rec, q_true, rest, ev, flight = synthetic(truth, 500.0, 9)
     assert rec.gyro_saturated[flight & (rec.time_s > ev.flight_start_s)].any(axis=1).all()
-    err = attitude_error_deg(estimate(rec, exp, "ekf", rest, ev).quat, q_true)
     err_gyro = attitude_error_deg(estimate(rec, exp, "gyro", rest, ev).quat, q_true)
     assert rms(err_gyro[flight]) > 20.0
-    assert rms(err[flight]) < 2.0
+    for name in (DEFAULT_FILTER, "ekf"):
+        err = attitude_error_deg(estimate(rec, exp, name, rest, ev).quat, q_true)
+        assert rms(err[flight]) < 2.0, name
 
 
 def _scaled_gyro_flight(fs: float = 500.0, scale: float = 1.003):
