@@ -595,7 +595,7 @@ def stage_filmstrip(demo: Demo) -> None:
         att = atts[f.name][default]
         keep = att.time_s <= _flight_end_s(f)
         t0 = f.events.flick_start_s
-        end = "landing" if f.events.landing_s is not None else "end of recording"
+        end = "before landing" if f.events.landing_s is not None else "end of recording"
         rows.append(
             Flip(
                 f"measured {f.name}\n({default} estimate)",

@@ -227,10 +227,40 @@ def render_fit(data: dict, source: str, meta: str | None = None):
     return fit_figure(r)
 
 
+def _num(v) -> float:
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else float("nan")
+
+
+def _from_keys(cls, data: dict, source: str, **overrides):
+    """An instance of the dataclass ``cls`` from the same-named keys of a saved JSON object
+    (missing keys take the field's default, or None)."""
+    from dataclasses import MISSING, fields
+
+    kwargs = {}
+    for f in fields(cls):
+        if f.name in overrides:
+            kwargs[f.name] = overrides[f.name]
+        elif f.name in data:
+            v = data[f.name]
+            kwargs[f.name] = tuple(v) if isinstance(v, list) else v
+        elif f.default is not MISSING:
+            kwargs[f.name] = f.default
+        elif f.default_factory is not MISSING:
+            kwargs[f.name] = f.default_factory()
+        else:
+            kwargs[f.name] = None
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{source}: malformed {cls.__name__} entry ({exc})") from None
+
+
 def render_diagnose(data: dict, source: str, meta: str | None = None):
     """The diagnosis figure: rates re-fitted with the saved extended parameters, scores as saved."""
     from types import SimpleNamespace
 
+    from planner.diagnosis.scoring import SelectionRule
+    from planner.diagnosis.search import Candidate, Confounded, Diagnosis
     from planner.plots.diagnose import diagnosis_figure
     from sensing.events import detect_events
     from sensing.rest import calibrate_rest
@@ -245,35 +275,40 @@ def render_diagnose(data: dict, source: str, meta: str | None = None):
     params = _params(data, "extended_params", source) if "extended_params" in data else {}
     r, rec, _ = refit_saved(data, source, meta, causes, params, baseline)
     ev = detect_events(rec, calibrate_rest(rec))
-
-    def num(v) -> float:
-        return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else float("nan")
-
-    d = SimpleNamespace(
+    candidates = tuple(
+        _from_keys(
+            Candidate,
+            c,
+            source,
+            rms_dps=_num(c.get("rms_dps")),
+            score=_num(c.get("score")),
+            round_scores=tuple(_num(x) for x in c.get("round_scores") or ()),
+        )
+        for c in cands
+    )
+    confounded = tuple(_from_keys(Confounded, c, source) for c in data.get("not_identifiable") or [])
+    rule = _from_keys(SelectionRule, data.get("selection") or {}, source)
+    # every field of a Diagnosis, from the saved keys of the same name, the re-fitted rates and the events
+    values = {f: None for f in Diagnosis.__dataclass_fields__}
+    values.update({k: v for k, v in data.items() if k in values})
+    values.update(
         source=data["source"],
         baseline=baseline,
         causes=tuple(causes),
-        baseline_rms_dps=num(data["baseline_rms_dps"]),
-        extended_rms_dps=num(data["extended_rms_dps"]),
-        gain=num(data["gain"]),
-        noise_dps=num(data.get("noise_dps")),
+        baseline_rms_dps=_num(data["baseline_rms_dps"]),
+        extended_rms_dps=_num(data["extended_rms_dps"]),
+        noise_dps=_num(data.get("noise_dps")),
         noise_per_axis_dps=tuple(data.get("noise_per_axis_dps") or r.noise_dps),
-        candidates=tuple(
-            SimpleNamespace(effect=str(c["effect"]), score=num(c.get("score")), rms_dps=num(c.get("rms_dps")))
-            for c in cands
-        ),
-        not_identifiable=tuple(
-            SimpleNamespace(effects=tuple(c.get("effects", ())), collect=c.get("collect", ""))
-            for c in data.get("not_identifiable", [])
-        ),
-        rule=SimpleNamespace(decisive_score=num((data.get("selection") or {}).get("decisive_score", 10.0))),
+        candidates=candidates,
+        not_identifiable=confounded,
+        rule=rule,
         time_s=r.time_s,
         measured_dps=r.measured_dps,
         base_dps=r.base_dps,
         extended_dps=r.fitted_dps,
         phases_s=(ev.flick_start_s, ev.flick_end_s, ev.flight_start_s),
     )
-    return diagnosis_figure(d)
+    return diagnosis_figure(SimpleNamespace(**values, gain=_num(data["gain"])))
 
 
 RENDERERS = {"plan": render_plan, "fit": render_fit, "diagnose": render_diagnose}
