@@ -7,6 +7,10 @@ model does not reach the noise (reduced chi-square ``s^2 = SSR/(n - p) > 1``)
 the covariance is multiplied by ``s^2`` (Birge ratio), so an incomplete model
 reports wider, not falsely tight, errors.
 
+A nuisance held fixed at an uncertain value (the flick end, known only to lie
+in one sample interval) enters as a *consider* parameter: its uncertainty is
+propagated to the fitted parameters through their sensitivity to it.
+
 Identifiability is read off the eigen-structure of ``J^T J`` after scaling it
 to unit diagonal (a correlation-like matrix, independent of units): an
 eigenvalue below ``IDENT_RTOL`` times the largest is a combination of
@@ -41,9 +45,18 @@ class Covariance:
 
 
 def gauss_newton_covariance(
-    jac: np.ndarray, names: tuple[str, ...], ssr: float, n_residuals: int
+    jac: np.ndarray,
+    names: tuple[str, ...],
+    ssr: float,
+    n_residuals: int,
+    consider_jac: np.ndarray | None = None,
+    consider_sigma: np.ndarray | None = None,
 ) -> Covariance:
-    """Covariance of the parameters ``names`` from the weighted residual Jacobian ``jac`` (n x p)."""
+    """Covariance of the parameters ``names`` from the weighted residual Jacobian ``jac`` (n x p).
+
+    ``consider_jac`` (n x c) and ``consider_sigma`` (c,): parameters held fixed at uncertain
+    values (a "consider" covariance): their uncertainty propagates to the estimates through
+    the sensitivity ``S = -(J^T J)^-1 J^T J_c``, adding ``S diag(sigma_c^2) S^T``."""
     p = len(names)
     if p == 0:
         return Covariance((), np.zeros(0), np.zeros((0, 0)), 1.0, 1.0, ())
@@ -76,10 +89,14 @@ def gauss_newton_covariance(
     dof = max(n_residuals - p, 1)
     s2 = float(ssr / dof)
     scale = float(np.sqrt(max(s2, 1.0)))
-    var = np.diag(inv) / dsafe**2 * scale**2
+    cov = inv / np.outer(dsafe, dsafe) * scale**2
+    if consider_jac is not None and consider_jac.size:
+        sens = -(inv / np.outer(dsafe, dsafe)) @ (jac.T @ consider_jac)
+        cov = cov + sens @ np.diag(np.asarray(consider_sigma, float) ** 2) @ sens.T
+    var = np.diag(cov)
     stderr = np.sqrt(np.clip(var, 0.0, None))
-    sd = np.sqrt(np.clip(np.diag(inv), 1e-300, None))
-    corr = inv / np.outer(sd, sd)
+    sd = np.sqrt(np.clip(var, 1e-300, None))
+    corr = cov / np.outer(sd, sd)
     bad = dead.copy()
     for k in np.flatnonzero(evals < IDENT_RTOL * lmax):
         bad |= np.abs(evecs[:, k]) > 0.2

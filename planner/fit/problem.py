@@ -523,7 +523,14 @@ class FitSession:
         scales = np.concatenate([LAYOUT.scale[N_BASE:], self._nu_scale])
         free_idx = [i for i in range(len(z)) if hi[i] > lo[i]]
         free_names = tuple(all_names[i] for i in free_idx)
-        cov = gauss_newton_covariance(jac[:, free_idx] / 1.0, free_names, ssr, len(resid))
+        # the flick end, when held, is only known within its sample interval (uniform: the
+        # interval / sqrt(12)): a consider parameter of the covariance
+        consider = [i for i, n in enumerate(all_names) if n == "force.end_s" and i not in free_idx]
+        span = self.data.force.end_interval_s
+        sig_c = [] if span is None else [(span[1] - span[0]) / np.sqrt(12.0) / scales[i] for i in consider]
+        cov = gauss_newton_covariance(
+            jac[:, free_idx], free_names, ssr, len(resid), jac[:, consider], np.asarray(sig_c)
+        )
         se_nat = {n: float(s * scales[i]) for n, s, i in zip(free_names, cov.stderr, free_idx, strict=True)}
         report = list(effect_param_names(effects)) + list(self.nu_names)
         values = z * scales
