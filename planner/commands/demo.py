@@ -560,10 +560,29 @@ def stage_plan(demo: Demo) -> None:
                 f"force, point and direction free within the experiment's [plan] bounds. "
                 f"{result.n_screened} starts screened in one batched evaluation, IPOPT from the best "
                 f"{len(result.locals)}: {result.total_s:.1f} s. Saved as `plan.json`.",
+                *_release_note(values, trajs),
             ),
             (table,),
             (fig,),
         )
+    )
+
+
+def _release_note(values: dict, trajs: dict) -> tuple[str, ...]:
+    """With a fitted table release: the yaw rate each flick leaves when the table lets go of the
+    pitch (the gyroscopic term turns it into pitch afterwards), which is what the plan avoids."""
+    t_rel = values.get("table_contact.release_s")
+    if t_rel is None or t_rel < 0:
+        return ()
+    yaw = {
+        name.replace("_", " "): float(np.interp(t_rel, tr.time_s, tr.rates_dps[:, 2]))
+        for name, tr in trajs.items()
+    }
+    listed = ", ".join(f"{name} {r:.1f} deg/s" for name, r in yaw.items())
+    return (
+        f"The calibrated table edge holds the pitch until it releases the board at {t_rel:.3f} s; "
+        f"the yaw rate left at that moment ({listed}) is what the gyroscopic term turns into pitch "
+        "afterwards, so the least-pitch flick is the one that leaves none.",
     )
 
 
