@@ -377,7 +377,7 @@ def stage_diagnose(demo: Demo) -> None:
                 f"{d.extended_rms_dps:.2f}",
                 f"{100 * d.gain:.1f} %",
                 unclear or "-",
-                f"{seconds:.1f}" + (f" ({note}: the diagnosis above applies)" if note else ""),
+                f"{seconds:.1f}" + (f"; {note}, its diagnosis applies" if note else ""),
             )
         )
         if twin is not None:
