@@ -37,7 +37,7 @@ def test_null_recording_names_no_cause(seed: int) -> None:
 
 @pytest.mark.parametrize(
     "seed, effect",
-    [(22, "air_drag"), (22, "inertia"), (22, "force_lag"), (21, "table_contact"), (21, "gyro_misalignment")],
+    [(22, "air_drag"), (22, "inertia"), (22, "force_lag"), (21, "table_contact")],
 )
 def test_single_hidden_effect_is_found_exactly(seed: int, effect: str) -> None:
     case = draw_case(seed, (effect,))

@@ -22,7 +22,8 @@ process) measures the improvement in units of what is still unexplained,
 sample correlations counted once.
 
 Decisions (`SelectionRule`): a candidate is accepted when its score exceeds
-``decisive_score`` (10: "very strong" evidence on the Kass-Raftery BIC scale),
+``decisive_score`` (10: "very strong" evidence on the Kass-Raftery BIC scale)
+and it explains at least ``min_excess_fraction`` of the current excess misfit,
 the search stops when the reduced chi-square of the current model is at most
 ``floor_chi2`` (the residual has reached the noise floor).  Both values are
 checked against null simulations in `benchmarks.diagnosis` (hidden-effect
@@ -42,8 +43,16 @@ class SelectionRule:
 
     #: a candidate must improve the score by more than this (Kass-Raftery "very strong": 10)
     decisive_score: float = 10.0
-    #: stop when the current model's reduced chi-square is at or below this (noise floor)
-    floor_chi2: float = 1.5
+    #: stop when the current model's reduced chi-square is at or below this (noise floor).  Null
+    #: recordings give 0.9-1.15 (timing noise is in the weights); after the right cause(s) the
+    #: seeded cases give 1.17-1.25, up to 2.3 where the truth's shape differs most from the
+    #: candidate's (a ringing rebound); an effect of 3x the noise adds about 9 to it
+    floor_chi2: float = 2.0
+    #: ... and must explain at least this share of the current model's excess misfit (cost minus
+    #: its noise expectation N - k).  A true effect of 3-10x the noise explains nearly all of the
+    #: excess it leaves (97-99 % in the seeded cases of `benchmarks.diagnosis`); a candidate that
+    #: soaks up part of another cause's shape mismatch explains a small share (< 15 % there)
+    min_excess_fraction: float = 0.3
     #: two candidates whose scores differ by less than this explain the data equally well
     confound_margin: float = 10.0
     #: |correlation| between two effects' parameters in a joint fit that makes them confounded

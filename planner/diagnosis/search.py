@@ -180,6 +180,7 @@ class Diagnosis:
                 "decisive_score": self.rule.decisive_score,
                 "floor_chi2": self.rule.floor_chi2,
                 "confound_margin": self.rule.confound_margin,
+                "min_excess_fraction": self.rule.min_excess_fraction,
                 "strong_correlation": self.rule.strong_correlation,
             },
             "n_fits": self.n_fits,
@@ -254,6 +255,23 @@ def _capped_session(factory, rec, exp: Experiment, baseline: str):
     finally:
         problem.IPOPT_OPTIONS.clear()
         problem.IPOPT_OPTIONS.update(saved)
+
+
+def _decisive(
+    stats: dict[tuple[str, ...], FitStats],
+    current: tuple[str, ...],
+    c: str,
+    score_c: float,
+    rule: SelectionRule,
+) -> bool:
+    """Candidate ``c`` on top of ``current``: a decisive score, and a decisive share of the excess
+    misfit of ``current`` (its cost above the noise expectation N - k) explained."""
+    s = current + (c,)
+    if not score_c > rule.decisive_score or s not in stats:
+        return False
+    ref = stats[current]
+    excess = ref.cost - (ref.n_residuals - ref.n_params)
+    return ref.cost - stats[s].cost >= rule.min_excess_fraction * excess
 
 
 def _key(current: tuple[str, ...], causes: list[str], results: dict) -> tuple[str, ...]:
@@ -356,14 +374,19 @@ def diagnose(
         say(
             "diagnose:   scores " + ", ".join(f"{c} {scores[c]:.1f}" for c in order if np.isfinite(scores[c]))
         )
-        if not scores[best] > rule.decisive_score:
+
+        if not _decisive(stats, current, best, scores[best], rule):
             rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
-            stop = f"no candidate improves the score by more than {rule.decisive_score:g}"
+            stop = (
+                f"no candidate improves the score by more than {rule.decisive_score:g} while explaining "
+                f"{100 * rule.min_excess_fraction:.0f} % of the excess misfit"
+            )
             break
         rivals = [
             c
             for c in order[1:]
-            if scores[c] > rule.decisive_score and scores[best] - scores[c] < rule.confound_margin
+            if _decisive(stats, current, c, scores[c], rule)
+            and scores[best] - scores[c] < rule.confound_margin
         ]
         decision = "accepted"
         if rivals:

@@ -51,7 +51,14 @@ def diagnosis_figure(d) -> Figure:
     axb = fig.add_subplot(gs[:, 1])
     cands = [c for c in d.candidates]
     names = [c.effect for c in cands]
-    scores = np.array([c.score if np.isfinite(c.score) else np.nan for c in cands], float)
+
+    # each candidate's best score over the selection rounds (each against the model of its round):
+    # a cause shows the score it was accepted with, even if it only mattered after another cause
+    def best(c) -> float:
+        finite = [v for v in c.round_scores if np.isfinite(v)]
+        return max(finite) if finite else np.nan
+
+    scores = np.array([best(c) for c in cands], float)
     colors = []
     confounded = {e for c in d.not_identifiable for e in c.effects}
     for c in cands:
@@ -75,7 +82,10 @@ def diagnosis_figure(d) -> Figure:
     axb.set_yticks(y, names, fontsize=8.5)
     axb.set_xscale("symlog", linthresh=10.0)
     axb.axvline(d.rule.decisive_score, color="k", ls=":", lw=1)
-    axb.set_xlabel("score vs base model (symlog; dotted: decisive)\nblue: cause, orange: not identifiable")
+    axb.set_xlabel(
+        "best score over the rounds, vs the model of its round\n(symlog; dotted: decisive; "
+        "blue: cause, orange: not identifiable)\nin brackets: rms with the candidate alone"
+    )
     axb.grid(alpha=0.3, axis="x")
     title = (
         f"{d.source} ({d.baseline} baseline): causes {', '.join(d.causes) or 'none'}; "
