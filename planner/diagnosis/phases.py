@@ -2,8 +2,9 @@
 
 Phases (recording clock, from `sensing.events.Events`): ``flick`` from the
 flick start to its end (the toe on the deck), ``contact`` from the flick end
-until the first sample of free flight (the board may still touch the table
-edge), ``free_flight`` from there to the landing (excluded by the fit window).
+until the board leaves every contact (the first sample after the toe, or the
+fitted release from the table edge when ``table_contact`` is a cause),
+``free_flight`` from there to the landing (excluded by the fit window).
 Every figure is in deg/s and in multiples of the gyro noise measured at rest.
 """
 

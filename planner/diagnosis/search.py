@@ -469,21 +469,17 @@ def diagnose(
     ext = results[final]
     ev = session.events
     noise = np.asarray(base.noise_dps, float)
+    # free flight starts when the board leaves every contact: the toe (events) and, when the
+    # table edge is a cause, its fitted release time
+    flight_s = float(ev.flight_start_s)
+    release = ext.params.get("table_contact.release_s")
+    if release is not None and np.isfinite(release) and release > flight_s:
+        flight_s = float(release)
     misfit_base = phase_misfit(
-        base.time_s,
-        base.fitted_dps - base.measured_dps,
-        noise,
-        ev.flick_start_s,
-        ev.flick_end_s,
-        ev.flight_start_s,
+        base.time_s, base.fitted_dps - base.measured_dps, noise, ev.flick_start_s, ev.flick_end_s, flight_s
     )
     misfit_ext = phase_misfit(
-        ext.time_s,
-        ext.fitted_dps - ext.measured_dps,
-        noise,
-        ev.flick_start_s,
-        ev.flick_end_s,
-        ev.flight_start_s,
+        ext.time_s, ext.fitted_dps - ext.measured_dps, noise, ev.flick_start_s, ev.flick_end_s, flight_s
     )
     cand_out = []
     for c in candidates_for(baseline) if candidates is None else tuple(candidates):
@@ -539,5 +535,5 @@ def diagnose(
         measured_dps=np.asarray(base.measured_dps),
         base_dps=np.asarray(base.fitted_dps),
         extended_dps=np.asarray(ext.fitted_dps),
-        phases_s=(float(ev.flick_start_s), float(ev.flick_end_s), float(ev.flight_start_s)),
+        phases_s=(float(ev.flick_start_s), float(ev.flick_end_s), flight_s),
     )
