@@ -90,32 +90,50 @@ def run_case(seed: int, effects: tuple[str, ...], variant: str | None = None) ->
 
 
 def confusion_table(rows: list[dict]) -> str:
+    """Rows: the hidden effect of null and single-effect cases; columns: what was named."""
     from sensing.hidden_effects import HIDEABLE
 
     cols = ["none", *HIDEABLE, "not identifiable", "failed"]
     counts: dict[str, Counter] = {}
-    order = ["none", *HIDEABLE]
+    n_cases: Counter = Counter()
     for r in rows:
-        hidden = r["hidden"] or ("none",)
-        for h in hidden:
-            c = counts.setdefault(h, Counter())
-            named = [f for f in r["found"] if f != "<failed>"]
-            if r["error"]:
-                c["failed"] += 1
-            elif not named and not r["confounded"]:
-                c["none"] += 1
-            for f in named:
-                c[f] += 1
-            if r["confounded"]:
-                c["not identifiable"] += 1
+        if len(r["hidden"]) > 1 or r.get("variant"):
+            continue
+        h = r["hidden"][0] if r["hidden"] else "none"
+        n_cases[h] += 1
+        c = counts.setdefault(h, Counter())
+        named = [f for f in r["found"] if f != "<failed>"]
+        if r["error"]:
+            c["failed"] += 1
+        elif not named and not r["confounded"]:
+            c["none"] += 1
+        for f in named:
+            c[f] += 1
+        if r["confounded"]:
+            c["not identifiable"] += 1
     short = {e: e.replace("gyro_", "g_").replace("_", " ") for e in cols}
     lines = ["| hidden \\ named | cases | " + " | ".join(short[c] for c in cols) + " |"]
     lines.append("|---|---|" + "---|" * len(cols))
-    for h in order:
-        if h not in counts:
+    for h in ["none", *HIDEABLE]:
+        if h in counts:
+            lines.append(
+                f"| {h} | {n_cases[h]} | " + " | ".join(str(counts[h].get(c, 0) or "") for c in cols) + " |"
+            )
+    return "\n".join(lines)
+
+
+def pair_table(rows: list[dict]) -> str:
+    """Pairs and the confounded variant: hidden -> named (and not-identifiable reports)."""
+    lines = ["| seed | hidden | named | not identifiable | right |", "|---|---|---|---|---|"]
+    for r in rows:
+        if len(r["hidden"]) < 2 and not r.get("variant"):
             continue
-        n = sum(1 for r in rows if (r["hidden"] or ("none",)).__contains__(h))
-        lines.append(f"| {h} | {n} | " + " | ".join(str(counts[h].get(c, 0) or "") for c in cols) + " |")
+        hidden = " + ".join(r["hidden"]) + (f" ({r['variant']})" if r.get("variant") else "")
+        conf = "; ".join(" / ".join(c) for c in r["confounded"])
+        lines.append(
+            f"| {r['seed']} | {hidden} | {', '.join(r['found']) or 'none'} | {conf} | "
+            f"{'yes' if r['right'] else 'NO'} |"
+        )
     return "\n".join(lines)
 
 
@@ -175,9 +193,13 @@ def summarize(rows: list[dict]) -> str:
         f"| time per recording, median / max (2 cores) | {np.median(times):.1f} s / {times.max():.1f} s |",
         f"| fits per recording, median / max | {np.median(fits):.0f} / {fits.max():.0f} |",
         "",
-        "Confusion matrix (rows: hidden effect; columns: effects named; a pair counts in both its rows):",
+        "Confusion matrix of the null and single-effect cases (rows: hidden; columns: named):",
         "",
         confusion_table(rows),
+        "",
+        "Pairs and the confounded variant:",
+        "",
+        pair_table(rows),
     ]
     if wrong:
         body += ["", "Wrong cases:", ""]
@@ -201,6 +223,7 @@ if __name__ == "__main__":
     ap.add_argument("--jsonl", default=None, help="append each case's row here (partial runs stay usable)")
     ap.add_argument("--summarize", default=None, help="only summarise the rows of this JSON-lines file")
     ap.add_argument("--start", type=int, default=0, help="first case of the plan to run")
+    ap.add_argument("--stop", type=int, default=None, help="case of the plan to stop before")
     a = ap.parse_args()
     if a.summarize:
         with open(a.summarize, encoding="utf-8") as fh:
@@ -210,4 +233,4 @@ if __name__ == "__main__":
             r["found"] = tuple(r["found"])
         print(summarize(rows))
     else:
-        print(summarize(collect(plan_cases(a.quick)[a.start :], a.jsonl)))
+        print(summarize(collect(plan_cases(a.quick)[a.start : a.stop], a.jsonl)))
