@@ -238,23 +238,8 @@ def _max_corr(result, a: str, b: str) -> float:
 #: iterations; a candidate still iterating after 60 is far from its optimum, and its cost there
 #: (consistent: its parameters integrated in one piece) only under-states its gain, which errs on
 #: the side of naming no cause.  The calibration default (200) made one stuck candidate cost 30 s.
+#: (Set through ``FitSession(ipopt=...)``, for this session only.)
 CANDIDATE_MAX_ITER = 60
-
-
-def _capped_session(factory, rec, exp: Experiment, baseline: str):
-    """A `FitSession` whose IPOPT stops after `CANDIDATE_MAX_ITER` iterations.
-
-    The session copies ``planner.fit.problem.IPOPT_OPTIONS`` when it builds its solver; the cap is
-    set for that moment only (the calibration's own default is restored at once)."""
-    import planner.fit.problem as problem
-
-    saved = dict(problem.IPOPT_OPTIONS)
-    try:
-        problem.IPOPT_OPTIONS["max_iter"] = min(int(saved.get("max_iter", 200)), CANDIDATE_MAX_ITER)
-        return factory(rec, exp, baseline)
-    finally:
-        problem.IPOPT_OPTIONS.clear()
-        problem.IPOPT_OPTIONS.update(saved)
 
 
 def _decisive(
@@ -304,7 +289,7 @@ def diagnose(
     workers = default_workers() if workers is None else workers
     if session is None:
         say(f"diagnose: building the fit of {getattr(rec, 'source', 'the recording')} ({baseline} model)")
-        session = _capped_session(FitSession, rec, exp, baseline)
+        session = FitSession(rec, exp, baseline, ipopt={"max_iter": CANDIDATE_MAX_ITER})
     sigma_dps = np.degrees(session.data.sigma_rps)
     say("diagnose: fitting the base model (force nuisances only)")
     # the base fit may stop at the iteration cap far from a good fit (the paper model on rigid-body
