@@ -7,8 +7,8 @@ kinetic, drag with exponent 1.85, inertia from two point masses, flick as a
 smooth pulse), recorded through the MPU6050 model, sized 3-10x the per-sample
 noise in the effect's own signature.  Each test asserts the EXACT set of
 causes: a missing cause and a false one both fail.  The benchmark
-(`benchmarks/diagnosis.py`) runs 108 fresh cases, 9 seeds per effect; here a
-subset within the test budget: nulls, several effects, a pair, the confounded
+(`benchmarks/diagnosis.py`) runs 108 fresh cases, 9 seeds per effect; here,
+within the test budget: two nulls, every effect once, a pair, the confounded
 pair and the paper baseline.
 """
 
@@ -37,7 +37,16 @@ def test_null_recording_names_no_cause(seed: int) -> None:
 
 @pytest.mark.parametrize(
     "seed, effect",
-    [(22, "air_drag"), (22, "inertia"), (22, "force_lag"), (21, "table_contact")],
+    [
+        (22, "air_drag"),
+        (22, "inertia"),
+        (22, "force_lag"),
+        (21, "table_contact"),
+        (21, "rebound"),
+        (21, "toe_friction"),
+        (22, "gyro_scale"),
+        (21, "gyro_misalignment"),
+    ],
 )
 def test_single_hidden_effect_is_found_exactly(seed: int, effect: str) -> None:
     case = draw_case(seed, (effect,))
