@@ -33,6 +33,31 @@ def test_score_discounts_gains_on_autocorrelated_model_error() -> None:
     assert score(ref, cand, RULE) < RULE.decisive_score
 
 
+def _stats(cost: float, k: int, n: int, rho: float) -> FitStats:
+    return FitStats(cost=cost, n_params=k, n_residuals=n, chi2=cost / (n - k), rho=rho)
+
+
+def test_far_above_the_floor_a_cause_removing_most_of_the_misfit_is_accepted() -> None:
+    from planner.diagnosis.search import _decisive, _explains_most_far_from_floor
+
+    # a smooth misfit ~1400x the noise (rho 0.96: N (1-rho)/(1+rho) ~ 5 independent residuals); a
+    # candidate cutting the cost by 65 % scores below the decisive threshold, yet it is the cause
+    n = 261
+    ref = _stats(363_000.0, 3, n, 0.964)
+    good = _stats(127_000.0, 4, n, 0.956)
+    weak = _stats(300_000.0, 4, n, 0.956)  # 17 % of the excess: not enough
+    stats = {("a",): ref, ("a", "good"): good, ("a", "weak"): weak}
+    s_good, s_weak = score(ref, good, RULE), score(ref, weak, RULE)
+    assert 0 < s_good < RULE.decisive_score
+    assert not _decisive(stats, ("a",), "good", s_good, RULE)
+    assert _explains_most_far_from_floor(stats, ("a",), "good", s_good, RULE)
+    assert not _explains_most_far_from_floor(stats, ("a",), "weak", s_weak, RULE)
+    # near the floor the BIC threshold alone decides: the same 65 % share of a small excess is not enough
+    near = {("a",): _stats(300.0, 3, n, 0.1), ("a", "good"): _stats(250.0, 4, n, 0.1)}
+    s_near = score(near[("a",)], near[("a", "good")], RULE)
+    assert not _explains_most_far_from_floor(near, ("a",), "good", s_near, RULE)
+
+
 def test_lag1_autocorrelation() -> None:
     rng = np.random.default_rng(1)
     white = rng.normal(size=(4000, 3))

@@ -23,7 +23,10 @@ sample correlations counted once.
 
 Decisions (`SelectionRule`): a candidate is accepted when its score exceeds
 ``decisive_score`` (10: "very strong" evidence on the Kass-Raftery BIC scale)
-and it explains at least ``min_excess_fraction`` of the current excess misfit,
+and it explains at least ``min_excess_fraction`` of the current excess misfit
+(or, far above the noise floor, ``far_chi2``, where few independent residuals
+are left, when its score is positive and it explains at least
+``far_min_excess_fraction`` of the excess),
 the search stops when the reduced chi-square of the current model is at most
 ``floor_chi2`` (the residual has reached the noise floor).  Both values are
 checked against null simulations in `benchmarks.diagnosis` (hidden-effect
@@ -53,6 +56,15 @@ class SelectionRule:
     #: excess it leaves (97-99 % in the seeded cases of `benchmarks.diagnosis`); a candidate that
     #: soaks up part of another cause's shape mismatch explains a small share (< 15 % there)
     min_excess_fraction: float = 0.3
+    #: far above the noise floor (current reduced chi-square above this) the residual is model error,
+    #: smooth in time: N (1 - rho)/(1 + rho) leaves a handful of independent residuals (about 6 on a
+    #: lab flip against the paper model), and even a cause that removes most of the misfit cannot
+    #: reach ``decisive_score`` (the paper model's missing gyroscopic term after table_contact: the
+    #: cost falls 65 %, score 5).  There, a candidate with a positive score that explains at least
+    #: ``far_min_excess_fraction`` of the excess misfit is accepted.  The seeded cases are at
+    #: reduced chi-square 1-2.3 once their causes are in, so this never decides them at the floor
+    far_chi2: float = 20.0
+    far_min_excess_fraction: float = 0.5
     #: two candidates whose scores differ by less than this explain the data equally well
     confound_margin: float = 10.0
     #: |correlation| between two effects' parameters in a joint fit that makes them confounded

@@ -259,6 +259,23 @@ def _decisive(
     return ref.cost - stats[s].cost >= rule.min_excess_fraction * excess
 
 
+def _explains_most_far_from_floor(
+    stats: dict[tuple[str, ...], FitStats],
+    current: tuple[str, ...],
+    c: str,
+    score_c: float,
+    rule: SelectionRule,
+) -> bool:
+    """Far above the noise floor (``rule.far_chi2``): candidate ``c`` has a positive score and
+    explains ``rule.far_min_excess_fraction`` of the excess misfit of ``current`` (`SelectionRule`)."""
+    s = current + (c,)
+    ref = stats[current]
+    if not (ref.chi2 > rule.far_chi2 and score_c > 0 and s in stats):
+        return False
+    excess = ref.cost - (ref.n_residuals - ref.n_params)
+    return ref.cost - stats[s].cost >= rule.far_min_excess_fraction * excess
+
+
 def _key(current: tuple[str, ...], causes: list[str], results: dict) -> tuple[str, ...]:
     """The fitted model holding every cause (and any stand-ins), as a key of ``results``."""
     if current in results:
@@ -360,7 +377,10 @@ def diagnose(
             "diagnose:   scores " + ", ".join(f"{c} {scores[c]:.1f}" for c in order if np.isfinite(scores[c]))
         )
 
-        if not _decisive(stats, current, best, scores[best], rule):
+        far = not _decisive(stats, current, best, scores[best], rule) and _explains_most_far_from_floor(
+            stats, current, best, scores[best], rule
+        )
+        if not far and not _decisive(stats, current, best, scores[best], rule):
             rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
             stop = (
                 f"no candidate improves the score by more than {rule.decisive_score:g} while explaining "
@@ -374,6 +394,14 @@ def diagnose(
             and scores[best] - scores[c] < rule.confound_margin
         ]
         decision = "accepted"
+        if far:
+            ref = stats[current]
+            share = (ref.cost - stats[current + (best,)].cost) / (ref.cost - (ref.n_residuals - ref.n_params))
+            decision = (
+                f"accepted far above the noise floor (reduced chi-square {ref.chi2:.0f} > "
+                f"{rule.far_chi2:g}): explains {100 * share:.0f} % of the excess misfit"
+            )
+            say(f"diagnose:   {best}: {decision}")
         if rivals:
             rival = rivals[0]
             pair = current + (best, rival)
