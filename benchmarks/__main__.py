@@ -39,6 +39,28 @@ def _machine() -> str:
     )
 
 
+def _commit() -> str:
+    import subprocess
+
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).parent,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+        return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -77,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         "# Benchmark results\n\n"
         f"- Machine: {_machine()}\n"
         f"- Date: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}\n"
-        f"- Command: `{command}` (total {total:.0f} s)\n\n"
+        f"- Command: `{command}` (total {total:.0f} s)\n"
+        f"- Code: commit {_commit()}\n\n"
         "Every timing is a ratio or a median of repeated runs in the same process; "
         "accuracy figures are measured in the same run.\n\n"
     )
