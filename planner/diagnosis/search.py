@@ -366,7 +366,12 @@ def diagnose(
         # a candidate that cannot lower even the plain BIC (raw cost, no model-error scaling) now
         # will not later either: it is not refitted in later rounds (saves fits, changes no decision
         # unless a later cause makes it relevant, which a plain-BIC loss here makes implausible)
+        # A fit left at the reference (no start moved it: its effect held at neutral, e.g. a force
+        # lag or table release whose start sat in a flat spot of the cost while another cause
+        # dominated the misfit) is no evidence against it: it is tried again next round
         for c, s in zip(remaining, sets, strict=True):
+            if s in stats and stats[s].cost >= cur_stats.cost * (1 - 1e-9):
+                continue
             if s not in stats or cur_stats.cost - stats[s].cost <= (
                 stats[s].n_params - cur_stats.n_params
             ) * np.log(stats[s].n_residuals):
