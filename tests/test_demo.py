@@ -116,6 +116,15 @@ def test_out_must_be_a_folder(tmp_path, capsys):
     assert f.read_text() == "x"
 
 
+def test_an_output_folder_that_cannot_be_made_is_bad_input(tmp_path, capsys):
+    # a folder inside a regular file can never be created: exit 2 and one line, before any work
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["demo", "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("kickflip: error: --out")
+
+
 def test_saved_fit_and_diagnosis_are_redrawn_from_their_numbers(reduced_demo):
     from planner.commands.report import refit_saved, render
 

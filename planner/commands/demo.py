@@ -750,7 +750,10 @@ def run_demo(out: Path, names: tuple[str, ...] = (), **options) -> tuple[Report,
 
     ``names`` selects lab recordings (default: all); ``options`` are `Demo`'s reduction knobs.
     """
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the output folder ({exc.strerror})") from None
     demo = Demo(out, names, **options)
     t0 = time.perf_counter()
     for name, fn in STAGES:
