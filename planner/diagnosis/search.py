@@ -475,6 +475,37 @@ def diagnose(
         current = tuple(x for x in full if x != weakest)
         rounds.append(Round(full, keep_scores, None, f"removed {weakest}: redundant"))
 
+    # a confounded pair judged while another cause still dominated the misfit is judged again on
+    # the final model (stand-in plus the later causes): when swapping the stand-in for its rival
+    # now costs more than the confounding margin, the better of the two is a cause after all
+    for info in list(confounded):
+        best, rival = info.effects
+        full = _key(current, causes, results)
+        if best not in full or len(full) < 2 or rival in full:
+            continue
+        swapped = tuple(rival if x == best else x for x in full)
+        if swapped not in results:
+            r = _fit_many(session, [swapped], 1)[0]
+            n_fits += 1
+            if isinstance(r, Exception):
+                continue
+            results[swapped] = r
+            stats[swapped] = fit_stats(r, sigma_dps)
+        diff = score(stats[swapped], stats[full], rule)
+        winner, winner_key = (best, full) if diff > 0 else (rival, swapped)
+        if abs(diff) < rule.confound_margin or stats[winner_key].chi2 > rule.floor_chi2:
+            continue
+        confounded.remove(info)
+        causes.insert(0, winner)
+        current = winner_key
+        rounds.append(
+            Round(full, {best: diff, rival: -diff}, winner, f"separated on the final model: {winner}")
+        )
+        say(
+            f"diagnose:   on the final model {winner} beats "
+            f"{best if winner == rival else rival} by {abs(diff):.1f}"
+        )
+
     final = tuple(causes)
     if final not in results:
         say(f"diagnose: fitting the extended model ({', '.join(final)})")
