@@ -251,12 +251,10 @@ def _decisive(
 ) -> bool:
     """Candidate ``c`` on top of ``current``: a decisive score, and a decisive share of the excess
     misfit of ``current`` (its cost above the noise expectation N - k) explained."""
-    s = current + (c,)
-    if not score_c > rule.decisive_score or s not in stats:
+    if not score_c > rule.decisive_score or current + (c,) not in stats:
         return False
-    ref = stats[current]
-    excess = ref.cost - (ref.n_residuals - ref.n_params)
-    return ref.cost - stats[s].cost >= rule.min_excess_fraction * excess
+    explained, excess = _excess_explained(stats, current, c)
+    return explained >= rule.min_excess_fraction * excess
 
 
 def _explains_most_far_from_floor(
@@ -268,12 +266,19 @@ def _explains_most_far_from_floor(
 ) -> bool:
     """Far above the noise floor (``rule.far_chi2``): candidate ``c`` has a positive score and
     explains ``rule.far_min_excess_fraction`` of the excess misfit of ``current`` (`SelectionRule`)."""
-    s = current + (c,)
-    ref = stats[current]
-    if not (ref.chi2 > rule.far_chi2 and score_c > 0 and s in stats):
+    if not (stats[current].chi2 > rule.far_chi2 and score_c > 0 and current + (c,) in stats):
         return False
-    excess = ref.cost - (ref.n_residuals - ref.n_params)
-    return ref.cost - stats[s].cost >= rule.far_min_excess_fraction * excess
+    explained, excess = _excess_explained(stats, current, c)
+    return explained >= rule.far_min_excess_fraction * excess
+
+
+def _excess_explained(
+    stats: dict[tuple[str, ...], FitStats], current: tuple[str, ...], c: str
+) -> tuple[float, float]:
+    """``(cost removed by adding c, excess misfit of current)``; the excess is the cost above the
+    noise expectation N - k of ``current``."""
+    ref = stats[current]
+    return ref.cost - stats[current + (c,)].cost, ref.cost - (ref.n_residuals - ref.n_params)
 
 
 def _key(current: tuple[str, ...], causes: list[str], results: dict) -> tuple[str, ...]:
@@ -382,10 +387,9 @@ def diagnose(
             "diagnose:   scores " + ", ".join(f"{c} {scores[c]:.1f}" for c in order if np.isfinite(scores[c]))
         )
 
-        far = not _decisive(stats, current, best, scores[best], rule) and _explains_most_far_from_floor(
-            stats, current, best, scores[best], rule
-        )
-        if not far and not _decisive(stats, current, best, scores[best], rule):
+        decisive = _decisive(stats, current, best, scores[best], rule)
+        far = not decisive and _explains_most_far_from_floor(stats, current, best, scores[best], rule)
+        if not (far or decisive):
             rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
             stop = (
                 f"no candidate improves the score by more than {rule.decisive_score:g} while explaining "
@@ -400,10 +404,10 @@ def diagnose(
         ]
         decision = "accepted"
         if far:
-            ref = stats[current]
-            share = (ref.cost - stats[current + (best,)].cost) / (ref.cost - (ref.n_residuals - ref.n_params))
+            explained, excess = _excess_explained(stats, current, best)
+            share = explained / excess
             decision = (
-                f"accepted far above the noise floor (reduced chi-square {ref.chi2:.0f} > "
+                f"accepted far above the noise floor (reduced chi-square {stats[current].chi2:.0f} > "
                 f"{rule.far_chi2:g}): explains {100 * share:.0f} % of the excess misfit"
             )
             say(f"diagnose:   {best}: {decision}")
