@@ -1,4 +1,4 @@
-"""Planning: the multi-start IPOPT plan against an independent global search.
+"""Planning: the multi-start plan (screen + SQP, or IPOPT) against an independent global search.
 
 The problem is the seed paper's experiment (flick at 0.029 s for 25 ms, paper
 board, target roll -360 deg at 0.329 s, the spec's ``[plan]`` bounds), all of
@@ -43,12 +43,13 @@ import numpy as np
 from scipy.optimize import brentq, differential_evolution
 
 from dynamics.experiment import default_experiment
-from planner.plan_problem import DEFAULT_STARTS, PlanProblem
+from planner.plan_nlp import SOLVERS
+from planner.plan_problem import PlanProblem
 from planner.planning import flick_summary, paper_plan_vectors, solve_plan
 from planner.robust import ExecutionNoise, Success, monte_carlo
 from planner.screening import evaluate_batch
 
-TITLE = "Planning: multi-start IPOPT vs differential evolution"
+TITLE = "Planning: multi-start SQP / IPOPT vs differential evolution"
 DE_FEASIBLE_DEG = 0.01
 TOLERANCES_DEG = (0.1, 0.01, 0.001, 0.0001)
 
@@ -74,13 +75,14 @@ DE_SETUPS = (
 
 
 def _plan_times(
-    repeats: int, n_screen: int = DEFAULT_STARTS, n_local: int | None = None
+    repeats: int, n_screen: int | None = None, n_local: int | None = None, solver: str = SOLVERS[0]
 ) -> tuple[float, float, float, object]:
-    """Medians of the total, screen and IPOPT times (s) of ``repeats`` plans (a new problem each)."""
+    """Medians of the total, screen and local-solve times (s) of ``repeats`` plans (a new problem
+    each)."""
     times, screens, solves, res = [], [], [], None
     for _ in range(repeats):
         t = time.perf_counter()
-        res = solve_plan(PlanProblem(default_experiment(), "rigid"), n_screen, n_local)
+        res = solve_plan(PlanProblem(default_experiment(), "rigid"), n_screen, n_local, solver=solver)
         times.append(time.perf_counter() - t)
         screens.append(res.screen_s)
         solves.append(res.solve_s)
@@ -180,9 +182,11 @@ def _repair(problem: PlanProblem, z: np.ndarray) -> tuple[float, float]:
 def run(quick: bool) -> str:
     problem = PlanProblem(default_experiment(), "rigid")
     solve_plan(problem)  # warm-up: imports, first CasADi builds, compiled libraries loaded
-    t_plan, t_screen, t_ipopt, res = _plan_times(5 if quick else 9)  # the defaults of `kickflip plan`
+    t_plan, t_screen, t_local, res = _plan_times(5 if quick else 9)  # the defaults of `kickflip plan`
     solve_plan(PlanProblem(default_experiment(), "rigid"), *THOROUGH)  # the same structure: no build
     t_thorough, _, _, res_thorough = _plan_times(5 if quick else 9, *THOROUGH)
+    solve_plan(PlanProblem(default_experiment(), "rigid"), solver="ipopt")  # its own NLP library
+    t_ip, t_ip_screen, t_ip_local, res_ip = _plan_times(5 if quick else 9, solver="ipopt")
     obj = res.objective_deg
     lines = [
         "Paper experiment, rigid model, all of force, point, direction free, objective peak |pitch| "
@@ -192,9 +196,12 @@ def run(quick: bool) -> str:
         "|---|---|",
         f"| plan objective (peak pitch) | {obj:.4f} deg |",
         f"| plan time, steady state, `kickflip plan` defaults (median; screen {res.n_screened} + "
-        f"{len(res.locals)} IPOPT run) "
-        f"| {t_plan * 1e3:.1f} ms (screen {t_screen * 1e3:.1f} ms, IPOPT {t_ipopt * 1e3:.1f} ms: "
-        f"{', '.join(str(s.iterations) for s in res.locals)} iterations) |",
+        f"{len(res.locals)} local solve, {res.solver.upper()}) "
+        f"| {t_plan * 1e3:.1f} ms (screen {t_screen * 1e3:.1f} ms, {res.solver.upper()} "
+        f"{t_local * 1e3:.1f} ms: {', '.join(str(s.iterations) for s in res.locals)} iterations) |",
+        f"| the same with IPOPT (`--solver ipopt`) | {t_ip * 1e3:.1f} ms (screen {t_ip_screen * 1e3:.1f} ms, "
+        f"IPOPT {t_ip_local * 1e3:.1f} ms: {', '.join(str(s.iterations) for s in res_ip.locals)} "
+        f"iterations), objective {res_ip.objective_deg:.4f} deg ({res_ip.objective_deg - obj:+.1e} deg) |",
         f"| thorough multi-start (--starts {THOROUGH[0]} --local {THOROUGH[1]}), steady state | "
         f"{t_thorough * 1e3:.1f} ms, objective {res_thorough.objective_deg:.4f} deg "
         f"({res_thorough.objective_deg - obj:+.1e} deg from the default's) |",
@@ -207,7 +214,7 @@ def run(quick: bool) -> str:
         "",
         "`kickflip plan` (all of force, point, direction free) in a fresh process, median of "
         f"{2 if quick else 3}: wall time including Python start-up and imports, and the plan's "
-        "`solve_time_s` (screen + IPOPT, including building and loading its functions):",
+        "`solve_time_s` (screen + local solve, including building and loading its functions):",
         "",
         "| fresh process | wall time | solve_time_s |",
         "|---|---|---|",
@@ -254,8 +261,9 @@ def run(quick: bool) -> str:
             "",
             "| tolerance on the objective | DE time to reach it (median over seeds) | DE evaluations | "
             "time ratio DE / plan (defaults, steady state) | "
-            f"ratio DE / thorough plan ({THOROUGH[0]} starts, {THOROUGH[1]} IPOPT) |",
-            "|---|---|---|---|---|",
+            f"ratio DE / thorough plan ({THOROUGH[0]} starts, {THOROUGH[1]} local) | "
+            "ratio DE / plan with IPOPT |",
+            "|---|---|---|---|---|---|",
         ]
         for tol in TOLERANCES_DEG:
             hits = [next((h for h in r["hist"] if h[2] <= obj + tol), None) for r in runs]
@@ -264,7 +272,8 @@ def run(quick: bool) -> str:
                 reached = sum(h is not None for h in hits)
                 lines.append(
                     f"| {tol} deg | not reached by {len(hits) - reached} of {len(hits)} runs in "
-                    f"{t_max:.1f} s | > {de['nfev']} | > {t_max / t_plan:.0f} | > {t_max / t_thorough:.0f} |"
+                    f"{t_max:.1f} s | > {de['nfev']} | > {t_max / t_plan:.0f} | > {t_max / t_thorough:.0f} | "
+                    f"> {t_max / t_ip:.0f} |"
                 )
             else:
                 t_hit = float(np.median([h[0] for h in hits]))
@@ -272,7 +281,7 @@ def run(quick: bool) -> str:
                 ratios[f"{name}|{tol}"] = t_hit / t_plan
                 lines.append(
                     f"| {tol} deg | {t_hit:.2f} s | {n_hit} | {t_hit / t_plan:.0f} | "
-                    f"{t_hit / t_thorough:.0f} |"
+                    f"{t_hit / t_thorough:.0f} | {t_hit / t_ip:.0f} |"
                 )
     tight = TOLERANCES_DEG[-1]
     summary = ", ".join(
@@ -281,7 +290,7 @@ def run(quick: bool) -> str:
     lines += [
         "",
         f"Time ratio DE / plan to the plan's objective within {tight} deg (the plan's own objective is "
-        f"converged far below that: its IPOPT runs agree to 1e-6 deg): {summary}.",
+        f"converged far below that: its SQP and IPOPT runs agree to 1e-6 deg): {summary}.",
         "",
     ]
 
@@ -294,7 +303,7 @@ def run(quick: bool) -> str:
     lines += [
         f"Multi-start reliability: seeds {seeds.start}..{seeds.stop - 1} give objectives "
         f"{min(objs):.6f} .. {max(objs):.6f} deg (defaults), {min(thorough):.6f} .. {max(thorough):.6f} deg "
-        f"(thorough: {THOROUGH[0]} starts, {THOROUGH[1]} IPOPT runs).",
+        f"(thorough: {THOROUGH[0]} starts, {THOROUGH[1]} local solves).",
     ]
 
     # Monte Carlo robustness throughput

@@ -318,6 +318,82 @@ def nlp_solver(
     return ca.nlpsol("plan", "ipopt", out[0], copts), lbg, ubg
 
 
+#: the active-set SQP (CasADi ``sqpmethod``): its QP solvers in order of preference (both ship with
+#: CasADi; DAQP is the faster on these dense 6-variable QPs: 0.02 vs 0.1 ms per QP, measured)
+SQP_QPSOLVERS = ("daqp", "qpoases")
+#: SQP stopping tolerance, primal (roll in rad, epigraph in sin pitch: 1e-7 ~ 6e-6 deg) and dual (the
+#: Lagrangian's gradient in the scaled variables); the optima agree with 1e-9's to 1e-7 deg, with
+#: fewer SQP failures (IPOPT fallbacks) on the double kickflip (measured over 16 seeds)
+SQP_TOL = 1e-7
+
+
+def sqp_available() -> bool:
+    """Whether this CasADi has one of `SQP_QPSOLVERS`."""
+    return any(ca.has_conic(q) for q in SQP_QPSOLVERS)
+
+
+@lru_cache(maxsize=32)
+def sqp_solver(
+    ns: NlpStructure, compiled: bool, max_iter: int = 80
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    """CasADi's SQP (``sqpmethod``: quasi-Newton BFGS Hessian, line search on an l1 merit) on
+    the structure's NLP, with the same oracle and sensitivity Jacobian as `nlp_solver` (compiled
+    through the same disk cache), its ``lbg`` and ``ubg``.
+
+    Why an active-set SQP by default (`planner.plan_nlp`): the planning NLP is tiny (six variables),
+    so the solver's own work per iteration dominates.  IPOPT spends 0.26 ms per iteration on a
+    problem of this size whatever the functions cost (malloc, MUMPS: measured on a trivial NLP of
+    the same dimensions), the SQP 0.02 ms; and the optimum is a vertex (point on its bounds,
+    direction on the cone, two pitch peaks), which an active-set method identifies without a
+    barrier path."""
+    _, fns, lbg, ubg = _nlp_parts(ns, max_iter)
+    oracle, jac_g = fns[0], fns[2]
+    if compiled:
+        out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
+        if out[0] is not fns[0]:
+            oracle, jac_g = out[0], out[2]
+    nx = len(ns.free) + 1
+    x = ca.MX.sym("x", nx)
+    p = ca.MX.sym("p", oracle.sparsity_in(1).size1())
+    g, jg = jac_g(x, p)
+    grad = np.zeros(nx)
+    grad[-1] = 1.0  # the objective is the epigraph variable
+    jac_fg = ca.Function(
+        "nlp_jac_fg",
+        [x, p],
+        [x[nx - 1], ca.MX(ca.DM(grad)), g, jg],
+        ["x", "p"],
+        ["f", "grad_f", "g", "jac_g"],
+    )
+    qp = next(q for q in SQP_QPSOLVERS if ca.has_conic(q))
+    qp_opts: dict = {"error_on_fail": False}
+    if qp == "qpoases":
+        qp_opts["printLevel"] = "none"
+    opts = {
+        "jac_fg": jac_fg,
+        "hessian_approximation": "limited-memory",
+        "qpsol": qp,
+        "qpsol_options": qp_opts,
+        "max_iter": max_iter,
+        "tol_pr": SQP_TOL,
+        "tol_du": SQP_TOL,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "print_time": False,
+        # a QP that fails far from the optimum (DAQP on a degenerate start) hands the line search a
+        # NaN step: the SQP then stops unsuccessfully and `planner.plan_nlp` runs IPOPT; no warnings
+        "show_eval_warnings": False,
+        # the oracle has no derivatives of its own (compiled): no multiplier post-processing
+        "no_nlp_grad": True,
+        "calc_lam_p": False,
+        "calc_lam_x": False,
+        "calc_f": False,
+        "calc_g": False,
+    }
+    return ca.nlpsol("plan_sqp", "sqpmethod", oracle, opts), lbg, ubg
+
+
 # ------------------------------------------------------------------------------- sensitivities
 def _theta_of(z, th, start):
     """The model parameters of plan ``z`` (6) on the nominal ``th`` (SX or MX)."""

@@ -13,9 +13,24 @@ Constraints: unwrapped roll at the target time equals the target roll (see
 `planner.plan_problem` for the smooth unwrapping), the direction inside the
 cone ``tilt_x^2 + tilt_y^2 <= tan^2(cone_deg)``, box bounds on the rest.
 
-Active knots: most of the ~120 epigraph constraints are far from binding, and
+Solvers (``--solver``):
+
+``sqp`` (default)  CasADi's active-set SQP (``sqpmethod`` with a DAQP or qpOASES QP,
+                   BFGS Hessian) on the full epigraph, every knot.  The NLP has
+                   six variables, so the solver's own work per iteration is what
+                   counts: IPOPT's is 0.26 ms on a problem of this size, the SQP's
+                   0.02 ms, and the optimum is a vertex (point on its bounds, direction
+                   on the cone, two pitch peaks) that an active-set method identifies
+                   without following a barrier path.  Same optimum as IPOPT (to 1e-6
+                   deg on the paper's experiment, from every screened start tried) in
+                   a quarter of the time (2-3 ms against 9-10 ms per local solve,
+                   measured).  When the SQP does not converge, IPOPT runs from the same
+                   start.
+``ipopt``          IPOPT (L-BFGS), with active knots:
+
+Active knots (IPOPT): most of the ~120 epigraph constraints are far from binding, and
 IPOPT's work per iteration (L-BFGS with a low-rank update of the KKT system)
-grows with their number.  `PlanNLP.solve` therefore imposes the epigraph on
+grows with their number.  The IPOPT path therefore imposes the epigraph on
 `N_ACTIVE` knots around the highest peaks of |pitch| (a 0/1 selection matrix
 passed as a parameter, so one compiled NLP serves every selection), checks
 the whole flight after each solve, and re-selects and restarts while a knot
@@ -34,10 +49,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from dynamics.errors import InputError
 from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
     ROLL_TOL_RAD,
     VAR_SCALE,
@@ -45,9 +61,16 @@ from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-
     nlp_params,
     nlp_solver,
     prepare,
+    sqp_available,
+    sqp_solver,
     use_compiled,
 )
 from planner.plan_problem import PlanProblem
+
+#: the local solvers of ``kickflip plan --solver``, the default first
+SOLVERS = ("sqp", "ipopt")
+#: a plan counts as reaching the target when its roll is this close, deg
+FEASIBLE_ROLL_DEG = 0.05
 
 #: knots in the active epigraph (0: every knot): the peaks of |pitch| and their neighbours (a minimax
 #: optimum in 5 free variables with one equality has at most 5 active peaks)
@@ -69,15 +92,25 @@ class LocalSolution:
     status: str
     iterations: int
     solve_s: float
+    #: "sqp", "ipopt", or "sqp, then ipopt" (the SQP did not converge and IPOPT took over)
+    solver: str = "ipopt"
 
 
 class PlanNLP:
-    """IPOPT on a `PlanProblem`; build once, solve from many starts."""
+    """The planning NLP on a `PlanProblem`; build once, solve from many starts.
 
-    def __init__(self, problem: PlanProblem, max_iter: int = 80, n_active: int = N_ACTIVE) -> None:
+    ``solver``: one of `SOLVERS` (``"sqp"`` falls back to IPOPT when this CasADi has
+    no QP solver for it)."""
+
+    def __init__(
+        self, problem: PlanProblem, max_iter: int = 80, n_active: int = N_ACTIVE, solver: str = SOLVERS[0]
+    ) -> None:
+        if solver not in SOLVERS:
+            raise InputError(f"--solver {solver!r}: choose from {', '.join(SOLVERS)}")
         self.problem = problem
         self.max_iter = max_iter
         self.n_active = n_active
+        self.solver = "ipopt" if solver == "sqp" and not sqp_available() else solver
 
     def _structure(self, n_active: int) -> NlpStructure:
         pr = self.problem
@@ -90,7 +123,7 @@ class PlanNLP:
 
     def prepare(self) -> None:
         """Build (and compile, see `planner.plan_functions.prepare`) what `solve` needs first."""
-        n_active = self.n_active if self._active() else 0
+        n_active = self.n_active if self.solver == "ipopt" and self._active() else 0
         prepare(self.problem.structure, self._structure(n_active), self.max_iter)
 
     def _active(self) -> bool:
@@ -135,8 +168,93 @@ class PlanNLP:
         dt = time.perf_counter() - t
         return np.asarray(sol["x"]).ravel(), dict(solver.stats()), dt
 
-    def solve(self, w0: np.ndarray) -> LocalSolution:
-        """IPOPT from the free values ``w0`` (unscaled, `PlanProblem.free` order).
+    def _start(self, w0: np.ndarray, objective_deg: float | None = None) -> tuple[np.ndarray, dict | None]:
+        """The scaled start ``(w / scale, zeta)`` from the free values ``w0`` (clipped into the box,
+        the epigraph variable just above the start's objective) and the start's flight (None when
+        the start's objective, deg, is given: no flight needed)."""
+        pr = self.problem
+        free = pr.free_index
+        lo, hi = pr.bounds()
+        w0 = np.clip(np.asarray(w0, float), lo[free], hi[free])
+        ev = None
+        if objective_deg is None:
+            ev = pr.evaluate(pr.full(w0))
+            objective_deg = (
+                abs(ev["pitch_target_deg"]) if pr.objective == "pitch-at-target" else ev["max_abs_pitch_deg"]
+            )
+        zeta0 = float(objective_deg)
+        zeta0 = math.sin(math.radians(min(zeta0, 89.0))) if pr.model == "rigid" else math.radians(zeta0)
+        return np.append(w0 / VAR_SCALE[free], zeta0 * 1.01), ev
+
+    def _plan_of(self, x: np.ndarray) -> tuple[np.ndarray, dict]:
+        """The full plan ``z`` of the scaled variables ``x`` and its flight."""
+        pr = self.problem
+        free = pr.free_index
+        lo, hi = pr.bounds()
+        z = pr.full(np.clip(x[: len(free)] * VAR_SCALE[free], lo[free], hi[free]))
+        return z, pr.evaluate(z)
+
+    def _solution(
+        self, z: np.ndarray, ev: dict, stats: dict, iters: int, dt: float, solver: str
+    ) -> LocalSolution:
+        pr = self.problem
+        obj = abs(ev["pitch_target_deg"]) if pr.objective == "pitch-at-target" else ev["max_abs_pitch_deg"]
+        return LocalSolution(
+            z=z,
+            objective_deg=float(obj),
+            roll_error_deg=float(ev["roll_target_deg"] - pr.target_deg),
+            success=bool(stats.get("success", False)),
+            status=str(stats.get("return_status", "unknown")),
+            iterations=iters,
+            solve_s=dt,
+            solver=solver,
+        )
+
+    def solve(self, w0: np.ndarray, objective_deg: float | None = None) -> LocalSolution:
+        """The local optimum from the free values ``w0`` (unscaled, `PlanProblem.free` order): the SQP,
+        and IPOPT from the same start if the SQP does not converge (or IPOPT alone, ``solver="ipopt"``).
+        ``objective_deg``: the start's objective when known (the screen's), saving one flight."""
+        if self.solver == "ipopt":
+            return self._solve_ipopt(w0)
+        sqp = self._solve_sqp(w0, objective_deg)
+        if sqp.success:
+            return sqp
+        # IPOPT from where the SQP stopped when that is on the target roll (a degenerate optimum such
+        # as zero pitch at the target, where the SQP's steps vanish before its test holds), else
+        # from the same start
+        on_target = abs(sqp.roll_error_deg) <= FEASIBLE_ROLL_DEG
+        ip = self._solve_ipopt(sqp.z[self.problem.free_index] if on_target else w0)
+        return replace(
+            ip,
+            iterations=ip.iterations + sqp.iterations,
+            solve_s=ip.solve_s + sqp.solve_s,
+            solver="sqp, then ipopt",
+        )
+
+    def _solve_sqp(self, w0: np.ndarray, objective_deg: float | None = None) -> LocalSolution:
+        """The SQP on the full epigraph (every knot) from ``w0``."""
+        pr = self.problem
+        free = pr.free_index
+        lo, hi = pr.bounds()
+        x0, _ = self._start(w0, objective_deg)
+        solver, lbg, ubg = sqp_solver(self._structure(0), use_compiled(), self.max_iter)
+        scale = VAR_SCALE[free]
+        t = time.perf_counter()
+        sol = solver(
+            x0=x0,
+            p=self._params(),
+            lbx=np.append(lo[free] / scale, 0.0),
+            ubx=np.append(hi[free] / scale, np.inf),
+            lbg=lbg,
+            ubg=ubg,
+        )
+        dt = time.perf_counter() - t
+        stats = dict(solver.stats())
+        z, ev = self._plan_of(np.asarray(sol["x"]).ravel())
+        return self._solution(z, ev, stats, int(stats.get("iter_count", 0)), dt, "sqp")
+
+    def _solve_ipopt(self, w0: np.ndarray) -> LocalSolution:
+        """IPOPT from ``w0``.
 
         Peak objective with ``n_active``: the epigraph on the knots around the
         highest peaks of |pitch| at the current point; after each solve the
@@ -147,17 +265,9 @@ class PlanNLP:
         are inactive).  After `MAX_ROUNDS` the full epigraph finishes the job.
         """
         pr = self.problem
-        free = pr.free_index
-        nf = len(free)
-        scale = VAR_SCALE[free]
-        lo, hi = pr.bounds()
+        nf = len(pr.free_index)
         k0 = pr.flight_start_knot
-        w0 = np.clip(np.asarray(w0, float), lo[free], hi[free])
-        z = pr.full(w0)
-        ev = pr.evaluate(z)
-        zeta0 = abs(ev["pitch_target_deg"]) if pr.objective == "pitch-at-target" else ev["max_abs_pitch_deg"]
-        zeta0 = math.sin(math.radians(min(zeta0, 89.0))) if pr.model == "rigid" else math.radians(zeta0)
-        x = np.append(w0 / scale, zeta0 * 1.01)
+        x, ev = self._start(w0)
         iters, dt, stats = 0, 0.0, {}
         rounds = MAX_ROUNDS if self._active() else 0
         done = False
@@ -166,8 +276,7 @@ class PlanNLP:
             x, stats, t = self._run(self.n_active, x, self._params(select), warm=k > 0)
             iters += int(stats.get("iter_count", 0))
             dt += t
-            z = pr.full(np.clip(x[:nf] * scale, lo[free], hi[free]))
-            ev = pr.evaluate(z)
+            z, ev = self._plan_of(x)
             m = np.abs(ev["pitch_deg"][k0:])
             peak = np.max(np.sin(np.radians(m))) if pr.model == "rigid" else np.radians(np.max(m))
             if peak <= x[-1] + ACTIVE_TOL:
@@ -178,15 +287,5 @@ class PlanNLP:
             x, stats, t = self._run(0, x, self._params(), warm=rounds > 0)
             iters += int(stats.get("iter_count", 0))
             dt += t
-            z = pr.full(np.clip(x[:nf] * scale, lo[free], hi[free]))
-            ev = pr.evaluate(z)
-        obj = abs(ev["pitch_target_deg"]) if pr.objective == "pitch-at-target" else ev["max_abs_pitch_deg"]
-        return LocalSolution(
-            z=z,
-            objective_deg=float(obj),
-            roll_error_deg=float(ev["roll_target_deg"] - pr.target_deg),
-            success=bool(stats.get("success", False)),
-            status=str(stats.get("return_status", "unknown")),
-            iterations=iters,
-            solve_s=dt,
-        )
+            z, ev = self._plan_of(x)
+        return self._solution(z, ev, stats, iters, dt, "ipopt")

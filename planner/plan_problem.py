@@ -65,12 +65,15 @@ OBJECTIVES = ("peak-pitch", "pitch-at-target")
 #: rtol 1e-10 on the paper's flick (measured), and twice as fast as the 1 ms of ``simulate``
 PLAN_MAX_STEP_S = 2.5e-3
 #: the multi-start of ``kickflip plan`` and `planner.planning.solve_plan`: plans screened in one
-#: batched call, and IPOPT runs from the best of them, by objective.  Peak pitch: 64 + 1 found the
-#: optimum of 1024 starts + 6 runs for 16 seeds each of 8 problems (paper experiment; targets
-#: -720 deg, 0.25 s, 0.45 s; paper model; rebound + table_contact; free duration), as 256 + 2 did in
-#: twice the time.  Pitch at the target is multimodal (the pitch oscillates): one run ended in the
-#: 18.5 deg local minimum for 4 of 40 seeds, two runs found the zero for all 40 (measured)
-DEFAULT_STARTS = 64
+#: batched call (by local solver), and local solves from the best of them (by objective).  Peak
+#: pitch: with the SQP, 32 + 1 found the optimum of 1024 starts + 6 runs (SQP and IPOPT) for 16 seeds
+#: each of 7 problems (paper experiment; -720 deg at 0.45 s; targets 0.25 s and 0.45 s; paper model;
+#: rebound + table_contact; free duration), as 64 + 1 did; with IPOPT, 32 + 1 missed it twice in
+#: those 112 runs, 64 + 1 never.  Pitch at the target is multimodal (the pitch oscillates): one IPOPT
+#: run ended in the 18.5 deg local minimum for 4 of 40 seeds, two runs found the zero for all 40; two
+#: runs after 32 (SQP) or 64 (IPOPT) starts found it for 16 of 16 (measured)
+DEFAULT_STARTS = 32
+STARTS_BY_SOLVER = {"sqp": DEFAULT_STARTS, "ipopt": 64}
 DEFAULT_LOCAL = {"peak-pitch": 1, "pitch-at-target": 2}
 #: bounds of a free flick duration, s (a toe flick lasts tens of milliseconds)
 DURATION_RANGE_S = (0.005, 0.080)
@@ -315,24 +318,17 @@ class PlanProblem:
     def flight_start_knot(self) -> int:
         return self.steps[0]
 
-    def grid_sym(self, duration):
-        """Knot times, step starts and sizes as expressions of the duration (CasADi or float)."""
+    def grid_numeric(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Knot times (N+1,) and step sizes (N,) for a given duration, s: ``n_pre`` equal steps to
+        the flick start, ``n_flick`` over the flick, ``n_post`` from its end to the target time
+        (the grid of `planner.plan_functions.flight_function`)."""
         n_pre, n_flick, n_post = self.steps
         s = self.experiment.flick.start_s
-        e = s + duration
-        t_pre = [s * k / n_pre for k in range(n_pre)] if n_pre else []
-        h_pre = [s / n_pre] * n_pre if n_pre else []
-        t_fl = [s + duration * k / n_flick for k in range(n_flick)]
-        h_fl = [duration / n_flick] * n_flick
-        t_po = [e + (self.target_s - e) * k / n_post for k in range(n_post)]
-        h_po = [(self.target_s - e) / n_post] * n_post
-        return t_pre + t_fl + t_po, h_pre + h_fl + h_po
-
-    def grid_numeric(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
-        """Knot times (N+1,) and step sizes (N,) for a given duration, s."""
-        t0, h = self.grid_sym(float(duration))
-        t0 = np.asarray(t0, float)
-        return np.append(t0, self.target_s), np.asarray(h, float)
+        e = s + float(duration)
+        parts = [(0.0, s, n_pre), (s, e, n_flick), (e, self.target_s, n_post)]
+        t0 = [a + (b - a) * np.arange(n) / n for a, b, n in parts if n]
+        h = [np.full(n, (b - a) / n) for a, b, n in parts if n]
+        return np.append(np.concatenate(t0), self.target_s), np.concatenate(h)
 
     # ------------------------------------------------------------------ the flight function
     @cached_property

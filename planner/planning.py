@@ -17,14 +17,13 @@ import numpy as np
 from dynamics.errors import SolverError
 from dynamics.integrators import DEFAULT_MAX_STEP_S
 from dynamics.simulate import Trajectory, simulate
-from planner.plan_nlp import LocalSolution, PlanNLP
-from planner.plan_problem import DEFAULT_LOCAL, DEFAULT_STARTS, PlanProblem
+from planner.plan_nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution, PlanNLP
+from planner.plan_problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, PlanProblem
+from planner.screening import objective_deg as screened_objective_deg
 from planner.screening import screen
 
 #: output rate of the reported trajectories, Hz (peak pitch on a 0.5 ms grid)
 REPORT_FS_HZ = 2000.0
-#: a plan counts as reaching the target when its roll is this close, deg
-FEASIBLE_ROLL_DEG = 0.05
 #: extra IPOPT runs (from the next best screened starts) when none of the first ones converged on
 #: the target roll
 FALLBACK_LOCAL = 3
@@ -48,37 +47,44 @@ class PlanResult:
     solve_s: float
     total_s: float
     n_screened: int
+    #: the local solver asked for (`planner.plan_nlp.SOLVERS`)
+    solver: str = SOLVERS[0]
 
 
 def solve_plan(
     problem: PlanProblem,
-    n_screen: int = DEFAULT_STARTS,
+    n_screen: int | None = None,
     n_local: int | None = None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    solver: str = SOLVERS[0],
 ) -> PlanResult:
-    """Multi-start: one batched screen of ``n_screen`` plans, IPOPT from the ``n_local`` best
-    (default: `DEFAULT_LOCAL` of the objective).
+    """Multi-start: one batched screen of ``n_screen`` plans (default: `STARTS_BY_SOLVER`), a local
+    solve (``solver``, see `planner.plan_nlp`) from the ``n_local`` best (default: `DEFAULT_LOCAL` of
+    the objective).
 
-    When none of those runs ends at a converged plan on the target roll, IPOPT also runs from the
-    next best screened starts, up to `FALLBACK_LOCAL` more."""
+    When none of those runs ends at a converged plan on the target roll, the local solver also runs
+    from the next best screened starts, up to `FALLBACK_LOCAL` more."""
     if n_local is None:
         n_local = DEFAULT_LOCAL[problem.objective]
+    if n_screen is None:
+        n_screen = STARTS_BY_SOLVER[solver]
     t_all = time.perf_counter()
-    nlp = PlanNLP(problem)
+    nlp = PlanNLP(problem, solver=solver)
     nlp.prepare()  # a cold start compiles the screen's and the NLP's libraries side by side
-    starts, _ = screen(problem, n_screen, n_local + FALLBACK_LOCAL, seed, progress=progress)
+    starts, ev = screen(problem, n_screen, n_local + FALLBACK_LOCAL, seed, progress=progress)
+    start_objective = screened_objective_deg(problem, ev)[ev["chosen"]]
     t_screen = time.perf_counter() - t_all
     sols: list[LocalSolution] = []
     for j in range(starts.shape[1]):
         good = any(s.success and abs(s.roll_error_deg) <= FEASIBLE_ROLL_DEG for s in sols)
         if j >= n_local and good:
             break
-        sol = nlp.solve(starts[problem.free_index, j])
+        sol = nlp.solve(starts[problem.free_index, j], float(start_objective[j]))
         sols.append(sol)
         if progress:
             progress(
-                f"plan: IPOPT start {j + 1}: objective {sol.objective_deg:.3f} deg, "
+                f"plan: {sol.solver} from start {j + 1}: objective {sol.objective_deg:.3f} deg, "
                 f"roll error {sol.roll_error_deg:+.2e} deg, {sol.status} in {sol.solve_s:.2f} s"
             )
     t_solve = time.perf_counter() - t_all - t_screen
@@ -101,6 +107,7 @@ def solve_plan(
         solve_s=t_solve,
         total_s=time.perf_counter() - t_all,
         n_screened=n_screen + 1,
+        solver=nlp.solver,
     )
 
 
@@ -166,6 +173,8 @@ def plan_report(result: PlanResult) -> dict:
             "solve_time_s": result.total_s,
             "screen_time_s": result.screen_s,
             "ipopt_time_s": result.solve_s,
+            "local_time_s": result.solve_s,
+            "solver": result.solver,
             "n_screened": result.n_screened,
             "local_solutions": [
                 {
@@ -174,6 +183,7 @@ def plan_report(result: PlanResult) -> dict:
                     "status": s.status,
                     "iterations": s.iterations,
                     "time_s": s.solve_s,
+                    "solver": s.solver,
                 }
                 for s in result.locals
             ],

@@ -90,8 +90,8 @@ def screen(
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Evaluate ``n`` sampled plans in one batched call and return the ``keep`` best
     starting points (6, keep) by the merit ``objective + roll_weight * |roll error|``
-    (both deg), plus the screen's evaluations.  The experiment's own flick is
-    always among the candidates."""
+    (both deg), plus the screen's evaluations (``"chosen"``: the starts' columns in
+    them).  The experiment's own flick is always among the candidates."""
     zs = np.hstack([problem.nominal()[:, None], sample_plans(problem, n, seed)])
     if progress:
         progress(f"plan: screening {zs.shape[1]} starts in one batched evaluation")
@@ -107,4 +107,4 @@ def screen(
             chosen.append(int(i))
         if len(chosen) == keep:
             break
-    return zs[:, chosen], {**ev, "z": zs, "merit": merit}
+    return zs[:, chosen], {**ev, "z": zs, "merit": merit, "chosen": np.array(chosen, int)}

@@ -62,7 +62,7 @@ class Demo:
     """What the stages share: the output folder, the lab data, results and report parts.
 
     ``candidates`` (diagnosis candidates; None = all), ``plan_starts`` and ``plan_local``
-    (the planner's screen and IPOPT runs; None = its defaults) let tests run a reduced demo.
+    (the planner's screen and local solves; None = its defaults) let tests run a reduced demo.
     """
 
     out: Path
@@ -558,7 +558,8 @@ def stage_plan(demo: Demo) -> None:
                 f"in {f.name} ({ev.flick_start_s:.3f} s, "
                 f"{1e3 * (ev.flick_end_s - ev.flick_start_s):.0f} ms); "
                 f"force, point and direction free within the experiment's [plan] bounds. "
-                f"{result.n_screened} starts screened in one batched evaluation, IPOPT from the best "
+                f"{result.n_screened} starts screened in one batched evaluation, "
+                f"{' / '.join(sorted({s.solver.upper() for s in result.locals}))} from the best "
                 f"{len(result.locals)}: {result.total_s:.1f} s. Saved as `plan.json`.",
                 *_release_note(values, trajs),
             ),

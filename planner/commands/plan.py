@@ -9,10 +9,11 @@ from dynamics.effects import parse_effects, typical_values
 from dynamics.errors import InputError
 from planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
 from planner.output import save_figure, write_json
+from planner.plan_nlp import SOLVERS
 from planner.plan_problem import (
     DEFAULT_LOCAL,
-    DEFAULT_STARTS,
     OBJECTIVES,
+    STARTS_BY_SOLVER,
     PlanProblem,
     load_calibration,
     parse_vary,
@@ -26,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         description=(
             "Find the flick (force, point, direction, optionally duration) whose roll at the target "
             "time equals the target roll with the smallest peak |pitch| over the flight: a batched "
-            "multi-start screen, then IPOPT from the best starts."
+            "multi-start screen, then an SQP (or IPOPT) from the best starts."
         ),
     )
     p.add_argument("--meta", default=None, help="experiment file (TOML); default: the seed paper's")
@@ -60,16 +61,24 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument(
         "--starts",
         type=int,
-        default=DEFAULT_STARTS,
-        help=f"plans screened in the batched multi-start (default {DEFAULT_STARTS})",
+        default=None,
+        help="plans screened in the batched multi-start (default "
+        + ", ".join(f"{n} for {s}" for s, n in STARTS_BY_SOLVER.items())
+        + ")",
     )
     p.add_argument(
         "--local",
         type=int,
         default=None,
-        help="IPOPT runs from the best screened starts (default "
+        help="local solves from the best screened starts (default "
         + ", ".join(f"{n} for {o}" for o, n in DEFAULT_LOCAL.items())
         + ")",
+    )
+    p.add_argument(
+        "--solver",
+        choices=SOLVERS,
+        default=SOLVERS[0],
+        help="local NLP solver: sqp (default: CasADi's active-set SQP, IPOPT if it fails) or ipopt",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the screen and Monte Carlo")
     p.add_argument(
@@ -130,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     from planner.planning import paper_plan_vectors, plan_report, solve_plan, trajectory_of
     from planner.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
 
-    if args.starts < 1 or (args.local is not None and args.local < 1):
+    if (args.starts is not None and args.starts < 1) or (args.local is not None and args.local < 1):
         raise InputError("--starts and --local must be at least 1")
     if args.robust and args.mc < 100:
         raise InputError(f"--mc {args.mc}: need at least 100 flips")
@@ -138,7 +147,10 @@ def run(args: argparse.Namespace) -> int:
     noise = ExecutionNoise(args.force_noise, args.point_noise_mm / 1000.0, args.direction_noise_deg)
     success = Success(args.roll_tol, args.pitch_limit)
     n_local = DEFAULT_LOCAL[problem.objective] if args.local is None else args.local
-    result = solve_plan(problem, args.starts, min(n_local, args.starts + 1), args.seed, progress=progress)
+    n_screen = STARTS_BY_SOLVER[args.solver] if args.starts is None else args.starts
+    result = solve_plan(
+        problem, n_screen, min(n_local, n_screen + 1), args.seed, progress=progress, solver=args.solver
+    )
     report = plan_report(result)
     if args.robust:
         progress(f"plan: Monte Carlo of {args.mc} flips under execution noise")

@@ -1,0 +1,66 @@
+"""The two local solvers of the planning NLP: the default active-set SQP and IPOPT.
+
+The SQP is the default because it is faster on this six-variable NLP; a user relies on it giving
+IPOPT's optimum, and on every local solve ending at a converged plan on the target roll even where
+the SQP stops early (a degenerate optimum: zero pitch at the target), because IPOPT then finishes.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from dynamics.experiment import default_experiment
+from planner.cli import main
+from planner.plan_nlp import FEASIBLE_ROLL_DEG, PlanNLP
+from planner.plan_problem import PlanProblem
+from planner.planning import solve_plan
+from planner.screening import screen
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _cold_compile_cache(tmp_path_factory):
+    # CI starts with no compiled planning libraries: compile into a fresh folder, never the user's cache
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("KICKFLIP_CACHE_DIR", str(tmp_path_factory.mktemp("kickflip-cache")))
+        yield
+
+
+@pytest.mark.parametrize("model", ["rigid", "paper"])
+def test_sqp_and_ipopt_find_the_same_optimum(model):
+    exp = default_experiment()
+    sqp = solve_plan(PlanProblem(exp, model), solver="sqp")
+    ipopt = solve_plan(PlanProblem(exp, model), solver="ipopt")
+    assert sqp.solver == "sqp" and ipopt.solver == "ipopt"
+    assert all(s.solver == "ipopt" for s in ipopt.locals)
+    # both stop at tolerances of ~1e-6 deg on the objective; 1e-4 deg is the benchmark's tightest
+    assert sqp.objective_deg == pytest.approx(ipopt.objective_deg, abs=1e-4)
+
+
+@pytest.mark.parametrize("objective", ["peak-pitch", "pitch-at-target"])
+def test_every_local_solve_ends_converged_on_the_target_roll(objective):
+    pr = PlanProblem(default_experiment(), "rigid", objective=objective)
+    nlp = PlanNLP(pr)
+    for seed in (0, 1):
+        starts, _ = screen(pr, 32, 4, seed)
+        for j in range(starts.shape[1]):
+            sol = nlp.solve(starts[pr.free_index, j])
+            assert sol.success, (seed, j, sol.solver, sol.status)
+            assert abs(sol.roll_error_deg) <= FEASIBLE_ROLL_DEG
+            assert sol.solver in ("sqp", "sqp, then ipopt")
+
+
+def test_solver_option_on_the_command_line(tmp_path, capsys):
+    out = {}
+    for solver in ("sqp", "ipopt"):
+        path = tmp_path / f"{solver}.json"
+        assert main(["plan", "--solver", solver, "--json", str(path)]) == 0
+        out[solver] = json.loads(path.read_text())
+        assert out[solver]["solver"] == solver
+        assert out[solver]["local_solutions"][0]["solver"] in (solver, "sqp, then ipopt")
+    assert out["sqp"]["objective_deg"] == pytest.approx(out["ipopt"]["objective_deg"], abs=1e-3)
+    capsys.readouterr()
+    assert main(["plan", "--solver", "newton"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("kickflip: error:")
