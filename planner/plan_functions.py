@@ -325,6 +325,17 @@ SQP_QPSOLVERS = ("daqp", "qpoases")
 #: Lagrangian's gradient in the scaled variables); the optima agree with 1e-9's to 1e-7 deg, with
 #: fewer SQP failures (IPOPT fallbacks) on the double kickflip (measured over 16 seeds)
 SQP_TOL = 1e-7
+#: the SQP works on the scaled decision variables divided by this: its BFGS Hessian starts as the
+#: identity, and in these variables that is about the curvature the iterations find (longer first
+#: steps).  Median SQP iterations over 16 seeds, paper experiment / double kickflip at 0.45 s:
+#: 13 / 20.5 at 1, 10.5 / 18.5 at 2, 8 / 13 at 4, 9 / 14-15.5 at 6-8 (measured; same optima)
+SQP_STRETCH = 4.0
+
+
+def sqp_stretch(n_free: int) -> np.ndarray:
+    """The SQP's variables are the NLP's (`VAR_SCALE`d) decision variables divided by `SQP_STRETCH`
+    (the epigraph variable as it is): ``x = sqp_stretch(n_free) * u``."""
+    return np.append(np.full(n_free, SQP_STRETCH), 1.0)
 
 
 def sqp_available() -> bool:
@@ -343,9 +354,9 @@ def sqp_solver(
     Why an active-set SQP by default (`planner.plan_nlp`): the planning NLP is tiny (six variables),
     so the solver's own work per iteration dominates.  IPOPT spends 0.26 ms per iteration on a
     problem of this size whatever the functions cost (malloc, MUMPS: measured on a trivial NLP of
-    the same dimensions), the SQP 0.02 ms; and the optimum is a vertex (point on its bounds,
-    direction on the cone, two pitch peaks), which an active-set method identifies without a
-    barrier path."""
+    the same dimensions), the SQP 0.02 ms; and at the optimum most constraints are active (roll,
+    point bounds, cone, a pitch knot), which an active-set method identifies without a barrier
+    path."""
     _, fns, lbg, ubg = _nlp_parts(ns, max_iter)
     oracle, jac_g = fns[0], fns[2]
     if compiled:
@@ -353,18 +364,22 @@ def sqp_solver(
         if out[0] is not fns[0]:
             oracle, jac_g = out[0], out[2]
     nx = len(ns.free) + 1
-    x = ca.MX.sym("x", nx)
+    u = ca.MX.sym("u", nx)  # the SQP's variables: x = SQP_STRETCH * u (decision variables), zeta
     p = ca.MX.sym("p", oracle.sparsity_in(1).size1())
+    k = ca.DM(sqp_stretch(len(ns.free)))
+    x = k * u
     g, jg = jac_g(x, p)
     grad = np.zeros(nx)
     grad[-1] = 1.0  # the objective is the epigraph variable
     jac_fg = ca.Function(
         "nlp_jac_fg",
-        [x, p],
-        [x[nx - 1], ca.MX(ca.DM(grad)), g, jg],
+        [u, p],
+        [x[nx - 1], ca.MX(ca.DM(grad)), g, ca.mtimes(jg, ca.diag(k))],
         ["x", "p"],
         ["f", "grad_f", "g", "jac_g"],
     )
+    f, g2 = oracle(x, p)
+    oracle = ca.Function("plan_sqp_nlp", [u, p], [f, g2], ["x", "p"], ["f", "g"])
     qp = next(q for q in SQP_QPSOLVERS if ca.has_conic(q))
     qp_opts: dict = {"error_on_fail": False}
     if qp == "qpoases":

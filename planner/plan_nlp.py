@@ -1,4 +1,4 @@
-"""The planning NLP (CasADi + IPOPT), single shooting on the one model.
+"""The planning NLP (CasADi; an active-set SQP or IPOPT), single shooting on the one model.
 
 Variables: the free decision variables ``w`` of a `PlanProblem` (scaled to
 about unit size) and, for the peak objective, an epigraph variable ``zeta``.
@@ -19,14 +19,14 @@ Solvers (``--solver``):
                    BFGS Hessian) on the full epigraph, every knot.  The NLP has
                    six variables, so the solver's own work per iteration is what
                    counts: IPOPT's is 0.26 ms on a problem of this size, the SQP's
-                   0.02 ms, and the optimum is a vertex (point on its bounds, direction
-                   on the cone, two pitch peaks) that an active-set method identifies
-                   without following a barrier path.  Same optimum as IPOPT (to 1e-6
-                   deg on the paper's experiment, from every screened start tried) in
-                   a quarter of the time (2-3 ms against 9-10 ms per local solve,
-                   measured).  When the SQP does not converge, IPOPT runs from the same
-                   start.
-``ipopt``          IPOPT (L-BFGS), with active knots:
+                   0.02 ms; and at the optimum five constraints hold with equality (the
+                   roll, the point on two bounds, the direction on the cone, one pitch
+                   knot), which an active-set method identifies without following a
+                   barrier path to them.  On the paper's experiment: the
+                   same optimum as IPOPT (to 1e-8 deg) in 8 iterations and 2 ms against
+                   21 iterations and 11 ms (benchmarks/RESULTS.md).  When the SQP does
+                   not converge, IPOPT runs (`PlanNLP.solve`).
+``ipopt``          IPOPT (L-BFGS Hessian) on the active knots (below).
 
 Active knots (IPOPT): most of the ~120 epigraph constraints are far from binding, and
 IPOPT's work per iteration (L-BFGS with a low-rank update of the KKT system)
@@ -63,6 +63,7 @@ from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-
     prepare,
     sqp_available,
     sqp_solver,
+    sqp_stretch,
     use_compiled,
 )
 from planner.plan_problem import PlanProblem
@@ -239,18 +240,19 @@ class PlanNLP:
         x0, _ = self._start(w0, objective_deg)
         solver, lbg, ubg = sqp_solver(self._structure(0), use_compiled(), self.max_iter)
         scale = VAR_SCALE[free]
+        k = sqp_stretch(len(free))
         t = time.perf_counter()
         sol = solver(
-            x0=x0,
+            x0=x0 / k,
             p=self._params(),
-            lbx=np.append(lo[free] / scale, 0.0),
-            ubx=np.append(hi[free] / scale, np.inf),
+            lbx=np.append(lo[free] / scale, 0.0) / k,
+            ubx=np.append(hi[free] / scale, np.inf) / k,
             lbg=lbg,
             ubg=ubg,
         )
         dt = time.perf_counter() - t
         stats = dict(solver.stats())
-        z, ev = self._plan_of(np.asarray(sol["x"]).ravel())
+        z, ev = self._plan_of(k * np.asarray(sol["x"]).ravel())
         return self._solution(z, ev, stats, int(stats.get("iter_count", 0)), dt, "sqp")
 
     def _solve_ipopt(self, w0: np.ndarray) -> LocalSolution:

@@ -67,10 +67,10 @@ def solve_plan(
     from the next best screened starts, up to `FALLBACK_LOCAL` more."""
     if n_local is None:
         n_local = DEFAULT_LOCAL[problem.objective]
-    if n_screen is None:
-        n_screen = STARTS_BY_SOLVER[solver]
     t_all = time.perf_counter()
     nlp = PlanNLP(problem, solver=solver)
+    if n_screen is None:
+        n_screen = STARTS_BY_SOLVER[nlp.solver]  # IPOPT when this CasADi has no QP solver for the SQP
     nlp.prepare()  # a cold start compiles the screen's and the NLP's libraries side by side
     starts, ev = screen(problem, n_screen, n_local + FALLBACK_LOCAL, seed, progress=progress)
     start_objective = screened_objective_deg(problem, ev)[ev["chosen"]]

@@ -108,7 +108,7 @@ def resimulate(
         if b <= a:
             continue
         t_eval = np.arange(a, b, dt_s)
-        t_eval = np.append(t_eval, b)
+        t_eval = np.append(t_eval[t_eval < b], b)  # arange's last point may round past b
         f = force_N if k == 1 else 0.0
         sol = solve_ivp(rhs, (a, b), y0, "DOP853", t_eval=t_eval, rtol=1e-10, atol=1e-12, args=(f,))
         ts.append(sol.t[:-1])
@@ -230,7 +230,7 @@ def test_plans_reach_their_target_in_an_independent_integrator(tmp_path, monkeyp
     # each variant is its own problem structure: in CasADi's interpreter (the same graphs as the compiled
     # libraries, test_plan_compiled.py checks they agree) instead of a cold ~2 s compile per variant
     monkeypatch.setenv("KICKFLIP_COMPILE", "0")
-    # the default multi-start (64 starts, 1 IPOPT run): this checks the reported physics
+    # the default multi-start (screen + 1 local solve): this checks the reported physics
     plan = run_plan(tmp_path, *args)
     check_plan(plan, PAPER_INERTIA, model)
 

@@ -147,10 +147,9 @@ def run(args: argparse.Namespace) -> int:
     noise = ExecutionNoise(args.force_noise, args.point_noise_mm / 1000.0, args.direction_noise_deg)
     success = Success(args.roll_tol, args.pitch_limit)
     n_local = DEFAULT_LOCAL[problem.objective] if args.local is None else args.local
-    n_screen = STARTS_BY_SOLVER[args.solver] if args.starts is None else args.starts
-    result = solve_plan(
-        problem, n_screen, min(n_local, n_screen + 1), args.seed, progress=progress, solver=args.solver
-    )
+    if args.starts is not None:  # no more local solves than screened starts (the flick's own included)
+        n_local = min(n_local, args.starts + 1)
+    result = solve_plan(problem, args.starts, n_local, args.seed, progress=progress, solver=args.solver)
     report = plan_report(result)
     if args.robust:
         progress(f"plan: Monte Carlo of {args.mc} flips under execution noise")
