@@ -428,31 +428,33 @@ def _theta_of(z, th, start):
     return ca.vertcat(*parts)
 
 
-@lru_cache(maxsize=16)
-def _sens_step(model_name: str, neutral: bool, forced: bool) -> ca.Function:
-    """One RK4 step with its forward sensitivities to the plan ``z`` (6), in SX:
-    ``(xa (7 nx), z, th, start, target, c (7)) -> (xa_next, knot (21))``.
+@lru_cache(maxsize=64)
+def _sens_step(
+    model_name: str, neutral: bool, forced: bool, dirs: tuple[int, ...] = tuple(range(6))
+) -> ca.Function:
+    """One RK4 step with its forward sensitivities to the plan values ``z[dirs]``, in SX:
+    ``(xa (nx (1 + d)), z (6), th, start, target, c (7)) -> (xa_next, knot (3 (1 + d)))``, ``d = len(dirs)``.
 
-    ``xa`` is the state and its Jacobian ``dx/dz`` (column-major); ``c`` the step's force pattern
-    (0/1) and the coefficients of its start time and size in (flick start, duration, target time):
-    ``t0 = c[1:4] . (start, dur, target)``, ``h = c[4:7] . (start, dur, target)``.  ``forced=False``
-    is the force-free step (zero flick force: its terms fold away).  ``knot`` at the step's end:
-    the pitch measure ``m`` and, rigid model, the roll's ``s = 2(w x + y z)``, ``c = 1 - 2(x^2 + y^2)``
-    (paper model: the roll state and 0), then the gradients of these three (6 each)."""
+    ``xa`` is the state and its Jacobian ``dx/dz[dirs]`` (column-major); ``c`` the step's force
+    pattern (0/1) and the coefficients of its start time and size in (flick start, duration, target
+    time): ``t0 = c[1:4] . (start, dur, target)``, ``h = c[4:7] . (start, dur, target)``.
+    ``forced=False`` is the force-free step (zero flick force: its terms fold away).  ``knot`` at the
+    step's end: the pitch measure ``m`` and, rigid model, the roll's ``s = 2(w x + y z)``,
+    ``c = 1 - 2(x^2 + y^2)`` (paper model: the roll state and 0), then the gradients of these three
+    (``d`` each).  ``dirs=()``: the plain step and its knot values."""
     model = get_model(model_name)
     step = neutral_step(model_name) if neutral else model.step
-    nx = model.nx
-    xa = ca.SX.sym("xa", nx * 7)
+    nx, nd = model.nx, len(dirs)
+    xa = ca.SX.sym("xa", nx * (1 + nd))
     z = ca.SX.sym("z", 6)
     th = ca.SX.sym("th", LAYOUT.size)
     start, target = ca.SX.sym("start"), ca.SX.sym("target")
     c = ca.SX.sym("c", 7)
-    x, s = xa[:nx], ca.reshape(xa[nx:], nx, 6)
+    x = xa[:nx]
     v = ca.vertcat(start, z[5], target)
     t0, h = ca.dot(c[1:4], v), ca.dot(c[4:7], v)
     force = z[0] * c[0] if forced else 0.0
     xn = step(x, force, force, force, t0, h, _theta_of(z, th, start))
-    sn = ca.jtimes(xn, ca.vertcat(x, z), ca.vertcat(s, ca.SX.eye(6)))
     xs = ca.SX.sym("x", nx)
     if model_name == "paper":
         outs = ca.vertcat(xs[1], xs[0], 0)
@@ -461,15 +463,34 @@ def _sens_step(model_name: str, neutral: bool, forced: bool) -> ca.Function:
         outs = ca.vertcat(2 * (w * qy - qx * qz), 2 * (w * qx + qy * qz), 1 - 2 * (qx**2 + qy**2))
     out_fn = ca.Function("knot", [xs], [outs, ca.jacobian(outs, xs)])
     val, jac = out_fn(xn)
-    grads = ca.mtimes(jac, sn)  # (3, 6)
-    knot = ca.vertcat(val, grads[0, :].T, grads[1, :].T, grads[2, :].T)
-    xan = ca.vertcat(xn, ca.reshape(sn, -1, 1))
+    xan, knot = xn, val
+    if nd:
+        s = ca.reshape(xa[nx:], nx, nd)
+        seed = ca.SX(ca.DM(np.eye(6)[:, list(dirs)]))
+        sn = ca.jtimes(xn, ca.vertcat(x, z), ca.vertcat(s, seed))
+        grads = ca.mtimes(jac, sn)  # (3, d)
+        knot = ca.vertcat(val, grads[0, :].T, grads[1, :].T, grads[2, :].T)
+        xan = ca.vertcat(xn, ca.reshape(sn, -1, 1))
     names = ["xa", "z", "th", "start", "target", "c"]
     args = [xa, z, th, start, target, c]
     try:
         return ca.Function("plan_sens_step", args, [xan, knot], names, ["xa_next", "knot"], {"cse": True})
     except RuntimeError:  # older CasADi without the option
         return ca.Function("plan_sens_step", args, [xan, knot], names, ["xa_next", "knot"])
+
+
+@lru_cache(maxsize=8)
+def _free_step_depends_on_plan(model_name: str, neutral: bool) -> bool:
+    """Whether a step before the flick depends on the plan ``z`` at all (structurally, in SX): the
+    force-free step on the grid before the flick, whose times do not involve the duration (the
+    coefficients ``c[2]``, ``c[5]`` of `_step_coefficients` are zero there).  Neutral effects: it
+    does not (no force, no torque), so before the flick the sensitivities stay zero."""
+    fn = _sens_step(model_name, neutral, False, ())
+    args = fn.sx_in()
+    c = args[5]
+    args[5] = ca.vertcat(c[0], c[1], 0, c[3], c[4], 0, c[6])
+    x_next = fn(*args)[0]
+    return bool(ca.depends_on(x_next, args[1]))
 
 
 def _step_coefficients(st: Structure) -> np.ndarray:
@@ -485,37 +506,43 @@ def _step_coefficients(st: Structure) -> np.ndarray:
 
 
 @lru_cache(maxsize=32)
-def sensitivity_function(st: Structure) -> ca.Function:
-    """``sens(z (6), p) -> (roll (1 x N+1), measure (1 x N+1), droll (6 x N+1), dmeasure (6 x N+1))``.
+def sensitivity_function(st: Structure, dirs: tuple[int, ...] = tuple(range(6))) -> ca.Function:
+    """``sens(z (6), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
 
     The flight of `flight_function` (same grid and step, same numbers) with its forward
-    sensitivities to the plan ``z`` carried along, step by step (the RK4 step's variational
-    equations in SX: the six directions share the nominal work, one sweep in all), the steps
-    without flick force specialised to the force-free step.  ``droll`` and ``dmeasure`` are the
-    gradients of the unwrapped roll (rad) and of the pitch measure at every knot (zero at knot 0:
-    the initial state does not depend on the plan)."""
+    sensitivities to the plan values ``z[dirs]`` (``d = len(dirs)``; the NLP's free variables)
+    carried along, step by step (the RK4 step's variational equations in SX: the directions share
+    the nominal work, one sweep in all), the steps without flick force specialised to the
+    force-free step, and before the flick no sensitivities at all where that step does not depend
+    on the plan.  ``droll`` and ``dmeasure`` are the gradients of the unwrapped roll (rad) and of
+    the pitch measure at every knot (zero at knot 0: the initial state does not depend on the
+    plan)."""
     model = get_model(st.model)
-    nx = model.nx
+    nx, nd = model.nx, len(dirs)
     z = ca.MX.sym("z", 6)
     p = ca.MX.sym("p", st.n_params)
     th, x0 = p[: LAYOUT.size], p[LAYOUT.size : LAYOUT.size + nx]
     start, target = p[st.n_params - 2], p[st.n_params - 1]
     coef = _step_coefficients(st)
-    xa = ca.vertcat(x0, ca.MX.zeros(nx * 6))
+    xa = ca.vertcat(x0, ca.MX.zeros(nx * nd))
     knots, k0 = [], 0
-    for forced, n in ((False, st.steps[0]), (True, st.steps[1]), (False, st.steps[2])):
+    for seg, (forced, n) in enumerate(((False, st.steps[0]), (True, st.steps[1]), (False, st.steps[2]))):
         if n == 0:
             continue
-        acc = _sens_step(st.model, st.neutral, forced).mapaccum("acc", n)
+        plain = seg == 0 and not _free_step_depends_on_plan(st.model, st.neutral)
+        acc = _sens_step(st.model, st.neutral, forced, () if plain else dirs).mapaccum("acc", n)
         rep = [ca.repmat(a, 1, n) for a in (z, th, start, target)]
-        xas, kn = acc(xa, *rep, ca.DM(coef[:, k0 : k0 + n]))
+        xas, kn = acc(xa[:nx] if plain else xa, *rep, ca.DM(coef[:, k0 : k0 + n]))
+        if plain:  # the state before the flick does not depend on the plan: zero sensitivities
+            xas = ca.vertcat(xas, ca.MX.zeros(nx * nd, n))
+            kn = ca.vertcat(kn, ca.MX.zeros(3 * nd, n))
         xa = xas[:, -1]
         knots.append(kn)
         k0 += n
     kn = ca.horzcat(*knots)  # knots 1..N
     m1, s1, c1 = kn[0, :], kn[1, :], kn[2, :]
-    dm1, ds1, dc1 = kn[3:9, :], kn[9:15, :], kn[15:21, :]
-    zero = ca.MX.zeros(6, 1)
+    dm1, ds1, dc1 = kn[3 : 3 + nd, :], kn[3 + nd : 3 + 2 * nd, :], kn[3 + 2 * nd : 3 + 3 * nd, :]
+    zero = ca.MX.zeros(nd, 1)
     if st.model == "paper":
         roll = ca.horzcat(x0[0], s1)
         droll = ca.horzcat(zero, ds1)
@@ -529,8 +556,8 @@ def sensitivity_function(st: Structure) -> ca.Function:
         roll0 = ca.atan2(sa[0, 0], ca_[0, 0])
         roll = ca.horzcat(roll0, roll0 + ca.cumsum(ds, 1))
         r2 = s1**2 + c1**2
-        c6, s6, r6 = (ca.repmat(a, 6, 1) for a in (c1, s1, r2))
-        droll = ca.horzcat(zero, (ds1 * c6 - dc1 * s6) / r6)
+        cd, sd, rd = (ca.repmat(a, nd, 1) for a in (c1, s1, r2))
+        droll = ca.horzcat(zero, (ds1 * cd - dc1 * sd) / rd)
         raw = ca.horzcat(2 * (w * qy - qx * qz), m1)
         measure = ca.fmin(1.0, ca.fmax(-1.0, raw))
     dmeasure = ca.horzcat(zero, dm1)
@@ -558,13 +585,12 @@ def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
     p = ca.MX.sym("p", npf + 6 + 2 + active * ns.n_knots)
     pf, nominal, target, cone_c = p[:npf], p[npf : npf + 6], p[npf + 6], p[npf + 7]
     parts = [nominal[k] for k in range(6)]
-    dz = np.zeros((6, nf))  # dz / dws
     for j, k in enumerate(ns.free):
         parts[k] = ws[j] * float(scale[j])
-        dz[k, j] = scale[j]
     z = ca.vertcat(*parts)
-    roll, measure, droll, dmeasure = sensitivity_function(st)(z, pf)
-    dz = ca.DM(dz)
+    # sensitivities to the free variables only, in their order: dz[free] / dws = diag(scale)
+    roll, measure, droll, dmeasure = sensitivity_function(st, tuple(ns.free))(z, pf)
+    dz = ca.DM(np.diag(scale))
     k0 = st.steps[0]
     if ns.objective == "pitch-at-target":
         m, jm = measure[0, -1], ca.mtimes(dmeasure[:, -1].T, dz)
@@ -579,7 +605,7 @@ def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
     rows = [ca.horzcat(ca.mtimes(droll[:, -1].T, dz), 0), ca.horzcat(jm, ones), ca.horzcat(-jm, ones)]
     if ns.cone:
         g.append((z[3] ** 2 + z[4] ** 2) * cone_c)
-        dcone = ca.horzcat(0, 0, 0, 2 * z[3] * cone_c, 2 * z[4] * cone_c, 0)
+        dcone = ca.horzcat(0, 0, 0, 2 * z[3] * cone_c, 2 * z[4] * cone_c, 0)[:, list(ns.free)]
         rows.append(ca.horzcat(ca.mtimes(dcone, dz), 0))
     jac = ca.project(ca.vertcat(*rows), sparsity)
     return ca.Function("nlp_jac_g", [x, p], [ca.vertcat(*g), jac], ["x", "p"], ["g", "jac_g_x"])

@@ -6,24 +6,42 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from dynamics.effects import typical_values
 from dynamics.experiment import default_experiment
 from planner import plan_functions
 from planner.plan_nlp import PlanNLP
 from planner.plan_problem import PlanProblem
 
 
-@pytest.mark.parametrize("model", ["rigid", "paper"])
-def test_sensitivities_are_the_derivatives_of_the_flight(model):
+@pytest.mark.parametrize(
+    ("model", "effects", "dirs"),
+    [
+        ("rigid", (), (0, 1, 2, 3, 4, 5)),
+        ("paper", (), (0, 1, 2, 3, 4, 5)),
+        # some directions only (the NLP's free variables), and effects that act before the flick
+        # ends (the pre-flick steps then keep their sensitivities)
+        ("rigid", ("rebound", "table_contact", "air_drag"), (0, 3, 4, 5)),
+    ],
+)
+def test_sensitivities_are_the_derivatives_of_the_flight(model, effects, dirs):
     # both are exact derivatives of the same RK4 recursion: they agree to rounding (1e-9 relative
     # leaves room for the different summation order over ~130 steps)
-    pr = PlanProblem(default_experiment(), model, vary=("force", "point", "direction", "duration"))
+    exp = default_experiment()
+    values = {}
+    for e in effects:
+        values.update(typical_values(e, exp.flick.end_s))
+    pr = PlanProblem(exp, model, vary=("force", "point", "direction", "duration"), values=values)
     st = pr.structure
+    assert st.neutral == (not effects)
     z = pr.nominal()
     z[[0, 3, 4, 5]] = [5.3, 0.25, -0.3, 0.031]
-    roll, measure, droll, dmeasure = plan_functions.sensitivity_function(st)(z, pr.flight_p)
+    roll, measure, droll, dmeasure = plan_functions.sensitivity_function(st, dirs)(z, pr.flight_p)
     zs = ca.MX.sym("z", 6)
     r, m, _ = plan_functions.flight_function(st)(zs, pr.flight_p)
-    ref = ca.Function("ref", [zs], [r, m, ca.jacobian(r, zs), ca.jacobian(m, zs)])(z)
+    ref_fn = ca.Function(
+        "ref", [zs], [r, m, ca.jacobian(r, zs)[:, list(dirs)], ca.jacobian(m, zs)[:, list(dirs)]]
+    )
+    ref = ref_fn(z)
     mine = (roll, measure, droll.T, dmeasure.T)
     for a, b in zip(mine, ref, strict=True):
         a, b = np.asarray(a), np.asarray(b)
