@@ -284,8 +284,13 @@ def run(quick: bool) -> str:
                     f"{t_hit / t_thorough:.0f} | {t_hit / t_ip:.0f} |"
                 )
     tight = TOLERANCES_DEG[-1]
-    summary = ", ".join(
-        f"{ratios[f'{name}|{tight}']:.0f}x ({name})" for name, *_ in DE_SETUPS if f"{name}|{tight}" in ratios
+    summary = (
+        ", ".join(
+            f"{ratios[f'{name}|{tight}']:.0f}x ({name})"
+            for name, *_ in DE_SETUPS
+            if f"{name}|{tight}" in ratios
+        )
+        or f"not measured: DE did not get that close in {maxiter} generations (the tables give lower bounds)"
     )
     lines += [
         "",
