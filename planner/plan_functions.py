@@ -318,9 +318,10 @@ def nlp_solver(
     return ca.nlpsol("plan", "ipopt", out[0], copts), lbg, ubg
 
 
-#: the active-set SQP (CasADi ``sqpmethod``): its QP solvers in order of preference (both ship with
-#: CasADi; DAQP is the faster on these dense 6-variable QPs: 0.02 vs 0.1 ms per QP, measured)
-SQP_QPSOLVERS = ("daqp", "qpoases")
+#: the QP solver of the active-set SQP (CasADi ``sqpmethod``): DAQP, part of CasADi (0.02 ms per QP
+#: here, qpOASES 0.1 ms, measured; qpOASES also prints a licence banner on stdout when it loads, where
+#: ``kickflip plan`` writes its JSON).  Without it the planner uses IPOPT
+SQP_QPSOLVER = "daqp"
 #: SQP stopping tolerance, primal (roll in rad, epigraph in sin pitch: 1e-7 ~ 6e-6 deg) and dual (the
 #: Lagrangian's gradient in the scaled variables); the optima agree with 1e-9's to 1e-7 deg, with
 #: fewer SQP failures (IPOPT fallbacks) on the double kickflip (measured over 16 seeds)
@@ -339,8 +340,8 @@ def sqp_stretch(n_free: int) -> np.ndarray:
 
 
 def sqp_available() -> bool:
-    """Whether this CasADi has one of `SQP_QPSOLVERS`."""
-    return any(ca.has_conic(q) for q in SQP_QPSOLVERS)
+    """Whether this CasADi has `SQP_QPSOLVER`."""
+    return bool(ca.has_conic(SQP_QPSOLVER))
 
 
 @lru_cache(maxsize=32)
@@ -380,15 +381,11 @@ def sqp_solver(
     )
     f, g2 = oracle(x, p)
     oracle = ca.Function("plan_sqp_nlp", [u, p], [f, g2], ["x", "p"], ["f", "g"])
-    qp = next(q for q in SQP_QPSOLVERS if ca.has_conic(q))
-    qp_opts: dict = {"error_on_fail": False}
-    if qp == "qpoases":
-        qp_opts["printLevel"] = "none"
     opts = {
         "jac_fg": jac_fg,
         "hessian_approximation": "limited-memory",
-        "qpsol": qp,
-        "qpsol_options": qp_opts,
+        "qpsol": SQP_QPSOLVER,
+        "qpsol_options": {"error_on_fail": False},
         "max_iter": max_iter,
         "tol_pr": SQP_TOL,
         "tol_du": SQP_TOL,

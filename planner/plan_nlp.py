@@ -15,7 +15,7 @@ cone ``tilt_x^2 + tilt_y^2 <= tan^2(cone_deg)``, box bounds on the rest.
 
 Solvers (``--solver``):
 
-``sqp`` (default)  CasADi's active-set SQP (``sqpmethod`` with a DAQP or qpOASES QP,
+``sqp`` (default)  CasADi's active-set SQP (``sqpmethod`` with the DAQP QP solver,
                    BFGS Hessian) on the full epigraph, every knot.  The NLP has
                    six variables, so the solver's own work per iteration is what
                    counts: IPOPT's is 0.26 ms on a problem of this size, the SQP's
@@ -100,8 +100,7 @@ class LocalSolution:
 class PlanNLP:
     """The planning NLP on a `PlanProblem`; build once, solve from many starts.
 
-    ``solver``: one of `SOLVERS` (``"sqp"`` falls back to IPOPT when this CasADi has
-    no QP solver for it)."""
+    ``solver``: one of `SOLVERS` (``"sqp"`` becomes IPOPT when this CasADi has no DAQP)."""
 
     def __init__(
         self, problem: PlanProblem, max_iter: int = 80, n_active: int = N_ACTIVE, solver: str = SOLVERS[0]

@@ -64,3 +64,12 @@ def test_solver_option_on_the_command_line(tmp_path, capsys):
     assert main(["plan", "--solver", "newton"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("kickflip: error:")
+
+
+def test_without_a_qp_solver_for_the_sqp_the_planner_uses_ipopt(monkeypatch):
+    # a CasADi build without DAQP: the default solver becomes IPOPT (with its larger screen)
+    monkeypatch.setattr("planner.plan_nlp.sqp_available", lambda: False)
+    res = solve_plan(PlanProblem(default_experiment(), "rigid"))
+    assert res.solver == "ipopt" and res.n_screened == 64 + 1
+    assert all(s.solver == "ipopt" for s in res.locals)
+    assert abs(res.locals[0].roll_error_deg) <= FEASIBLE_ROLL_DEG
