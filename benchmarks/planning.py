@@ -5,7 +5,7 @@ board, target roll -360 deg at 0.329 s, the spec's ``[plan]`` bounds), all of
 force, point and direction free, objective the peak |pitch| over the flight.
 
 The independent global search is scipy's ``differential_evolution`` over the
-SAME simulator (`planner.screening.evaluate_batch`, the one model on the same
+SAME simulator (`planner.plan.screening.evaluate_batch`, the one model on the same
 grid: the structure's summary function COMPILED to C and mapped over the whole
 population on two threads, one call per generation: the fastest batched
 evaluator there is; and, for comparison, one compiled flight per candidate), minimising
@@ -43,11 +43,11 @@ import numpy as np
 from scipy.optimize import brentq, differential_evolution
 
 from dynamics.experiment import default_experiment
-from planner.plan_nlp import SOLVERS
-from planner.plan_problem import PlanProblem
-from planner.planning import flick_summary, paper_plan_vectors, solve_plan
-from planner.robust import ExecutionNoise, Success, monte_carlo
-from planner.screening import evaluate_batch
+from planner.plan.nlp import SOLVERS
+from planner.plan.problem import PlanProblem
+from planner.plan.robust import ExecutionNoise, Success, monte_carlo
+from planner.plan.screening import evaluate_batch
+from planner.plan.solve import flick_summary, paper_plan_vectors, solve_plan
 
 TITLE = "Planning: multi-start SQP / IPOPT vs differential evolution"
 DE_FEASIBLE_DEG = 0.01

@@ -19,7 +19,7 @@ import pytest
 from planner.cli import main
 from planner.commands.demo import STAGES, run_demo
 from planner.commands.report import load_result
-from planner.plan_problem import load_calibration
+from planner.plan.problem import load_calibration
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -8,9 +8,9 @@ import pytest
 
 from dynamics import compiled
 from dynamics.experiment import default_experiment
-from planner import plan_functions
-from planner.plan_problem import PlanProblem
-from planner.screening import evaluate_batch, sample_plans
+from planner.plan import functions as plan_functions
+from planner.plan.problem import PlanProblem
+from planner.plan.screening import evaluate_batch, sample_plans
 
 
 def _small() -> ca.Function:

@@ -7,9 +7,9 @@ import pytest
 from scipy.optimize import brentq
 
 from dynamics.experiment import default_experiment
-from planner.plan_problem import PlanProblem
-from planner.planning import solve_plan
-from planner.sweep import sweep
+from planner.plan.problem import PlanProblem
+from planner.plan.solve import solve_plan
+from planner.plan.sweep import sweep
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from dynamics.experiment import default_experiment
-from planner.plan_problem import PlanProblem, direction_from_tilt
-from planner.planning import solve_plan
-from planner.robust import ExecutionNoise, Success, draws, monte_carlo, optimise_robust, perturb
-from planner.screening import evaluate_batch
+from planner.plan.problem import PlanProblem, direction_from_tilt
+from planner.plan.robust import ExecutionNoise, Success, draws, monte_carlo, optimise_robust, perturb
+from planner.plan.screening import evaluate_batch
+from planner.plan.solve import solve_plan
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -8,9 +8,9 @@ import pytest
 
 from dynamics.effects import typical_values
 from dynamics.experiment import default_experiment
-from planner import plan_functions
-from planner.plan_nlp import PlanNLP
-from planner.plan_problem import PlanProblem
+from planner.plan import functions as plan_functions
+from planner.plan.nlp import PlanNLP
+from planner.plan.problem import PlanProblem
 
 
 @pytest.mark.parametrize(

@@ -507,8 +507,8 @@ PAPER_TARGET_AFTER_START_S = 0.300
 def stage_plan(demo: Demo) -> None:
     from planner.commands.report import plan_trajectories
     from planner.output import write_json
-    from planner.plan_problem import DEFAULT_VARY, PlanProblem, load_calibration
-    from planner.planning import plan_report, solve_plan
+    from planner.plan.problem import DEFAULT_VARY, PlanProblem, load_calibration
+    from planner.plan.solve import plan_report, solve_plan
     from planner.plots.plan import plan_figure
 
     f, fit, fit_path = _need(demo, "calibration", "the calibration, which did not succeed")
@@ -627,7 +627,7 @@ def stage_filmstrip(demo: Demo) -> None:
     else:
         missing.append(f"the measured flip (attitude of {CALIBRATION_RECORDING})")
     if "plan" in demo.results:
-        from planner.planning import trajectory_of
+        from planner.plan.solve import trajectory_of
 
         problem, result, _, _ = demo.results["plan"]
         t0 = problem.experiment.flick.start_s

@@ -129,7 +129,7 @@ def _vector3(data: dict, key: str, source: str, n: int = 3) -> tuple[float, ...]
 
 def plan_vector(flick: dict, source: str) -> np.ndarray:
     """The decision vector ``z`` of a saved flick (force_N, point_m, direction, duration_s)."""
-    from planner.plan_problem import tilt_from_direction
+    from planner.plan.problem import tilt_from_direction
 
     point = _vector3(flick, "point_m", source)
     tx, ty = tilt_from_direction(_vector3(flick, "direction", source))
@@ -140,7 +140,7 @@ def plan_vector(flick: dict, source: str) -> np.ndarray:
 
 def plan_problem_of(data: dict, source: str, meta: str | None = None):
     """The `PlanProblem` of a saved plan: its experiment (flick timing from the plan) and targets."""
-    from planner.plan_problem import PlanProblem
+    from planner.plan.problem import PlanProblem
 
     exp = _experiment(data, meta)
     exp = exp.with_flick(
@@ -162,7 +162,7 @@ def plan_problem_of(data: dict, source: str, meta: str | None = None):
 
 def plan_trajectories(problem, data: dict, source: str, t_end_s: float | None = None) -> dict:
     """The saved plan and the seed paper's plans (saved with it, else re-made) in the same physics."""
-    from planner.planning import paper_plan_vectors, trajectory_of
+    from planner.plan.solve import paper_plan_vectors, trajectory_of
 
     trajs = {"plan": trajectory_of(problem, plan_vector(data, source), t_end_s)}
     saved = data.get("paper_plans")

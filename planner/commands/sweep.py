@@ -13,8 +13,8 @@ from dynamics.effects import parse_effects, typical_values
 from dynamics.errors import InputError
 from planner.commands.common import experiment_for, positive_float, require_file
 from planner.output import save_figure, write_json, write_text
-from planner.plan_problem import PlanProblem, load_calibration
-from planner.sweep import FACTORS, sweep
+from planner.plan.problem import PlanProblem, load_calibration
+from planner.plan.sweep import FACTORS, sweep
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:

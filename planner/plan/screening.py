@@ -1,7 +1,7 @@
 """Batched evaluation of many plans at once, and the multi-start screen.
 
 `evaluate_batch` maps the structure's summary function
-(`planner.plan_functions`: the planning flight, the one model's mapaccum'd
+(`planner.plan.functions`: the planning flight, the one model's mapaccum'd
 step) over a batch of plans in ONE call on two threads: per plan the unwrapped
 roll at the target, the peak |pitch| over the flight and the pitch at the
 target.  Compiled (default; the library is cached on disk, see
@@ -18,8 +18,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import qmc
 
-from planner.plan_functions import batch_summary, use_compiled
-from planner.plan_problem import IDX, PlanProblem
+from planner.plan.functions import batch_summary, use_compiled
+from planner.plan.problem import IDX, PlanProblem
 
 
 def measure_to_deg(problem: PlanProblem, m: np.ndarray) -> np.ndarray:

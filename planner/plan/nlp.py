@@ -10,7 +10,7 @@ about unit size) and, for the peak objective, an epigraph variable ``zeta``.
 ``pitch-at-target``  the seed paper's criterion: the same with the target knot only.
 
 Constraints: unwrapped roll at the target time equals the target roll (see
-`planner.plan_problem` for the smooth unwrapping), the direction inside the
+`planner.plan.problem` for the smooth unwrapping), the direction inside the
 cone ``tilt_x^2 + tilt_y^2 <= tan^2(cone_deg)``, box bounds on the rest.
 
 Solvers (``--solver``):
@@ -37,11 +37,11 @@ the whole flight after each solve, and re-selects and restarts while a knot
 outside the selection is above the epigraph variable; the full epigraph is the
 fallback.  Same optimum (to 1e-6 deg on the paper's experiment) in about a third of
 the IPOPT time (measured from 12 screened starts: 16 vs 45 ms per local solve).  A
-re-selection restarts warm (`planner.plan_functions.WARM_OPTIONS`: small barrier
+re-selection restarts warm (`planner.plan.functions.WARM_OPTIONS`: small barrier
 parameter), a few iterations instead of a fresh barrier path.
 
 The functions (objective, constraints, their Jacobian) come from
-`planner.plan_functions`: built once per problem structure, compiled to C and
+`planner.plan.functions`: built once per problem structure, compiled to C and
 cached on disk.
 """
 
@@ -54,7 +54,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from dynamics.errors import InputError
-from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
+from planner.plan.functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
     ROLL_TOL_RAD,
     VAR_SCALE,
     NlpStructure,
@@ -66,7 +66,7 @@ from planner.plan_functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-
     sqp_stretch,
     use_compiled,
 )
-from planner.plan_problem import PlanProblem
+from planner.plan.problem import PlanProblem
 
 #: the local solvers of ``kickflip plan --solver``, the default first
 SOLVERS = ("sqp", "ipopt")
@@ -122,7 +122,7 @@ class PlanNLP:
         return nlp_params(pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone, select)
 
     def prepare(self) -> None:
-        """Build (and compile, see `planner.plan_functions.prepare`) what `solve` needs first."""
+        """Build (and compile, see `planner.plan.functions.prepare`) what `solve` needs first."""
         n_active = self.n_active if self.solver == "ipopt" and self._active() else 0
         prepare(self.problem.structure, self._structure(n_active), self.max_iter)
 

@@ -93,7 +93,7 @@ def flight_function(st: Structure) -> ca.Function:
     Knots: ``n_pre`` equal steps from 0 to the flick start, ``n_flick`` over
     the flick (their size is the duration ``z[5]``), ``n_post`` from the flick
     end to the target time.  ``pitch_sin`` is sin(pitch) for the rigid model
-    and the pitch itself for the paper model (see `planner.plan_problem` for
+    and the pitch itself for the paper model (see `planner.plan.problem` for
     the smooth unwrapped roll).  MX: symbolic-callable inside the NLP.
     """
     model = get_model(st.model)
@@ -173,7 +173,7 @@ def use_compiled(requested: bool = True) -> bool:
 @dataclass(frozen=True)
 class NlpStructure:
     """``n_active`` > 0: the peak epigraph on that many selected knots (a 0/1 selection matrix in
-    the parameters) instead of every knot; see `planner.plan_nlp`."""
+    the parameters) instead of every knot; see `planner.plan.nlp`."""
 
     structure: Structure
     free: tuple[int, ...]
@@ -352,7 +352,7 @@ def sqp_solver(
     the structure's NLP, with the same oracle and sensitivity Jacobian as `nlp_solver` (compiled
     through the same disk cache), its ``lbg`` and ``ubg``.
 
-    Why an active-set SQP by default (`planner.plan_nlp`): the planning NLP is tiny (six variables),
+    Why an active-set SQP by default (`planner.plan.nlp`): the planning NLP is tiny (six variables),
     so the solver's own work per iteration dominates.  IPOPT spends 0.26 ms per iteration on a
     problem of this size whatever the functions cost (malloc, MUMPS: measured on a trivial NLP of
     the same dimensions), the SQP 0.02 ms; and at the optimum most constraints are active (roll,
@@ -394,7 +394,7 @@ def sqp_solver(
         "print_status": False,
         "print_time": False,
         # a QP that fails far from the optimum (DAQP on a degenerate start) hands the line search a
-        # NaN step: the SQP then stops unsuccessfully and `planner.plan_nlp` runs IPOPT; no warnings
+        # NaN step: the SQP then stops unsuccessfully and `planner.plan.nlp` runs IPOPT; no warnings
         "show_eval_warnings": False,
         # the oracle has no derivatives of its own (compiled): no multiplier post-processing
         "no_nlp_grad": True,

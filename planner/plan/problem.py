@@ -42,7 +42,7 @@ from dynamics.experiment import Experiment, Initial, default_experiment
 from dynamics.integrators import effects_neutral
 from dynamics.model import get_model
 from dynamics.simulate import initial_state, theta_for
-from planner.plan_functions import (
+from planner.plan.functions import (
     Structure,
     flight_function,
     flight_params,
@@ -64,7 +64,7 @@ OBJECTIVES = ("peak-pitch", "pitch-at-target")
 #: planning integration step, s: RK4 at 2.5 ms is within 1e-4 deg of roll and pitch of DOP853 at
 #: rtol 1e-10 on the paper's flick (measured), and twice as fast as the 1 ms of ``simulate``
 PLAN_MAX_STEP_S = 2.5e-3
-#: the multi-start of ``kickflip plan`` and `planner.planning.solve_plan`: plans screened in one
+#: the multi-start of ``kickflip plan`` and `planner.plan.solve.solve_plan`: plans screened in one
 #: batched call (by local solver), and local solves from the best of them (by objective).  Peak
 #: pitch: with the SQP, 32 + 1 found the optimum of 1024 starts + 6 runs (SQP and IPOPT) for 16 seeds
 #: each of 7 problems (paper experiment; -720 deg at 0.45 s; targets 0.25 s and 0.45 s; paper model;
@@ -321,7 +321,7 @@ class PlanProblem:
     def grid_numeric(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
         """Knot times (N+1,) and step sizes (N,) for a given duration, s: ``n_pre`` equal steps to
         the flick start, ``n_flick`` over the flick, ``n_post`` from its end to the target time
-        (the grid of `planner.plan_functions.flight_function`)."""
+        (the grid of `planner.plan.functions.flight_function`)."""
         n_pre, n_flick, n_post = self.steps
         s = self.experiment.flick.start_s
         e = s + float(duration)
@@ -342,7 +342,7 @@ class PlanProblem:
 
     @cached_property
     def structure(self) -> Structure:
-        """What the planning functions depend on besides numbers (`planner.plan_functions`)."""
+        """What the planning functions depend on besides numbers (`planner.plan.functions`)."""
         return Structure(self.model, self.steps, effects_neutral(self.theta_base[None, :]))
 
     @cached_property
@@ -356,7 +356,7 @@ class PlanProblem:
 
         ``pitch_sin`` is sin(pitch) for the rigid model (the epigraph measure:
         monotone in pitch, smooth) and the pitch itself for the paper model.
-        MX (`planner.plan_functions.flight_function` with this problem's
+        MX (`planner.plan.functions.flight_function` with this problem's
         parameters), callable symbolically.
         """
         z = ca.MX.sym("z", len(VARIABLES))

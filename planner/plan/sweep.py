@@ -6,7 +6,7 @@
 ``direction``  the direction vector ``(c, 0, -1)`` and ``(0, c, -1)`` (normalised)
                for components ``c`` from -1 to 1 (Figure 17).
 
-Every series is one batched evaluation (`planner.screening.evaluate_batch`) per
+Every series is one batched evaluation (`planner.plan.screening.evaluate_batch`) per
 model, the other factors at the experiment's values.
 """
 
@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from dynamics.errors import InputError
-from planner.plan_problem import IDX, PlanProblem
-from planner.screening import evaluate_batch
+from planner.plan.problem import IDX, PlanProblem
+from planner.plan.screening import evaluate_batch
 
 FACTORS = ("force", "point", "direction")
 

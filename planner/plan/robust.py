@@ -9,7 +9,7 @@ with ``N(0, direction_deg)`` about each of two axes perpendicular to it.
 A flip *succeeds* when its unwrapped roll at the target time is within
 ``roll_tol_deg`` of the target and its peak |pitch| over the flight stays below
 ``pitch_limit_deg``.  The success probability is estimated from ``n`` flips in
-batched evaluations of the compiled flight function (`planner.screening`),
+batched evaluations of the compiled flight function (`planner.plan.screening`),
 with its binomial standard error.
 
 `optimise_robust` maximises the probability itself: a sample-average
@@ -29,8 +29,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from dynamics.errors import InputError
-from planner.plan_problem import IDX, PlanProblem, direction_from_tilt
-from planner.screening import evaluate_batch
+from planner.plan.problem import IDX, PlanProblem, direction_from_tilt
+from planner.plan.screening import evaluate_batch
 
 
 @dataclass(frozen=True)
@@ -170,7 +170,7 @@ def optimise_robust(
     progress: Callable[[str], None] | None = None,
 ) -> np.ndarray:
     """The plan (6,) maximising the smoothed success probability, searched from ``z0``."""
-    from planner.plan_nlp import VAR_SCALE
+    from planner.plan.nlp import VAR_SCALE
 
     free = problem.free_index
     scale = VAR_SCALE[free]

@@ -17,10 +17,10 @@ import numpy as np
 from dynamics.errors import SolverError
 from dynamics.integrators import DEFAULT_MAX_STEP_S
 from dynamics.simulate import Trajectory, simulate
-from planner.plan_nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution, PlanNLP
-from planner.plan_problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, PlanProblem
-from planner.screening import objective_deg as screened_objective_deg
-from planner.screening import screen
+from planner.plan.nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution, PlanNLP
+from planner.plan.problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, PlanProblem
+from planner.plan.screening import objective_deg as screened_objective_deg
+from planner.plan.screening import screen
 
 #: output rate of the reported trajectories, Hz (peak pitch on a 0.5 ms grid)
 REPORT_FS_HZ = 2000.0
@@ -47,7 +47,7 @@ class PlanResult:
     solve_s: float
     total_s: float
     n_screened: int
-    #: the local solver asked for (`planner.plan_nlp.SOLVERS`)
+    #: the local solver asked for (`planner.plan.nlp.SOLVERS`)
     solver: str = SOLVERS[0]
 
 
@@ -60,7 +60,7 @@ def solve_plan(
     solver: str = SOLVERS[0],
 ) -> PlanResult:
     """Multi-start: one batched screen of ``n_screen`` plans (default: `STARTS_BY_SOLVER`), a local
-    solve (``solver``, see `planner.plan_nlp`) from the ``n_local`` best (default: `DEFAULT_LOCAL` of
+    solve (``solver``, see `planner.plan.nlp`) from the ``n_local`` best (default: `DEFAULT_LOCAL` of
     the objective).
 
     When none of those runs ends at a converged plan on the target roll, the local solver also runs
