@@ -210,14 +210,16 @@ def nlp_params(
     return np.concatenate(parts)
 
 
-def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
-    """Variables ``(w scaled free values, zeta)``, objective ``zeta``, constraints: roll at the
-    target equals the target; ``-zeta <= m_k <= zeta`` (epigraph of the peak measure); the cone."""
+def _nlp_symbols(ns: NlpStructure) -> tuple[ca.MX, ...]:
+    """The NLP's symbols, shared by `_nlp` and `_jac_g_function`: ``x = (w, zeta)`` (the scaled
+    free values and the epigraph variable), its ``zeta``, the parameter vector ``p`` (`nlp_params`)
+    and its flight part, target roll (rad) and cone coefficient, the full plan ``z`` (6) and, for an
+    ``n_active`` peak structure, the 0/1 knot selection (n_active x n_knots; else None)."""
     st = ns.structure
     nf = len(ns.free)
     scale = VAR_SCALE[list(ns.free)]
-    ws = ca.MX.sym("w", nf)
-    zeta = ca.MX.sym("zeta")
+    x = ca.MX.sym("x", nf + 1)
+    ws, zeta = x[:nf], x[nf]
     npf = st.n_params
     active = ns.n_active if ns.objective == "peak-pitch" else 0
     p = ca.MX.sym("p", npf + 6 + 2 + active * ns.n_knots)
@@ -225,11 +227,18 @@ def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
     parts = [nominal[k] for k in range(6)]
     for j, k in enumerate(ns.free):
         parts[k] = ws[j] * float(scale[j])
-    z = ca.vertcat(*parts)
+    select = ca.reshape(p[npf + 8 :], active, ns.n_knots) if active else None
+    return x, zeta, p, pf, target, cone_c, ca.vertcat(*parts), select
+
+
+def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
+    """Variables ``(w scaled free values, zeta)``, objective ``zeta``, constraints: roll at the
+    target equals the target; ``-zeta <= m_k <= zeta`` (epigraph of the peak measure); the cone."""
+    st = ns.structure
+    x, zeta, p, pf, target, cone_c, z, select = _nlp_symbols(ns)
     roll, measure, _ = flight_function(st)(z, pf)
     m = measure[0, -1] if ns.objective == "pitch-at-target" else measure[0, st.steps[0] :]
-    if active:  # the selected knots only
-        select = ca.reshape(p[npf + 8 :], active, ns.n_knots)
+    if select is not None:  # the selected knots only
         m = ca.mtimes(select, m.T).T
     g = [roll[0, -1] - target, (m + zeta).T, (zeta - m).T]
     mm = ns.n_measure
@@ -239,7 +248,7 @@ def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
         g.append((z[3] ** 2 + z[4] ** 2) * cone_c)
         lbg.append(np.array([-np.inf]))
         ubg.append(np.ones(1))
-    nlp = {"x": ca.vertcat(ws, zeta), "p": p, "f": zeta, "g": ca.vertcat(*g)}
+    nlp = {"x": x, "p": p, "f": zeta, "g": ca.vertcat(*g)}
     return nlp, np.concatenate(lbg), np.concatenate(ubg)
 
 
@@ -573,18 +582,8 @@ def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
     directional derivatives of the whole flight (one sweep per direction), projected onto the
     Jacobian's structural sparsity ``sparsity``."""
     st = ns.structure
-    nf = len(ns.free)
+    x, zeta, p, pf, target, cone_c, z, select = _nlp_symbols(ns)
     scale = VAR_SCALE[list(ns.free)]
-    x = ca.MX.sym("x", nf + 1)
-    ws, zeta = x[:nf], x[nf]
-    npf = st.n_params
-    active = ns.n_active if ns.objective == "peak-pitch" else 0
-    p = ca.MX.sym("p", npf + 6 + 2 + active * ns.n_knots)
-    pf, nominal, target, cone_c = p[:npf], p[npf : npf + 6], p[npf + 6], p[npf + 7]
-    parts = [nominal[k] for k in range(6)]
-    for j, k in enumerate(ns.free):
-        parts[k] = ws[j] * float(scale[j])
-    z = ca.vertcat(*parts)
     # sensitivities to the free variables only, in their order: dz[free] / dws = diag(scale)
     roll, measure, droll, dmeasure = sensitivity_function(st, tuple(ns.free))(z, pf)
     dz = ca.DM(np.diag(scale))
@@ -593,8 +592,7 @@ def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
         m, jm = measure[0, -1], ca.mtimes(dmeasure[:, -1].T, dz)
     else:
         m, jm = measure[0, k0:].T, ca.mtimes(dmeasure[:, k0:].T, dz)
-        if active:
-            select = ca.reshape(p[npf + 8 :], active, ns.n_knots)
+        if select is not None:
             m, jm = ca.mtimes(select, m), ca.mtimes(select, jm)
     mm = ns.n_measure
     ones = ca.DM.ones(mm, 1)
