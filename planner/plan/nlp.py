@@ -223,7 +223,10 @@ class PlanNLP:
         # as zero pitch at the target, where the SQP's steps vanish before its test holds), else
         # from the same start
         on_target = abs(sqp.roll_error_deg) <= FEASIBLE_ROLL_DEG
-        ip = self._solve_ipopt(sqp.z[self.problem.free_index] if on_target else w0)
+        if on_target:  # a warm start there (small barrier parameter): a few iterations
+            ip = self._solve_ipopt(sqp.z[self.problem.free_index], warm=True)
+        else:
+            ip = self._solve_ipopt(w0)
         return replace(
             ip,
             iterations=ip.iterations + sqp.iterations,
@@ -254,8 +257,9 @@ class PlanNLP:
         z, ev = self._plan_of(k * np.asarray(sol["x"]).ravel())
         return self._solution(z, ev, stats, int(stats.get("iter_count", 0)), dt, "sqp")
 
-    def _solve_ipopt(self, w0: np.ndarray) -> LocalSolution:
-        """IPOPT from ``w0``.
+    def _solve_ipopt(self, w0: np.ndarray, warm: bool = False) -> LocalSolution:
+        """IPOPT from ``w0``; ``warm``: ``w0`` is near a solution, the first run already uses
+        `planner.plan.functions.WARM_OPTIONS`.
 
         Peak objective with ``n_active``: the epigraph on the knots around the
         highest peaks of |pitch| at the current point; after each solve the
@@ -274,7 +278,7 @@ class PlanNLP:
         done = False
         for k in range(rounds):  # a restart from a converged point is a warm one
             select = self._select(np.abs(ev["pitch_deg"][k0:]))
-            x, stats, t = self._run(self.n_active, x, self._params(select), warm=k > 0)
+            x, stats, t = self._run(self.n_active, x, self._params(select), warm=warm or k > 0)
             iters += int(stats.get("iter_count", 0))
             dt += t
             z, ev = self._plan_of(x)
@@ -285,7 +289,7 @@ class PlanNLP:
                 break
             x = np.append(x[:nf], peak * 1.001)  # restart feasible in the new knots
         if not done:
-            x, stats, t = self._run(0, x, self._params(), warm=rounds > 0)
+            x, stats, t = self._run(0, x, self._params(), warm=warm or rounds > 0)
             iters += int(stats.get("iter_count", 0))
             dt += t
             z, ev = self._plan_of(x)
