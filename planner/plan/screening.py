@@ -16,7 +16,6 @@ from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
-from scipy.stats import qmc
 
 from planner.plan.functions import batch_summary, use_compiled
 from planner.plan.problem import IDX, PlanProblem
@@ -46,7 +45,14 @@ def evaluate_batch(problem: PlanProblem, zs: np.ndarray, compiled: bool = True) 
 @lru_cache(maxsize=64)
 def _unit_sobol(d: int, n: int, seed: int) -> np.ndarray:
     """``n`` scrambled-Sobol points in the unit cube of dimension ``d`` (n, d), read-only; cached
-    (a fixed design: drawing them costs about as much as simulating 150 flips)."""
+    (a fixed design: drawing them costs about as much as simulating 150 flips).
+
+    ``scipy.stats`` is imported here, not with the module: it takes 0.27 s, which every
+    ``kickflip`` command paid (measured).  A numpy R_d sequence would avoid it, but missed the
+    double kickflip's optimum for 1 of 48 seeds at 32 starts where scrambled Sobol missed none
+    (measured; not a significant difference, so the tried design stays)."""
+    from scipy.stats import qmc
+
     u = qmc.Sobol(d, scramble=True, seed=seed).random(n) if d else np.zeros((n, 0))
     u.setflags(write=False)
     return u
