@@ -73,3 +73,18 @@ def test_without_a_qp_solver_for_the_sqp_the_planner_uses_ipopt(monkeypatch):
     assert res.solver == "ipopt" and res.n_screened == 64 + 1
     assert all(s.solver == "ipopt" for s in res.locals)
     assert abs(res.locals[0].roll_error_deg) <= FEASIBLE_ROLL_DEG
+
+
+def test_default_multistart_finds_the_thorough_optimum_for_every_seed():
+    # free duration: the problem whose screen most often handed the local solve a poor basin (seeds
+    # 61, 69 and 72 of these 96 before the screen judged starts by their pitch scaled to the target
+    # roll); 96 default plans take about a second
+    exp = default_experiment()
+
+    def problem():
+        return PlanProblem(exp, "rigid", vary=("force", "point", "direction", "duration"))
+
+    best = min(solve_plan(problem(), 512, 4, seed=s).objective_deg for s in (100, 101))
+    for seed in range(96):
+        got = solve_plan(problem(), seed=seed).objective_deg
+        assert got <= best + 1e-4, (seed, got, best)

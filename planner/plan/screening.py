@@ -12,6 +12,7 @@ virtual machine (``compiled=False`` or ``KICKFLIP_COMPILE=0``) ~2,000 flips/s.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from functools import lru_cache
 
@@ -53,7 +54,9 @@ def _unit_sobol(d: int, n: int, seed: int) -> np.ndarray:
     (measured; not a significant difference, so the tried design stays)."""
     from scipy.stats import qmc
 
-    u = qmc.Sobol(d, scramble=True, seed=seed).random(n) if d else np.zeros((n, 0))
+    with warnings.catch_warnings():  # n need not be a power of 2 here (``--starts`` is the user's)
+        warnings.filterwarnings("ignore", message=".*balance properties of Sobol", category=UserWarning)
+        u = qmc.Sobol(d, scramble=True, seed=seed).random(n) if d else np.zeros((n, 0))
     u.setflags(write=False)
     return u
 
@@ -91,18 +94,31 @@ def screen(
     n: int = 1024,
     keep: int = 3,
     seed: int = 0,
-    roll_weight: float = 1.0,
+    roll_weight: float = 0.1,
     progress: Callable[[str], None] | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Evaluate ``n`` sampled plans in one batched call and return the ``keep`` best
-    starting points (6, keep) by the merit ``objective + roll_weight * |roll error|``
-    (both deg), plus the screen's evaluations (``"chosen"``: the starts' columns in
-    them).  The experiment's own flick is always among the candidates."""
+    starting points (6, keep) by the merit
+    ``objective * |target roll| / |roll| + roll_weight * |roll error|`` (deg; a roll on the
+    wrong side counts as 1 deg), plus the
+    screen's evaluations (``"chosen"``: the starts' columns in them).  The experiment's
+    own flick is always among the candidates.
+
+    The merit judges a sampled plan by the pitch it would have on the target roll: the
+    flick's torque drives roll and pitch alike, so scaling its force to bring the roll to
+    the target scales the pitch about as much (exactly so in the paper's model), and the
+    roll error, which the local solve removes, counts little.  Against ``objective +
+    |roll error|`` it left the local solve in a poor basin for 0 of 480 seeded plans
+    instead of 4 (free duration and double kickflip at 32-64 starts, measured)."""
     zs = np.hstack([problem.nominal()[:, None], sample_plans(problem, n, seed)])
     if progress:
         progress(f"plan: screening {zs.shape[1]} starts in one batched evaluation")
     ev = evaluate_batch(problem, zs)
-    merit = objective_deg(problem, ev) + roll_weight * np.abs(ev["roll_target_deg"] - problem.target_deg)
+    roll = ev["roll_target_deg"]
+    # roll on the target's side scales to it; roll on the other side (or none) as if it were 1 deg
+    toward = np.where(roll * problem.target_deg > 0, np.abs(roll), 0.0)
+    on_target = objective_deg(problem, ev) * abs(problem.target_deg) / np.maximum(toward, 1.0)
+    merit = on_target + roll_weight * np.abs(roll - problem.target_deg)
     merit = np.where(np.isfinite(merit), merit, np.inf)
     order = np.argsort(merit)
     lo, hi = problem.bounds()
