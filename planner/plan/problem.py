@@ -69,10 +69,10 @@ PLAN_MAX_STEP_S = 2.5e-3
 #: pitch: 32 + 1 with the SQP and 64 + 1 with IPOPT found the optimum of 1024 starts + 6 runs for 16
 #: seeds each of 7 problems (paper experiment; -720 deg at 0.45 s; targets 0.25 s and 0.45 s; paper
 #: model; rebound + table_contact; free duration), and 32 + 1 (SQP) for 96 seeds each of the free
-#: duration and the double kickflip; IPOPT with 32 + 1 missed it for 2 of the 112 (measured).  Pitch
-#: at the target is multimodal (the pitch oscillates): one IPOPT run ended in the 18.5 deg local
-#: minimum for 4 of 40 seeds, two runs found the zero for all 40, and two runs after 32 (SQP) or 64
-#: (IPOPT) starts for 16 of 16 (measured)
+#: duration and the double kickflip; IPOPT with 32 + 1 missed it for 2 of the 112 (with the
+#: previous screen merit).  Pitch at the target is multimodal (the pitch oscillates): one IPOPT run
+#: ended in the 18.5 deg local minimum for 4 of 40 seeds, two runs found the zero for all 40, and
+#: two runs after 32 (SQP) or 64 (IPOPT) starts for 16 of 16 (measured)
 DEFAULT_STARTS = 32
 STARTS_BY_SOLVER = {"sqp": DEFAULT_STARTS, "ipopt": 64}
 DEFAULT_LOCAL = {"peak-pitch": 1, "pitch-at-target": 2}
