@@ -84,7 +84,7 @@ ACTIVE_TOL = 1e-7
 
 @dataclass(frozen=True)
 class LocalSolution:
-    """One IPOPT run: the full plan ``z`` (6,), its objective (deg), status and time."""
+    """One local solve: the full plan ``z`` (6,), its objective (deg), roll error (deg), status, time (s)."""
 
     z: np.ndarray
     objective_deg: float

@@ -100,14 +100,13 @@ def screen(
     """Evaluate ``n`` sampled plans in one batched call and return the ``keep`` best
     starting points (6, keep) by the merit
     ``objective * |target roll| / |roll| + roll_weight * |roll error|`` (deg; a roll on the
-    wrong side counts as 1 deg), plus the
-    screen's evaluations (``"chosen"``: the starts' columns in them).  The experiment's
-    own flick is always among the candidates.
+    wrong side counts as 1 deg), plus the screen's evaluations (``"chosen"``: the starts'
+    columns in them).  The experiment's own flick is always among the candidates.
 
     The merit judges a sampled plan by the pitch it would have on the target roll: the
     flick's torque drives roll and pitch alike, so scaling its force to bring the roll to
-    the target scales the pitch about as much (exactly so in the paper's model), and the
-    roll error, which the local solve removes, counts little.  Against ``objective +
+    the target scales the pitch about as much, and the roll error, which the local solve
+    removes, counts little.  Against ``objective +
     |roll error|`` it left the local solve in a poor basin for 0 of 480 seeded plans
     instead of 4 (free duration and double kickflip at 32-64 starts, measured)."""
     zs = np.hstack([problem.nominal()[:, None], sample_plans(problem, n, seed)])
