@@ -26,7 +26,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 from dynamics.errors import InputError
 from planner.plan.problem import IDX, PlanProblem, direction_from_tilt
@@ -170,6 +169,8 @@ def optimise_robust(
     progress: Callable[[str], None] | None = None,
 ) -> np.ndarray:
     """The plan (6,) maximising the smoothed success probability, searched from ``z0``."""
+    from scipy.optimize import minimize  # here, not with the module: 0.3 s of every ``kickflip plan``
+
     from planner.plan.nlp import VAR_SCALE
 
     free = problem.free_index

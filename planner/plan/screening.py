@@ -12,7 +12,6 @@ virtual machine (``compiled=False`` or ``KICKFLIP_COMPILE=0``) ~2,000 flips/s.
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Callable
 from functools import lru_cache
 
@@ -44,30 +43,37 @@ def evaluate_batch(problem: PlanProblem, zs: np.ndarray, compiled: bool = True) 
 
 
 @lru_cache(maxsize=64)
-def _unit_sobol(d: int, n: int, seed: int) -> np.ndarray:
-    """``n`` scrambled-Sobol points in the unit cube of dimension ``d`` (n, d), read-only; cached
-    (a fixed design: drawing them costs about as much as simulating 150 flips).
+def unit_points(d: int, n: int, seed: int) -> np.ndarray:
+    """``n`` points (n, d) of a randomly shifted R_d low-discrepancy sequence in the unit cube of
+    dimension ``d``, read-only; cached.
 
-    ``scipy.stats`` is imported here, not with the module: it takes 0.27 s, which every
-    ``kickflip`` command paid (measured).  A numpy R_d sequence would avoid it, but missed the
-    double kickflip's optimum for 1 of 48 seeds at 32 starts where scrambled Sobol missed none
-    (measured; not a significant difference, so the tried design stays)."""
-    from scipy.stats import qmc
-
-    with warnings.catch_warnings():  # n need not be a power of 2 here (``--starts`` is the user's)
-        warnings.filterwarnings("ignore", message=".*balance properties of Sobol", category=UserWarning)
-        u = qmc.Sobol(d, scramble=True, seed=seed).random(n) if d else np.zeros((n, 0))
+    R_d (M. Roberts, "The unreasonable effectiveness of quasirandom sequences", 2018):
+    ``u_k = frac(s + k alpha)``, ``alpha_j = phi^-(j+1)`` with ``phi`` the positive root of
+    ``x^(d+1) = x + 1`` (the golden ratio for d = 1), shifted by ``s`` drawn from ``seed``
+    (Cranley-Patterson rotation: each seed another equally even design).  It replaced scipy's
+    scrambled Sobol sampler, whose import (``scipy.stats``, with ``scipy.optimize``'s share) took
+    0.6 s of every ``kickflip plan``; the default multi-start found the reference optimum with
+    either for all 96 seeds of each of 7 problems at 16 and 32 starts, and of pitch at the target
+    (measured)."""
+    if d == 0:
+        return np.zeros((n, 0))
+    phi = 2.0
+    for _ in range(60):  # the fixed point of x = (1 + x)^(1/(d+1)), reached from 2 to rounding
+        phi = (1.0 + phi) ** (1.0 / (d + 1))
+    alpha = phi ** -np.arange(1.0, d + 1.0)
+    shift = np.random.default_rng(seed).random(d)
+    u = (shift + np.arange(1, n + 1)[:, None] * alpha) % 1.0
     u.setflags(write=False)
     return u
 
 
 def sample_plans(problem: PlanProblem, n: int, seed: int = 0) -> np.ndarray:
-    """``n`` scrambled-Sobol plans (6, n) over the free variables' box; the direction
+    """``n`` plans (6, n) spread evenly over the free variables' box (`unit_points`); the direction
     uniformly over the cone's disk of tilts; fixed variables at the experiment's values."""
     free = problem.free
     lo, hi = problem.bounds()
     d = len(free)
-    u = _unit_sobol(d, n, seed)
+    u = unit_points(d, n, seed)
     z = np.tile(problem.nominal()[:, None], (1, n))
     cols = {name: u[:, j] for j, name in enumerate(free)}
     for name in free:
