@@ -23,8 +23,8 @@ Solvers (``--solver``):
                    roll, the point on two bounds, the direction on the cone, one pitch
                    knot), which an active-set method identifies without following a
                    barrier path to them.  On the paper's experiment: the
-                   same optimum as IPOPT (to 1e-8 deg) in 8 iterations and 2 ms against
-                   21 iterations and 11 ms (benchmarks/RESULTS.md).  When the SQP does
+                   same optimum as IPOPT (to 1e-8 deg) in 8 iterations and 1.7 ms against
+                   17-21 iterations and 11 ms (benchmarks/RESULTS.md).  When the SQP does
                    not converge, IPOPT runs (`PlanNLP.solve`).
 ``ipopt``          IPOPT (L-BFGS Hessian) on the active knots (below).
 
