@@ -359,7 +359,8 @@ def sqp_solver(
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
     """CasADi's SQP (``sqpmethod``: quasi-Newton BFGS Hessian, line search on an l1 merit) on
     the structure's NLP, with the same oracle and sensitivity Jacobian as `nlp_solver` (compiled
-    through the same disk cache), its ``lbg`` and ``ubg``.
+    through the same disk cache), its ``lbg`` and ``ubg``.  Its variables are ``u = x /
+    sqp_stretch(n_free)`` (start, bounds and solution divided and multiplied by the caller).
 
     Why an active-set SQP by default (`planner.plan.nlp`): the planning NLP is tiny (six variables),
     so the solver's own work per iteration dominates.  IPOPT spends 0.26 ms per iteration on a
