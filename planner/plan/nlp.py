@@ -72,6 +72,9 @@ from planner.plan.problem import PlanProblem
 SOLVERS = ("sqp", "ipopt")
 #: a plan counts as reaching the target when its roll is this close, deg
 FEASIBLE_ROLL_DEG = 0.05
+#: an objective this small (deg) counts as zero: no plan is more than this better (|pitch| >= 0), and
+#: it is the planning integrator's own error (`planner.plan.problem.PLAN_MAX_STEP_S`)
+ZERO_OBJECTIVE_DEG = 1e-4
 
 #: knots in the active epigraph (0: every knot): the peaks of |pitch| and their neighbours (a minimax
 #: optimum in 5 free variables with one equality has at most 5 active peaks)
@@ -219,14 +222,18 @@ class PlanNLP:
         sqp = self._solve_sqp(w0, objective_deg)
         if sqp.success:
             return sqp
-        # IPOPT from where the SQP stopped when that is on the target roll (a degenerate optimum such
-        # as zero pitch at the target, where the SQP's steps vanish before its test holds), else
-        # from the same start
         on_target = abs(sqp.roll_error_deg) <= FEASIBLE_ROLL_DEG
+        if on_target and sqp.objective_deg <= ZERO_OBJECTIVE_DEG:
+            # |pitch| >= 0: a plan on the target roll with a zero objective is a global optimum,
+            # whatever the SQP's test said (at zero pitch at the target both epigraph sides are
+            # active, and its steps vanish before the test holds)
+            return replace(sqp, success=True, status=f"{sqp.status} (zero objective: optimal)")
+        # IPOPT from where the SQP stopped when that is on the target roll (it stalls near some
+        # optima), else from the same start
         if on_target:  # a warm start there (small barrier parameter): a few iterations
-            ip = self._solve_ipopt(sqp.z[self.problem.free_index], warm=True)
+            ip = self._solve_ipopt(sqp.z[self.problem.free_index], warm=True, active_knots=False)
         else:
-            ip = self._solve_ipopt(w0)
+            ip = self._solve_ipopt(w0, active_knots=False)
         return replace(
             ip,
             iterations=ip.iterations + sqp.iterations,
@@ -257,9 +264,11 @@ class PlanNLP:
         z, ev = self._plan_of(k * np.asarray(sol["x"]).ravel())
         return self._solution(z, ev, stats, int(stats.get("iter_count", 0)), dt, "sqp")
 
-    def _solve_ipopt(self, w0: np.ndarray, warm: bool = False) -> LocalSolution:
+    def _solve_ipopt(self, w0: np.ndarray, warm: bool = False, active_knots: bool = True) -> LocalSolution:
         """IPOPT from ``w0``; ``warm``: ``w0`` is near a solution, the first run already uses
-        `planner.plan.functions.WARM_OPTIONS`.
+        `planner.plan.functions.WARM_OPTIONS`; ``active_knots=False``: the full epigraph at once (the
+        SQP's fallback: the NLP the SQP solved, whose compiled library is already loaded, where the
+        active knots would compile another on a first run).
 
         Peak objective with ``n_active``: the epigraph on the knots around the
         highest peaks of |pitch| at the current point; after each solve the
@@ -274,7 +283,7 @@ class PlanNLP:
         k0 = pr.flight_start_knot
         x, ev = self._start(w0)
         iters, dt, stats = 0, 0.0, {}
-        rounds = MAX_ROUNDS if self._active() else 0
+        rounds = MAX_ROUNDS if active_knots and self._active() else 0
         done = False
         for k in range(rounds):  # a restart from a converged point is a warm one
             select = self._select(np.abs(ev["pitch_deg"][k0:]))
