@@ -1,4 +1,4 @@
-"""``plan``: screen, refine with IPOPT from the best starts, report the best.
+"""``plan``: screen, refine the best starts by local solves (SQP, IPOPT), report the best.
 
 The report of a plan comes from `dynamics.simulate.simulate` (the same code and
 1 ms step as ``kickflip simulate``) sampled at `REPORT_FS_HZ`, so a user
@@ -24,7 +24,7 @@ from planner.plan.screening import screen
 
 #: output rate of the reported trajectories, Hz (peak pitch on a 0.5 ms grid)
 REPORT_FS_HZ = 2000.0
-#: extra IPOPT runs (from the next best screened starts) when none of the first ones converged on
+#: extra local solves (from the next best screened starts) when none of the first ones converged on
 #: the target roll
 FALLBACK_LOCAL = 3
 #: the seed paper's two plans (section 4.3), as changes to the experiment's flick
