@@ -12,11 +12,11 @@ compiled library on disk (`dynamics.compiled`) in a new process.
 
 Compiled (default, when a C compiler works; ``KICKFLIP_COMPILE=0`` turns it
 off): the flight and the batch summary, and the NLP's objective/constraints,
-objective gradient and constraint Jacobian handed to IPOPT (L-BFGS Hessian:
+objective gradient and constraint Jacobian handed to the SQP and IPOPT (IPOPT: L-BFGS Hessian;
 the exact one's C is ~1.5 MB and takes ~20 s to compile, and with it IPOPT took
 fewer iterations but longer, 1.5-3x, each Hessian costing 1.8 ms: measured).  The constraint
 Jacobian comes from `sensitivity_function`: the flight with its forward
-sensitivities to the six plan values carried step by step (the RK4 step's
+sensitivities to the free plan values carried step by step (the RK4 step's
 variational equations in SX, force-free on the steps without flick force), one
 sweep that shares the nominal work among the directions: 0.1 ms per Jacobian
 against 0.46 ms for CasADi's directional derivatives of the flight (one sweep

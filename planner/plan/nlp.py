@@ -67,6 +67,7 @@ from planner.plan.functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-
     use_compiled,
 )
 from planner.plan.problem import PlanProblem
+from planner.plan.screening import objective_deg as screened_objective_deg
 
 #: the local solvers of ``kickflip plan --solver``, the default first
 SOLVERS = ("sqp", "ipopt")
@@ -159,17 +160,20 @@ class PlanNLP:
     def _run(
         self, n_active: int, x0: np.ndarray, p: np.ndarray, warm: bool = False
     ) -> tuple[np.ndarray, dict, float]:
-        pr = self.problem
-        free = pr.free_index
-        scale = VAR_SCALE[free]
-        lo, hi = pr.bounds()
         solver, lbg, ubg = nlp_solver(self._structure(n_active), use_compiled(), self.max_iter, warm)
-        lbx = np.append(lo[free] / scale, 0.0)
-        ubx = np.append(hi[free] / scale, np.inf)
+        lbx, ubx = self._box()
         t = time.perf_counter()
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         dt = time.perf_counter() - t
         return np.asarray(sol["x"]).ravel(), dict(solver.stats()), dt
+
+    def _box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the scaled NLP variables ``(w / scale, zeta)``: the free variables' box, zeta >= 0."""
+        pr = self.problem
+        free = pr.free_index
+        lo, hi = pr.bounds()
+        scale = VAR_SCALE[free]
+        return np.append(lo[free] / scale, 0.0), np.append(hi[free] / scale, np.inf)
 
     def _start(self, w0: np.ndarray, objective_deg: float | None = None) -> tuple[np.ndarray, dict | None]:
         """The scaled start ``(w / scale, zeta)`` from the free values ``w0`` (clipped into the box,
@@ -182,9 +186,7 @@ class PlanNLP:
         ev = None
         if objective_deg is None:
             ev = pr.evaluate(pr.full(w0))
-            objective_deg = (
-                abs(ev["pitch_target_deg"]) if pr.objective == "pitch-at-target" else ev["max_abs_pitch_deg"]
-            )
+            objective_deg = screened_objective_deg(pr, ev)
         zeta0 = float(objective_deg)
         zeta0 = math.sin(math.radians(min(zeta0, 89.0))) if pr.model == "rigid" else math.radians(zeta0)
         return np.append(w0 / VAR_SCALE[free], zeta0 * 1.01), ev
@@ -201,10 +203,9 @@ class PlanNLP:
         self, z: np.ndarray, ev: dict, stats: dict, iters: int, dt: float, solver: str
     ) -> LocalSolution:
         pr = self.problem
-        obj = abs(ev["pitch_target_deg"]) if pr.objective == "pitch-at-target" else ev["max_abs_pitch_deg"]
         return LocalSolution(
             z=z,
-            objective_deg=float(obj),
+            objective_deg=float(screened_objective_deg(pr, ev)),
             roll_error_deg=float(ev["roll_target_deg"] - pr.target_deg),
             success=bool(stats.get("success", False)),
             status=str(stats.get("return_status", "unknown")),
@@ -215,7 +216,7 @@ class PlanNLP:
 
     def solve(self, w0: np.ndarray, objective_deg: float | None = None) -> LocalSolution:
         """The local optimum from the free values ``w0`` (unscaled, `PlanProblem.free` order): the SQP,
-        and IPOPT from the same start if the SQP does not converge (or IPOPT alone, ``solver="ipopt"``).
+        and IPOPT if the SQP does not converge (below; or IPOPT alone, ``solver="ipopt"``).
         ``objective_deg``: the start's objective when known (the screen's), saving one flight."""
         if self.solver == "ipopt":
             return self._solve_ipopt(w0)
@@ -243,19 +244,16 @@ class PlanNLP:
 
     def _solve_sqp(self, w0: np.ndarray, objective_deg: float | None = None) -> LocalSolution:
         """The SQP on the full epigraph (every knot) from ``w0``."""
-        pr = self.problem
-        free = pr.free_index
-        lo, hi = pr.bounds()
         x0, _ = self._start(w0, objective_deg)
         solver, lbg, ubg = sqp_solver(self._structure(0), use_compiled(), self.max_iter)
-        scale = VAR_SCALE[free]
-        k = sqp_stretch(len(free))
+        k = sqp_stretch(len(self.problem.free_index))
+        lbx, ubx = self._box()
         t = time.perf_counter()
         sol = solver(
             x0=x0 / k,
             p=self._params(),
-            lbx=np.append(lo[free] / scale, 0.0) / k,
-            ubx=np.append(hi[free] / scale, np.inf) / k,
+            lbx=lbx / k,
+            ubx=ubx / k,
             lbg=lbg,
             ubg=ubg,
         )

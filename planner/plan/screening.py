@@ -90,6 +90,8 @@ def sample_plans(problem: PlanProblem, n: int, seed: int = 0) -> np.ndarray:
 
 
 def objective_deg(problem: PlanProblem, ev: dict[str, np.ndarray]) -> np.ndarray:
+    """The problem's objective (deg) of evaluations ``ev`` (`evaluate_batch`, or one flight's
+    `PlanProblem.evaluate`)."""
     if problem.objective == "pitch-at-target":
         return np.abs(ev["pitch_target_deg"])
     return ev["max_abs_pitch_deg"]
