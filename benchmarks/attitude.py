@@ -31,16 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
-from dynamics.experiment import default_experiment
-from dynamics.model import GRAVITY_MPS2
-from dynamics.rotations import quat_multiply, quat_normalize
-from sensing.events import detect_events
-from sensing.filters import attitude_error_deg, estimate, inclination_error_deg, rms
-from sensing.filters.delay import delay_rotations
-from sensing.filters.ekf import EkfConfig, ekf_attitude
-from sensing.recorder import RecorderConfig, full_truth, record, truth_from_model
-from sensing.recording import Recording, load_recording
-from sensing.rest import RestCalibration, calibrate_rest
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.dynamics.model import GRAVITY_MPS2
+from kickflip.dynamics.rotations import quat_multiply, quat_normalize
+from kickflip.sensing.events import detect_events
+from kickflip.sensing.filters import attitude_error_deg, estimate, inclination_error_deg, rms
+from kickflip.sensing.filters.delay import delay_rotations
+from kickflip.sensing.filters.ekf import EkfConfig, ekf_attitude
+from kickflip.sensing.recording import Recording, load_recording
+from kickflip.sensing.rest import RestCalibration, calibrate_rest
+from kickflip.testing.recorder import RecorderConfig, full_truth, record, truth_from_model
 
 TITLE = "Attitude estimation (synthetic kickflips, BROAD, throughput)"
 
@@ -207,7 +207,7 @@ def _synthetic(quick: bool, libs: dict[str, bool]) -> str:
 def _truth_rate_rps(q_true: np.ndarray, fs_hz: float, half: int = 2) -> np.ndarray:
     """Body rate of the optical truth at every row from ``log(q_{k-h}^-1 q_{k+h}) / (2 h dt)``, rad/s
     (nan where a row is missing)."""
-    from dynamics.rotations import quat_conjugate, quat_multiply, quat_to_rotvec
+    from kickflip.dynamics.rotations import quat_conjugate, quat_multiply, quat_to_rotvec
 
     n = len(q_true)
     out = np.full((n, 3), np.nan)
@@ -241,7 +241,7 @@ def truth_lag_samples(q_true: np.ndarray, gyro_rps: np.ndarray, fs_hz: float, ma
 
 def delayed_truth(q_true: np.ndarray, lag: float) -> np.ndarray:
     """The truth ``lag`` samples earlier at every row (slerp between rows; nan next to missing rows)."""
-    from dynamics.rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_to_rotvec
+    from kickflip.dynamics.rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_to_rotvec
 
     n = len(q_true)
     x = np.arange(n) - lag

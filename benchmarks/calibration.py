@@ -5,7 +5,7 @@
    claimed +-5 %), and one more effect for comparison.  Writes the figure
    ``benchmarks/figures/calibration_flip-5N.png``.
 2. Calibrated uncertainty: seeded synthetic recordings (the fitting model as
-   truth, half-sine flick force, recorded through `sensing.recorder`: noise,
+   truth, half-sine flick force, recorded through `kickflip.testing.recorder`: noise,
    quantisation, millisecond time stamps with jitter, landing) with
    rebound + table_contact hidden; the share of fitted parameters whose truth
    lies within 3 standard errors, and the residual with the right effects.
@@ -32,8 +32,8 @@ FIGURE = Path(__file__).with_name("figures") / "calibration_flip-5N.png"
 
 
 def _lab_section(quick: bool) -> str:
-    from planner.fit import FitSession
-    from sensing.data import lab_names, load_lab
+    from kickflip.planner.fit import FitSession
+    from kickflip.sensing.data import lab_names, load_lab
 
     rows = [
         "| recording | effects | rms (deg/s) | % of peak roll | per axis x/y/z (deg/s) | reduced chi2 | "
@@ -56,8 +56,8 @@ def _lab_section(quick: bool) -> str:
                 f"{max(r.noise_dps):.2f} | {r.status} |"
             )
             if name == "flip-5N" and eff == ("rebound", "table_contact"):
-                from planner.output import save_figure
-                from planner.plots.fit import fit_figure
+                from kickflip.planner.output import save_figure
+                from kickflip.planner.plots.fit import fit_figure
 
                 FIGURE.parent.mkdir(exist_ok=True)
                 save_figure(FIGURE, fit_figure(r))
@@ -70,8 +70,8 @@ def _lab_section(quick: bool) -> str:
 
 
 def _coverage_section(quick: bool) -> str:
-    from planner.fit import FitSession
-    from planner.fit.synthetic import synthetic_case
+    from kickflip.planner.fit import FitSession
+    from kickflip.testing.synthetic import synthetic_case
 
     n = 3 if quick else 36
     inside = total = 0
@@ -116,9 +116,9 @@ def _coverage_section(quick: bool) -> str:
 
 
 def _timing_section(quick: bool) -> str:
-    from dynamics.simulate import simulate
-    from planner.fit import FitSession
-    from planner.fit.synthetic import synthetic_case
+    from kickflip.dynamics.simulate import simulate
+    from kickflip.planner.fit import FitSession
+    from kickflip.testing.synthetic import synthetic_case
 
     reps = 2 if quick else 7
     case = synthetic_case(2000, ("rebound", "table_contact"))
@@ -135,7 +135,7 @@ def _timing_section(quick: bool) -> str:
         fit_t.append(time.perf_counter() - t1)
         fit_cpu.append(time.process_time() - c1)
         session_t.append(time.perf_counter() - t)
-    from dynamics.effects import EFFECT_NAMES
+    from kickflip.dynamics.effects import EFFECT_NAMES
 
     t, c = time.perf_counter(), time.process_time()
     s = FitSession(case.recording, case.experiment)

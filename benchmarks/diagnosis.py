@@ -1,6 +1,6 @@
 """Diagnosis study: hidden-effect cases, confusion matrix, null false-alarm rate, time per recording.
 
-Fresh seeded cases from `sensing.hidden_effects` (seeds disjoint from the
+Fresh seeded cases from `kickflip.testing.hidden_effects` (seeds disjoint from the
 tests'): null recordings, one hidden effect (each effect equally often) and
 pairs, each diagnosed by `planner.diagnosis.diagnose` against all candidates.
 A case is right when the causes named are exactly the hidden set (no
@@ -55,7 +55,7 @@ CONFOUNDED: dict[str, tuple[str, str, str | None, tuple[float, float]]] = {
 def plan_cases(quick: bool) -> list[tuple[int, tuple[str, ...], str | None]]:
     """(seed, hidden effects, variant) of the study: nulls, every effect alone, pairs, and the
     confounded cases (`CONFOUNDED`)."""
-    from sensing.hidden_effects import HIDEABLE
+    from kickflip.testing.hidden_effects import HIDEABLE
 
     rng = np.random.default_rng(SEED0)
     if quick:
@@ -116,7 +116,7 @@ def draw(seed: int, effects: tuple[str, ...], variant: str | None = None):
     the flick and is redrawn (seed + k `REDRAW_SEED_STEP`, up to 5 draws) until the two effects'
     fitted signatures have a cosine of at least `COLLINEAR_COSINE` and the hidden one a size of at
     least `MIN_SIGNATURE_X_NOISE` (``cosine`` None for the other cases)."""
-    from sensing.hidden_effects import draw_case
+    from kickflip.testing.hidden_effects import draw_case
 
     if variant in CONFOUNDED:
         hidden, mimic, base_variant, sizes = CONFOUNDED[variant]
@@ -136,8 +136,8 @@ def signature_cosine(rec, exp, a: str, b: str) -> tuple[float, float]:
     """``(cosine, size)``: the cosine between the fitted signatures of effects ``a`` and ``b`` (each
     fitted alone, change of the fitted rates from the base fit, weighted by the noise; 1 = the
     recording cannot tell them apart) and the RMS of ``a``'s signature in units of the noise."""
-    from planner.diagnosis.search import CANDIDATE_MAX_ITER
-    from planner.fit import FitSession
+    from kickflip.planner.diagnosis.search import CANDIDATE_MAX_ITER
+    from kickflip.planner.fit import FitSession
 
     s = FitSession(rec, exp, "rigid", ipopt={"max_iter": CANDIDATE_MAX_ITER})
     base = s.base(strict=False)
@@ -148,7 +148,7 @@ def signature_cosine(rec, exp, a: str, b: str) -> tuple[float, float]:
 
 
 def run_case(seed: int, effects: tuple[str, ...], variant: str | None = None) -> dict:
-    from planner.diagnosis import diagnose
+    from kickflip.planner.diagnosis import diagnose
 
     case, rec, cosine = draw(seed, effects, variant)
     t0 = time.perf_counter()
@@ -183,7 +183,7 @@ def run_case(seed: int, effects: tuple[str, ...], variant: str | None = None) ->
 
 def confusion_table(rows: list[dict]) -> str:
     """Rows: the hidden effect of null and single-effect cases; columns: what was named."""
-    from sensing.hidden_effects import HIDEABLE
+    from kickflip.testing.hidden_effects import HIDEABLE
 
     cols = ["none", *HIDEABLE, "not identifiable", "failed"]
     counts: dict[str, Counter] = {}
@@ -254,8 +254,8 @@ def confounded_table(rows: list[dict]) -> str:
 
 def lab_times() -> list[dict]:
     """`diagnose` on every lab flip (rigid baseline, default workers): causes, gain, time."""
-    from planner.diagnosis import diagnose
-    from sensing.data import lab_names, load_lab
+    from kickflip.planner.diagnosis import diagnose
+    from kickflip.sensing.data import lab_names, load_lab
 
     out = []
     for name in lab_names():

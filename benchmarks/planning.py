@@ -42,12 +42,12 @@ import time
 import numpy as np
 from scipy.optimize import brentq, differential_evolution
 
-from dynamics.experiment import default_experiment
-from planner.plan.nlp import SOLVERS
-from planner.plan.problem import PlanProblem
-from planner.plan.robust import ExecutionNoise, Success, monte_carlo
-from planner.plan.screening import evaluate_batch
-from planner.plan.solve import flick_summary, paper_plan_vectors, solve_plan
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.planner.plan.nlp import SOLVERS
+from kickflip.planner.plan.problem import PlanProblem
+from kickflip.planner.plan.robust import ExecutionNoise, Success, monte_carlo
+from kickflip.planner.plan.screening import evaluate_batch
+from kickflip.planner.plan.solve import flick_summary, paper_plan_vectors, solve_plan
 
 TITLE = "Planning: multi-start SQP / IPOPT vs differential evolution"
 DE_FEASIBLE_DEG = 0.01

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from dynamics.board import PAPER_BOARD
-from dynamics.effects import LAYOUT
-from dynamics.integrators import (
+from kickflip.dynamics.board import PAPER_BOARD
+from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.integrators import (
     DEFAULT_MAX_STEP_S,
     force_segments,
     integrate_batch,
@@ -31,8 +31,8 @@ from dynamics.integrators import (
     pulse_force,
     step_forces,
 )
-from dynamics.model import get_model
-from dynamics.simulate import output_times
+from kickflip.dynamics.model import get_model
+from kickflip.dynamics.simulate import output_times
 
 TITLE = "Batch simulation of 10,000 flips"
 
@@ -300,8 +300,8 @@ def step_study(quick: bool) -> list[str]:
     typical sizes; table_contact's 1.5 ms release switch and rebound's onset at the flick end are
     the demanding ones.  Returns markdown table rows.
     """
-    from dynamics.experiment import default_experiment
-    from dynamics.simulate import simulate
+    from kickflip.dynamics.experiment import default_experiment
+    from kickflip.dynamics.simulate import simulate
 
     steps_ms = (2.0, 1.0) if quick else (4.0, 2.0, 1.0, 0.5)
     cases = [

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dynamics.errors import InputError
+from kickflip.dynamics.errors import InputError
 
 
 def plate_inertia_kgm2(length_m: float, width_m: float, mass_kg: float) -> tuple[float, float, float]:

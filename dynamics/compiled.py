@@ -11,7 +11,7 @@ or ``uncompiled``, seconds, library path).
 
 Usage::
 
-    from dynamics.compiled import cached_compile
+    from kickflip.dynamics.compiled import cached_compile
     fast = cached_compile(casadi_function)      # same signature, native code
     fast_map = fast.map(n, "thread", 2)         # maps of it are cheap to build
 

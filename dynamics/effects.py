@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.errors import InputError
+from kickflip.dynamics.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from dynamics.board import PRESETS, Board
-from dynamics.errors import InputError
+from kickflip.dynamics.board import PRESETS, Board
+from kickflip.dynamics.errors import InputError
 
 DEFAULT_FORCE_N = 5.0
 DEFAULT_START_S = 0.029

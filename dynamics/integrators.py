@@ -20,8 +20,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from dynamics.effects import EFFECTS, LAYOUT, effect_param_names
-from dynamics.model import ONE_SIDED_EPS, Model, get_model
+from kickflip.dynamics.effects import EFFECTS, LAYOUT, effect_param_names
+from kickflip.dynamics.model import ONE_SIDED_EPS, Model, get_model
 
 #: default largest integration step, s.  Chosen for an integration error well below the MPU6050's
 #: 0.05 deg/s gyro noise up to the +-2000 deg/s range with any effect on: at 1 ms the largest

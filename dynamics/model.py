@@ -37,8 +37,8 @@ from functools import cache
 
 import casadi as ca
 
-from dynamics.effects import CONTACT_SWITCH_WIDTH_S, LAYOUT
-from dynamics.rotations import euler_to_quat
+from kickflip.dynamics.effects import CONTACT_SWITCH_WIDTH_S, LAYOUT
+from kickflip.dynamics.rotations import euler_to_quat
 
 GRAVITY_MPS2 = 9.80665
 MODEL_NAMES = ("rigid", "paper")
@@ -266,6 +266,6 @@ def get_model(name: str) -> Model:
         return _build_rigid()
     if name == "paper":
         return _build_paper()
-    from dynamics.errors import InputError
+    from kickflip.dynamics.errors import InputError
 
     raise InputError(f"unknown model {name!r}; choose from {', '.join(MODEL_NAMES)}")

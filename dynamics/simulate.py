@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.effects import LAYOUT, parse_effects, typical_values
-from dynamics.experiment import Experiment
-from dynamics.integrators import (
+from kickflip.dynamics.effects import LAYOUT, parse_effects, typical_values
+from kickflip.dynamics.experiment import Experiment
+from kickflip.dynamics.integrators import (
     DEFAULT_MAX_STEP_S,
     ForceFn,
     Grid,
@@ -23,8 +23,8 @@ from dynamics.integrators import (
     pulse_force,
     step_forces,
 )
-from dynamics.model import get_model
-from dynamics.rotations import quat_to_euler_unwrapped_deg
+from kickflip.dynamics.model import get_model
+from kickflip.dynamics.rotations import quat_to_euler_unwrapped_deg
 
 #: the seed paper's recording: flick at 0.029 s, 0.453 s in all
 PAPER_FLIGHT_AFTER_START_S = 0.424

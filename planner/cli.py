@@ -13,18 +13,18 @@ import os
 import sys
 from collections.abc import Sequence
 
-from dynamics.errors import InputError, SolverError
+from kickflip.dynamics.errors import InputError, SolverError
 
 #: subcommand -> module in planner.commands providing ``add_parser`` and ``run``
 COMMANDS: dict[str, str] = {
-    "plan": "planner.commands.plan",
-    "sweep": "planner.commands.sweep",
-    "simulate": "planner.commands.simulate",
-    "demo": "planner.commands.demo",
-    "estimate": "planner.commands.estimate",
-    "report": "planner.commands.report",
-    "diagnose": "planner.commands.diagnose",
-    "fit": "planner.commands.fit",
+    "plan": "kickflip.planner.commands.plan",
+    "sweep": "kickflip.planner.commands.sweep",
+    "simulate": "kickflip.planner.commands.simulate",
+    "demo": "kickflip.planner.commands.demo",
+    "estimate": "kickflip.planner.commands.estimate",
+    "report": "kickflip.planner.commands.report",
+    "diagnose": "kickflip.planner.commands.diagnose",
+    "fit": "kickflip.planner.commands.fit",
 }
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from dynamics.errors import InputError
+from kickflip.dynamics.errors import InputError
 
 
 def _target(path: str | Path) -> Path:

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from planner.output import write_text
+from kickflip.planner.output import write_text
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ import contextlib
 from importlib import resources
 from pathlib import Path
 
-from dynamics.errors import InputError
-from dynamics.experiment import Experiment, load_experiment
-from sensing.recording import Recording, load_recording
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Experiment, load_experiment
+from kickflip.sensing.recording import Recording, load_recording
 
 _LAB = ("data", "lab")
 _STACK = contextlib.ExitStack()
@@ -22,7 +22,7 @@ atexit.register(_STACK.close)
 
 
 def _folder() -> resources.abc.Traversable:
-    return resources.files("sensing").joinpath(*_LAB)
+    return resources.files("kickflip.sensing").joinpath(*_LAB)
 
 
 def lab_names() -> list[str]:

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.errors import InputError
-from sensing.recording import Recording
-from sensing.rest import RestCalibration
+from kickflip.dynamics.errors import InputError
+from kickflip.sensing.recording import Recording
+from kickflip.sensing.rest import RestCalibration
 
 #: force threshold: this fraction of the peak, but at least FORCE_MIN_N
 FORCE_FRACTION = 0.05

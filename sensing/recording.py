@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dynamics.errors import InputError
-from dynamics.experiment import Sensor
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Sensor
 
 #: columns of the CSV of spec section 3 (force_N optional)
 CSV_COLUMNS = ("time_s", "acc_x_g", "acc_y_g", "acc_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps")
@@ -281,7 +281,7 @@ def load_recording(path: str | Path, sensor: Sensor | None = None) -> Recording:
         gyro_saturated=gyro_sat,
         acc_saturated=acc_sat,
     )
-    from sensing.rest import calibrate_rest  # here: sensing.rest imports this module
+    from kickflip.sensing.rest import calibrate_rest  # here: sensing.rest imports this module
 
     calibrate_rest(rec)  # raises InputError when there is no rest window at the start
     return rec
@@ -299,7 +299,7 @@ def recording_columns(rec: Recording) -> tuple[list[str], list[np.ndarray]]:
 
 def recording_csv_text(rec: Recording) -> str:
     """The recording as CSV text (spec section 3): 6 decimals in time, 5 in g, 4 in deg/s."""
-    from planner.output import csv_text
+    from kickflip.planner.output import csv_text
 
     header, cols = recording_columns(rec)
     fmt = ["%.6f"] + ["%.5f"] * 3 + ["%.4f"] * 3 + (["%.3f"] if rec.force_N is not None else [])

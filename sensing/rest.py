@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.errors import InputError
-from dynamics.rotations import gravity_tilt
-from sensing.recording import Recording
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.rotations import gravity_tilt
+from kickflip.sensing.recording import Recording
 
 #: shortest rest window, s and samples
 MIN_REST_S = 0.1

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.cli import main
-from planner.output import atomic_write
+from kickflip.planner.cli import main
+from kickflip.planner.output import atomic_write
 
 COLUMNS = ["time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dps", "rate_z_dps"]
 GOOD = """[board]

@@ -16,10 +16,10 @@ import sys
 
 import pytest
 
-from planner.cli import main
-from planner.commands.demo import STAGES, run_demo
-from planner.commands.report import load_result
-from planner.plan.problem import load_calibration
+from kickflip.planner.cli import main
+from kickflip.planner.commands.demo import STAGES, run_demo
+from kickflip.planner.commands.report import load_result
+from kickflip.planner.plan.problem import load_calibration
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -75,8 +75,8 @@ def test_saved_results_are_what_the_other_commands_read(reduced_demo):
 
 
 def test_a_missing_stage_module_is_named_not_skipped(tmp_path, monkeypatch, capsys):
-    # None in sys.modules makes "import planner.diagnosis" raise ModuleNotFoundError
-    monkeypatch.setitem(sys.modules, "planner.diagnosis", None)
+    # None in sys.modules makes "import kickflip.planner.diagnosis" raise ModuleNotFoundError
+    monkeypatch.setitem(sys.modules, "kickflip.planner.diagnosis", None)
     rc = main(["demo", "--out", str(tmp_path), "--recordings", "flip-5N"])
     assert rc == 1
     captured = capsys.readouterr()
@@ -87,9 +87,9 @@ def test_a_missing_stage_module_is_named_not_skipped(tmp_path, monkeypatch, caps
     assert status["plan the perfect flip"] == "not run"
     assert status["estimate attitude"] == "ok"
     assert status["draw the filmstrip"] == "partial"  # the measured flip only
-    assert "module planner.diagnosis is missing" in md
+    assert "module kickflip.planner.diagnosis is missing" in md
     assert "**Incomplete run.**" in md
-    assert "diagnose each recording NOT RUN: module planner.diagnosis is missing" in captured.err
+    assert "diagnose each recording NOT RUN: module kickflip.planner.diagnosis is missing" in captured.err
     for name in _linked_figures(md):
         assert (tmp_path / name).is_file()
 
@@ -126,7 +126,7 @@ def test_an_output_folder_that_cannot_be_made_is_bad_input(tmp_path, capsys):
 
 
 def test_saved_fit_and_diagnosis_are_redrawn_from_their_numbers(reduced_demo):
-    from planner.commands.report import refit_saved, render
+    from kickflip.planner.commands.report import refit_saved, render
 
     out, _, _, _ = reduced_demo
     kind, fit = load_result(out / "fit-flip-5N.json")
@@ -143,7 +143,7 @@ def test_saved_fit_and_diagnosis_are_redrawn_from_their_numbers(reduced_demo):
 def test_the_raw_log_of_a_flip_is_recognised_as_the_same_samples():
     from dataclasses import replace
 
-    from planner.commands.demo import lab_flips, same_samples
+    from kickflip.planner.commands.demo import lab_flips, same_samples
 
     flips = {f.name: f for f in lab_flips(("flip-5N", "flip-5N-raw", "flip-2.2N"))}
     csv, raw = flips["flip-5N"], flips["flip-5N-raw"]

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.cli import main
-from sensing.hidden_effects import draw_case
-from sensing.recording import recording_csv_text
+from kickflip.planner.cli import main
+from kickflip.sensing.recording import recording_csv_text
+from kickflip.testing.hidden_effects import draw_case
 
 TOML = """[board]
 length_m = 0.30372
@@ -75,7 +75,7 @@ def test_bad_input_is_one_line_exit_2(null_files, tmp_path, capsys, args, text) 
 
 
 def test_recording_csv_round_trip_keeps_the_flick(null_files) -> None:
-    from sensing.recording import load_recording
+    from kickflip.sensing.recording import load_recording
 
     rec = load_recording(null_files[0])
     assert rec.force_N is not None and np.nanmax(rec.force_N) > 1.0

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dynamics.experiment import default_experiment
-from dynamics.simulate import simulate
-from sensing.hidden_effects import HIDEABLE, SIZE_RANGE_X_NOISE, draw_case
-from sensing.hidden_truth import PULSE_SHAPES, TruthBoard, TruthEffects, TruthFlick, simulate_truth
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.dynamics.simulate import simulate
+from kickflip.testing.hidden_effects import HIDEABLE, SIZE_RANGE_X_NOISE, draw_case
+from kickflip.testing.hidden_truth import PULSE_SHAPES, TruthBoard, TruthEffects, TruthFlick, simulate_truth
 
 BOARD = TruthBoard(0.30372, 0.120, 0.300)
 

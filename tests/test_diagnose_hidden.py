@@ -1,6 +1,6 @@
 """Hide an effect in a synthetic recording, require `diagnose` to find exactly it.
 
-Every case comes from `sensing.hidden_effects.draw_case` (seeded, so CI is
+Every case comes from `kickflip.testing.hidden_effects.draw_case` (seeded, so CI is
 deterministic): an independent SciPy truth with effect shapes that are not the
 fitted candidates' (rebound as a damped ring, friction falling from static to
 kinetic, drag with exponent 1.85, inertia from two point masses, flick as a
@@ -19,8 +19,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from planner.diagnosis import diagnose
-from sensing.hidden_effects import draw_case
+from kickflip.planner.diagnosis import diagnose
+from kickflip.testing.hidden_effects import draw_case
 
 
 def _diagnose(case, baseline: str = "rigid"):

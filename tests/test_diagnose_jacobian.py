@@ -15,10 +15,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-import planner.fit.problem as problem
-from planner.fit import FitSession
-from sensing.data import load_lab
-from sensing.hidden_effects import draw_case
+import kickflip.planner.fit.problem as problem
+from kickflip.planner.fit import FitSession
+from kickflip.sensing.data import load_lab
+from kickflip.testing.hidden_effects import draw_case
 
 
 def _sessions(rec, exp, model: str):

@@ -6,10 +6,10 @@ import itertools
 
 import numpy as np
 
-from planner.diagnosis.confounding import separating_measurement
-from planner.diagnosis.phases import phase_misfit
-from planner.diagnosis.scoring import FitStats, SelectionRule, lag1_autocorrelation, rivalry, score
-from planner.diagnosis.search import PAPER_CANDIDATES, RIGID_CANDIDATES
+from kickflip.planner.diagnosis.confounding import separating_measurement
+from kickflip.planner.diagnosis.phases import phase_misfit
+from kickflip.planner.diagnosis.scoring import FitStats, SelectionRule, lag1_autocorrelation, rivalry, score
+from kickflip.planner.diagnosis.search import PAPER_CANDIDATES, RIGID_CANDIDATES
 
 RULE = SelectionRule()
 
@@ -66,7 +66,7 @@ def test_a_poor_candidate_is_no_rival_however_smooth_its_residual() -> None:
 
 
 def test_far_above_the_floor_a_cause_removing_most_of_the_misfit_is_accepted() -> None:
-    from planner.diagnosis.search import _decisive, _explains_most_far_from_floor
+    from kickflip.planner.diagnosis.search import _decisive, _explains_most_far_from_floor
 
     # a smooth misfit ~1400x the noise (rho 0.96: N (1-rho)/(1+rho) ~ 5 independent residuals); a
     # candidate cutting the cost by 65 % scores below the decisive threshold, yet it is the cause

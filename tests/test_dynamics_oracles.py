@@ -15,12 +15,12 @@ from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.special import ellipj
 
-from dynamics.board import PAPER_BOARD
-from dynamics.effects import LAYOUT
-from dynamics.experiment import default_experiment
-from dynamics.integrators import integrate, make_grid, pulse_force, step_forces
-from dynamics.model import get_model
-from dynamics.rotations import (
+from kickflip.dynamics.board import PAPER_BOARD
+from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.dynamics.integrators import integrate, make_grid, pulse_force, step_forces
+from kickflip.dynamics.model import get_model
+from kickflip.dynamics.rotations import (
     euler_to_quat,
     gravity_tilt,
     quat_from_rotvec,
@@ -30,7 +30,7 @@ from dynamics.rotations import (
     quat_to_matrix,
     quat_to_rotvec,
 )
-from dynamics.simulate import simulate, theta_for
+from kickflip.dynamics.simulate import simulate, theta_for
 
 PAPER_I = np.array(PAPER_BOARD.inertia)
 
@@ -488,7 +488,7 @@ def test_batch_integration_equals_single_flips(model, compiled, neutral):
     `integrate` result.
     Tolerance 1e-10 (state units): compiled C may contract a*b+c into one rounding (FMA), so the
     two paths agree to rounding, not bit for bit."""
-    from dynamics.integrators import effects_neutral, integrate_batch
+    from kickflip.dynamics.integrators import effects_neutral, integrate_batch
 
     rng = np.random.default_rng(7)
     b = 11  # not a multiple of the group width times the threads: the padding is exercised
@@ -520,7 +520,7 @@ def test_batch_force_free_segments_equal_single_flips(n_pulses):
     """Steps without flick force run a specialised force-free step (`force_segments`): with several
     pulses (two, and six, more runs than `MAX_SEGMENTS`, where the general step runs throughout)
     every flip still equals its `integrate` result, to rounding (see the test above)."""
-    from dynamics.integrators import MAX_SEGMENTS, force_segments, integrate_batch
+    from kickflip.dynamics.integrators import MAX_SEGMENTS, force_segments, integrate_batch
 
     exp = default_experiment()
     m = get_model("rigid")

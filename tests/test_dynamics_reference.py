@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from dynamics.integrators import Grid, integrate, make_grid, pulse_force, step_forces
-from dynamics.model import get_model
-from dynamics.simulate import theta_for
-from planner.cli import main
+from kickflip.dynamics.integrators import Grid, integrate, make_grid, pulse_force, step_forces
+from kickflip.dynamics.model import get_model
+from kickflip.dynamics.simulate import theta_for
+from kickflip.planner.cli import main
 
 HEADER = ["time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dps", "rate_z_dps"]
 PAPER_DIMS = (0.30372, 0.120, 0.300)  # the seed paper's Table 2: length, width (m), mass (kg)
@@ -205,7 +205,7 @@ def test_simulate_output_rate_does_not_set_the_integration_step(tmp_path):
 
 
 def _final_error(model: str, grid: Grid, case: dict) -> float:
-    from dynamics.experiment import default_experiment
+    from kickflip.dynamics.experiment import default_experiment
 
     u = np.array(case["direction"], float)
     exp = default_experiment().with_flick(
@@ -255,9 +255,9 @@ def test_default_step_is_well_below_gyro_noise_with_effects_on():
     for a flick near the gyro range with every torque effect on (table_contact's 1.5 ms switch
     is the hardest part): compared with the same simulation at a 0.05 ms step, where RK4's h^4
     error is ~1e-9 deg/s.  Measured: 2.7e-3 deg/s at 1 ms (0.06 deg/s at 2 ms)."""
-    from dynamics.experiment import default_experiment
-    from dynamics.integrators import DEFAULT_MAX_STEP_S
-    from dynamics.simulate import simulate
+    from kickflip.dynamics.experiment import default_experiment
+    from kickflip.dynamics.integrators import DEFAULT_MAX_STEP_S
+    from kickflip.dynamics.simulate import simulate
 
     exp = default_experiment().with_flick(force_N=11.0)
     effects = ("rebound", "table_contact", "air_drag", "toe_friction")

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from dynamics.board import PAPER_BOARD, STREET_BOARD, Board, plate_inertia_kgm2, preset
-from dynamics.errors import InputError
-from dynamics.experiment import default_experiment, load_experiment, meta_path_for
+from kickflip.dynamics.board import PAPER_BOARD, STREET_BOARD, Board, plate_inertia_kgm2, preset
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import default_experiment, load_experiment, meta_path_for
 
 SPEC_EXAMPLE = """
 [board]

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dynamics.board import PAPER_BOARD
-from dynamics.rotations import quat_angle, quat_conjugate, quat_from_rotvec, quat_multiply
-from planner.plots.filmstrip import (
+from kickflip.dynamics.board import PAPER_BOARD
+from kickflip.dynamics.rotations import quat_angle, quat_conjugate, quat_from_rotvec, quat_multiply
+from kickflip.planner.plots.filmstrip import (
     ROLL_MOMENTS_DEG,
     Flip,
     attitude_at,

@@ -8,10 +8,10 @@ import shutil
 import numpy as np
 import pytest
 
-from dynamics.effects import LAYOUT
-from planner.cli import main
-from planner.fit import FitSession
-from sensing.data import lab_paths, load_lab
+from kickflip.dynamics.effects import LAYOUT
+from kickflip.planner.cli import main
+from kickflip.planner.fit import FitSession
+from kickflip.sensing.data import lab_paths, load_lab
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +102,7 @@ def test_cli_fit_missing_recording_is_exit_2(tmp_path, capsys):
 
 
 def test_cli_fit_solver_failure_is_exit_1_with_advice(lab, capsys, monkeypatch):
-    import planner.fit.problem as problem
+    import kickflip.planner.fit.problem as problem
 
     # an iteration budget no fit can meet: IPOPT stops with Maximum_Iterations_Exceeded
     monkeypatch.setitem(problem.IPOPT_OPTIONS, "max_iter", 1)

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from planner.fit import FitSession
-from planner.fit.synthetic import synthetic_case
+from kickflip.planner.fit import FitSession
+from kickflip.testing.synthetic import synthetic_case
 
 
 @pytest.fixture(scope="module")

@@ -6,11 +6,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dynamics import compiled
-from dynamics.experiment import default_experiment
-from planner.plan import functions as plan_functions
-from planner.plan.problem import PlanProblem
-from planner.plan.screening import evaluate_batch, sample_plans
+from kickflip.dynamics import compiled
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.planner.plan import functions as plan_functions
+from kickflip.planner.plan.problem import PlanProblem
+from kickflip.planner.plan.screening import evaluate_batch, sample_plans
 
 
 def _small() -> ca.Function:

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from dynamics.experiment import default_experiment
-from planner.plan.problem import PlanProblem
-from planner.plan.solve import solve_plan
-from planner.plan.sweep import sweep
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.planner.plan.problem import PlanProblem
+from kickflip.planner.plan.solve import solve_plan
+from kickflip.planner.plan.sweep import sweep
 
 
 @pytest.fixture(autouse=True, scope="module")

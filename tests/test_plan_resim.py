@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from planner.cli import main
+from kickflip.planner.cli import main
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -161,8 +161,8 @@ def run_plan(tmp_path, *args: str) -> dict:
 
 def test_reference_integrator_agrees_with_the_model_on_the_papers_flick():
     # the reference itself against dynamics.simulate (5 N, the paper's point): RK4 at 1 ms vs DOP853
-    from dynamics.experiment import default_experiment
-    from dynamics.simulate import simulate
+    from kickflip.dynamics.experiment import default_experiment
+    from kickflip.dynamics.simulate import simulate
 
     exp = default_experiment()
     for model in ("rigid", "paper"):

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from dynamics.experiment import default_experiment
-from planner.plan.problem import PlanProblem, direction_from_tilt
-from planner.plan.robust import ExecutionNoise, Success, draws, monte_carlo, optimise_robust, perturb
-from planner.plan.screening import evaluate_batch
-from planner.plan.solve import solve_plan
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.planner.plan.problem import PlanProblem, direction_from_tilt
+from kickflip.planner.plan.robust import ExecutionNoise, Success, draws, monte_carlo, optimise_robust, perturb
+from kickflip.planner.plan.screening import evaluate_batch
+from kickflip.planner.plan.solve import solve_plan
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -6,11 +6,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dynamics.effects import typical_values
-from dynamics.experiment import default_experiment
-from planner.plan import functions as plan_functions
-from planner.plan.nlp import PlanNLP
-from planner.plan.problem import PlanProblem
+from kickflip.dynamics.effects import typical_values
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.planner.plan import functions as plan_functions
+from kickflip.planner.plan.nlp import PlanNLP
+from kickflip.planner.plan.problem import PlanProblem
 
 
 @pytest.mark.parametrize(

@@ -11,12 +11,12 @@ import json
 
 import pytest
 
-from dynamics.experiment import default_experiment
-from planner.cli import main
-from planner.plan.nlp import FEASIBLE_ROLL_DEG, PlanNLP
-from planner.plan.problem import PlanProblem
-from planner.plan.screening import screen
-from planner.plan.solve import solve_plan
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.planner.cli import main
+from kickflip.planner.plan.nlp import FEASIBLE_ROLL_DEG, PlanNLP
+from kickflip.planner.plan.problem import PlanProblem
+from kickflip.planner.plan.screening import screen
+from kickflip.planner.plan.solve import solve_plan
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -68,7 +68,7 @@ def test_solver_option_on_the_command_line(tmp_path, capsys):
 
 def test_without_a_qp_solver_for_the_sqp_the_planner_uses_ipopt(monkeypatch):
     # a CasADi build without DAQP: the default solver becomes IPOPT (with its larger screen)
-    monkeypatch.setattr("planner.plan.nlp.sqp_available", lambda: False)
+    monkeypatch.setattr("kickflip.planner.plan.nlp.sqp_available", lambda: False)
     res = solve_plan(PlanProblem(default_experiment(), "rigid"))
     assert res.solver == "ipopt" and res.n_screened == 64 + 1
     assert all(s.solver == "ipopt" for s in res.locals)

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dynamics.experiment import default_experiment
-from dynamics.simulate import simulate
-from planner.cli import main
-from planner.commands.report import load_result, render, result_kind
-from planner.report import FigureRef, Report, Section, StageStatus, markdown_table, write_report
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.dynamics.simulate import simulate
+from kickflip.planner.cli import main
+from kickflip.planner.commands.report import load_result, render, result_kind
+from kickflip.planner.report import FigureRef, Report, Section, StageStatus, markdown_table, write_report
 
 # a plan that is NOT the paper's default flick, so drawing the defaults instead would show
 _FLICK = {

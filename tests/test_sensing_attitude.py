@@ -11,10 +11,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dynamics.experiment import default_experiment
-from dynamics.rotations import euler_to_quat, quat_from_rotvec, quat_multiply, quat_to_matrix
-from sensing.events import detect_events
-from sensing.filters import (
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.dynamics.rotations import euler_to_quat, quat_from_rotvec, quat_multiply, quat_to_matrix
+from kickflip.sensing.events import detect_events
+from kickflip.sensing.filters import (
     DEFAULT_FILTER,
     EkfConfig,
     accel_tilt,
@@ -26,10 +26,10 @@ from sensing.filters import (
     kalman_attitude,
     rms,
 )
-from sensing.filters.ekf import ekf_attitude, lever_arm_corrected
-from sensing.recorder import RecorderConfig, TruthTrajectory, full_truth, record, truth_from_model
-from sensing.recording import Recording
-from sensing.rest import calibrate_rest
+from kickflip.sensing.filters.ekf import ekf_attitude, lever_arm_corrected
+from kickflip.sensing.recording import Recording
+from kickflip.sensing.rest import calibrate_rest
+from kickflip.testing.recorder import RecorderConfig, TruthTrajectory, full_truth, record, truth_from_model
 
 LEVER_M = (0.04, 0.0, 0.0)
 
@@ -207,7 +207,7 @@ def test_inclination_error_ignores_heading():
 def test_tilt_relevels_after_a_flight_the_gyro_could_not_follow():
     # 14 N: the whole flight is beyond +-2000 deg/s, so the attitude is lost in flight; once the
     # board rests after landing, gravity must re-level roll and pitch (yaw stays unobservable)
-    from sensing.recorder import LandingImpact
+    from kickflip.testing.recorder import LandingImpact
 
     exp = experiment(14.0)
     truth = truth_from_model(exp)
@@ -276,7 +276,7 @@ def test_smoother_carries_the_landing_tilt_back_through_the_flight():
 def test_chunk_boundaries_change_nothing(monkeypatch, smoother):
     # the same recording in chunks of 8192 steps (one chunk) and of 256 (five, the last padded):
     # forward and backward passes must carry their state across boundaries exactly
-    from sensing.filters import ekf_kernel
+    from kickflip.sensing.filters import ekf_kernel
 
     rec, _, _ = _scaled_gyro_flight()
     cfg = EkfConfig(smoother=smoother, compiled=False)
@@ -329,7 +329,7 @@ def test_sensor_delay_is_compensated(flip_truth, delay_ms, fs):
 def test_delay_rotation_spans_several_samples():
     """Constant rate: the rotation over any delay, across sample boundaries and past the last
     sample (rate held), is exactly rate x delay."""
-    from sensing.filters.delay import delay_rotations
+    from kickflip.sensing.filters.delay import delay_rotations
 
     t = np.cumsum(np.r_[0.0, np.random.default_rng(2).uniform(0.002, 0.006, 40)])
     w = np.tile([3.0, -1.0, 2.0], (len(t), 1))

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.cli import main
-from sensing.data import lab_paths
+from kickflip.planner.cli import main
+from kickflip.sensing.data import lab_paths
 
 
 @pytest.fixture()

@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dynamics.errors import InputError
-from dynamics.experiment import default_experiment
-from sensing.data import load_lab
-from sensing.events import detect_events
-from sensing.recorder import RecorderConfig, record, truth_from_model
-from sensing.recording import Recording
-from sensing.rest import calibrate_rest
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.sensing.data import load_lab
+from kickflip.sensing.events import detect_events
+from kickflip.sensing.recording import Recording
+from kickflip.sensing.rest import calibrate_rest
+from kickflip.testing.recorder import RecorderConfig, record, truth_from_model
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dynamics.experiment import default_experiment
-from dynamics.rotations import quat_from_rotvec, quat_multiply, quat_to_matrix
-from sensing.recorder import (
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.dynamics.rotations import quat_from_rotvec, quat_multiply, quat_to_matrix
+from kickflip.testing.recorder import (
     LandingImpact,
     RecorderConfig,
     TruthTrajectory,

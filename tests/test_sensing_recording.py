@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dynamics.errors import InputError
-from dynamics.experiment import Sensor
-from sensing.data import lab_names, lab_paths, load_lab
-from sensing.recording import Recording, load_recording, recording_csv_text
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Sensor
+from kickflip.sensing.data import lab_names, lab_paths, load_lab
+from kickflip.sensing.recording import Recording, load_recording, recording_csv_text
 
 
 def lab_text(name: str = "flip-5N") -> list[str]:

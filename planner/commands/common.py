@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dynamics.errors import InputError
-from dynamics.experiment import Experiment, default_experiment, load_experiment, meta_path_for
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Experiment, default_experiment, load_experiment, meta_path_for
 
 
 def positive_float(text: str) -> float:

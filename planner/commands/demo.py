@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from dynamics.errors import InputError, SolverError
-from dynamics.experiment import default_experiment
-from dynamics.simulate import simulate
-from planner.cli import progress
-from planner.output import save_figure
-from planner.report import FigureRef, Report, Section, StageStatus, markdown_table, write_report
+from kickflip.dynamics.errors import InputError, SolverError
+from kickflip.dynamics.experiment import default_experiment
+from kickflip.dynamics.simulate import simulate
+from kickflip.planner.cli import progress
+from kickflip.planner.output import save_figure
+from kickflip.planner.report import FigureRef, Report, Section, StageStatus, markdown_table, write_report
 
 #: the recording the board is calibrated on (the seed paper's pre-experiment)
 CALIBRATION_RECORDING = "flip-5N"
@@ -126,7 +126,7 @@ def _at(tr, t: float) -> np.ndarray:
 
 
 def stage_simulate(demo: Demo) -> None:
-    from planner.plots.trajectory import trajectory_figure
+    from kickflip.planner.plots.trajectory import trajectory_figure
 
     exp = default_experiment()
     trajs = [simulate(exp, m) for m in ("rigid", "paper")]
@@ -176,9 +176,9 @@ class LabFlip:
 
 def lab_flips(names: tuple[str, ...] | None = None) -> list[LabFlip]:
     """The embedded lab recordings (package data of ``sensing``), loaded and segmented."""
-    from sensing.data import lab_names, lab_paths, load_lab
-    from sensing.events import detect_events
-    from sensing.rest import calibrate_rest
+    from kickflip.sensing.data import lab_names, lab_paths, load_lab
+    from kickflip.sensing.events import detect_events
+    from kickflip.sensing.rest import calibrate_rest
 
     available = lab_names()
     chosen = list(available) if not names else list(names)
@@ -254,7 +254,7 @@ def stage_load(demo: Demo) -> None:
 
 
 def stage_attitude(demo: Demo) -> None:
-    from sensing.filters import DEFAULT_FILTER, estimate
+    from kickflip.sensing.filters import DEFAULT_FILTER, estimate
 
     flips = _need(demo, "lab", "the lab recordings did not load")
     out: dict[str, dict] = {}
@@ -315,7 +315,7 @@ def stage_attitude(demo: Demo) -> None:
 
 
 def _attitude_figure(f: LabFlip, atts: dict, default: str):
-    from planner.plots.attitude import attitude_figure
+    from kickflip.planner.plots.attitude import attitude_figure
 
     others = [a for name, a in atts.items() if name != default]
     return attitude_figure(atts[default], others, f.events, f.rec, title=f"{f.name}: attitude against time")
@@ -331,10 +331,10 @@ def _need(demo: Demo, key: str, why: str):
 
 
 def stage_diagnose(demo: Demo) -> None:
-    from planner.diagnosis import diagnose
-    from planner.fit import FitSession
-    from planner.output import write_json
-    from planner.plots.diagnose import diagnosis_figure
+    from kickflip.planner.diagnosis import diagnose
+    from kickflip.planner.fit import FitSession
+    from kickflip.planner.output import write_json
+    from kickflip.planner.plots.diagnose import diagnosis_figure
 
     flips = _need(demo, "lab", "the lab recordings, which did not load")
     out: dict = {}
@@ -452,9 +452,9 @@ def _indented(message: str) -> None:
 
 
 def stage_calibrate(demo: Demo) -> None:
-    from planner.fit import fit_recording
-    from planner.output import write_json
-    from planner.plots.fit import fit_figure
+    from kickflip.planner.fit import fit_recording
+    from kickflip.planner.output import write_json
+    from kickflip.planner.plots.fit import fit_figure
 
     flips = {f.name: f for f in _need(demo, "lab", "the lab recordings, which did not load")}
     diag = _need(demo, "diagnose", "the diagnosis, which did not succeed")
@@ -505,11 +505,11 @@ PAPER_TARGET_AFTER_START_S = 0.300
 
 
 def stage_plan(demo: Demo) -> None:
-    from planner.commands.report import plan_trajectories
-    from planner.output import write_json
-    from planner.plan.problem import DEFAULT_VARY, PlanProblem, load_calibration
-    from planner.plan.solve import plan_report, solve_plan
-    from planner.plots.plan import plan_figure
+    from kickflip.planner.commands.report import plan_trajectories
+    from kickflip.planner.output import write_json
+    from kickflip.planner.plan.problem import DEFAULT_VARY, PlanProblem, load_calibration
+    from kickflip.planner.plan.solve import plan_report, solve_plan
+    from kickflip.planner.plots.plan import plan_figure
 
     f, fit, fit_path = _need(demo, "calibration", "the calibration, which did not succeed")
     values = load_calibration(str(fit_path), "rigid")
@@ -604,7 +604,7 @@ def _plan_row(name: str, p: dict) -> tuple:
 
 
 def stage_filmstrip(demo: Demo) -> None:
-    from planner.plots.filmstrip import Flip, filmstrip_figure
+    from kickflip.planner.plots.filmstrip import Flip, filmstrip_figure
 
     rows, missing = [], []
     flips = {f.name: f for f in demo.results.get("lab", [])}
@@ -627,7 +627,7 @@ def stage_filmstrip(demo: Demo) -> None:
     else:
         missing.append(f"the measured flip (attitude of {CALIBRATION_RECORDING})")
     if "plan" in demo.results:
-        from planner.plan.solve import trajectory_of
+        from kickflip.planner.plan.solve import trajectory_of
 
         problem, result, _, _ = demo.results["plan"]
         t0 = problem.experiment.flick.start_s
@@ -780,7 +780,7 @@ def run_demo(out: Path, names: tuple[str, ...] = (), **options) -> tuple[Report,
 def _check_names(names: tuple[str, ...]) -> None:
     """Refuse unknown recording names before any work (when the lab data can be listed at all)."""
     try:
-        from sensing.data import lab_names
+        from kickflip.sensing.data import lab_names
     except ModuleNotFoundError:
         return  # the load stage reports the missing module
     available = lab_names()

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from dynamics.errors import InputError
-from planner.cli import progress
-from planner.commands.common import experiment_for, require_file
-from planner.output import save_figure, write_json
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.cli import progress
+from kickflip.planner.commands.common import experiment_for, require_file
+from kickflip.planner.output import save_figure, write_json
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
@@ -39,8 +39,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner.diagnosis import diagnose
-    from sensing.recording import load_recording
+    from kickflip.planner.diagnosis import diagnose
+    from kickflip.sensing.recording import load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, d.to_json(), inputs=inputs)
     if args.plot:
-        from planner.plots.diagnose import diagnosis_figure
+        from kickflip.planner.plots.diagnose import diagnosis_figure
 
         save_figure(args.plot, diagnosis_figure(d), inputs=inputs)
     if not args.json:

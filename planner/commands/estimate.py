@@ -5,16 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dynamics.experiment import default_experiment, load_experiment, meta_path_for
-from planner.cli import progress
-from planner.commands.common import require_file
-from planner.output import save_figure, write_csv
+from kickflip.dynamics.experiment import default_experiment, load_experiment, meta_path_for
+from kickflip.planner.cli import progress
+from kickflip.planner.commands.common import require_file
+from kickflip.planner.output import save_figure, write_csv
 
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg")
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
-    from sensing.filters import DEFAULT_FILTER, FILTERS
+    from kickflip.sensing.filters import DEFAULT_FILTER, FILTERS
 
     p = sub.add_parser(
         name,
@@ -41,10 +41,10 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sensing.events import detect_events
-    from sensing.filters import estimate
-    from sensing.recording import load_recording
-    from sensing.rest import calibrate_rest
+    from kickflip.sensing.events import detect_events
+    from kickflip.sensing.filters import estimate
+    from kickflip.sensing.recording import load_recording
+    from kickflip.sensing.rest import calibrate_rest
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         args.out, HEADER, [att.time_s, *att.euler_deg.T], ["%.6f", "%.4f", "%.4f", "%.4f"], inputs=inputs
     )
     if args.plot:
-        from planner.plots.attitude import attitude_figure
+        from kickflip.planner.plots.attitude import attitude_figure
 
         others = []
         if args.filter != "complementary":

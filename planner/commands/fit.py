@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 
-from dynamics.effects import parse_effects
-from dynamics.errors import InputError
-from planner.cli import progress
-from planner.commands.common import add_model_arg, experiment_for, require_file
-from planner.output import check_output_path, save_figure, write_json
+from kickflip.dynamics.effects import parse_effects
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.cli import progress
+from kickflip.planner.commands.common import add_model_arg, experiment_for, require_file
+from kickflip.planner.output import check_output_path, save_figure, write_json
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
@@ -34,8 +34,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner.fit import fit_recording
-    from sensing.recording import load_recording
+    from kickflip.planner.fit import fit_recording
+    from kickflip.sensing.recording import load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, r.to_json(), inputs=inputs)
     if args.plot:
-        from planner.plots.fit import fit_figure
+        from kickflip.planner.plots.fit import fit_figure
 
         save_figure(args.plot, fit_figure(r), inputs=inputs)
     return 0

@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 
-from dynamics.effects import parse_effects, typical_values
-from dynamics.errors import InputError
-from planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
-from planner.output import save_figure, write_json
-from planner.plan.nlp import SOLVERS
-from planner.plan.problem import (
+from kickflip.dynamics.effects import parse_effects, typical_values
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
+from kickflip.planner.output import save_figure, write_json
+from kickflip.planner.plan.nlp import SOLVERS
+from kickflip.planner.plan.problem import (
     DEFAULT_LOCAL,
     OBJECTIVES,
     STARTS_BY_SOLVER,
@@ -135,9 +135,9 @@ def problem_from_args(args: argparse.Namespace) -> PlanProblem:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner.cli import progress
-    from planner.plan.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
-    from planner.plan.solve import paper_plan_vectors, plan_report, solve_plan, trajectory_of
+    from kickflip.planner.cli import progress
+    from kickflip.planner.plan.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
+    from kickflip.planner.plan.solve import paper_plan_vectors, plan_report, solve_plan, trajectory_of
 
     if (args.starts is not None and args.starts < 1) or (args.local is not None and args.local < 1):
         raise InputError("--starts and --local must be at least 1")
@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
             z_r = optimise_robust(problem, result.z, noise, success, seed=args.seed + 2, progress=progress)
             rep_r = monte_carlo(problem, z_r, noise, success, args.mc, seed=args.seed + 3)
             nominal_fresh = monte_carlo(problem, result.z, noise, success, args.mc, seed=args.seed + 3)
-            from planner.plan.solve import flick_summary
+            from kickflip.planner.plan.solve import flick_summary
 
             robust["robust_plan"] = {**flick_summary(problem, z_r), **rep_r.as_dict()}
             robust["nominal_plan_same_draws"] = nominal_fresh.as_dict()
@@ -178,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
         f"({report['solve_time_s']:.2f} s)"
     )
     if args.plot:
-        from planner.plots.plan import plan_figure
+        from kickflip.planner.plots.plan import plan_figure
 
         trajs = {f"plan ({problem.objective})": trajectory_of(problem, result.z)}
         for name, z in paper_plan_vectors(problem).items():

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dynamics.errors import InputError
-from planner.commands.common import require_file
-from planner.output import save_figure
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.commands.common import require_file
+from kickflip.planner.output import save_figure
 
 #: keys that identify each kind of result (spec section 6), checked in this order
 KIND_KEYS: dict[str, tuple[str, ...]] = {
@@ -106,7 +106,7 @@ def output_path(result: str | Path, out: str | None) -> Path:
 
 
 def _experiment(data: dict, meta: str | None):
-    from planner.commands.common import experiment_for
+    from kickflip.planner.commands.common import experiment_for
 
     if meta is None and isinstance(data.get("meta"), str) and Path(data["meta"]).is_file():
         meta = data["meta"]
@@ -129,7 +129,7 @@ def _vector3(data: dict, key: str, source: str, n: int = 3) -> tuple[float, ...]
 
 def plan_vector(flick: dict, source: str) -> np.ndarray:
     """The decision vector ``z`` of a saved flick (force_N, point_m, direction, duration_s)."""
-    from planner.plan.problem import tilt_from_direction
+    from kickflip.planner.plan.problem import tilt_from_direction
 
     point = _vector3(flick, "point_m", source)
     tx, ty = tilt_from_direction(_vector3(flick, "direction", source))
@@ -140,7 +140,7 @@ def plan_vector(flick: dict, source: str) -> np.ndarray:
 
 def plan_problem_of(data: dict, source: str, meta: str | None = None):
     """The `PlanProblem` of a saved plan: its experiment (flick timing from the plan) and targets."""
-    from planner.plan.problem import PlanProblem
+    from kickflip.planner.plan.problem import PlanProblem
 
     exp = _experiment(data, meta)
     exp = exp.with_flick(
@@ -162,7 +162,7 @@ def plan_problem_of(data: dict, source: str, meta: str | None = None):
 
 def plan_trajectories(problem, data: dict, source: str, t_end_s: float | None = None) -> dict:
     """The saved plan and the seed paper's plans (saved with it, else re-made) in the same physics."""
-    from planner.plan.solve import paper_plan_vectors, trajectory_of
+    from kickflip.planner.plan.solve import paper_plan_vectors, trajectory_of
 
     trajs = {"plan": trajectory_of(problem, plan_vector(data, source), t_end_s)}
     saved = data.get("paper_plans")
@@ -176,7 +176,7 @@ def plan_trajectories(problem, data: dict, source: str, t_end_s: float | None = 
 
 
 def render_plan(data: dict, source: str, meta: str | None = None):
-    from planner.plots.plan import plan_figure
+    from kickflip.planner.plots.plan import plan_figure
 
     problem = plan_problem_of(data, source, meta)
     title = f"{Path(source).name}: model {problem.model}, objective {problem.objective}"
@@ -185,8 +185,8 @@ def render_plan(data: dict, source: str, meta: str | None = None):
 
 def _recording_of(data: dict, source: str, meta: str | None):
     """The recording a fit or diagnosis was made on (its ``source``) and its experiment."""
-    from planner.commands.common import experiment_for
-    from sensing.recording import load_recording
+    from kickflip.planner.commands.common import experiment_for
+    from kickflip.sensing.recording import load_recording
 
     rec_path = data.get("source")
     if not isinstance(rec_path, str) or not rec_path:
@@ -209,14 +209,14 @@ def _params(data: dict, key: str, source: str) -> dict[str, float]:
 def refit_saved(data: dict, source: str, meta: str | None, effects, params: dict, model: str):
     """The saved fit's rates again: the fit of the same effects with every saved parameter held
     at its saved value (only the shooting nodes are solved for), and the base model's fit."""
-    from planner.fit import fit_recording
+    from kickflip.planner.fit import fit_recording
 
     rec, exp = _recording_of(data, source, meta)
     return fit_recording(rec, exp, tuple(effects), model=model, fixed=params), rec, exp
 
 
 def render_fit(data: dict, source: str, meta: str | None = None):
-    from planner.plots.fit import fit_figure
+    from kickflip.planner.plots.fit import fit_figure
 
     effects = data["effects"]
     if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
@@ -259,11 +259,11 @@ def render_diagnose(data: dict, source: str, meta: str | None = None):
     """The diagnosis figure: rates re-fitted with the saved extended parameters, scores as saved."""
     from types import SimpleNamespace
 
-    from planner.diagnosis.scoring import SelectionRule
-    from planner.diagnosis.search import Candidate, Confounded, Diagnosis
-    from planner.plots.diagnose import diagnosis_figure
-    from sensing.events import detect_events
-    from sensing.rest import calibrate_rest
+    from kickflip.planner.diagnosis.scoring import SelectionRule
+    from kickflip.planner.diagnosis.search import Candidate, Confounded, Diagnosis
+    from kickflip.planner.plots.diagnose import diagnosis_figure
+    from kickflip.sensing.events import detect_events
+    from kickflip.sensing.rest import calibrate_rest
 
     causes = data["causes"]
     if not isinstance(causes, list) or not all(isinstance(c, str) for c in causes):
@@ -320,7 +320,7 @@ def render(kind: str, data: dict, source: str, meta: str | None = None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner.cli import progress
+    from kickflip.planner.cli import progress
 
     kind, data = load_result(args.result)
     if args.meta is not None:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import math
 
-from dynamics.effects import LAYOUT, parse_effects
-from dynamics.errors import InputError
-from dynamics.simulate import simulate
-from planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
-from planner.output import check_output_path, save_figure, write_csv
+from kickflip.dynamics.effects import LAYOUT, parse_effects
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.simulate import simulate
+from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
+from kickflip.planner.output import check_output_path, save_figure, write_csv
 
 #: longest simulated time, s (a flip lasts under a second; this bounds the work and the file)
 MAX_T_END_S = 60.0
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     cols = [tr.time_s, *tr.euler_deg.T, *tr.rates_dps.T]
     write_csv(args.out, HEADER, cols, ["%.6f"] + ["%.4f"] * 6, inputs=[args.meta])
     if args.plot:
-        from planner.plots.trajectory import trajectory_figure
+        from kickflip.planner.plots.trajectory import trajectory_figure
 
         trajs = [tr]
         if args.compare:

@@ -9,12 +9,12 @@ import json
 
 import numpy as np
 
-from dynamics.effects import parse_effects, typical_values
-from dynamics.errors import InputError
-from planner.commands.common import experiment_for, positive_float, require_file
-from planner.output import save_figure, write_json, write_text
-from planner.plan.problem import PlanProblem, load_calibration
-from planner.plan.sweep import FACTORS, sweep
+from kickflip.dynamics.effects import parse_effects, typical_values
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.commands.common import experiment_for, positive_float, require_file
+from kickflip.planner.output import save_figure, write_json, write_text
+from kickflip.planner.plan.problem import PlanProblem, load_calibration
+from kickflip.planner.plan.sweep import FACTORS, sweep
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
@@ -67,7 +67,7 @@ def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner.cli import progress
+    from kickflip.planner.cli import progress
 
     problems = _problems(args)
     progress(f"sweep: {args.factor}, {args.points} values per series, models {', '.join(problems)}")
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.json and not args.out:
         print(json.dumps(_compact(result), indent=1))
     if args.plot:
-        from planner.plots.plan import sweep_figure
+        from kickflip.planner.plots.plan import sweep_figure
 
         title = f"{problems[result['models'][0]].experiment.source}: roll at the target vs {args.factor}"
         save_figure(args.plot, sweep_figure(result, title), inputs=inputs)

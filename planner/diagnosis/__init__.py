@@ -7,7 +7,7 @@ that separates them (`planner.diagnosis.confounding`); the misfit per axis and
 phase is in `planner.diagnosis.phases`.
 """
 
-from planner.diagnosis.scoring import SelectionRule
-from planner.diagnosis.search import Diagnosis, candidates_for, diagnose
+from kickflip.planner.diagnosis.scoring import SelectionRule
+from kickflip.planner.diagnosis.search import Diagnosis, candidates_for, diagnose
 
 __all__ = ["Diagnosis", "SelectionRule", "candidates_for", "diagnose"]

@@ -39,12 +39,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dynamics.effects import EFFECTS, effect_param_names
-from dynamics.errors import InputError, SolverError
-from dynamics.experiment import Experiment
-from planner.diagnosis.confounding import separating_measurement
-from planner.diagnosis.phases import PhaseMisfit, phase_misfit
-from planner.diagnosis.scoring import FitStats, SelectionRule, fit_stats, rivalry, score
+from kickflip.dynamics.effects import EFFECTS, effect_param_names
+from kickflip.dynamics.errors import InputError, SolverError
+from kickflip.dynamics.experiment import Experiment
+from kickflip.planner.diagnosis.confounding import separating_measurement
+from kickflip.planner.diagnosis.phases import PhaseMisfit, phase_misfit
+from kickflip.planner.diagnosis.scoring import FitStats, SelectionRule, fit_stats, rivalry, score
 
 #: candidates against each baseline (spec section 5); the paper model also lacks the gyroscopic term
 RIGID_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "rigid" in e.models)
@@ -314,7 +314,7 @@ def diagnose(
     session=None,
 ) -> Diagnosis:
     """Find which effects of the library the base model lacks on this recording (module doc)."""
-    from planner.fit import FitSession
+    from kickflip.planner.fit import FitSession
 
     t_start = time.perf_counter()
     rule = rule or SelectionRule()

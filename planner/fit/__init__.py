@@ -4,7 +4,7 @@
 recording once and fits many effect sets cheaply (warm starts, same NLP).
 """
 
-from planner.fit.problem import FitSession, fit_recording
-from planner.fit.result import FitResult
+from kickflip.planner.fit.problem import FitSession, fit_recording
+from kickflip.planner.fit.result import FitResult
 
 __all__ = ["FitResult", "FitSession", "fit_recording"]

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.errors import InputError
-from dynamics.experiment import Experiment
-from planner.fit.force import ForceModel, pulse_force_model, record_force_model
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Experiment
+from kickflip.planner.fit.force import ForceModel, pulse_force_model, record_force_model
 
 #: integration starts this long before the fit window (covers a negative force lag), s
 LEAD_S = 0.05

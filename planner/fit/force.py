@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from dynamics.effects import LAYOUT
+from kickflip.dynamics.effects import LAYOUT
 
 #: width over which the force record's corners are rounded, s (see `ForceModel._record_at`)
 SMOOTHING_S = 1.0e-3

@@ -42,17 +42,17 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from dynamics.effects import BASE_PARAMS, LAYOUT, effect_param_names, parse_effects, typical_values
-from dynamics.errors import InputError, SolverError
-from dynamics.experiment import Experiment
-from dynamics.model import get_model
-from dynamics.rotations import quat_from_rotvec, quat_multiply
-from dynamics.simulate import initial_state, theta_for
-from planner.fit.covariance import gauss_newton_covariance
-from planner.fit.data import FitData, prepare
-from planner.fit.force import LAG_INDEX
-from planner.fit.result import FitResult
-from planner.fit.shooting import THETA_COLUMNS, Z_SIZE, compiled_interval_jacobian
+from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT, effect_param_names, parse_effects, typical_values
+from kickflip.dynamics.errors import InputError, SolverError
+from kickflip.dynamics.experiment import Experiment
+from kickflip.dynamics.model import get_model
+from kickflip.dynamics.rotations import quat_from_rotvec, quat_multiply
+from kickflip.dynamics.simulate import initial_state, theta_for
+from kickflip.planner.fit.covariance import gauss_newton_covariance
+from kickflip.planner.fit.data import FitData, prepare
+from kickflip.planner.fit.force import LAG_INDEX
+from kickflip.planner.fit.result import FitResult
+from kickflip.planner.fit.shooting import THETA_COLUMNS, Z_SIZE, compiled_interval_jacobian
 
 BASE_SIZE = len(BASE_PARAMS)
 #: extra random starts when no start converged
@@ -127,11 +127,11 @@ class FitSession:
         self._hessian = hessian
         self._jit = jit
         if rest is None:
-            from sensing.rest import calibrate_rest
+            from kickflip.sensing.rest import calibrate_rest
 
             rest = calibrate_rest(rec)
         if events is None:
-            from sensing.events import detect_events
+            from kickflip.sensing.events import detect_events
 
             events = detect_events(rec, rest)
         self.rec, self.exp, self.rest, self.events = rec, exp, rest, events
@@ -273,7 +273,7 @@ class FitSession:
         if self._interval_jac is not None:
             opts["jac_g"] = self._constraint_jacobian(xn, zf, z, select, w, p, x_all)
         if self._jit:
-            from dynamics.integrators import _jit_options
+            from kickflip.dynamics.integrators import _jit_options
 
             opts.update(_jit_options())
             opts["jit_options"]["flags"] = ["-O1"]

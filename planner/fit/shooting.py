@@ -32,9 +32,9 @@ from functools import lru_cache
 
 import casadi as ca
 
-from dynamics.compiled import CompileOptions, cached_compile, compiling_enabled
-from dynamics.effects import BASE_PARAMS, LAYOUT
-from dynamics.model import get_model
+from kickflip.dynamics.compiled import CompileOptions, cached_compile, compiling_enabled
+from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT
+from kickflip.dynamics.model import get_model
 
 #: the parameter entries the step depends on through the fit's decision variables: the flick end
 #: (moved by the force nuisances and the force lag) and every effect parameter; the other base

@@ -33,10 +33,10 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
-from dynamics.effects import LAYOUT
-from dynamics.integrators import neutral_step, trajectory_function
-from dynamics.model import get_model
+from kickflip.dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
+from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.integrators import neutral_step, trajectory_function
+from kickflip.dynamics.model import get_model
 
 #: typical sizes of the decision variables (N, m, m, 1, 1, s), for scaling inside IPOPT
 VAR_SCALE = np.array([5.0, 0.05, 0.05, 0.3, 0.3, 0.02])

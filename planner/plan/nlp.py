@@ -53,8 +53,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dynamics.errors import InputError
-from planner.plan.functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.plan.functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
     ROLL_TOL_RAD,
     VAR_SCALE,
     NlpStructure,
@@ -66,8 +66,8 @@ from planner.plan.functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-
     sqp_stretch,
     use_compiled,
 )
-from planner.plan.problem import PlanProblem
-from planner.plan.screening import objective_deg as screened_objective_deg
+from kickflip.planner.plan.problem import PlanProblem
+from kickflip.planner.plan.screening import objective_deg as screened_objective_deg
 
 #: the local solvers of ``kickflip plan --solver``, the default first
 SOLVERS = ("sqp", "ipopt")

@@ -36,13 +36,13 @@ from functools import cached_property, lru_cache
 import casadi as ca
 import numpy as np
 
-from dynamics.effects import EFFECTS, LAYOUT
-from dynamics.errors import InputError
-from dynamics.experiment import Experiment, Initial, default_experiment
-from dynamics.integrators import effects_neutral
-from dynamics.model import get_model
-from dynamics.simulate import initial_state, theta_for
-from planner.plan.functions import (
+from kickflip.dynamics.effects import EFFECTS, LAYOUT
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Experiment, Initial, default_experiment
+from kickflip.dynamics.integrators import effects_neutral
+from kickflip.dynamics.model import get_model
+from kickflip.dynamics.simulate import initial_state, theta_for
+from kickflip.planner.plan.functions import (
     Structure,
     flight_function,
     flight_params,

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.errors import InputError
-from planner.plan.problem import IDX, PlanProblem, direction_from_tilt
-from planner.plan.screening import evaluate_batch
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.plan.problem import IDX, PlanProblem, direction_from_tilt
+from kickflip.planner.plan.screening import evaluate_batch
 
 
 @dataclass(frozen=True)
@@ -171,7 +171,7 @@ def optimise_robust(
     """The plan (6,) maximising the smoothed success probability, searched from ``z0``."""
     from scipy.optimize import minimize  # here, not with the module: 0.3 s of every ``kickflip plan``
 
-    from planner.plan.nlp import VAR_SCALE
+    from kickflip.planner.plan.nlp import VAR_SCALE
 
     free = problem.free_index
     scale = VAR_SCALE[free]

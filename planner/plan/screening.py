@@ -17,8 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from planner.plan.functions import batch_summary, use_compiled
-from planner.plan.problem import IDX, PlanProblem
+from kickflip.planner.plan.functions import batch_summary, use_compiled
+from kickflip.planner.plan.problem import IDX, PlanProblem
 
 
 def measure_to_deg(problem: PlanProblem, m: np.ndarray) -> np.ndarray:

@@ -14,13 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.errors import SolverError
-from dynamics.integrators import DEFAULT_MAX_STEP_S
-from dynamics.simulate import Trajectory, simulate
-from planner.plan.nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution, PlanNLP
-from planner.plan.problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, PlanProblem
-from planner.plan.screening import objective_deg as screened_objective_deg
-from planner.plan.screening import screen
+from kickflip.dynamics.errors import SolverError
+from kickflip.dynamics.integrators import DEFAULT_MAX_STEP_S
+from kickflip.dynamics.simulate import Trajectory, simulate
+from kickflip.planner.plan.nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution, PlanNLP
+from kickflip.planner.plan.problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, PlanProblem
+from kickflip.planner.plan.screening import objective_deg as screened_objective_deg
+from kickflip.planner.plan.screening import screen
 
 #: output rate of the reported trajectories, Hz (peak pitch on a 0.5 ms grid)
 REPORT_FS_HZ = 2000.0

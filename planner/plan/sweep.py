@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynamics.errors import InputError
-from planner.plan.problem import IDX, PlanProblem
-from planner.plan.screening import evaluate_batch
+from kickflip.dynamics.errors import InputError
+from kickflip.planner.plan.problem import IDX, PlanProblem
+from kickflip.planner.plan.screening import evaluate_batch
 
 FACTORS = ("force", "point", "direction")
 

@@ -8,10 +8,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-import planner.plots  # noqa: F401  (selects the Agg backend)
-from sensing.events import Events
-from sensing.filters.common import Attitude
-from sensing.recording import Recording
+import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
+from kickflip.sensing.events import Events
+from kickflip.sensing.filters.common import Attitude
+from kickflip.sensing.recording import Recording
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green")
 _NAMES = ("roll", "pitch", "yaw")

@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-import planner.plots  # noqa: F401  (selects the Agg backend)
+import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
 
 _AXES = ("roll rate x", "pitch rate y", "yaw rate z")
 

@@ -21,9 +21,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-import planner.plots  # noqa: F401  (selects the Agg backend)
-from dynamics.board import Board
-from dynamics.rotations import (
+import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
+from kickflip.dynamics.board import Board
+from kickflip.dynamics.rotations import (
     quat_conjugate,
     quat_from_rotvec,
     quat_multiply,

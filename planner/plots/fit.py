@@ -7,7 +7,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from planner.fit.result import FitResult
+from kickflip.planner.fit.result import FitResult
 
 _AXES = ("x (roll)", "y (pitch)", "z (yaw)")
 

@@ -8,8 +8,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-import planner.plots  # noqa: F401  (selects the Agg backend)
-from dynamics.simulate import Trajectory
+import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
+from kickflip.dynamics.simulate import Trajectory
 
 _COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
 

@@ -7,8 +7,8 @@ from collections.abc import Sequence
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-import planner.plots  # noqa: F401  (selects the Agg backend)
-from dynamics.simulate import Trajectory
+import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
+from kickflip.dynamics.simulate import Trajectory
 
 _AXES = ("roll / x", "pitch / y", "yaw / z")
 _STYLE = {"rigid": "-", "paper": "--"}

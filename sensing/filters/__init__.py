@@ -26,18 +26,18 @@ from dataclasses import replace
 
 import numpy as np
 
-from dynamics.errors import InputError
-from dynamics.experiment import Experiment
-from dynamics.rotations import quat_to_euler_unwrapped_deg
-from sensing.events import Events, detect_events
-from sensing.filters.common import Attitude, attitude_error_deg, inclination_error_deg, rms
-from sensing.filters.delay import advance_by_delay
-from sensing.filters.ekf import EkfConfig, ekf_attitude
-from sensing.filters.gyro import gyro_attitude, integrate_gyro
-from sensing.filters.paper import complementary_attitude, kalman_attitude
-from sensing.filters.tilt import accel_tilt, tilt_attitude
-from sensing.recording import Recording
-from sensing.rest import RestCalibration, calibrate_rest
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Experiment
+from kickflip.dynamics.rotations import quat_to_euler_unwrapped_deg
+from kickflip.sensing.events import Events, detect_events
+from kickflip.sensing.filters.common import Attitude, attitude_error_deg, inclination_error_deg, rms
+from kickflip.sensing.filters.delay import advance_by_delay
+from kickflip.sensing.filters.ekf import EkfConfig, ekf_attitude
+from kickflip.sensing.filters.gyro import gyro_attitude, integrate_gyro
+from kickflip.sensing.filters.paper import complementary_attitude, kalman_attitude
+from kickflip.sensing.filters.tilt import accel_tilt, tilt_attitude
+from kickflip.sensing.recording import Recording
+from kickflip.sensing.rest import RestCalibration, calibrate_rest
 
 #: names accepted by `estimate` (and ``kickflip estimate --filter``)
 FILTERS = ("ekf", "complementary", "kalman", "gyro", "tilt", "ekf-rts")

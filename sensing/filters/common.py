@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.rotations import (
+from kickflip.dynamics.rotations import (
     euler_to_quat,
     quat_angle,
     quat_conjugate,
@@ -20,7 +20,7 @@ from dynamics.rotations import (
     quat_normalize,
     quat_to_euler_unwrapped_deg,
 )
-from sensing.rest import RestCalibration
+from kickflip.sensing.rest import RestCalibration
 
 
 @dataclass(frozen=True)

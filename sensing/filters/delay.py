@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynamics.rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_normalize
-from sensing.filters.gyro import integrate_gyro
+from kickflip.dynamics.rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_normalize
+from kickflip.sensing.filters.gyro import integrate_gyro
 
 
 def delay_rotations(time_s: np.ndarray, omega_rps: np.ndarray, delay_s: float) -> np.ndarray:

@@ -37,13 +37,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.experiment import Sensor
-from dynamics.model import GRAVITY_MPS2
-from sensing.events import Events
-from sensing.filters import ekf_kernel
-from sensing.filters.common import Attitude, initial_quat
-from sensing.recording import Recording, gyro_full_scale_dps
-from sensing.rest import RestCalibration, calibrate_rest
+from kickflip.dynamics.experiment import Sensor
+from kickflip.dynamics.model import GRAVITY_MPS2
+from kickflip.sensing.events import Events
+from kickflip.sensing.filters import ekf_kernel
+from kickflip.sensing.filters.common import Attitude, initial_quat
+from kickflip.sensing.recording import Recording, gyro_full_scale_dps
+from kickflip.sensing.rest import RestCalibration, calibrate_rest
 
 
 @dataclass(frozen=True)

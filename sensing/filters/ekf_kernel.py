@@ -176,7 +176,7 @@ def step_function(smoother: bool = False) -> ca.Function:
 @lru_cache(maxsize=4)
 def chunk_function(steps: int = CHUNK, compiled: bool = True, smoother: bool = False) -> ca.Function:
     """``chunk(x0 (NX), U (NU x steps), noise (4)) -> (Y (NY or NY_SMOOTH x steps), x_last (NX))``."""
-    from dynamics.integrators import _maybe_compile
+    from kickflip.dynamics.integrators import _maybe_compile
 
     step = step_function(smoother)
     acc = step.mapaccum("ekf_chunk", steps, [0], [0])
@@ -263,7 +263,7 @@ def smoother_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
     chunk runs the backward step from its last row to its first (step ``j`` combines the filtered
     state of row ``j`` with the propagation data of row ``j + 1``) starting from the smoothed state
     ``s`` of the row after it, and returns the smoothed states in time order and the earliest."""
-    from dynamics.integrators import _maybe_compile
+    from kickflip.dynamics.integrators import _maybe_compile
 
     acc = smoother_step().mapaccum("ekf_smooth_chunk", steps, [0], [0])
     s0 = ca.MX.sym("s0", 7)
@@ -295,7 +295,7 @@ def strapdown_step() -> ca.Function:
 @lru_cache(maxsize=4)
 def strapdown_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
     """``chunk(q0 (4), U (10 x steps)) -> (Y (7 x steps), q_last (4))``."""
-    from dynamics.integrators import _maybe_compile
+    from kickflip.dynamics.integrators import _maybe_compile
 
     acc = strapdown_step().mapaccum("strapdown_chunk", steps, [0], [0])
     q0 = ca.MX.sym("q0", 4)

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynamics.rotations import quat_from_rotvec, quat_normalize
-from sensing.filters.common import Attitude, initial_quat
-from sensing.recording import Recording
-from sensing.rest import RestCalibration, calibrate_rest
+from kickflip.dynamics.rotations import quat_from_rotvec, quat_normalize
+from kickflip.sensing.filters.common import Attitude, initial_quat
+from kickflip.sensing.recording import Recording
+from kickflip.sensing.rest import RestCalibration, calibrate_rest
 
 
 def interval_rotations(time_s: np.ndarray, omega_rps: np.ndarray) -> np.ndarray:

@@ -28,11 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.rotations import euler_to_quat
-from sensing.filters.common import Attitude
-from sensing.filters.tilt import accel_tilt
-from sensing.recording import Recording
-from sensing.rest import RestCalibration, calibrate_rest
+from kickflip.dynamics.rotations import euler_to_quat
+from kickflip.sensing.filters.common import Attitude
+from kickflip.sensing.filters.tilt import accel_tilt
+from kickflip.sensing.recording import Recording
+from kickflip.sensing.rest import RestCalibration, calibrate_rest
 
 #: the paper's complementary weight on the gyroscope
 PAPER_ALPHA = 0.96

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynamics.rotations import euler_to_quat, gravity_tilt
-from sensing.filters.common import Attitude
-from sensing.recording import Recording
+from kickflip.dynamics.rotations import euler_to_quat, gravity_tilt
+from kickflip.sensing.filters.common import Attitude
+from kickflip.sensing.recording import Recording
 
 
 def accel_tilt(acc_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

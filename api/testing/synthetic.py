@@ -1,8 +1,8 @@
 """Seeded synthetic recordings with known effects, for testing and benchmarking the fit.
 
-The truth is the fitting model itself (`sensing.recorder.truth_from_model`,
+The truth is the fitting model itself (`kickflip.testing.recorder.truth_from_model`,
 with a half-sine flick force, not the fit's piecewise-linear record), recorded
-through the MPU6050/Arduino model of `sensing.recorder` (white noise, bias,
+through the MPU6050/Arduino model of `kickflip.testing.recorder` (white noise, bias,
 int16 quantisation, millisecond time stamps with jitter, FSR resolution,
 landing impact).  So a fit of the right effects should find the drawn values
 within its standard errors, and its residual should reach the noise.
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.experiment import Experiment, default_experiment
-from dynamics.simulate import theta_for
+from kickflip.dynamics.experiment import Experiment, default_experiment
+from kickflip.dynamics.simulate import theta_for
 
 
 @dataclass(frozen=True)
@@ -67,8 +67,8 @@ def synthetic_case(
     **recorder: object,
 ) -> SyntheticCase:
     """One seeded flip of the paper's board with the given effects hidden in it
-    (``recorder``: `sensing.recorder.RecorderConfig` fields to change)."""
-    from sensing.recorder import RecorderConfig, record, truth_from_model
+    (``recorder``: `kickflip.testing.recorder.RecorderConfig` fields to change)."""
+    from kickflip.testing.recorder import RecorderConfig, record, truth_from_model
 
     rng = np.random.default_rng(seed)
     force = float(rng.uniform(3.5, 6.0))

@@ -28,19 +28,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dynamics.effects import LAYOUT
-from dynamics.experiment import Experiment, Sensor
-from dynamics.integrators import ForceFn, make_grid, step_forces
-from dynamics.model import GRAVITY_MPS2, get_model
-from dynamics.rotations import quat_from_rotvec, quat_multiply, quat_normalize
-from dynamics.simulate import (
+from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.experiment import Experiment, Sensor
+from kickflip.dynamics.integrators import ForceFn, make_grid, step_forces
+from kickflip.dynamics.model import GRAVITY_MPS2, get_model
+from kickflip.dynamics.rotations import quat_from_rotvec, quat_multiply, quat_normalize
+from kickflip.dynamics.simulate import (
     PAPER_FLIGHT_AFTER_START_S,
     flick_force,
     initial_state,
     output_times,
     theta_for,
 )
-from sensing.recording import INT16_MAX, INT16_MIN, Recording
+from kickflip.sensing.recording import INT16_MAX, INT16_MIN, Recording
 
 G_UP = np.array([0.0, 0.0, GRAVITY_MPS2])
 
@@ -298,7 +298,7 @@ def truth_from_model(
     prepend = times[0] > 0
     t_out = np.concatenate([[0.0], times]) if prepend else times
     grid = make_grid(t_out, edges, max_step_s)
-    from dynamics.integrators import integrate
+    from kickflip.dynamics.integrators import integrate
 
     x = integrate(m, initial_state(exp, model), grid, step_forces(force_fn, grid), theta)
     xs = x[grid.out_index][1:] if prepend else x[grid.out_index]
@@ -455,6 +455,6 @@ def full_truth(truth: TruthTrajectory, config: RecorderConfig) -> TruthTrajector
 
 
 def _rotmats(q: np.ndarray) -> np.ndarray:
-    from dynamics.rotations import quat_to_matrix
+    from kickflip.dynamics.rotations import quat_to_matrix
 
     return quat_to_matrix(q)

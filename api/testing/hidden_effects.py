@@ -3,9 +3,9 @@
 `draw_case(seed, effects)` draws everything a lab flip varies (flick force,
 point, duration and pulse shape, sample rate, gyro noise and bias) and the
 hidden effects with their sizes, simulates the TRUE flip with the independent
-SciPy simulator of `sensing.hidden_truth` (effect shapes that are not the
+SciPy simulator of `kickflip.testing.hidden_truth` (effect shapes that are not the
 fitting model's), then records it through the MPU6050 model of
-`sensing.recorder` (noise, bias, quantisation, clipping, millisecond
+`kickflip.testing.recorder` (noise, bias, quantisation, clipping, millisecond
 jitter, landing impact).  A `HiddenCase` carries the recording, the
 experiment file a user would have written for it, and the right answer.
 
@@ -27,10 +27,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from dynamics.board import Board
-from dynamics.experiment import Experiment, Flick, Initial, Sensor
-from dynamics.rotations import euler_to_quat, quat_multiply, quat_to_matrix
-from sensing.hidden_truth import PULSE_SHAPES, TruthBoard, TruthEffects, TruthFlick, simulate_truth
+from kickflip.dynamics.board import Board
+from kickflip.dynamics.experiment import Experiment, Flick, Initial, Sensor
+from kickflip.dynamics.rotations import euler_to_quat, quat_multiply, quat_to_matrix
+from kickflip.testing.hidden_truth import PULSE_SHAPES, TruthBoard, TruthEffects, TruthFlick, simulate_truth
 
 #: effects the generator can hide (baseline "rigid"; gyroscopic_coupling is in every rigid truth)
 HIDEABLE: tuple[str, ...] = (
@@ -392,7 +392,7 @@ TRUTH_RATE_HZ = 4000.0
 
 
 def _record(d: _Draw, truth: TruthEffects, sens: SensorTruth, rng: np.random.Generator, seed: int):
-    from sensing.recorder import LandingImpact, RecorderConfig, TruthTrajectory, record
+    from kickflip.testing.recorder import LandingImpact, RecorderConfig, TruthTrajectory, record
 
     times = np.arange(0.0, d.t_end_s, 1.0 / TRUTH_RATE_HZ)
     sol = _simulate(d, truth, times)
