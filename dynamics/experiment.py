@@ -55,6 +55,8 @@ class Sensor:
     gyro_range_dps: float = 2000.0
     accel_range_g: float = 16.0
     delay_ms: float = 0.0
+    #: the board's x, y, z as signed sensor axes (``[sensor] axes``, e.g. ``("-z", "x", "-y")``)
+    axes: tuple[str, str, str] = ("x", "y", "z")
 
     @property
     def gyro_lsb_per_dps(self) -> float:
@@ -65,6 +67,19 @@ class Sensor:
     def accel_lsb_per_g(self) -> float:
         """MPU6050 sensitivity: 2048 LSB per g at +-16 g, scaled."""
         return 2048.0 * 16.0 / self.accel_range_g
+
+
+#: the signed sensor axes ``[sensor] axes`` may name
+AXIS_NAMES = ("x", "y", "z", "-x", "-y", "-z", "+x", "+y", "+z")
+STANCES = ("regular", "goofy")
+
+
+@dataclass(frozen=True)
+class Rider:
+    """The rider: ``stance`` "regular" (a kickflip turns negative about the board's x, the nose)
+    or "goofy" (mirrored)."""
+
+    stance: str = "regular"
 
 
 @dataclass(frozen=True)
@@ -100,6 +115,9 @@ class Experiment:
     source: str = "<defaults>"
     #: keys given explicitly in [flick] (force_N, start_s, duration_s)
     flick_keys: frozenset[str] = frozenset()
+    rider: Rider = field(default_factory=Rider)
+    #: keys given explicitly in [sensor] (``position_m`` absent: estimated from free flight)
+    sensor_keys: frozenset[str] = frozenset()
 
     def with_flick(self, **changes: Any) -> Experiment:
         """A copy with some flick fields changed (validated again)."""
@@ -159,7 +177,8 @@ def _section(data: dict, name: str, source: str, required: bool) -> dict:
 _KNOWN = {
     "board": {"length_m", "width_m", "mass_kg", "inertia_kgm2", "preset"},
     "flick": {"point_m", "direction", "force_N", "start_s", "duration_s"},
-    "sensor": {"position_m", "gyro_range_dps", "accel_range_g", "delay_ms"},
+    "sensor": {"position_m", "gyro_range_dps", "accel_range_g", "delay_ms", "axes"},
+    "rider": {"stance"},
     "initial": {"roll_deg", "pitch_deg", "yaw_deg"},
     "plan": {"force_max_N", "x_range_m", "y_range_m", "cone_deg", "target_time_s", "target_roll_deg"},
 }
@@ -197,6 +216,20 @@ def _unit(v: tuple[float, float, float], what: str) -> tuple[float, float, float
     if n < 1e-12:
         raise InputError(f"{what} must not be the zero vector")
     return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def _axes(table: dict, source: str) -> tuple[str, str, str]:
+    """``[sensor] axes``: three signed sensor axes naming each of x, y, z once."""
+    if "axes" not in table:
+        return ("x", "y", "z")
+    value = table["axes"]
+    where = _where(source, "sensor", "axes")
+    if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, str) for v in value):
+        raise InputError(f'{where} must be a list of three signed axes like ["-z", "x", "-y"], got {value!r}')
+    names = [v.strip().lower() for v in value]
+    if any(v not in AXIS_NAMES for v in names) or len({v[-1] for v in names}) != 3:
+        raise InputError(f"{where} {value!r} must name each sensor axis x, y, z once, with an optional sign")
+    return tuple(v.lstrip("+") for v in names)  # type: ignore[return-value]
 
 
 def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
@@ -241,18 +274,21 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
         gyro_range_dps=_number(s, "sensor", "gyro_range_dps", source, 2000.0),
         accel_range_g=_number(s, "sensor", "accel_range_g", source, 16.0),
         delay_ms=_number(s, "sensor", "delay_ms", source, 0.0),
+        axes=_axes(s, source),
     )
-    if sensor.gyro_range_dps not in (250.0, 500.0, 1000.0, 2000.0):
-        raise InputError(
-            f"{_where(source, 'sensor', 'gyro_range_dps')} must be 250, 500, 1000 or 2000 (MPU6050)"
-        )
-    if sensor.accel_range_g not in (2.0, 4.0, 8.0, 16.0):
-        raise InputError(f"{_where(source, 'sensor', 'accel_range_g')} must be 2, 4, 8 or 16 (MPU6050)")
+    for key in ("gyro_range_dps", "accel_range_g"):
+        if not getattr(sensor, key) > 0.0:
+            raise InputError(f"{_where(source, 'sensor', key)} must be a positive full scale, got {s[key]!r}")
     if not 0.0 <= sensor.delay_ms <= 50.0:
         raise InputError(
             f"{_where(source, 'sensor', 'delay_ms')} must be between 0 and 50 ms "
             "(the MPU6050's low-pass filter delays 0.98-18.6 ms)"
         )
+
+    r = _section(data, "rider", source, required=False)
+    stance = r.get("stance", "regular")
+    if stance not in STANCES:
+        raise InputError(f'{_where(source, "rider", "stance")} must be "regular" or "goofy", got {stance!r}')
 
     i = _section(data, "initial", source, required=False)
     initial = Initial(
@@ -306,6 +342,8 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
         plan=plan,
         source=source,
         flick_keys=frozenset(k for k in ("force_N", "start_s", "duration_s") if k in f),
+        rider=Rider(stance=stance),
+        sensor_keys=frozenset(s),
     )
 
 

@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "report": "kickflip.planner.commands.report",
     "diagnose": "kickflip.planner.commands.diagnose",
     "fit": "kickflip.planner.commands.fit",
+    "tricks": "kickflip.planner.commands.tricks",
 }
 
 

@@ -197,14 +197,15 @@ def _parse_rows(path: Path, rows: list[tuple[int, str]], cols: list[str]) -> np.
     raise InputError(f"{path}: cannot parse the samples")  # pragma: no cover - loadtxt disagreed
 
 
-def load_recording(path: str | Path, sensor: Sensor | None = None) -> Recording:
+def load_recording(path: str | Path, sensor: Sensor | None = None, rest: bool = True) -> Recording:
     """Read and validate a recording (CSV of spec section 3, or the raw int16 log).
 
     ``sensor`` gives the full-scale ranges (raw counts are converted with them,
     and saturation is flagged against them); default +-2000 deg/s, +-16 g.
     Checks: header with the required columns, numbers only, finite values,
-    strictly increasing time, at least `MIN_SAMPLES` samples, a rest window at
-    the start.  Raises `InputError` naming file, line and column.
+    strictly increasing time, at least `MIN_SAMPLES` samples, and (unless
+    ``rest`` is False, as for riding sessions) a rest window at the start.
+    Raises `InputError` naming file, line and column.
     """
     path = Path(path)
     sensor = sensor or Sensor()
@@ -281,9 +282,10 @@ def load_recording(path: str | Path, sensor: Sensor | None = None) -> Recording:
         gyro_saturated=gyro_sat,
         acc_saturated=acc_sat,
     )
-    from kickflip.sensing.rest import calibrate_rest  # here: sensing.rest imports this module
+    if rest:
+        from kickflip.sensing.rest import calibrate_rest  # here: sensing.rest imports this module
 
-    calibrate_rest(rec)  # raises InputError when there is no rest window at the start
+        calibrate_rest(rec)  # raises InputError when there is no rest window at the start
     return rec
 
 

@@ -167,8 +167,12 @@ BAD = {
     "duration-zero": (BOARD + "[flick]\nduration_s = 0.0\n", "duration_s"),
     "start-negative": (BOARD + "[flick]\nstart_s = -0.01\n", "start_s"),
     # sensor and initial attitude
-    "gyro-range-not-mpu6050": (_replace("gyro_range_dps = 2000", "gyro_range_dps = 3000"), "gyro_range_dps"),
-    "accel-range-not-mpu6050": (_replace("accel_range_g = 16", "accel_range_g = 10"), "accel_range_g"),
+    "gyro-range-zero": (_replace("gyro_range_dps = 2000", "gyro_range_dps = 0"), "gyro_range_dps"),
+    "accel-range-negative": (_replace("accel_range_g = 16", "accel_range_g = -16"), "accel_range_g"),
+    "axes-repeated": (_replace("accel_range_g = 16", 'accel_range_g = 16\naxes = ["x", "-x", "z"]'), "axes"),
+    "axes-unknown": (_replace("accel_range_g = 16", 'accel_range_g = 16\naxes = ["x", "y", "w"]'), "axes"),
+    "axes-two": (_replace("accel_range_g = 16", 'accel_range_g = 16\naxes = ["x", "y"]'), "axes"),
+    "stance-unknown": (SPEC_EXAMPLE + '\n[rider]\nstance = "mongo"\n', "stance"),
     "delay-negative": (_replace("accel_range_g = 16", "accel_range_g = 16\ndelay_ms = -1.0"), "delay_ms"),
     "delay-string": (_replace("accel_range_g = 16", 'accel_range_g = 16\ndelay_ms = "2"'), "delay_ms"),
     "pitch-at-gimbal-lock": (_replace("pitch_deg = 0.0", "pitch_deg = 90.0"), "pitch_deg"),
@@ -218,3 +222,20 @@ def test_sensor_delay_loads_in_ms(tmp_path):
     )
     assert exp.sensor.delay_ms == 1.9
     assert load_experiment(_write(tmp_path, SPEC_EXAMPLE)).sensor.delay_ms == 0.0
+
+
+def test_session_keys_any_full_scale_axes_and_stance(tmp_path):
+    """A street session's experiment: any positive full scale (not only the MPU6050's), signed axes,
+    the rider's stance; ``position_m`` absent is recorded as absent (estimated from free flight)."""
+    text = (
+        '[board]\npreset = "street"\n[rider]\nstance = "goofy"\n'
+        '[sensor]\naxes = ["-z", "+x", "-y"]\ngyro_range_dps = 2500\naccel_range_g = 24\n'
+    )
+    exp = load_experiment(_write(tmp_path, text))
+    assert exp.sensor.axes == ("-z", "x", "-y")
+    assert exp.sensor.gyro_range_dps == 2500.0 and exp.sensor.accel_range_g == 24.0
+    assert exp.rider.stance == "goofy"
+    assert "position_m" not in exp.sensor_keys
+    plain = load_experiment(_write(tmp_path, SPEC_EXAMPLE))
+    assert plain.sensor.axes == ("x", "y", "z") and plain.rider.stance == "regular"
+    assert "position_m" in plain.sensor_keys

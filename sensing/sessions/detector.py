@@ -1,0 +1,313 @@
+"""`find_tricks`: every trick of a recording of any length.
+
+The steps, each in its own module:
+
+1. `samples`: held repeats, dropouts and gaps; only real samples are used.
+2. `mounting`: the board-frame readings through ``[sensor] axes``.
+3. `still`: still stretches, the gyro bias (else from riding, with a warning).
+4. `flight`: free fall (no ``r`` needed: the free-fall score), then the sensor
+   position ``r`` (given, or fitted to the flights), then the flights proper:
+   runs where the centre of mass's specific force is about 0 g.
+5. `events`: per flight the pop before it (a trick starts with one; a drop off
+   a curb does not), the takeoff and the landing impact.
+6. Saturated gyro samples through the trick rebuilt from torque-free rotation
+   (`sensing.filters.ekf.repair_saturation`), the residual tilt from gravity
+   (`mounting.estimate_tilt`), then roll, heading and the kind (`kinds`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from kickflip.dynamics.board import STREET_BOARD
+from kickflip.dynamics.experiment import Experiment
+from kickflip.dynamics.rotations import euler_to_quat, gravity_tilt, quat_to_euler_unwrapped_deg
+from kickflip.sensing.filters.ekf import repair_saturation
+from kickflip.sensing.filters.gyro import integrate_gyro
+from kickflip.sensing.recording import Recording, gyro_full_scale_dps
+from kickflip.sensing.sessions import events, flight
+from kickflip.sensing.sessions.kinds import classify, turns
+from kickflip.sensing.sessions.mounting import Mounting, axes_matrix, estimate_tilt
+from kickflip.sensing.sessions.report import Trick, TrickReport
+from kickflip.sensing.sessions.samples import sample_quality
+from kickflip.sensing.sessions.still import gyro_bias, runs, still_mask
+
+#: free-fall score below this (g) marks a candidate flight
+CANDIDATE_G = 0.12
+#: free flight: the centre of mass's specific force below this, g
+FREE_FALL_G = 0.3
+#: shortest free fall of a trick, s
+MIN_FREE_FALL_S = 0.05
+#: free-fall runs closer than this, with nothing above `IMPACT_G` between, are one flight, s
+MERGE_S = 0.03
+IMPACT_G = 1.5
+#: with the gyro clipped: free flight if the specific force changes by less than this per sample, g
+SMOOTH_G = 0.1
+#: around each candidate flight this much is not riding (bias and tilt), s
+TRICK_MARGIN_S = 0.6
+#: riding samples for the tilt: rates below this, deg/s
+TILT_RATE_DPS = 60.0
+#: landed: from this long after the impact, the deck normal within `LANDED_DEG` of up
+SETTLE_S = (0.15, 0.45)
+LANDED_DEG = 30.0
+
+
+def session_experiment() -> Experiment:
+    """Defaults for a session without an experiment file: a street board, regular stance."""
+    return Experiment(board=STREET_BOARD, source="<street defaults>")
+
+
+def _merged_runs(mask: np.ndarray, time_s: np.ndarray, big: np.ndarray) -> list[tuple[int, int]]:
+    out: list[tuple[int, int]] = []
+    for a, b in runs(mask):
+        if out and time_s[a] - time_s[out[-1][1] - 1] <= MERGE_S and not big[out[-1][1] : a].any():
+            out[-1] = (out[-1][0], b)
+        else:
+            out.append((a, b))
+    return out
+
+
+def _interp(time_s: np.ndarray, values: np.ndarray, at: float) -> np.ndarray:
+    return np.array([np.interp(at, time_s, values[:, i]) for i in range(values.shape[1])])
+
+
+def _window(time_s: np.ndarray, values: np.ndarray, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples strictly inside ``(t0, t1)`` with the values interpolated at both ends."""
+    inside = (time_s > t0) & (time_s < t1)
+    ts = np.concatenate([[t0], time_s[inside], [t1]])
+    vs = np.vstack([_interp(time_s, values, t0), values[inside], _interp(time_s, values, t1)])
+    return ts, vs
+
+
+def find_tricks(recording: Recording, experiment: Experiment | None = None) -> TrickReport:
+    """Every trick in ``recording`` (any length, any 6-axis IMU), in time order.
+
+    Parameters
+    ----------
+    recording
+        The samples as logged (sensor axes), e.g. from
+        ``load_recording(path, exp.sensor, rest=False)``.
+    experiment
+        Board (inertia), ``[sensor]`` axes, full scales and position (estimated
+        from the flights when absent), ``[rider] stance``.  Default: a street board,
+        identity axes, regular stance.
+
+    Returns
+    -------
+    TrickReport
+        The tricks (kind, pop, takeoff, landing, airtime, roll, heading, peak
+        rates, saturation, landed, warnings) and what was found about the
+        recording (rate, held repeats, dropouts, gaps, mounting, gyro bias).
+    """
+    exp = experiment or session_experiment()
+    quality = sample_quality(recording)
+    keep = quality.keep
+    warnings = quality.warnings()
+    perm = axes_matrix(exp.sensor.axes)
+    t = recording.time_s[keep]
+    acc = recording.acc_g[keep] @ perm.T
+    gyro = recording.gyro_dps[keep] @ perm.T
+    gsat = (recording.gyro_saturated[keep].astype(float) @ np.abs(perm).T) > 0
+    asat = (recording.acc_saturated[keep].astype(float) @ np.abs(perm).T) > 0
+    n = len(t)
+    empty = TrickReport(
+        tricks=(),
+        source=recording.source,
+        sample_rate_hz=quality.sample_rate_hz,
+        duration_s=float(recording.time_s[-1] - recording.time_s[0]) if recording.n else 0.0,
+        samples=recording.n,
+        held_repeats=quality.held_repeats,
+        held_fraction=quality.held_fraction,
+        dropouts=quality.dropouts,
+        gaps_s=quality.gaps_s,
+        mounting=Mounting(exp.sensor.axes).to_json(),
+        gyro_bias={},
+        sensor_position_m=tuple(exp.sensor.position_m),
+        sensor_position_from="given" if "position_m" in exp.sensor_keys else "none",
+        stance=exp.rider.stance,
+        warnings=tuple(warnings),
+    )
+    if n < 10:
+        return replace(empty, warnings=(*warnings, f"only {n} usable samples: no tricks looked for"))
+
+    # 1. free fall without knowing r; candidate tricks; bias and tilt from what is not a trick
+    still = still_mask(t, acc, gyro)
+    bias0 = gyro_bias(t, gyro, still, np.ones(n, bool))
+    w = np.radians(gyro - bias0.bias_dps)
+    lever = flight.lever_matrices(w, flight.angular_acceleration(t, w))
+    score = flight.free_fall_score(t, acc, lever)
+    cand = [
+        (a, b)
+        for a, b in runs((score < flight_candidate_limit()) & ~asat.any(axis=1))
+        if t[b - 1] - t[a] >= MIN_FREE_FALL_S
+    ]
+    riding = np.ones(n, bool)
+    for a, b in cand:
+        riding &= ~((t > t[a] - TRICK_MARGIN_S) & (t < t[b - 1] + TRICK_MARGIN_S))
+    riding &= ~still
+    bias = gyro_bias(t, gyro, still, riding)
+    if bias.source == "riding":
+        warnings.append(
+            "no still stretch: gyro bias from the median rate while riding "
+            f"({', '.join(f'{b:.2f}' for b in bias.bias_dps)} deg/s); rolls and headings may be off by it"
+        )
+    w = np.radians(gyro - bias.bias_dps)
+    wd = flight.angular_acceleration(t, w)
+    lever = flight.lever_matrices(w, wd)
+    speed_dps = np.degrees(np.linalg.norm(w, axis=1))
+    if still.any():
+        mounting = estimate_tilt(acc[still], exp.sensor.axes, "still")
+    else:
+        calm = riding & (speed_dps < TILT_RATE_DPS) & ~asat.any(axis=1)
+        mounting = estimate_tilt(acc[calm], exp.sensor.axes, "riding")
+    tilt = mounting.tilt
+
+    # 2. the sensor position: given (board frame) or fitted to the flights and scoops
+    limit = np.array([exp.board.length_m / 2, exp.board.width_m / 2 + 0.05, 0.15])
+    pops = {}
+    for a, b in cand:
+        p = events.pop_time(t, np.degrees(w[:, 1]), a)
+        if p is not None:
+            pops[(a, b)] = p
+    if "position_m" in exp.sensor_keys:
+        r = tilt.T @ np.asarray(exp.sensor.position_m, float)
+        r_from = "given"
+    else:
+        fl = np.zeros(n, bool)
+        sc = np.zeros(n, bool)
+        for (a, b), (_, k_peak) in pops.items():
+            fl[a:b] = True
+            sc[k_peak:a] = True
+        fl &= ~gsat.any(axis=1)
+        sc &= ~gsat.any(axis=1) & ~asat.any(axis=1)
+        r = flight.sensor_position(acc, lever, fl, sc, limit)
+        r_from = "estimated from the flights" if fl.any() else "none (no flight to estimate it from)"
+    r_board = tilt @ r
+
+    # 3. flights proper: the centre of mass falls freely
+    fc = flight.centre_of_mass_force(acc, lever, r)
+    fc_norm = np.linalg.norm(fc, axis=1)
+    # a clipped gyro spoils the lever-arm terms: there, torque-free flight shows as a specific
+    # force that changes slowly (no ground contact, no impact)
+    clipped = gsat.any(axis=1)
+    free = np.where(
+        clipped,
+        flight.smooth_force(acc) < SMOOTH_G,
+        flight.free_fall_force(t, w, acc, r) < FREE_FALL_G,
+    )
+    free &= ~asat.any(axis=1)
+    flights = [
+        (a, b)
+        for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped)
+        if t[b - 1] - t[a] >= MIN_FREE_FALL_S
+    ]
+    normal = fc @ tilt[2]  # deck-normal component, board frame
+
+    full_scale = gyro_full_scale_dps(exp.sensor) - float(np.max(np.abs(bias.bias_dps)))
+    inertia = tuple(exp.board.inertia)
+    tricks: list[Trick] = []
+    for a, b in flights:
+        if b >= n:
+            warnings.append(f"the recording ends in free fall (from {t[a]:.3f} s): not counted")
+            continue
+        p = events.pop_time(t, np.degrees(w[:, 1]), a)
+        if p is None:
+            continue  # free fall without a pop: a drop, not a trick
+        pop_s, _ = p
+        takeoff = events.takeoff_time(t, normal, pop_s, a)
+        if takeoff is None:
+            continue  # nose up without a tail strike: not a pop
+        if tricks and pop_s < tricks[-1].landing_s:
+            continue
+        trick = _measure(
+            t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff, a, b, quality, keep, recording
+        )
+        tricks.append(trick)
+    return replace(
+        empty,
+        tricks=tuple(tricks),
+        mounting=mounting.to_json(),
+        gyro_bias=bias.to_json(),
+        sensor_position_m=tuple(float(v) for v in r_board),
+        sensor_position_from=r_from,
+        warnings=tuple(warnings),
+    )
+
+
+def flight_candidate_limit() -> float:
+    return CANDIDATE_G
+
+
+def _measure(
+    t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording
+) -> Trick:
+    """Roll, heading, kind and the rest of one trick (pop at ``pop_s``, free fall ``[a, b)``)."""
+    landing_s = events.midpoint(t, b - 1)
+    notes: list[str] = []
+    # rebuild saturated rates: torque-free physics in the free fall, splines elsewhere
+    lo = int(np.searchsorted(t, pop_s - 0.05))
+    hi = min(int(np.searchsorted(t, landing_s + 0.05)) + 1, len(t))
+    seg_t = t[lo:hi]
+    seg_w = np.degrees(w[lo:hi])
+    seg_sat = gsat[lo:hi]
+    in_flight = np.zeros(hi - lo, bool)
+    in_flight[max(a - lo, 0) : max(b - lo, 0)] = True
+    n_sat = int(seg_sat[(seg_t >= pop_s) & (seg_t <= landing_s)].any(axis=1).sum())
+    if n_sat:
+        seg_w, _ = repair_saturation(seg_t, seg_w, seg_sat, full_scale, in_flight, inertia)
+        notes.append(f"{n_sat} samples with the gyro at full scale, rebuilt from torque-free rotation")
+    rates = seg_w @ tilt.T  # board frame, deg/s
+    ts, vs = _window(seg_t, rates, pop_s, landing_s)
+    roll = float(np.sum(0.5 * (vs[1:, 0] + vs[:-1, 0]) * np.diff(ts)))
+    peak = tuple(float(v) for v in np.max(np.abs(vs), axis=0))
+    # attitude from level (gravity before the pop) through the trick
+    before = (t > pop_s - 0.3) & (t < pop_s - 0.02)
+    g0 = (acc[before] @ tilt.T).mean(axis=0) if before.sum() >= 2 else np.array([0.0, 0.0, 1.0])
+    r0, p0 = gravity_tilt(g0)
+    quat = integrate_gyro(ts, np.radians(vs), euler_to_quat(float(r0), float(p0), 0.0))
+    euler = quat_to_euler_unwrapped_deg(quat)
+    d_roll, d_yaw = float(euler[-1, 0] - euler[0, 0]), float(euler[-1, 2] - euler[0, 2])
+    flip, shove = turns(d_roll, d_yaw, exp.rider.stance)
+    kind = classify(d_roll, d_yaw, exp.rider.stance)
+    # landed: after the impact gravity is back along the deck normal
+    settle = (t > landing_s + SETTLE_S[0]) & (t < landing_s + SETTLE_S[1])
+    landed = False
+    if settle.sum() >= 2:
+        g1 = (acc[settle] @ tilt.T).mean(axis=0)
+        landed = bool(
+            np.degrees(np.arccos(np.clip(g1[2] / max(np.linalg.norm(g1), 1e-9), -1, 1))) < LANDED_DEG
+        )
+    else:
+        notes.append("the recording ends before the board settles after the landing")
+    for g0_, g1_ in quality.gaps_s:
+        if g1_ > pop_s and g0_ < landing_s:
+            notes.append(f"a gap in the time stamps inside the trick ({g0_:.3f}-{g1_:.3f} s)")
+    raw_t = recording.time_s
+    rows = (raw_t >= pop_s) & (raw_t <= landing_s)
+    missing = int((rows & ~keep).sum())
+    if missing:
+        notes.append(f"{missing} held or dropped rows inside the trick treated as missing")
+    if (
+        abs(abs(d_roll) - 360 * abs(round(d_roll / 360))) > 60
+        or abs(abs(d_yaw) - 180 * abs(round(d_yaw / 180))) > 45
+    ):
+        notes.append(f"far from a whole flip or half shove (roll {d_roll:.0f} deg, heading {d_yaw:.0f} deg)")
+    return Trick(
+        kind=kind,
+        pop_s=float(pop_s),
+        takeoff_s=float(takeoff_s),
+        free_fall_s=float(t[a]),
+        landing_s=landing_s,
+        airtime_s=landing_s - float(takeoff_s),
+        roll_deg=roll,
+        yaw_deg=d_yaw,
+        pitch_peak_deg=float(np.max(np.abs(euler[:, 1]))),
+        flip_turns=flip,
+        shove_half_turns=shove,
+        peak_rate_dps=peak,  # type: ignore[arg-type]
+        saturated_samples=n_sat,
+        landed=landed,
+        warnings=tuple(notes),
+    )

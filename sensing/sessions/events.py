@@ -1,0 +1,84 @@
+"""The events of one trick, from physics, between samples where the data allow.
+
+- Pop (`pop_time`): the tail strike starts a nose-up pitch rate (negative about
+  the board's y) that grows by hundreds of deg/s within a few samples; its
+  first steep samples, extrapolated linearly back to the rate before, give the
+  instant it started.
+- Takeoff (`takeoff_time`): the tail strike is a spike of the centre of mass's
+  specific force along the deck normal (the ground pushes the tail up); the
+  tail leaves the ground where the spike has fallen back, interpolated between
+  the samples either side of `TAKEOFF_LEVEL_G`.
+- Free fall and landing: from the free-flight mask (`sessions.flight`); the
+  landing impact lies between the last free sample and the first that is not,
+  taken at the midpoint.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: a pop turns the nose up faster than this, deg/s
+POP_RATE_DPS = 150.0
+#: the pop is looked for this long before the free fall, s
+POP_SEARCH_S = 0.4
+#: the steep part of the pop starts below this fraction of the peak nose-up rate
+POP_ONSET_FRACTION = 0.15
+#: the tail strike's specific force along the deck normal reaches at least this, g
+POP_FORCE_G = 2.5
+#: the tail has left the ground once the spike is back below this, g
+TAKEOFF_LEVEL_G = 1.0
+#: the tail strike lasts at most this, s
+POP_MAX_S = 0.1
+
+
+def pop_time(time_s: np.ndarray, pitch_dps: np.ndarray, before: int) -> tuple[float, int] | None:
+    """``(pop_s, k_peak)`` for a free fall starting at sample ``before``, or None without a pop."""
+    t0 = time_s[before] - POP_SEARCH_S
+    lo = int(np.searchsorted(time_s, t0))
+    if before - lo < 3:
+        return None
+    seg = pitch_dps[lo:before]
+    k_peak = lo + int(np.argmin(seg))
+    peak = float(pitch_dps[k_peak])
+    pre_lo = int(np.searchsorted(time_s, time_s[k_peak] - 0.3))
+    pre_hi = max(int(np.searchsorted(time_s, time_s[k_peak] - 0.12)), pre_lo + 1)
+    base = float(np.median(pitch_dps[pre_lo:pre_hi])) if pre_hi <= k_peak else 0.0
+    if peak - base > -POP_RATE_DPS:
+        return None
+    level = base + POP_ONSET_FRACTION * (peak - base)
+    k = k_peak
+    while k > lo and pitch_dps[k - 1] < level:
+        k -= 1
+    # k: the first sample of the steep descent; extrapolate its slope back to the base rate
+    if k + 1 <= k_peak:
+        slope = (pitch_dps[k + 1] - pitch_dps[k]) / (time_s[k + 1] - time_s[k])
+    else:
+        slope = (pitch_dps[k] - base) / (time_s[k] - time_s[k - 1])
+    start = time_s[k] - (pitch_dps[k] - base) / slope if slope < 0 else time_s[k - 1]
+    start = float(np.clip(start, time_s[max(k - 1, 0)], time_s[k]))
+    return start, k_peak
+
+
+def takeoff_time(time_s: np.ndarray, normal_g: np.ndarray, pop_s: float, before: int) -> float | None:
+    """End of the tail strike's spike of the deck-normal specific force (g) after ``pop_s``."""
+    lo = int(np.searchsorted(time_s, pop_s))
+    hi = min(int(np.searchsorted(time_s, pop_s + POP_MAX_S)) + 1, before + 1, len(time_s))
+    if hi - lo < 2:
+        return None
+    k_peak = lo + int(np.argmax(normal_g[lo:hi]))
+    if normal_g[k_peak] < POP_FORCE_G:
+        return None
+    k = k_peak
+    while k + 1 < hi and normal_g[k + 1] >= TAKEOFF_LEVEL_G:
+        k += 1
+    if k + 1 >= len(time_s):
+        return None
+    a, b = normal_g[k], normal_g[k + 1]
+    frac = np.clip((a - TAKEOFF_LEVEL_G) / (a - b), 0.0, 1.0) if a > b else 0.5
+    return float(time_s[k] + frac * (time_s[k + 1] - time_s[k]))
+
+
+def midpoint(time_s: np.ndarray, k_last_free: int) -> float:
+    """Halfway between the last free-flight sample and the next (the first impact sample)."""
+    k = min(k_last_free + 1, len(time_s) - 1)
+    return float(0.5 * (time_s[k_last_free] + time_s[k]))

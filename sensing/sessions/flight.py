@@ -1,0 +1,139 @@
+"""Free flight: where the board's centre of mass falls freely, and where the sensor sits.
+
+In free flight no force but gravity acts, so the specific force at the centre
+of mass is zero.  The sensor sits at ``r`` from the centre of mass and reads
+the lever-arm terms
+
+    f = dw/dt x r + w x (w x r) = A(w, dw/dt) r,    A = [dw/dt]x + [w]x [w]x
+
+(body frame).  On the ground the specific force is about 1 g (the ground holds
+the board against gravity) and no ``r`` explains it.
+
+- `free_fall_score`: over a short sliding window, the least-squares ``r`` of
+  the window (bounded by a ridge to the size of a board) and the RMS of what
+  it leaves; about the sensor noise in free flight whatever ``r`` is.  All
+  windows at once from cumulative sums of ``A^T A``, ``A^T f`` and ``|f|^2``.
+- `sensor_position`: one ``r`` for the whole recording by weighted least
+  squares over the flights (exact there) and the scoop before each flight
+  (the feet press on the deck there, so it counts with a loose weight; it is
+  what fixes ``r`` along the board when every flight spins about x).
+- `centre_of_mass_force`: the specific force with the lever-arm terms of a
+  given ``r`` removed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kickflip.dynamics.model import GRAVITY_MPS2
+
+#: sliding window of the free-fall score, s (at least 3 samples)
+SCORE_WINDOW_S = 0.04
+#: ridge of the window's fit: an ``r`` of this length costs as much as 1 g of misfit, m
+RIDGE_LENGTH_M = 0.5
+#: weights of `sensor_position`: flight samples, scoop samples (g)
+FLIGHT_SIGMA_G = 0.03
+SCOOP_SIGMA_G = 0.5
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (N, 3, 3) of vectors (N, 3)."""
+    z = np.zeros(len(v))
+    x, y, w = v[:, 0], v[:, 1], v[:, 2]
+    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], 1)
+
+
+def angular_acceleration(time_s: np.ndarray, omega_rps: np.ndarray) -> np.ndarray:
+    """dw/dt (N, 3), rad/s^2, second-order differences on the (uneven) time stamps."""
+    if len(time_s) < 3:
+        return np.zeros_like(omega_rps)
+    return np.gradient(omega_rps, time_s, axis=0)
+
+
+def one_sided_accelerations(time_s: np.ndarray, omega_rps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """dw/dt from the interval before and the interval after each sample (N, 3) each, rad/s^2.
+
+    At the edge of a flight the central difference mixes in the impact on the other side;
+    one of the two one-sided differences stays inside the flight."""
+    d = np.diff(omega_rps, axis=0) / np.diff(time_s)[:, None]
+    back = np.vstack([d[:1], d])
+    ahead = np.vstack([d, d[-1:]])
+    return back, ahead
+
+
+def free_fall_force(
+    time_s: np.ndarray, omega_rps: np.ndarray, acc_g: np.ndarray, r_m: np.ndarray
+) -> np.ndarray:
+    """|specific force at the centre of mass| (N,), g: the smaller of the two one-sided
+    estimates of dw/dt (so that a flight's first and last samples are judged on their own)."""
+    out = np.full(len(time_s), np.inf)
+    if len(time_s) < 2:
+        return out
+    for wd in one_sided_accelerations(time_s, omega_rps):
+        fc = centre_of_mass_force(acc_g, lever_matrices(omega_rps, wd), r_m)
+        out = np.minimum(out, np.linalg.norm(fc, axis=1))
+    return out
+
+
+def smooth_force(acc_g: np.ndarray) -> np.ndarray:
+    """The smaller change of the specific force (g) to the previous or the next sample (N,):
+    small in torque-free flight, where the lever-arm terms change slowly."""
+    d = np.linalg.norm(np.diff(acc_g, axis=0), axis=1)
+    if len(d) == 0:
+        return np.full(len(acc_g), np.inf)
+    return np.minimum(np.concatenate([[d[0]], d]), np.concatenate([d, [d[-1]]]))
+
+
+def lever_matrices(omega_rps: np.ndarray, omega_dot: np.ndarray) -> np.ndarray:
+    """``A`` (N, 3, 3) with lever-arm specific force ``A @ r``, m/s^2 per m."""
+    w = skew(omega_rps)
+    return skew(omega_dot) + w @ w
+
+
+def centre_of_mass_force(acc_g: np.ndarray, lever: np.ndarray, r_m: np.ndarray) -> np.ndarray:
+    """Specific force at the centre of mass (N, 3), g: the reading minus ``A r``."""
+    return acc_g - (lever @ np.asarray(r_m, float)) / GRAVITY_MPS2
+
+
+def _window_sums(x: np.ndarray, half: int) -> np.ndarray:
+    """Sum over ``[k - half, k + half]`` along axis 0 (cumulative sums)."""
+    c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
+    n = len(x)
+    idx = np.arange(n)
+    return c[np.minimum(idx + half + 1, n)] - c[np.maximum(idx - half, 0)]
+
+
+def free_fall_score(time_s: np.ndarray, acc_g: np.ndarray, lever: np.ndarray) -> np.ndarray:
+    """RMS specific force (g) a window's own best ``r`` cannot explain, per sample."""
+    n = len(time_s)
+    if n < 3:
+        return np.full(n, np.inf)
+    period = float(np.median(np.diff(time_s)))
+    half = max(1, int(round(SCORE_WINDOW_S / period / 2)))
+    f = acc_g * GRAVITY_MPS2
+    ata = _window_sums(np.einsum("nji,njk->nik", lever, lever), half)
+    atf = _window_sums(np.einsum("nji,nj->ni", lever, f), half)
+    ff = _window_sums(np.einsum("ni,ni->n", f, f), half)
+    count = _window_sums(np.ones(n), half)
+    ridge = count * (GRAVITY_MPS2 / RIDGE_LENGTH_M) ** 2
+    r = np.linalg.solve(ata + ridge[:, None, None] * np.eye(3), atf[..., None])[..., 0]
+    res = ff - 2 * np.einsum("ni,ni->n", r, atf) + np.einsum("ni,nij,nj->n", r, ata, r)
+    return np.sqrt(np.maximum(res, 0.0) / count) / GRAVITY_MPS2
+
+
+def sensor_position(
+    acc_g: np.ndarray, lever: np.ndarray, flight: np.ndarray, scoop: np.ndarray, limit_m: np.ndarray
+) -> np.ndarray:
+    """Weighted least-squares ``r`` (m) from flight and scoop samples, clipped to ``limit_m``."""
+    f = acc_g * GRAVITY_MPS2
+    w = np.where(flight, 1 / FLIGHT_SIGMA_G**2, 0.0) + np.where(scoop & ~flight, 1 / SCOOP_SIGMA_G**2, 0.0)
+    use = w > 0
+    if not use.any():
+        return np.zeros(3)
+    a, fw, ww = lever[use], f[use], w[use]
+    ata = np.einsum("n,nji,njk->ik", ww, a, a)
+    atf = np.einsum("n,nji,nj->i", ww, a, fw)
+    # a weak pull towards the centre keeps unobservable components at zero
+    ridge = 1e-6 * np.trace(ata) / 3 + 1e-9
+    r = np.linalg.solve(ata + ridge * np.eye(3), atf)
+    return np.clip(r, -limit_m, limit_m)
