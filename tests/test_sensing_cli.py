@@ -79,8 +79,21 @@ CASES = {
     "not finite": (_cell(25, 4, "inf"), "line 26, column gyro_x_dps: inf is not a finite number"),
     "time goes back": (_cell(90, 0, "0.1"), "line 91, column time_s"),
     "too few samples": (lambda L: L.__delitem__(slice(15, None)), "needs at least 20"),
-    "no rest window": (lambda L: L.__delitem__(slice(1, 58)), "no rest window at the start"),
 }
+
+
+def test_no_rest_at_the_start_estimate_runs_fit_refuses(lab, tmp_path, capsys):
+    """A recording that starts in motion is fine for `estimate` (riding sessions have no rest: the bias
+    comes from the riding, and it says so); `fit` models one flick from rest and refuses it in one line
+    naming --trick N."""
+    _bad(lab, lambda L: L.__delitem__(slice(1, 58)))
+    out = tmp_path / "att.csv"
+    assert main(["estimate", str(lab), "--out", str(out)]) == 0
+    assert len(out.read_text().splitlines()) == len(lab.read_text().splitlines())
+    assert "gyro bias from riding" in capsys.readouterr().err
+    assert main(["fit", str(lab)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no rest window at the start" in err[0] and "--trick N" in err[0]
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

@@ -6,7 +6,7 @@ import argparse
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import experiment_for, require_file
+from kickflip.planner.commands.common import experiment_for, require_file, require_one_flip
 from kickflip.planner.output import save_figure, write_json
 
 
@@ -48,10 +48,17 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     exp = experiment_for(args.meta, args.recording)
-    rec = load_recording(args.recording, exp.sensor)
+    rec = load_recording(args.recording, exp.sensor, rest=False)
+    require_one_flip(rec, exp, "diagnose")
     d = diagnose(rec, exp, args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
-    causes = ", ".join(d.causes) if d.causes else "none (the base model fits to within the noise)"
+    if d.causes:
+        causes = ", ".join(d.causes)
+    elif d.base_chi2 <= d.rule.floor_chi2:
+        causes = "none (the base model fits to within the noise)"
+    else:
+        times = d.baseline_rms_dps / d.noise_dps if d.noise_dps > 0 else float("inf")
+        causes = f"none: no candidate in the library explains the misfit ({times:.0f} times the noise)"
     progress(
         f"diagnose: causes: {causes}; rms {d.baseline_rms_dps:.3f} -> {d.extended_rms_dps:.3f} deg/s "
         f"(gain {100 * d.gain:.1f} %), noise at rest {d.noise_dps:.3f} deg/s; "

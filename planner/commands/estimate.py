@@ -41,10 +41,11 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip.sensing.events import detect_events
+    from dataclasses import replace
+
     from kickflip.sensing.filters import estimate
     from kickflip.sensing.recording import load_recording
-    from kickflip.sensing.rest import calibrate_rest
+    from kickflip.sensing.sessions.filter_inputs import board_recording, filter_inputs
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -55,15 +56,13 @@ def run(args: argparse.Namespace) -> int:
     else:
         progress(f"{args.recording}: no experiment file beside it; using the paper's defaults")
         exp = default_experiment()
-    rec = load_recording(args.recording, exp.sensor)
+    rec = load_recording(args.recording, exp.sensor, rest=False)
     progress(rec.summary())
-    rest = calibrate_rest(rec)
-    events = detect_events(rec, rest)
-    landing = "none" if events.landing_s is None else f"{events.landing_s:.3f} s"
-    progress(
-        f"rest to {rec.time_s[rest.end_index - 1]:.3f} s; flick {events.flick_start_s:.3f}-"
-        f"{events.flick_end_s:.3f} s (from {events.flick_source}); landing {landing}"
-    )
+    # the board's attitude: the samples in board axes ([sensor] axes), flights found by physics
+    rec = board_recording(rec, exp.sensor.axes)
+    exp = replace(exp, sensor=replace(exp.sensor, axes=("x", "y", "z")))
+    rest, events, what = filter_inputs(rec, exp)
+    progress(what)
     att = estimate(rec, exp, args.filter, rest, events)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     write_csv(

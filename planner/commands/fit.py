@@ -7,7 +7,7 @@ import argparse
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import add_model_arg, experiment_for, require_file
+from kickflip.planner.commands.common import add_model_arg, experiment_for, require_file, require_one_flip
 from kickflip.planner.output import check_output_path, save_figure, write_json
 
 
@@ -48,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
         if out:
             check_output_path(out, inputs)
     exp = experiment_for(args.meta, args.recording)
-    rec = load_recording(args.recording, exp.sensor)
+    rec = load_recording(args.recording, exp.sensor, rest=False)
+    require_one_flip(rec, exp, "fit")
     r = fit_recording(rec, exp, effects, model=args.model, starts=args.starts)
     progress(
         f"fit: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from kickflip.dynamics.effects import parse_effects, typical_values
 from kickflip.dynamics.errors import InputError
@@ -116,6 +117,12 @@ def problem_from_args(args: argparse.Namespace) -> PlanProblem:
     """The `PlanProblem` of the command line (also used by ``kickflip sweep``)."""
     if args.meta is not None:
         require_file(args.meta, "experiment")
+        if Path(args.meta).suffix.lower() == ".csv":
+            raise InputError(
+                f"{args.meta}: a recording, not an experiment file; plan works from an experiment file "
+                "(and a fit of one flip, --calibration); for one trick of a session: --trick N "
+                "(not available in this version yet)"
+            )
     exp = experiment_for(args.meta)
     values: dict[str, float] = {}
     effects = parse_effects(args.effects, args.model)

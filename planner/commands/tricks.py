@@ -48,16 +48,18 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.plot):
         if out:
             check_output_path(out, inputs)
+    defaults = args.meta is None and not meta_path_for(args.recording).exists()
     if args.meta is not None:
         exp = load_experiment(args.meta)
-    elif meta_path_for(args.recording).exists():
+    elif not defaults:
         exp = load_experiment(meta_path_for(args.recording))
     else:
-        progress(
-            f"{args.recording}: no experiment file beside it; a street board, regular stance, identity axes"
-        )
         exp = session_experiment()
     rec = load_recording(args.recording, exp.sensor, rest=False)
+    if defaults:
+        progress(
+            f"{args.recording}: no experiment file beside it; street board, regular stance, axes as logged"
+        )
     progress(rec.summary())
     report = find_tricks(rec, exp)
     for w in report.warnings:

@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
 from kickflip.sensing.events import Events
 from kickflip.sensing.filters.common import Attitude
+from kickflip.sensing.filters.ekf import as_flights
 from kickflip.sensing.recording import Recording
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green")
@@ -21,7 +22,7 @@ _LABEL = {"ekf": "default EKF", "complementary": "paper complementary", "kalman"
 def attitude_figure(
     att: Attitude,
     others: Sequence[Attitude] = (),
-    events: Events | None = None,
+    events: Events | Sequence[Events] | None = None,
     rec: Recording | None = None,
     title: str = "",
 ) -> Figure:
@@ -63,17 +64,21 @@ def attitude_figure(
             ax_a.plot(rec.time_s[sat], anorm[sat], "x", color="tab:red", ms=4, label="gyro at full scale")
         ax_a.set_ylabel("|a| (g)")
     for a in (ax, ax_a):
-        if events is not None:
+        for i, ev in enumerate(as_flights(events)):
             a.axvspan(
-                events.flick_start_s,
-                events.flick_end_s,
+                ev.flick_start_s,
+                ev.flick_end_s,
                 color="0.85",
                 zorder=0,
-                label="flick" if a is ax else None,
+                label="flick" if a is ax and i == 0 else None,
             )
-            if events.landing_s is not None:
+            if ev.landing_s is not None:
                 a.axvline(
-                    events.landing_s, color="tab:red", ls=":", lw=1.2, label="landing" if a is ax else None
+                    ev.landing_s,
+                    color="tab:red",
+                    ls=":",
+                    lw=1.2,
+                    label="landing" if a is ax and i == 0 else None,
                 )
         a.grid(alpha=0.3)
     ax.set_ylabel("angle (deg, ZYX, unwrapped)")

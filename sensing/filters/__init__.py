@@ -22,6 +22,7 @@ times (`sensing.filters.delay`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -68,14 +69,15 @@ def estimate(
     exp: Experiment | None = None,
     filter: str = DEFAULT_FILTER,
     rest: RestCalibration | None = None,
-    events: Events | None = None,
+    events: Events | Sequence[Events] | None = None,
     config: EkfConfig | None = None,
 ) -> Attitude:
     """The attitude at every sample of ``rec`` with the named filter.
 
     ``exp`` gives the sensor position (lever arm), range and output delay and the
     initial yaw (yaw is not observable from gravity); ``rest`` and ``events`` are
-    detected when not given (events: only used by ``ekf`` and ``ekf-rts``).
+    detected when not given (events: only used by ``ekf`` and ``ekf-rts``; a sequence of
+    them, possibly empty, for the flights of a session: `sensing.sessions.filter_inputs`).
     """
     if filter not in FILTERS:
         raise InputError(f"unknown filter {filter!r}; choose from {', '.join(FILTERS)}")
@@ -106,7 +108,7 @@ def _estimate(
     exp: Experiment | None,
     filter: str,
     rest: RestCalibration,
-    events: Events | None,
+    events: Events | Sequence[Events] | None,
     config: EkfConfig | None,
 ) -> Attitude:
     yaw = float(np.radians(exp.initial.yaw_deg)) if exp is not None else 0.0

@@ -33,6 +33,7 @@ The per-sample recursion is a compiled CasADi step under ``mapaccum``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -235,13 +236,43 @@ def lever_arm_corrected(
     return acc_g - lever / GRAVITY_MPS2
 
 
+def as_flights(events: Events | Sequence[Events] | None) -> tuple[Events, ...]:
+    """The flights of a recording: none, the one flip of a lab recording, or every trick of a session."""
+    if events is None:
+        return ()
+    return (events,) if isinstance(events, Events) else tuple(events)
+
+
+def flight_mask(time_s: np.ndarray, events: Events | Sequence[Events] | None) -> np.ndarray | None:
+    """True from each flight's start to its landing impact (None without flights)."""
+    flights = as_flights(events)
+    if not flights:
+        return None
+    mask = np.zeros(len(time_s), bool)
+    for ev in flights:
+        landing = ev.landing_s if ev.landing_s is not None else np.inf
+        mask |= (time_s >= ev.flight_start_s) & (time_s < landing)
+    return mask
+
+
+def accel_off_mask(
+    time_s: np.ndarray, events: Events | Sequence[Events] | None, settle_s: float
+) -> np.ndarray:
+    """True from each flick (or pop) start to ``settle_s`` after its landing: no gravity reference there."""
+    off = np.zeros(len(time_s), bool)
+    for ev in as_flights(events):
+        end = ev.landing_s + settle_s if ev.landing_s is not None else np.inf
+        off |= (time_s >= ev.flick_start_s) & (time_s < end)
+    return off
+
+
 def accel_gate(
     acc_c: np.ndarray,
     speed_dps: np.ndarray,
     cfg: EkfConfig,
     saturated: np.ndarray,
     time_s: np.ndarray,
-    events: Events | None,
+    events: Events | Sequence[Events] | None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(use, r_var)``: where the gravity direction is trusted, and its variance (rad^2)."""
     norm = np.linalg.norm(acc_c, axis=1)
@@ -256,9 +287,7 @@ def accel_gate(
     lo = np.maximum(idx - k, 0)
     hi = np.minimum(idx + k + 1, len(ok))
     ok = (bad[hi] - bad[lo]) == 0
-    if events is not None:
-        end = events.landing_s + cfg.settle_s if events.landing_s is not None else np.inf
-        ok &= ~((time_s >= events.flick_start_s) & (time_s < end))
+    ok &= ~accel_off_mask(time_s, events, cfg.settle_s)
     r_var = (cfg.acc_sigma_g + cfg.deviation_gain * dev) ** 2
     return ok, r_var
 
@@ -290,7 +319,7 @@ def inertial_lowpass(q: np.ndarray, a_frame: np.ndarray, tau_s: float, fs_hz: fl
 def ekf_attitude(
     rec: Recording,
     rest: RestCalibration | None = None,
-    events: Events | None = None,
+    events: Events | Sequence[Events] | None = None,
     config: EkfConfig | None = None,
     yaw_rad: float = 0.0,
     q0: np.ndarray | None = None,
@@ -299,17 +328,17 @@ def ekf_attitude(
 
     ``events`` (from `sensing.events.detect_events`) switches the accelerometer
     off from the flick start to ``settle_s`` after the landing; without them the
-    gate on ``|a|`` alone decides.
+    gate on ``|a|`` alone decides.  A sequence of events (the tricks of a session,
+    `sensing.sessions.trick_events`) switches it off around each flight; between
+    them the low-passed gravity reference of motion is used, with the flights'
+    samples bridged so that their 0 g does not leak into it.
     """
     cfg = config or EkfConfig()
     if rest is None:
         rest = calibrate_rest(rec)
     t = rec.time_s
     full_scale = gyro_full_scale_dps(Sensor(gyro_range_dps=cfg.gyro_range_dps))
-    flight = None
-    if events is not None:
-        landing = events.landing_s if events.landing_s is not None else np.inf
-        flight = (t >= events.flight_start_s) & (t < landing)
+    flight = flight_mask(t, events)
     gyro, refill = repair_saturation(
         t,
         rec.gyro_dps - rest.gyro_bias_dps,
@@ -359,12 +388,20 @@ def ekf_attitude(
     noise = (float(sig_g), float(np.radians(cfg.bias_walk_dps_per_sqrt_s)), cfg.innovation_chi2, cfg.reset_s)
     # the low-passed reference is for motion without free fall; in a flip recording (events
     # given) the flight's 0 g and the flick would leak into it, and rest/landing suffice
-    if cfg.inertial_lowpass_s is not None and events is None:
+    session = events is not None and not isinstance(events, Events)
+    if cfg.inertial_lowpass_s is not None and (events is None or session):
         # gyro only: the frame the accelerometer is low-passed in
         sd = ekf_kernel.run_strapdown(x0[0:4], np.hstack([u[:, 0:7], acc_c]), compiled=cfg.compiled)
-        a_low = inertial_lowpass(sd[:, 0:4], sd[:, 4:7], cfg.inertial_lowpass_s, rec.fs_hz)
+        a_frame = sd[:, 4:7]
+        off = accel_off_mask(t, events, cfg.settle_s)
+        if off.any() and (~off).sum() >= 2:
+            # the tricks' pop, flight and landing bridged by the gravity either side
+            a_frame = a_frame.copy()
+            for i in range(3):
+                a_frame[off, i] = np.interp(t[off], t[~off], a_frame[~off, i])
+        a_low = inertial_lowpass(sd[:, 0:4], a_frame, cfg.inertial_lowpass_s, rec.fs_hz)
         low_dev = np.abs(np.linalg.norm(a_low, axis=1) - 1.0)
-        loose = ~use & (low_dev < cfg.gate_g) & ~rec.acc_saturated.any(axis=1)
+        loose = ~use & (low_dev < cfg.gate_g) & ~rec.acc_saturated.any(axis=1) & ~off
         u[loose, 7:10] = a_low[loose] / np.linalg.norm(a_low[loose], axis=1, keepdims=True)
         u[loose, 10] = cfg.lowpass_sigma_g**2
         u[loose, 11] = 1.0

@@ -45,6 +45,8 @@ MERGE_S = 0.03
 IMPACT_G = 1.5
 #: with the gyro clipped: free flight if the specific force changes by less than this per sample, g
 SMOOTH_G = 0.1
+#: the free fall starts at most this long after the takeoff (the feet leave the board), s
+SCOOP_MAX_S = 0.3
 #: around each candidate flight this much is not riding (bias and tilt), s
 TRICK_MARGIN_S = 0.6
 #: riding samples for the tilt: rates below this, deg/s
@@ -67,6 +69,11 @@ def _merged_runs(mask: np.ndarray, time_s: np.ndarray, big: np.ndarray) -> list[
         else:
             out.append((a, b))
     return out
+
+
+def _span(time_s: np.ndarray, t0: float, t1: float) -> slice:
+    """The samples with ``t0 <= t < t1`` of sorted times, as a slice (no full-length mask)."""
+    return slice(int(np.searchsorted(time_s, t0)), int(np.searchsorted(time_s, t1)))
 
 
 def _interp(time_s: np.ndarray, values: np.ndarray, at: float) -> np.ndarray:
@@ -145,7 +152,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     ]
     riding = np.ones(n, bool)
     for a, b in cand:
-        riding &= ~((t > t[a] - TRICK_MARGIN_S) & (t < t[b - 1] + TRICK_MARGIN_S))
+        riding[_span(t, t[a] - TRICK_MARGIN_S, t[b - 1] + TRICK_MARGIN_S)] = False
     riding &= ~still
     bias = gyro_bias(t, gyro, still, riding)
     if bias.source == "riding":
@@ -215,10 +222,10 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         p = events.pop_time(t, np.degrees(w[:, 1]), a)
         if p is None:
             continue  # free fall without a pop: a drop, not a trick
-        pop_s, _ = p
-        takeoff = events.takeoff_time(t, normal, pop_s, a)
-        if takeoff is None:
-            continue  # nose up without a tail strike: not a pop
+        strike = events.tail_strike(t, normal, p[0], p[1], a)
+        if strike is None or t[a] - strike[1] > SCOOP_MAX_S:
+            continue  # nose up without a tail strike, or no free fall after it: not a pop
+        pop_s, takeoff = strike
         if tricks and pop_s < tricks[-1].landing_s:
             continue
         trick = _measure(
@@ -240,6 +247,41 @@ def flight_candidate_limit() -> float:
     return CANDIDATE_G
 
 
+def _close_roll(
+    seg_t: np.ndarray,
+    seg_w: np.ndarray,
+    clipped_x: np.ndarray,
+    tilt: np.ndarray,
+    pop_s: float,
+    landing_s: float,
+    g0: np.ndarray,
+    g1: np.ndarray,
+) -> np.ndarray:
+    """Clipped roll rates of a flight that landed level, raised until the roll from the pop to the
+    settled board agrees with gravity before and after (modulo whole turns).
+
+    A clipped sample is a lower bound of the rate; the gyro outside the clip and gravity either
+    side fix the rest: the missing roll is the part of a turn, in the spin's direction, that
+    closes the roll between the two gravity directions, spread evenly over the clipped samples."""
+    if not clipped_x.any():
+        return seg_w
+    t_end = landing_s + 0.5 * (SETTLE_S[0] + SETTLE_S[1])
+    ts, vs = _window(seg_t, seg_w @ tilt.T, pop_s, t_end)
+    _, ind = _window(seg_t, clipped_x[:, None].astype(float), pop_s, t_end)
+    rolled = float(np.sum(0.5 * (vs[1:, 0] + vs[:-1, 0]) * np.diff(ts)))
+    clip_s = float(np.sum(0.5 * (ind[1:, 0] + ind[:-1, 0]) * np.diff(ts)))
+    if clip_s <= 0:
+        return seg_w
+    expected = float(np.degrees(np.arctan2(g1[1], g1[2]) - np.arctan2(g0[1], g0[2])))
+    spin = np.sign(np.median(seg_w[clipped_x, 0]))
+    missing = spin * ((spin * (expected - rolled)) % 360.0)
+    if abs(missing) > 300.0:  # the rebuild overshot by a little rather than fell short by most of a turn
+        missing -= spin * 360.0
+    out = seg_w.copy()
+    out[clipped_x, 0] += missing / clip_s
+    return out
+
+
 def _measure(
     t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording
 ) -> Trick:
@@ -248,45 +290,46 @@ def _measure(
     notes: list[str] = []
     # rebuild saturated rates: torque-free physics in the free fall, splines elsewhere
     lo = int(np.searchsorted(t, pop_s - 0.05))
-    hi = min(int(np.searchsorted(t, landing_s + 0.05)) + 1, len(t))
+    hi = min(int(np.searchsorted(t, landing_s + SETTLE_S[1])) + 1, len(t))
     seg_t = t[lo:hi]
     seg_w = np.degrees(w[lo:hi])
     seg_sat = gsat[lo:hi]
     in_flight = np.zeros(hi - lo, bool)
     in_flight[max(a - lo, 0) : max(b - lo, 0)] = True
     n_sat = int(seg_sat[(seg_t >= pop_s) & (seg_t <= landing_s)].any(axis=1).sum())
+    before = _span(t, pop_s - 0.3, pop_s - 0.02)
+    g0 = (acc[before] @ tilt.T).mean(axis=0) if len(acc[before]) >= 2 else np.array([0.0, 0.0, 1.0])
+    settle = _span(t, landing_s + SETTLE_S[0], landing_s + SETTLE_S[1])
+    g1 = (acc[settle] @ tilt.T).mean(axis=0) if len(acc[settle]) >= 2 else None
+    landed = False
+    if g1 is not None:
+        up = np.clip(g1[2] / max(float(np.linalg.norm(g1)), 1e-9), -1.0, 1.0)
+        landed = bool(np.degrees(np.arccos(up)) < LANDED_DEG)
+    else:
+        notes.append("the recording ends before the board settles after the landing")
     if n_sat:
         seg_w, _ = repair_saturation(seg_t, seg_w, seg_sat, full_scale, in_flight, inertia)
-        notes.append(f"{n_sat} samples with the gyro at full scale, rebuilt from torque-free rotation")
+        notes.append(
+            f"{n_sat} samples with the gyro at full scale, rebuilt (torque-free rotation, level landing)"
+        )
+        if landed:
+            seg_w = _close_roll(seg_t, seg_w, seg_sat[:, 0] & in_flight, tilt, pop_s, landing_s, g0, g1)
     rates = seg_w @ tilt.T  # board frame, deg/s
     ts, vs = _window(seg_t, rates, pop_s, landing_s)
     roll = float(np.sum(0.5 * (vs[1:, 0] + vs[:-1, 0]) * np.diff(ts)))
     peak = tuple(float(v) for v in np.max(np.abs(vs), axis=0))
     # attitude from level (gravity before the pop) through the trick
-    before = (t > pop_s - 0.3) & (t < pop_s - 0.02)
-    g0 = (acc[before] @ tilt.T).mean(axis=0) if before.sum() >= 2 else np.array([0.0, 0.0, 1.0])
     r0, p0 = gravity_tilt(g0)
     quat = integrate_gyro(ts, np.radians(vs), euler_to_quat(float(r0), float(p0), 0.0))
     euler = quat_to_euler_unwrapped_deg(quat)
     d_roll, d_yaw = float(euler[-1, 0] - euler[0, 0]), float(euler[-1, 2] - euler[0, 2])
     flip, shove = turns(d_roll, d_yaw, exp.rider.stance)
     kind = classify(d_roll, d_yaw, exp.rider.stance)
-    # landed: after the impact gravity is back along the deck normal
-    settle = (t > landing_s + SETTLE_S[0]) & (t < landing_s + SETTLE_S[1])
-    landed = False
-    if settle.sum() >= 2:
-        g1 = (acc[settle] @ tilt.T).mean(axis=0)
-        landed = bool(
-            np.degrees(np.arccos(np.clip(g1[2] / max(np.linalg.norm(g1), 1e-9), -1, 1))) < LANDED_DEG
-        )
-    else:
-        notes.append("the recording ends before the board settles after the landing")
     for g0_, g1_ in quality.gaps_s:
         if g1_ > pop_s and g0_ < landing_s:
             notes.append(f"a gap in the time stamps inside the trick ({g0_:.3f}-{g1_:.3f} s)")
     raw_t = recording.time_s
-    rows = (raw_t >= pop_s) & (raw_t <= landing_s)
-    missing = int((rows & ~keep).sum())
+    missing = int((~keep[_span(raw_t, pop_s, landing_s)]).sum())
     if missing:
         notes.append(f"{missing} held or dropped rows inside the trick treated as missing")
     if (

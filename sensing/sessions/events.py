@@ -1,13 +1,14 @@
 """The events of one trick, from physics, between samples where the data allow.
 
-- Pop (`pop_time`): the tail strike starts a nose-up pitch rate (negative about
-  the board's y) that grows by hundreds of deg/s within a few samples; its
-  first steep samples, extrapolated linearly back to the rate before, give the
-  instant it started.
-- Takeoff (`takeoff_time`): the tail strike is a spike of the centre of mass's
-  specific force along the deck normal (the ground pushes the tail up); the
-  tail leaves the ground where the spike has fallen back, interpolated between
-  the samples either side of `TAKEOFF_LEVEL_G`.
+- Pop (`pop_time`, `tail_strike`): a pop turns the nose up (a pitch rate of
+  hundreds of deg/s, negative about the board's y) and strikes the tail on the
+  ground: a spike of the centre of mass's specific force along the deck normal.
+  The strike starts between the last sample below `POP_FORCE_G` and the first
+  above; within that interval, at the onset of the nose-up rate extrapolated
+  linearly back to the rate before (when the rate rises with the strike), else
+  where the spike crosses `POP_FORCE_G`.
+- Takeoff: the tail leaves the ground where the spike has fallen back,
+  interpolated between the samples either side of `TAKEOFF_LEVEL_G`.
 - Free fall and landing: from the free-flight mask (`sessions.flight`); the
   landing impact lies between the last free sample and the first that is not,
   taken at the midpoint.
@@ -18,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 #: a pop turns the nose up faster than this, deg/s
-POP_RATE_DPS = 150.0
+POP_RATE_DPS = 200.0
 #: the pop is looked for this long before the free fall, s
 POP_SEARCH_S = 0.4
 #: the steep part of the pop starts below this fraction of the peak nose-up rate
@@ -59,20 +60,41 @@ def pop_time(time_s: np.ndarray, pitch_dps: np.ndarray, before: int) -> tuple[fl
     return start, k_peak
 
 
-def takeoff_time(time_s: np.ndarray, normal_g: np.ndarray, pop_s: float, before: int) -> float | None:
-    """End of the tail strike's spike of the deck-normal specific force (g) after ``pop_s``."""
-    lo = int(np.searchsorted(time_s, pop_s))
-    hi = min(int(np.searchsorted(time_s, pop_s + POP_MAX_S)) + 1, before + 1, len(time_s))
+def tail_strike(
+    time_s: np.ndarray, normal_g: np.ndarray, onset_s: float, k_pitch: int, before: int
+) -> tuple[float, float] | None:
+    """``(pop_s, takeoff_s)`` of the tail strike's spike of the deck-normal specific force (g)
+    around the nose-up peak ``k_pitch`` and before the free fall at ``before``; ``onset_s`` the
+    nose-up rate's extrapolated onset.  None without a spike that ends within `POP_MAX_S`."""
+    lo = int(np.searchsorted(time_s, time_s[k_pitch] - POP_SEARCH_S / 2))
+    hi = min(int(np.searchsorted(time_s, time_s[k_pitch] + POP_MAX_S / 2)) + 1, before)
     if hi - lo < 2:
         return None
     k_peak = lo + int(np.argmax(normal_g[lo:hi]))
     if normal_g[k_peak] < POP_FORCE_G:
         return None
     k = k_peak
+    while k - 1 > lo and normal_g[k - 1] >= POP_FORCE_G:
+        k -= 1
+    t0, t1 = float(time_s[k - 1]), float(time_s[k])
+    if t0 <= onset_s <= t1:
+        pop_s = onset_s
+    else:
+        a, b = normal_g[k - 1], normal_g[k]
+        pop_s = t0 + float(np.clip((POP_FORCE_G - a) / (b - a), 0.0, 1.0)) * (t1 - t0) if b > a else t0
+    takeoff = _spike_end(
+        time_s, normal_g, k_peak, min(int(np.searchsorted(time_s, pop_s + POP_MAX_S)) + 1, before + 1)
+    )
+    return None if takeoff is None else (pop_s, takeoff)
+
+
+def _spike_end(time_s: np.ndarray, normal_g: np.ndarray, k_peak: int, hi: int) -> float | None:
+    """Where the spike peaking at ``k_peak`` falls below `TAKEOFF_LEVEL_G` (before sample ``hi``)."""
+    k = k_peak
     while k + 1 < hi and normal_g[k + 1] >= TAKEOFF_LEVEL_G:
         k += 1
-    if k + 1 >= len(time_s):
-        return None
+    if k + 1 >= hi:
+        return None  # not back down within POP_MAX_S: no tail strike, something else pushes
     a, b = normal_g[k], normal_g[k + 1]
     frac = np.clip((a - TAKEOFF_LEVEL_G) / (a - b), 0.0, 1.0) if a > b else 0.5
     return float(time_s[k] + frac * (time_s[k + 1] - time_s[k]))
