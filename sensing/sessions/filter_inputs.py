@@ -29,6 +29,7 @@ from kickflip.sensing.rest import RestCalibration, calibrate_rest
 from kickflip.sensing.sessions import detector, flight
 from kickflip.sensing.sessions.mounting import axes_matrix
 from kickflip.sensing.sessions.report import TrickReport
+from kickflip.sensing.sessions.still import still_mask
 
 #: a lab flip's flight is real when at least this share of its samples fall freely
 FREE_SHARE = 0.5
@@ -126,8 +127,8 @@ def filter_inputs(
                 ),
             )
     report = detector.find_tricks(rec, exp)
-    if rest is None:
-        rest = session_rest(rec, report)
+    if rest is None or not _still_at_start(rec, rest):
+        rest = session_rest(rec, report)  # a rest window that is riding would give a riding bias
     flights = trick_events(report)
     where = "rest at the start" if rest.n > 1 else f"gyro bias from {report.gyro_bias['from']}"
     if not flights:
@@ -141,6 +142,13 @@ def filter_inputs(
             + " s): the accelerometer is off from each pop to after its landing"
         ),
     )
+
+
+def _still_at_start(rec: Recording, rest: RestCalibration) -> bool:
+    """The lab rest window is still by the session's test too (not a calm start of riding)."""
+    n = min(rec.n, rest.end_index + int(rec.fs_hz))
+    still = still_mask(rec.time_s[:n], rec.acc_g[:n], rec.gyro_dps[:n])
+    return bool(still[: rest.end_index].mean() > 0.8)
 
 
 def not_one_flip(rec: Recording, exp: Experiment) -> str | None:
