@@ -43,8 +43,9 @@ MIN_FREE_FALL_S = 0.05
 #: free-fall runs closer than this, with nothing above `IMPACT_G` between, are one flight, s
 MERGE_S = 0.03
 IMPACT_G = 1.5
-#: with the gyro clipped: free flight if the specific force changes by less than this per sample, g
-SMOOTH_G = 0.1
+#: with the gyro clipped: free flight if the specific force strays from a line through its
+#: neighbours by less than this share of 1 + |f| (`flight.smooth_force`)
+SMOOTH_G = 0.02
 #: the free fall starts at most this long after the takeoff (the feet leave the board), s
 SCOOP_MAX_S = 0.3
 #: around each candidate flight this much is not riding (bias and tilt), s
@@ -147,7 +148,10 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     score = flight.free_fall_score(t, acc, lever)
     cand = [
         (a, b)
-        for a, b in runs((score < flight_candidate_limit()) & ~asat.any(axis=1))
+        for a, b in runs(
+            np.where(gsat.any(axis=1), flight.smooth_force(t, acc) < SMOOTH_G, score < CANDIDATE_G)
+            & ~asat.any(axis=1)
+        )
         if t[b - 1] - t[a] >= MIN_FREE_FALL_S
     ]
     riding = np.ones(n, bool)
@@ -201,7 +205,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     clipped = gsat.any(axis=1)
     free = np.where(
         clipped,
-        flight.smooth_force(acc) < SMOOTH_G,
+        flight.smooth_force(t, acc) < SMOOTH_G,
         flight.free_fall_force(t, w, acc, r) < FREE_FALL_G,
     )
     free &= ~asat.any(axis=1)
@@ -229,7 +233,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         if tricks and pop_s < tricks[-1].landing_s:
             continue
         trick = _measure(
-            t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff, a, b, quality, keep, recording
+            t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff, a, b, quality, keep, recording, r
         )
         tricks.append(trick)
     return replace(
@@ -241,10 +245,6 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         sensor_position_from=r_from,
         warnings=tuple(warnings),
     )
-
-
-def flight_candidate_limit() -> float:
-    return CANDIDATE_G
 
 
 def _close_roll(
@@ -283,7 +283,7 @@ def _close_roll(
 
 
 def _measure(
-    t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording
+    t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording, r
 ) -> Trick:
     """Roll, heading, kind and the rest of one trick (pop at ``pop_s``, free fall ``[a, b)``)."""
     landing_s = events.midpoint(t, b - 1)

@@ -7,8 +7,9 @@
   above; within that interval, at the onset of the nose-up rate extrapolated
   linearly back to the rate before (when the rate rises with the strike), else
   where the spike crosses `POP_FORCE_G`.
-- Takeoff: the tail leaves the ground where the spike has fallen back,
-  interpolated between the samples either side of `TAKEOFF_LEVEL_G`.
+- Takeoff: the tail leaves the ground where the spike has fallen back below
+  `TAKEOFF_LEVEL_G` for good; the falling edge through the samples either side,
+  extrapolated to 0 g (no push from the ground), gives the instant.
 - Free fall and landing: from the free-flight mask (`sessions.flight`); the
   landing impact lies between the last free sample and the first that is not,
   taken at the midpoint.
@@ -26,8 +27,13 @@ POP_SEARCH_S = 0.4
 POP_ONSET_FRACTION = 0.15
 #: the tail strike's specific force along the deck normal reaches at least this, g
 POP_FORCE_G = 2.5
-#: the tail has left the ground once the spike is back below this, g
+#: the tail has left the ground once the spike is back below this, g, for this long, s
 TAKEOFF_LEVEL_G = 1.0
+TAKEOFF_HOLD_S = 0.015
+#: ... after which it stays below this (the feet may press, the ground no longer pushes), g
+TAKEOFF_HOLD_G = 1.8
+#: the tail strike rises at least this far above the force before it, g
+STRIKE_RISE_G = 1.5
 #: the tail strike lasts at most this, s
 POP_MAX_S = 0.1
 
@@ -65,39 +71,54 @@ def tail_strike(
 ) -> tuple[float, float] | None:
     """``(pop_s, takeoff_s)`` of the tail strike's spike of the deck-normal specific force (g)
     around the nose-up peak ``k_pitch`` and before the free fall at ``before``; ``onset_s`` the
-    nose-up rate's extrapolated onset.  None without a spike that ends within `POP_MAX_S`."""
+    nose-up rate's extrapolated onset.  None without a spike that ends within `POP_MAX_S`.
+
+    The strike is a jump over the level before it (the board may already be lifting as it pivots
+    on its rear wheels): it starts where the force first rises `STRIKE_RISE_G`, or a fifth of the
+    jump, above that level; the tail has left the ground where the force falls below
+    `TAKEOFF_LEVEL_G` for good (for `TAKEOFF_HOLD_S`, or until the free fall)."""
     lo = int(np.searchsorted(time_s, time_s[k_pitch] - POP_SEARCH_S / 2))
     hi = min(int(np.searchsorted(time_s, time_s[k_pitch] + POP_MAX_S / 2)) + 1, before)
     if hi - lo < 2:
         return None
     k_peak = lo + int(np.argmax(normal_g[lo:hi]))
-    if normal_g[k_peak] < POP_FORCE_G:
+    peak = float(normal_g[k_peak])
+    pre = normal_g[
+        int(np.searchsorted(time_s, time_s[k_peak] - 0.06)) : int(
+            np.searchsorted(time_s, time_s[k_peak] - 0.015)
+        )
+    ]
+    base = float(np.median(pre)) if len(pre) else 1.0
+    if peak < POP_FORCE_G or peak - base < STRIKE_RISE_G:
         return None
+    level = base + max(STRIKE_RISE_G, 0.2 * (peak - base))
     k = k_peak
-    while k - 1 > lo and normal_g[k - 1] >= POP_FORCE_G:
+    while k - 1 > lo and normal_g[k - 1] >= level:
         k -= 1
     t0, t1 = float(time_s[k - 1]), float(time_s[k])
     if t0 <= onset_s <= t1:
         pop_s = onset_s
     else:
         a, b = normal_g[k - 1], normal_g[k]
-        pop_s = t0 + float(np.clip((POP_FORCE_G - a) / (b - a), 0.0, 1.0)) * (t1 - t0) if b > a else t0
-    takeoff = _spike_end(
-        time_s, normal_g, k_peak, min(int(np.searchsorted(time_s, pop_s + POP_MAX_S)) + 1, before + 1)
-    )
+        pop_s = t0 + float(np.clip((level - a) / (b - a), 0.0, 1.0)) * (t1 - t0) if b > a else t0
+    end = min(int(np.searchsorted(time_s, pop_s + POP_MAX_S)) + 1, before + 1, len(time_s))
+    takeoff = _spike_end(time_s, normal_g, k_peak, end, before)
     return None if takeoff is None else (pop_s, takeoff)
 
 
-def _spike_end(time_s: np.ndarray, normal_g: np.ndarray, k_peak: int, hi: int) -> float | None:
-    """Where the spike peaking at ``k_peak`` falls below `TAKEOFF_LEVEL_G` (before sample ``hi``)."""
-    k = k_peak
-    while k + 1 < hi and normal_g[k + 1] >= TAKEOFF_LEVEL_G:
-        k += 1
-    if k + 1 >= hi:
-        return None  # not back down within POP_MAX_S: no tail strike, something else pushes
-    a, b = normal_g[k], normal_g[k + 1]
-    frac = np.clip((a - TAKEOFF_LEVEL_G) / (a - b), 0.0, 1.0) if a > b else 0.5
-    return float(time_s[k] + frac * (time_s[k + 1] - time_s[k]))
+def _spike_end(time_s: np.ndarray, normal_g: np.ndarray, k_peak: int, hi: int, before: int) -> float | None:
+    """Where the spike peaking at ``k_peak`` falls below `TAKEOFF_LEVEL_G` and then stays below
+    `TAKEOFF_HOLD_G` for `TAKEOFF_HOLD_S` (or until the free fall at ``before``), crossing before
+    sample ``hi``."""
+    for k in range(k_peak, hi - 1):
+        if normal_g[k] >= TAKEOFF_LEVEL_G > normal_g[k + 1]:
+            stop = min(int(np.searchsorted(time_s, time_s[k + 1] + TAKEOFF_HOLD_S)), before)
+            if np.all(normal_g[k + 1 : max(stop, k + 2)] < TAKEOFF_HOLD_G):
+                # the falling edge, extrapolated to where the ground's push is gone (0 g)
+                a, b = normal_g[k], normal_g[k + 1]
+                dt = time_s[k + 1] - time_s[k]
+                return float(time_s[k] + min(a / (a - b), 1.0) * dt)
+    return None  # not back down within POP_MAX_S: no tail strike, something else pushes
 
 
 def midpoint(time_s: np.ndarray, k_last_free: int) -> float:

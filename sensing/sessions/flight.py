@@ -75,13 +75,21 @@ def free_fall_force(
     return out
 
 
-def smooth_force(acc_g: np.ndarray) -> np.ndarray:
-    """The smaller change of the specific force (g) to the previous or the next sample (N,):
-    small in torque-free flight, where the lever-arm terms change slowly."""
-    d = np.linalg.norm(np.diff(acc_g, axis=0), axis=1)
-    if len(d) == 0:
-        return np.full(len(acc_g), np.inf)
-    return np.minimum(np.concatenate([[d[0]], d]), np.concatenate([d, [d[-1]]]))
+def smooth_force(time_s: np.ndarray, acc_g: np.ndarray) -> np.ndarray:
+    """How far the specific force (g) strays from a straight line through its neighbours (N,),
+    relative to ``1 + |f|``: small in torque-free flight, where the lever-arm terms change slowly
+    and smoothly, whatever their size; large on the ground (vibration) and at impacts.  Each
+    sample takes the smallest of the three triples it belongs to (the flight's first and last
+    samples are judged with their neighbours inside the flight)."""
+    n = len(time_s)
+    if n < 3:
+        return np.full(n, np.inf)
+    t0, t1, t2 = time_s[:-2], time_s[1:-1], time_s[2:]
+    w = ((t1 - t0) / (t2 - t0))[:, None]
+    line = acc_g[:-2] + w * (acc_g[2:] - acc_g[:-2])
+    dev = np.linalg.norm(acc_g[1:-1] - line, axis=1) / (1.0 + np.linalg.norm(acc_g[1:-1], axis=1))
+    centred = np.concatenate([[np.inf], dev, [np.inf]])
+    return np.minimum(np.minimum(centred, np.roll(centred, 1)), np.roll(centred, -1))
 
 
 def lever_matrices(omega_rps: np.ndarray, omega_dot: np.ndarray) -> np.ndarray:
