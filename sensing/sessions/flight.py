@@ -29,8 +29,9 @@ from kickflip.dynamics.model import GRAVITY_MPS2
 
 #: sliding window of the free-fall score, s (at least 3 samples)
 SCORE_WINDOW_S = 0.04
-#: ridge of the window's fit: an ``r`` of this length costs as much as 1 g of misfit, m
-RIDGE_LENGTH_M = 0.5
+#: ridge of the window's fit: an ``r`` of this length costs as much as 1 g of misfit, m (a board is
+#: shorter: the ridge only keeps windows without rotation from fitting gravity)
+RIDGE_LENGTH_M = 2.0
 #: weights of `sensor_position`: flight samples, scoop samples (g)
 FLIGHT_SIGMA_G = 0.03
 SCOOP_SIGMA_G = 0.5
