@@ -171,13 +171,14 @@ def _obstacles(
     for _ in range(n_bumps):
         t = free_time()
         if t is not None:
-            bumps.append(Bump(t, rng.uniform(0.002, 0.012), rng.uniform(0.006, 0.03)))
+            # the wheels' urethane and the bushings spread a crack over tens of milliseconds
+            bumps.append(Bump(t, rng.uniform(0.001, 0.005), rng.uniform(0.025, 0.08)))
     curbs = []
     for _ in range(n_curbs):
         t = free_time()
         if t is not None:
             curbs.append(
-                CurbDrop(t, rng.uniform(0.04, 0.16), rng.uniform(0.05, 0.3), rng.uniform(0.012, 0.03))
+                CurbDrop(t, rng.uniform(0.04, 0.16), rng.uniform(0.05, 0.3), rng.uniform(0.025, 0.05))
             )
     return tuple(bumps), tuple(curbs)
 

@@ -142,6 +142,7 @@ class TrickPlan:
     level_wn_rps: float
     level_zeta: float
     level_x_m: float
+    foot_max_N: float
     back_x_m: float
     flick_start_s: float
     flick_duration_s: float
@@ -212,11 +213,12 @@ def draw_plan(kind: str, stance: str, pop_s: float, rng: np.random.Generator) ->
         ring_decay_s=rng.uniform(0.004, 0.012),
         yaw_rate_takeoff_rps=yaw_rate,
         roll_rate_takeoff_rps=rng.normal(0.0, 0.4),
-        pop_impact_s=rng.uniform(0.005, 0.010),
-        pop_impact_share=rng.uniform(0.25, 0.5),
+        pop_impact_s=rng.uniform(0.006, 0.012),
+        pop_impact_share=rng.uniform(0.15, 0.35),
         takeoff_speed_mps=GRAVITY_MPS2 * airtime / 2.0,
-        level_wn_rps=rng.uniform(25.0, 40.0),
-        level_zeta=rng.uniform(0.7, 1.0),
+        level_wn_rps=rng.uniform(18.0, 30.0),
+        level_zeta=rng.uniform(0.9, 1.4),
+        foot_max_N=rng.uniform(150.0, 300.0),
         level_x_m=rng.uniform(0.12, 0.25),
         back_x_m=-rng.uniform(0.28, 0.34),
         flick_start_s=flick_start,
@@ -306,7 +308,9 @@ class _Feet:
         iy = b.inertia_kgm2[1]
         kp = iy * p.level_wn_rps**2
         kd = 2.0 * p.level_zeta * p.level_wn_rps * iy
-        tau_y = env * (kp * (nose_up - self.elev_ref_rad) - kd * omega[1])
+        tau_y = kp * (nose_up - self.elev_ref_rad) - kd * omega[1]
+        tau_max = p.foot_max_N * p.level_x_m
+        tau_y = env * tau_max * math.tanh(tau_y / tau_max)  # a foot pushes with a bounded force
         f_level = -abs(tau_y) / (p.level_x_m if tau_y > 0 else -p.back_x_m)
         s = (t - p.flick_start_s) / p.flick_duration_s
         f_flick = self.flick_N * math.sin(math.pi * s) if 0.0 < s < 1.0 else 0.0
@@ -343,6 +347,7 @@ class _Feet:
 
 
 FEET_RAMP_S = 0.008
+LANDING_TOLERANCE_RAD = 0.2
 
 
 def _rhs(feet: _Feet):
@@ -371,11 +376,11 @@ class Flight:
     plan: TrickPlan
     board: StreetBoardTruth
     feet: _Feet
-    segments: tuple  # ((t0, t1, OdeSolution), ...)
+    segments: tuple  # ((t0, t1, OdeSolution, y_end), ...)
 
     def _y(self, t: np.ndarray) -> np.ndarray:
         out = np.empty((t.size, 7))
-        for k, (t0, t1, sol) in enumerate(self.segments):
+        for k, (t0, t1, sol, _) in enumerate(self.segments):
             last = k == len(self.segments) - 1
             m = (t >= t0) & ((t < t1) | last)
             if k == 0:
@@ -402,8 +407,11 @@ class Flight:
         return Rotation.from_quat(quat), omega, domega, force / self.board.mass_kg
 
 
-def _integrate(feet: _Feet, quat0: np.ndarray, omega0: np.ndarray, t1: float, rtol: float) -> list:
-    """Integrate segment by segment (split where the feet's wrench has kinks) up to ``t1``."""
+def _integrate(
+    feet: _Feet, quat0: np.ndarray, omega0: np.ndarray, t1: float, rtol: float, dense: bool = True
+) -> list:
+    """Integrate segment by segment (split where the feet's wrench has kinks) up to ``t1``; returns
+    ``[(t0, t1, OdeSolution or None, y_end), ...]``."""
     fun = _rhs(feet)
     y = np.concatenate([quat0, omega0])
     t0 = feet.plan.takeoff_s
@@ -411,10 +419,10 @@ def _integrate(feet: _Feet, quat0: np.ndarray, omega0: np.ndarray, t1: float, rt
     for t_end in [*feet.breakpoints(), t1]:
         if t_end <= t0:
             continue
-        sol = solve_ivp(fun, (t0, t_end), y, method="DOP853", rtol=rtol, atol=rtol * 1e-2, dense_output=True)
-        segments.append((t0, t_end, sol.sol))
-        y = sol.y[:, -1]
+        sol = solve_ivp(fun, (t0, t_end), y, method="DOP853", rtol=rtol, atol=rtol * 1e-2, dense_output=dense)
+        y = sol.y[:, -1].copy()
         y[:4] /= np.linalg.norm(y[:4])
+        segments.append((t0, t_end, sol.sol, y))
         t0 = t_end
     return segments
 
@@ -443,13 +451,14 @@ def solve_flight(
         return _Feet(plan, board, float(u[0]), float(u[1]) * 10.0, float(u[2]))
 
     def residual(u: np.ndarray) -> np.ndarray:
-        segs = _integrate(feet_of(u), quat0, omega0, plan.landing_s, 1e-8)
-        q_end = segs[-1][2](plan.landing_s)[:4]
-        return (target.inv() * Rotation.from_quat(q_end / np.linalg.norm(q_end))).as_rotvec()
+        segs = _integrate(feet_of(u), quat0, omega0, plan.landing_s, 1e-7, dense=False)
+        return (target.inv() * Rotation.from_quat(segs[-1][3][:4])).as_rotvec()
 
     u0 = np.array([0.3, flick0 / 10.0 if plan.flips else 0.0, scoop0])
-    fit = root(residual, u0, method="hybr", options={"xtol": 1e-9})
-    if np.linalg.norm(fit.fun) > 1e-5:
+    fit = root(residual, u0, method="hybr", options={"xtol": 1e-6, "maxfev": 60})
+    # the truth is measured on the simulated motion, not taken from the targets: a landing within
+    # LANDING_TOLERANCE_RAD of the drawn attitude is a rider's imperfect landing
+    if not np.linalg.norm(fit.fun) < LANDING_TOLERANCE_RAD:
         raise TrickRejected(f"shooting failed ({np.linalg.norm(fit.fun):.2e} rad)")
     feet = feet_of(fit.x)
     flight = Flight(plan, board, feet, tuple(_integrate(feet, quat0, omega0, plan.landing_s + 1e-3, 1e-10)))
@@ -552,16 +561,20 @@ def _landing_phase(plan: TrickPlan, flight: Flight, base: RideBase, t: np.ndarra
     b = base.at(t)
     rot_land, omega_land, _, _ = flight.state(np.array([plan.landing_s]))
     ride = euler_to_rot(b.angles[0], b.angles[1], b.angles[2] + yaw_offset)
-    extrap = rot_land * Rotation.from_rotvec(np.outer(t - plan.landing_s, omega_land[0]))
-    err = (ride.inv() * extrap).as_rotvec()
+    # the board's attitude relative to riding: the flight's at the impact, still turning at the
+    # flight's rate, which the impact and the feet take out within a few milliseconds
+    e0 = (ride[0].inv() * rot_land[0]).as_rotvec()
+    w_rel = _inverse_right_jacobian(e0) @ omega_land[0]
+    decay = plan.settle_roll_yaw_s
+    tau = t - plan.landing_s
+    err = e0 + np.outer(decay * (1.0 - np.exp(-tau / decay)), w_rel)
     s2 = (t - plan.landing_s) / (plan.second_truck_s - plan.landing_s)
     w_pitch = np.clip(1.0 - s2**2, 0.0, 1.0)
-    n_k = max(3, int(round(plan.impact2_s / LOCAL_DT_S)))
+    n_k = max(3, int(round(min(plan.impact2_s, plan.second_truck_s - plan.landing_s) / 3.0 / LOCAL_DT_S)))
     kernel = np.hanning(n_k + 2)[1:-1]
     kernel /= kernel.sum()
     padded = np.concatenate([np.full(n_k, 1.0), w_pitch, np.full(n_k, 0.0)])
     w_pitch = np.convolve(padded, kernel, mode="same")[n_k:-n_k]
-    w_pitch[0] = 1.0
     w_ry = 1.0 - smoothstep((t - plan.landing_s) / plan.settle_roll_yaw_s)
     rot = ride * Rotation.from_rotvec(err * np.stack([w_ry, w_pitch, w_ry], axis=1))
     omega = body_rates_from_attitude(rot, LOCAL_DT_S)
@@ -583,7 +596,18 @@ def _landing_phase(plan: TrickPlan, flight: Flight, base: RideBase, t: np.ndarra
     )
     ramp = smoothstep((t - plan.landing_s) / (plan.settle_s - plan.landing_s))
     f_world = b.accel_world * ramp[:, None] + G_UP + np.outer(az, [0.0, 0.0, 1.0])
-    return rot, omega, rot.inv().apply(f_world)
+    return rot, omega, rot.inv().apply(f_world), ("front" if e0[1] > 0 else "rear")
+
+
+def _inverse_right_jacobian(e: np.ndarray) -> np.ndarray:
+    """``J_r(e)^-1``: the rate of the rotation vector ``e`` of ``R = R0 Exp(e)`` is
+    ``J_r(e)^-1 omega_body`` (for a fixed ``R0``)."""
+    th = float(np.linalg.norm(e))
+    k = np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]])
+    if th < 1e-6:
+        return np.eye(3) + 0.5 * k
+    c = 1.0 / th**2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    return np.eye(3) + 0.5 * k + c * (k @ k)
 
 
 def simulate_trick(plan: TrickPlan, board: StreetBoardTruth, base: RideBase) -> TrickPiece:
@@ -602,7 +626,7 @@ def simulate_trick(plan: TrickPlan, board: StreetBoardTruth, base: RideBase) -> 
     base_land = base.at(np.array([plan.landing_s]))
     yaw_offset = float(heading_rad(rot_land)[0] - base_land.angles[2][0])
     yaw_offset = math.remainder(yaw_offset, 2.0 * math.pi)
-    rot_l, omega_l, f_l = _landing_phase(plan, flight, base, t_land, yaw_offset)
+    rot_l, omega_l, f_l, first_truck = _landing_phase(plan, flight, base, t_land, yaw_offset)
     t = np.concatenate([t_ground, t_air, t_land])
     rot = Rotation.concatenate([rot_g, rot_a, rot_l])
     omega = np.concatenate([omega_g, omega_a, omega_l])
@@ -610,11 +634,11 @@ def simulate_trick(plan: TrickPlan, board: StreetBoardTruth, base: RideBase) -> 
     domega = np.gradient(omega, t, axis=0)
     air = (t > plan.takeoff_s) & (t < plan.landing_s)
     domega[air] = domega_a
-    truth = _truth_entry(plan, t, rot, omega)
+    truth = _truth_entry(plan, t, rot, omega, first_truck)
     return TrickPiece(plan, t, rot, omega, domega, f_body, yaw_offset, truth, flight)
 
 
-def _truth_entry(plan: TrickPlan, t: np.ndarray, rot: Rotation, omega: np.ndarray) -> dict:
+def _truth_entry(plan: TrickPlan, t: np.ndarray, rot: Rotation, omega: np.ndarray, first_truck: str) -> dict:
     def roll_integral(t1: float) -> float:
         m = (t >= plan.pop_s) & (t <= t1)
         return math.degrees(float(np.trapezoid(omega[m, 0], t[m])))
@@ -637,7 +661,7 @@ def _truth_entry(plan: TrickPlan, t: np.ndarray, rot: Rotation, omega: np.ndarra
         "roll_settled_deg": round(roll_integral(plan.settle_s), 4),
         "yaw_settled_deg": round(math.degrees(heading_at(plan.settle_s) - heading_at(plan.pop_s)), 4),
         "second_truck_s": round(plan.second_truck_s, 6),
-        "first_truck": "rear" if plan.rear_first else "front",
+        "first_truck": first_truck,
         "settle_s": round(plan.settle_s, 6),
         "deck_flips": deck_flips(rot[np.flatnonzero(span)]),
         "landed": True,
