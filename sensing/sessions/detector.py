@@ -43,6 +43,8 @@ MIN_FREE_FALL_S = 0.05
 #: free-fall runs closer than this, with nothing above `IMPACT_G` between, are one flight, s
 MERGE_S = 0.03
 IMPACT_G = 1.5
+#: ... or closer than this with the specific force smooth throughout, s
+BRIDGE_S = 0.3
 #: with the gyro clipped: free flight if the specific force strays from a line through its
 #: neighbours by less than this share of 1 + |f| (`flight.smooth_force`)
 SMOOTH_G = 0.02
@@ -62,10 +64,17 @@ def session_experiment() -> Experiment:
     return Experiment(board=STREET_BOARD, source="<street defaults>")
 
 
-def _merged_runs(mask: np.ndarray, time_s: np.ndarray, big: np.ndarray) -> list[tuple[int, int]]:
+def _merged_runs(
+    mask: np.ndarray, time_s: np.ndarray, big: np.ndarray, smooth: np.ndarray
+) -> list[tuple[int, int]]:
+    """Free-fall runs, joined across short breaks without an impact, and across longer breaks
+    (up to `BRIDGE_S`) where the specific force stays smooth (a fast tumble, sparsely sampled,
+    spoils the lever-arm terms but not the smoothness; an impact spoils both)."""
     out: list[tuple[int, int]] = []
     for a, b in runs(mask):
-        if out and time_s[a] - time_s[out[-1][1] - 1] <= MERGE_S and not big[out[-1][1] : a].any():
+        gap = time_s[a] - time_s[out[-1][1] - 1] if out else np.inf
+        between = slice(out[-1][1], a) if out else slice(0, 0)
+        if (gap <= MERGE_S and not big[between].any()) or (gap <= BRIDGE_S and smooth[between].all()):
             out[-1] = (out[-1][0], b)
         else:
             out.append((a, b))
@@ -203,15 +212,16 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     # a clipped gyro spoils the lever-arm terms: there, torque-free flight shows as a specific
     # force that changes slowly (no ground contact, no impact)
     clipped = gsat.any(axis=1)
+    smooth = flight.smooth_force(t, acc)
     free = np.where(
         clipped,
-        flight.smooth_force(t, acc) < SMOOTH_G,
+        smooth < SMOOTH_G,
         flight.free_fall_force(t, w, acc, r) < FREE_FALL_G,
     )
     free &= ~asat.any(axis=1)
     flights = [
         (a, b)
-        for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped)
+        for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped, smooth < SMOOTH_G)
         if t[b - 1] - t[a] >= MIN_FREE_FALL_S
     ]
     normal = fc @ tilt[2]  # deck-normal component, board frame
