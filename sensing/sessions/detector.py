@@ -167,6 +167,10 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     for a, b in cand:
         riding[_span(t, t[a] - TRICK_MARGIN_S, t[b - 1] + TRICK_MARGIN_S)] = False
     riding &= ~still
+    if riding.sum() < 10:  # a short recording: all but the candidate flights themselves
+        riding = ~still
+        for a, b in cand:
+            riding[a:b] = False
     bias = gyro_bias(t, gyro, still, riding)
     if bias.source == "riding":
         warnings.append(

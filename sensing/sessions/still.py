@@ -25,7 +25,7 @@ STILL_ACC_STD_G = 0.02
 #: still: mean specific force within this of 1 g
 STILL_GRAVITY_TOLERANCE_G = 0.05
 #: shortest still stretch used, s
-MIN_STILL_S = 0.3
+MIN_STILL_S = 0.2
 
 
 @dataclass(frozen=True)
