@@ -15,12 +15,11 @@ import tempfile
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
-from kickflip.dynamics.effects import EFFECTS, LAYOUT, effect_param_names
+from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.model import ONE_SIDED_EPS, Model, get_model
 
 #: default largest integration step, s.  Chosen for an integration error well below the MPU6050's
@@ -139,22 +138,14 @@ def _maybe_compile(fn: ca.Function, compiled: bool) -> ca.Function:
         return fn
 
 
-#: positions in theta of every effect parameter (neutral = effect off)
-_EFFECT_INDEX = np.array(LAYOUT.indices(effect_param_names(EFFECTS)), int)
-
-
 def effects_neutral(thetas: np.ndarray) -> bool:
     """True when every effect parameter of every row of ``thetas`` is at its neutral default."""
     th = np.atleast_2d(np.asarray(thetas, float))
-    return bool(
-        np.array_equal(
-            th[:, _EFFECT_INDEX],
-            np.broadcast_to(LAYOUT.default[_EFFECT_INDEX], (len(th), len(_EFFECT_INDEX))),
-        )
-    )
+    idx = LAYOUT.effect_index
+    return bool(np.array_equal(th[:, idx], np.broadcast_to(LAYOUT.default[idx], (len(th), len(idx)))))
 
 
-@lru_cache(maxsize=4)
+@registry_cache(maxsize=4)
 def neutral_step(model_name: str) -> ca.Function:
     """The model's RK4 ``step`` with every effect parameter fixed at its neutral value.
 
@@ -168,7 +159,7 @@ def neutral_step(model_name: str) -> ca.Function:
     args = step.sx_in()
     theta = args[6]
     fixed = ca.SX(theta)
-    for k in _EFFECT_INDEX:
+    for k in LAYOUT.effect_index:
         fixed[int(k)] = float(LAYOUT.default[k])
     out = step(*args[:6], fixed)
     name = step.name() + "_neutral"
@@ -178,7 +169,7 @@ def neutral_step(model_name: str) -> ca.Function:
         return ca.Function(name, args, [out], step.name_in(), step.name_out())
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def trajectory_function(
     model_name: str,
     steps: int,
@@ -213,7 +204,7 @@ def trajectory_function(
     return _maybe_compile(fn, compiled)
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def batch_function(
     model_name: str,
     steps: int,
@@ -258,7 +249,7 @@ def integrate(
 BATCH_WIDTH = 8
 
 
-@lru_cache(maxsize=16)
+@registry_cache(maxsize=16)
 def _wide_step(model_name: str, width: int, neutral_effects: bool, force_free: bool = False) -> ca.Function:
     """``width`` independent copies of the RK4 step in one Function:
     ``(x (nx x W), F0, Fm, F1 (1 x W), t0, h, theta (ntheta x W)) -> xn (nx x W)``.
@@ -300,7 +291,7 @@ def force_segments(forces: np.ndarray) -> tuple[tuple[bool, int], ...]:
     return tuple((bool(free[a]), int(n)) for a, n in zip(starts, lengths, strict=True))
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _wide_batch_function(
     model_name: str,
     segments: tuple[tuple[bool, int], ...],

@@ -15,6 +15,11 @@ integrator:
            ``gyroscopic_coupling`` gives it a gain) and body rates integrated
            as Euler-angle rates.
 
+The effect terms come from the registered effects (`kickflip.dynamics.effects`):
+each model loops over the effects that apply to it and adds their terms
+(inertia, torques, rate constraints, sensor stages); a model is built once per
+effect registry.
+
 The flick is a force of magnitude ``F`` (input, N) along the world-frame unit
 vector ``u`` (theta) at the body-frame point ``r`` (theta); body torque
 ``tau = r x (R^T F u)``.  Gravity acts at the centre of mass: no torque.
@@ -33,21 +38,17 @@ world acceleration of the centre of mass (for accelerometer synthesis).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
 import casadi as ca
 
-from kickflip.dynamics.effects import CONTACT_SWITCH_WIDTH_S, LAYOUT
+from kickflip.dynamics.effect import SENSOR_STAGES, DynamicsContext
+from kickflip.dynamics.effects import LAYOUT, registry, registry_cache
 from kickflip.dynamics.rotations import euler_to_quat
 
 GRAVITY_MPS2 = 9.80665
 MODEL_NAMES = ("rigid", "paper")
 #: one-sided limits at a step's ends: times t0 + eps h and t0 + h - eps h (as in step_forces)
 ONE_SIDED_EPS = 1e-7
-
-
-def _p(theta: ca.SX, name: str) -> ca.SX:
-    return theta[LAYOUT.index[name]]
 
 
 def quat_to_rotmat(q: ca.SX) -> ca.SX:
@@ -83,78 +84,48 @@ def euler_to_quat_sx(roll: ca.SX, pitch: ca.SX, yaw: ca.SX) -> ca.SX:
     )
 
 
-def rotvec_to_rotmat(v: ca.SX) -> ca.SX:
-    """Rotation matrix of a rotation vector (Rodrigues; smooth at zero)."""
-    th2 = ca.dot(v, v) + 1e-30
-    th = ca.sqrt(th2)
-    k = ca.skew(v)
-    a = ca.if_else(th > 1e-6, ca.sin(th) / th, 1 - th2 / 6)
-    b = ca.if_else(th > 1e-6, (1 - ca.cos(th)) / th2, 0.5 - th2 / 24)
-    return ca.SX.eye(3) + a * k + b * (k @ k)
-
-
-def _torques(R: ca.SX, omega: ca.SX, F: ca.SX, t: ca.SX, theta: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """External body torque, effective inertia and the world flick force."""
-    r = ca.vertcat(_p(theta, "point_x_m"), _p(theta, "point_y_m"), _p(theta, "point_z_m"))
-    u = ca.vertcat(_p(theta, "dir_x"), _p(theta, "dir_y"), _p(theta, "dir_z"))
-    f_world = F * u
-    f_body = R.T @ f_world
-    tau = ca.cross(r, f_body)
-
-    # rebound: decaying roll torque once the flick has ended
-    t_end = _p(theta, "flick_end_s")
-    amp = _p(theta, "rebound.torque_Nm")
-    decay = _p(theta, "rebound.decay_s")
-    tau_rebound = ca.if_else(t >= t_end, amp * ca.exp(-(t - t_end) / decay), 0)
-
-    # toe friction: tangential in the deck plane, perpendicular to the lever arm
-    mu = _p(theta, "toe_friction.mu")
-    arm = ca.sqrt(r[0] ** 2 + r[1] ** 2 + 1e-12)
-    tau_friction = mu * F * arm
-
-    # air drag, quadratic in the rate (smooth |w| for differentiability)
-    c = ca.vertcat(
-        _p(theta, "air_drag.cx_Nms2"), _p(theta, "air_drag.cy_Nms2"), _p(theta, "air_drag.cz_Nms2")
-    )
-    absw = ca.sqrt(omega**2 + 1e-8)
-    tau_drag = -c * omega * absw
-
-    tau = tau + ca.vertcat(tau_rebound, 0, tau_friction) + tau_drag
-    inertia = ca.vertcat(
-        _p(theta, "inertia_x_kgm2") * _p(theta, "inertia.scale_x"),
-        _p(theta, "inertia_y_kgm2") * _p(theta, "inertia.scale_y"),
-        _p(theta, "inertia_z_kgm2") * _p(theta, "inertia.scale_z"),
-    )
-    return tau, inertia, f_world
-
-
-def _contact_gate(t: ca.SX, theta: ca.SX) -> ca.SX:
-    """0 while the table edge holds pitch, 1 once the board has left it."""
-    release = _p(theta, "table_contact.release_s")
-    return 0.5 * (1 + ca.tanh((t - release) / CONTACT_SWITCH_WIDTH_S))
-
-
 def _omega_dot(
-    R: ca.SX, omega: ca.SX, F: ca.SX, t: ca.SX, theta: ca.SX, gyro_gain: ca.SX
+    R: ca.SX, omega: ca.SX, F: ca.SX, t: ca.SX, theta: ca.SX, model: str, gyroscopic: bool
 ) -> tuple[ca.SX, ca.SX]:
-    tau, inertia, f_world = _torques(R, omega, F, t, theta)
-    i_omega = inertia * omega
-    wdot = (tau - gyro_gain * ca.cross(omega, i_omega)) / inertia
-    gate = _contact_gate(t, theta)
-    wdot = ca.vertcat(wdot[0], gate * wdot[1], wdot[2])
-    a_com = f_world / _p(theta, "mass_kg") + ca.DM([0.0, 0.0, -GRAVITY_MPS2])
+    """Body angular acceleration and world acceleration of the centre of mass.
+
+    The flick torque ``r x (R^T F u)`` and, if ``gyroscopic``, the full ``omega x (I omega)`` term,
+    then the terms of every registered effect of ``model`` (`kickflip.dynamics.effect.Effect`):
+    effective inertia, extra torques, constraints on the rates, in registry order."""
+    th = LAYOUT.view(theta)
+    effects = registry().for_model(model)
+    r = th.vector("point_x_m", "point_y_m", "point_z_m")
+    u = th.vector("dir_x", "dir_y", "dir_z")
+    f_world = F * u
+    tau = ca.cross(r, R.T @ f_world)
+    inertia = th.vector("inertia_x_kgm2", "inertia_y_kgm2", "inertia_z_kgm2")
+    ctx = DynamicsContext(t, F, omega, R, r, f_world, inertia, th)
+    for e in effects:
+        inertia = e.inertia_kgm2(ctx, inertia)
+    ctx = ctx.with_inertia(inertia)
+    for e in effects:
+        term = e.torque_Nm(ctx)
+        if term is not None:
+            tau = tau + term
+    if gyroscopic:
+        tau = tau - ca.cross(omega, inertia * omega)
+    wdot = tau / inertia
+    for e in effects:
+        wdot = e.angular_accel(ctx, wdot)
+    a_com = f_world / th["mass_kg"] + ca.DM([0.0, 0.0, -GRAVITY_MPS2])
     return wdot, a_com
 
 
-def _gyro_reading(omega: ca.SX, theta: ca.SX) -> ca.SX:
-    scale = 1 + ca.vertcat(_p(theta, "gyro_scale.kx"), _p(theta, "gyro_scale.ky"), _p(theta, "gyro_scale.kz"))
-    rot = ca.vertcat(
-        _p(theta, "gyro_misalignment.rx_rad"),
-        _p(theta, "gyro_misalignment.ry_rad"),
-        _p(theta, "gyro_misalignment.rz_rad"),
-    )
-    # the sensor frame is the body frame rotated by rot: readings are R(rot)^T omega
-    return scale * (rotvec_to_rotmat(rot).T @ omega)
+def _gyro_reading(omega: ca.SX, theta: ca.SX, model: str) -> ca.SX:
+    """The rates as the gyro reads them: the sensor effects of ``model``, stage by stage."""
+    th = LAYOUT.view(theta)
+    sensors = [e for e in registry().for_model(model) if e.channel == "sensor"]
+    rates = omega
+    for stage in SENSOR_STAGES:
+        for e in sensors:
+            if e.sensor_stage == stage:
+                rates = e.gyro_reading(rates, th)
+    return rates
 
 
 @dataclass(frozen=True)
@@ -209,7 +180,7 @@ def _build_rigid() -> Model:
     theta = ca.SX.sym("theta", LAYOUT.size)
     q, omega, vel = x[0:4], x[4:7], x[10:13]
     R = quat_to_rotmat(q)
-    wdot, a_com = _omega_dot(R, omega, F, t, theta, gyro_gain=ca.SX(1.0))
+    wdot, a_com = _omega_dot(R, omega, F, t, theta, "rigid", gyroscopic=True)
     w, qx, qy, qz = q[0], q[1], q[2], q[3]
     p, qq, rr = omega[0], omega[1], omega[2]
     qdot = 0.5 * ca.vertcat(
@@ -219,13 +190,14 @@ def _build_rigid() -> Model:
         w * rr + qx * qq - qy * p,
     )
     xdot = ca.vertcat(qdot, wdot, vel, a_com)
+    rates = _gyro_reading(omega, theta, "rigid")
     ode = ca.Function("ode_rigid", [x, F, t, theta], [xdot], ["x", "F", "t", "theta"], ["xdot"])
     return Model(
         name="rigid",
         nx=13,
         ode=ode,
         step=_rk4(ode, 13, normalize_quat=True),
-        gyro=ca.Function("gyro", [x, theta], [_gyro_reading(omega, theta)], ["x", "theta"], ["rates"]),
+        gyro=ca.Function("gyro", [x, theta], [rates], ["x", "theta"], ["rates"]),
         quat=ca.Function("quat", [x], [q / ca.norm_2(q)], ["x"], ["q"]),
         accel=ca.Function(
             "accel", [x, F, t, theta], [wdot, a_com], ["x", "F", "t", "theta"], ["wdot", "a_com"]
@@ -240,17 +212,18 @@ def _build_paper() -> Model:
     theta = ca.SX.sym("theta", LAYOUT.size)
     ang, omega, vel = x[0:3], x[3:6], x[9:12]
     R = euler_to_rotmat(ang[0], ang[1], ang[2])
-    gain = _p(theta, "gyroscopic_coupling.gain")
-    wdot, a_com = _omega_dot(R, omega, F, t, theta, gyro_gain=gain)
+    # no gyroscopic term unless the effect gyroscopic_coupling gives it a gain
+    wdot, a_com = _omega_dot(R, omega, F, t, theta, "paper", gyroscopic=False)
     # the paper's kinematics: body rates integrated as Euler-angle rates
     xdot = ca.vertcat(omega, wdot, vel, a_com)
+    rates = _gyro_reading(omega, theta, "paper")
     ode = ca.Function("ode_paper", [x, F, t, theta], [xdot], ["x", "F", "t", "theta"], ["xdot"])
     return Model(
         name="paper",
         nx=12,
         ode=ode,
         step=_rk4(ode, 12, normalize_quat=False),
-        gyro=ca.Function("gyro", [x, theta], [_gyro_reading(omega, theta)], ["x", "theta"], ["rates"]),
+        gyro=ca.Function("gyro", [x, theta], [rates], ["x", "theta"], ["rates"]),
         quat=ca.Function("quat", [x], [euler_to_quat_sx(ang[0], ang[1], ang[2])], ["x"], ["q"]),
         accel=ca.Function(
             "accel", [x, F, t, theta], [wdot, a_com], ["x", "F", "t", "theta"], ["wdot", "a_com"]
@@ -259,9 +232,9 @@ def _build_paper() -> Model:
     )
 
 
-@cache
+@registry_cache(maxsize=8)
 def get_model(name: str) -> Model:
-    """The model ``rigid`` or ``paper``, built once per process."""
+    """The model ``rigid`` or ``paper``, built once per process and effect registry."""
     if name == "rigid":
         return _build_rigid()
     if name == "paper":

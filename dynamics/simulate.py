@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kickflip.dynamics.effects import LAYOUT, parse_effects, typical_values
+from kickflip.dynamics.effects import LAYOUT, parse_effects, registry, typical_values
 from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.integrators import (
     DEFAULT_MAX_STEP_S,
@@ -88,9 +88,9 @@ def initial_state(experiment: Experiment, model: str) -> list[float]:
 
 
 def flick_force(experiment: Experiment, theta: np.ndarray | None = None) -> tuple[ForceFn, list[float]]:
-    """The experiment's rectangular pulse (delayed by ``force_lag`` if on) and its edges."""
+    """The experiment's rectangular pulse (delayed by the input effects of ``theta``) and its edges."""
     f = experiment.flick
-    lag = 0.0 if theta is None else float(theta[LAYOUT.index["force_lag.lag_s"]])
+    lag = 0.0 if theta is None else float(registry().input_delay_s(np.asarray(theta, float)))
     start = f.start_s + lag
     return pulse_force(f.force_N, start, f.duration_s), [start, start + f.duration_s]
 

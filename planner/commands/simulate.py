@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from kickflip.dynamics.effects import LAYOUT, parse_effects
+from kickflip.dynamics.effects import EFFECTS, LAYOUT, parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.simulate import simulate
 from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         trajs = [tr]
         if args.compare:
             other = "paper" if args.model == "rigid" else "rigid"
-            other_effects = parse_effects([e for e in effects if e != "gyroscopic_coupling"], other)
+            other_effects = parse_effects([e for e in effects if other in EFFECTS[e].models], other)
             trajs.append(simulate(exp, other, other_effects, values, t_end_s=args.t_end, fs_hz=args.fs))
         fig = trajectory_figure(
             trajs,

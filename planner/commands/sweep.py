@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 
-from kickflip.dynamics.effects import parse_effects, typical_values
+from kickflip.dynamics.effects import EFFECTS, parse_effects, typical_values
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.commands.common import experiment_for, positive_float, require_file
 from kickflip.planner.output import save_figure, write_json, write_text
@@ -58,7 +58,7 @@ def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
     for m in models:
         values: dict[str, float] = {}
         requested = parse_effects(args.effects, "paper") if args.effects else ()
-        for e in parse_effects([e for e in requested if e != "gyroscopic_coupling" or m == "paper"], m):
+        for e in parse_effects([e for e in requested if m in EFFECTS[e].models], m):
             values.update(typical_values(e, exp.flick.end_s))
         if args.calibration:
             values.update(load_calibration(args.calibration, m, exp.flick.start_s))

@@ -39,24 +39,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from kickflip.dynamics.effects import EFFECTS, effect_param_names
+from kickflip.dynamics.effects import EFFECTS, effect_param_names, registry
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
 from kickflip.planner.diagnosis.confounding import separating_measurement
 from kickflip.planner.diagnosis.phases import PhaseMisfit, phase_misfit
 from kickflip.planner.diagnosis.scoring import FitStats, SelectionRule, fit_stats, rivalry, score
 
-#: candidates against each baseline (spec section 5); the paper model also lacks the gyroscopic term
+#: the library's candidates against each baseline (spec section 5); the paper model also lacks the
+#: gyroscopic term
 RIGID_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "rigid" in e.models)
 PAPER_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "paper" in e.models)
 
 
 def candidates_for(baseline: str) -> tuple[str, ...]:
-    if baseline == "rigid":
-        return RIGID_CANDIDATES
-    if baseline == "paper":
-        return PAPER_CANDIDATES
-    raise InputError(f"unknown baseline {baseline!r}; choose rigid or paper")
+    """Every registered effect that applies to the baseline model, in registry order."""
+    if baseline not in ("rigid", "paper"):
+        raise InputError(f"unknown baseline {baseline!r}; choose rigid or paper")
+    return tuple(e.name for e in registry().for_model(baseline))
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ shape of a 25-45 ms flick between samples is unknown.  The fit therefore
 treats the force's magnitude and its timing within about one sample period as
 nuisance parameters of the base model (never effects):
 
-* with a ``force_N`` column: ``F(t) = force.scale * record(t - force.shift_s - force_lag.lag_s)``,
+* with a ``force_N`` column: ``F(t) = force.scale * record(t - force.shift_s - lag)``, ``lag``
+  the delay of the input effects (``force_lag``),
   the record interpolated piecewise linearly; ``force.shift_s`` is bounded by
   one median sample period (a larger shift is the effect ``force_lag``);
 * without one: the experiment's rectangular pulse from the flick start to
@@ -27,8 +28,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-
-from kickflip.dynamics.effects import LAYOUT
 
 #: width over which the force record's corners are rounded, s (see `ForceModel._record_at`)
 SMOOTHING_S = 1.0e-3
@@ -201,7 +200,3 @@ def pulse_force_model(force_N: float, start_s: float, duration_s: float) -> Forc
     the pulse edges then never move across integration points, so the cost stays smooth)."""
     nu = (Nuisance("pulse.force_N", "N", force_N, 0.05 * force_N, 20 * force_N, force_N, "pulse magnitude"),)
     return ForceModel(None, None, nu, start_s + duration_s, start_s)
-
-
-#: LAYOUT index of the force lag (an input effect applied to the force, outside the ODE)
-LAG_INDEX = LAYOUT.index["force_lag.lag_s"]

@@ -42,7 +42,14 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT, effect_param_names, parse_effects, typical_values
+from kickflip.dynamics.effects import (
+    BASE_PARAMS,
+    EFFECTS,
+    LAYOUT,
+    effect_param_names,
+    parse_effects,
+    registry,
+)
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.model import get_model
@@ -50,9 +57,8 @@ from kickflip.dynamics.rotations import quat_from_rotvec, quat_multiply
 from kickflip.dynamics.simulate import initial_state, theta_for
 from kickflip.planner.fit.covariance import gauss_newton_covariance
 from kickflip.planner.fit.data import FitData, prepare
-from kickflip.planner.fit.force import LAG_INDEX
 from kickflip.planner.fit.result import FitResult
-from kickflip.planner.fit.shooting import THETA_COLUMNS, Z_SIZE, compiled_interval_jacobian
+from kickflip.planner.fit.shooting import compiled_interval_jacobian, theta_columns, z_size
 
 BASE_SIZE = len(BASE_PARAMS)
 #: extra random starts when no start converged
@@ -144,9 +150,8 @@ class FitSession:
         self._max_step = max_step_s
         #: times are bounded by the recording: the board leaves the table between the flick start
         #: and the end of the fit window (outside it the switch has no effect on the data)
-        self._window_bounds = {
-            "table_contact.release_s": (float(self.data.node_time_s[0]), float(self.data.node_time_s[-1]))
-        }
+        window = (float(self.data.node_time_s[0]), float(self.data.node_time_s[-1]))
+        self._window_bounds = {p.name: window for p in LAYOUT.params if p.within_fit_window}
         self._build()
         self._base: FitResult | None = None
         self._base_w: np.ndarray | None = None
@@ -215,12 +220,12 @@ class FitSession:
         cost_ss = ca.sumsqr(resid_ss)
         self._cost_batch = ca.Function("fit_cost", [zth, znu], [cost_ss]).map(SCAN_POINTS, "serial")
         # the explicit constraint Jacobian (`planner.fit.shooting`): the compiled interval function
-        # and the sensitivities of its inputs to z (rows padded to Z_SIZE)
+        # and the sensitivities of its inputs to z (rows padded to `z_size`)
         self._interval_jac = compiled_interval_jacobian(m.name, nsub)
         if self._interval_jac is not None:
             u_all = ca.vertcat(forces, t0_row, h_row)
-            th_cols = ca.vertcat(*[theta_used[i] for i in THETA_COLUMNS])
-            pad = Z_SIZE - z.numel()
+            th_cols = ca.vertcat(*[theta_used[i] for i in theta_columns()])
+            pad = z_size() - z.numel()
             ju_t = ca.vertcat(ca.jacobian(ca.vec(u_all), z).T, ca.MX(pad, u_all.numel()))
             jth_t = ca.vertcat(ca.jacobian(th_cols, z).T, ca.MX(pad, th_cols.numel()))
             self._interval_inputs = ca.Function(
@@ -310,7 +315,7 @@ class FitSession:
         theta = ca.vertcat(ca.DM(self.theta0[:N_BASE]), zth * ca.DM(LAYOUT.scale[N_BASE:]))
         nu_vals = znu * ca.DM(self._nu_scale)
         nu = {n: nu_vals[i] for i, n in enumerate(self.nu_names)}
-        lag = theta[LAG_INDEX]
+        lag = registry().input_delay_s(theta)
         end = self.data.force.flick_end(nu, lag)
         theta_used = ca.vertcat(theta[:_FLICK_END], end, theta[_FLICK_END + 1 :])
         t0_row, h_row = ca.DM(t0).T, ca.DM(h).T
@@ -382,10 +387,11 @@ class FitSession:
         end = self.data.force.record_end_s
         typical: dict[str, float] = {}
         for e in effects:
-            typical.update(typical_values(e, float(end)))
+            typical.update(EFFECTS[e].typical_values(float(end)))
         typical = {k: v for k, v in typical.items() if k not in fixed}
-        if "table_contact.release_s" in typical:
-            typical["table_contact.release_s"] = self._scan_release(typical, fixed)
+        for name in list(typical):
+            if LAYOUT.params[LAYOUT.index[name]].start_scan_s is not None:
+                typical[name] = self._scan_start(name, typical, fixed)
         out = [typical]
         rng = np.random.default_rng(20240531)
         for _ in range(max(starts, 1) - 1):
@@ -398,21 +404,23 @@ class FitSession:
             out.append(draw)
         return out
 
-    def _scan_release(self, values: dict[str, float], fixed: Mapping[str, float]) -> float:
-        """The table-release time that starts the fit: the best of a scan over the window.
+    def _scan_start(self, name: str, values: dict[str, float], fixed: Mapping[str, float]) -> float:
+        """The start value of a time parameter with `Param.start_scan_s` (table_contact's release
+        time): the best of a scan of that span after the flick end, within the fit window.
 
-        The cost is multimodal in the release time (its signature is a short hold of the
+        The cost is multimodal in such a time (the release's signature is a short hold of the
         pitch acceleration), so a start at the flick end often ends in the wrong minimum;
         a scan of single-shooting costs (one batched call) picks the basin."""
-        lo, hi = self._window_bounds["table_contact.release_s"]
+        i_th = LAYOUT.index[name]
+        before, after = LAYOUT.params[i_th].start_scan_s
+        lo, hi = self._window_bounds.get(name, (-np.inf, np.inf))
         t_end = self.data.force.record_end_s
-        grid = np.linspace(max(lo, t_end - 0.01), min(hi, t_end + 0.06), SCAN_POINTS)
+        grid = np.linspace(max(lo, t_end + before), min(hi, t_end + after), SCAN_POINTS)
         z0, _, _ = self._z_bounds(set(), {**values, **fixed})
         if self._base_w is not None:
             z0[self._n_eff :] = self._base_w[self._n_x + self._n_eff :]
         zs = np.tile(z0[:, None], (1, SCAN_POINTS))
-        i = LAYOUT.index["table_contact.release_s"] - N_BASE
-        zs[i, :] = grid / LAYOUT.scale[N_BASE + i]
+        zs[i_th - N_BASE, :] = grid / LAYOUT.scale[i_th]
         cost = np.asarray(self._cost_batch(zs[: self._n_eff], zs[self._n_eff :])).ravel()
         return float(grid[int(np.nanargmin(cost))])
 
@@ -473,7 +481,9 @@ class FitSession:
         # the flick end is held at its falling-edge estimate unless asked (freed, it trades off
         # against the rebound torque on the synthetic benchmark: worse coverage, see the report)
         nuisances = [
-            n for n in self.nu_names if n != "force.end_s" or ("rebound" in effects and self._fit_end)
+            n
+            for n in self.nu_names
+            if n != "force.end_s" or (self._fit_end and any(EFFECTS[e].onset_at_flick_end for e in effects))
         ]
         free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
@@ -588,7 +598,7 @@ class FitSession:
         base_rms = float(np.sqrt(np.mean((base_dps - meas) ** 2)))
         theta = np.concatenate([self.theta0[:N_BASE], values[: self._n_eff]])
         nu_values = dict(zip(self.nu_names, (float(v) for v in values[self._n_eff :]), strict=True))
-        theta[_FLICK_END] = self.data.force.flick_end(nu_values, float(theta[LAG_INDEX]))
+        theta[_FLICK_END] = self.data.force.flick_end(nu_values, float(registry().input_delay_s(theta)))
         n_res = len(resid)
         return FitResult(
             flick_start_s=float(self.events.flick_start_s),

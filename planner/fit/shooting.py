@@ -18,7 +18,7 @@ one interval is written out instead:
 as one SX Function of ``(x_k, U_k, theta, u_k'^T, theta'^T)``, compiled to
 native code through the on-disk cache (`dynamics.compiled`).  It depends only
 on the model and ``nsub`` (the number of ``z`` entries is padded to
-`Z_SIZE`), never on the recording, so one library serves every recording of
+`z_size`), never on the recording, so one library serves every recording of
 that sample rate; ``map`` over the intervals stays a loop in C.
 
 The derivatives are the same as CasADi's (to rounding: checked in
@@ -28,48 +28,56 @@ iteration counts), the constraint Jacobian about 11x and a fit about 4x faster.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import casadi as ca
 
 from kickflip.dynamics.compiled import CompileOptions, cached_compile, compiling_enabled
-from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT
+from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT, registry_cache
 from kickflip.dynamics.model import get_model
 
 #: the parameter entries the step depends on through the fit's decision variables: the flick end
 #: (moved by the force nuisances and the force lag) and every effect parameter; the other base
 #: parameters are constants of the NLP
 _FLICK_END = LAYOUT.index["flick_end_s"]
-THETA_COLUMNS: tuple[int, ...] = (_FLICK_END, *range(len(BASE_PARAMS), LAYOUT.size))
 #: most force nuisances of any force model (record: scale, shift, end)
 MAX_NUISANCES = 3
-#: rows of the input sensitivities: the effect parameters plus the nuisances, padded with zeros
-Z_SIZE = LAYOUT.size - len(BASE_PARAMS) + MAX_NUISANCES
+
+
+def theta_columns() -> tuple[int, ...]:
+    """The theta entries the fit's decision variables move: the flick end and every effect parameter."""
+    return (_FLICK_END, *range(len(BASE_PARAMS), LAYOUT.size))
+
+
+def z_size() -> int:
+    """Rows of the input sensitivities: the effect parameters plus the nuisances, padded with zeros."""
+    return LAYOUT.size - len(BASE_PARAMS) + MAX_NUISANCES
+
+
 #: the generated C is large (an unrolled interval and its derivatives, ~2 MB); -O2 takes 4x as long
 #: to compile as -O1 and runs no faster (measured: 4.9 ms per 100 intervals either way)
 COMPILE_OPTIONS = CompileOptions(flags=("-O1", "-march=native", "-fPIC", "-shared"))
 
 
 def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
-    """``(x (nx), U (5 x nsub), theta, JuT (Z_SIZE x 5 nsub), JthT (Z_SIZE x len(THETA_COLUMNS)))
+    """``(x (nx), U (5 x nsub), theta, JuT (z_size() x 5 nsub), JthT (z_size() x len(theta_columns())))
     -> (x_end rotational part, A = d x_end / d x (rotational), GzT = -(d x_end / d z)^T)``.
 
     ``U`` rows: the force at the three RK4 points of each substep (N, world), the substep
     start (s) and length (s); ``JuT``/``JthT`` the transposed sensitivities of ``vec(U)`` and
-    ``theta[THETA_COLUMNS]`` to the NLP's parameter vector ``z``."""
+    ``theta[theta_columns()]`` to the NLP's parameter vector ``z``."""
     m = get_model(model_name)
     nx, nth = m.nx, LAYOUT.size
     nr = nx - 6
+    columns, nz = theta_columns(), z_size()
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("U", 5, nsub)
     th = ca.SX.sym("theta", nth)
-    ju_t = ca.SX.sym("JuT", Z_SIZE, 5 * nsub)
-    jth_t = ca.SX.sym("JthT", Z_SIZE, len(THETA_COLUMNS))
+    ju_t = ca.SX.sym("JuT", nz, 5 * nsub)
+    jth_t = ca.SX.sym("JthT", nz, len(columns))
     xe = x
     for s in range(nsub):  # nsub (<= 4) substeps of one sample interval: a small graph
         xe = m.step(xe, u[0, s], u[1, s], u[2, s], u[3, s], u[4, s], th)
     xr = xe[:nr]
-    d_th = ca.jacobian(xr, ca.vertcat(*[th[i] for i in THETA_COLUMNS]))
+    d_th = ca.jacobian(xr, ca.vertcat(*[th[i] for i in columns]))
     gz_t = -(ju_t @ ca.jacobian(xr, ca.vec(u)).T + jth_t @ d_th.T)
     return ca.Function(
         f"fit_interval_jac_{model_name}_{nsub}",
@@ -80,7 +88,7 @@ def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
     )
 
 
-@lru_cache(maxsize=16)
+@registry_cache(maxsize=16)
 def compiled_interval_jacobian(model_name: str, nsub: int) -> ca.Function | None:
     """`interval_jacobian_function` as native code, or None when compiling is off or fails
     (the NLP then keeps CasADi's own Jacobian: same numbers, slower)."""

@@ -28,13 +28,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from kickflip.dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
-from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.integrators import neutral_step, trajectory_function
 from kickflip.dynamics.model import get_model
 
@@ -86,7 +85,7 @@ def flight_params(theta_base: np.ndarray, x0: np.ndarray, start_s: float, target
     return np.concatenate([np.asarray(theta_base, float), np.asarray(x0, float), [start_s, target_s]])
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def flight_function(st: Structure) -> ca.Function:
     """``flight(z (6), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
@@ -137,7 +136,7 @@ def flight_function(st: Structure) -> ca.Function:
     )
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _summary_function_cached(st: Structure) -> ca.Function:
     """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
     z = ca.MX.sym("z", 6)
@@ -148,7 +147,7 @@ def _summary_function_cached(st: Structure) -> ca.Function:
     return ca.Function("plan_summary", [z, p], [out], ["z", "p"], ["s"])
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca.Function]:
     """(flight, summary) of `flight_function` / the summary, compiled through the disk cache or not."""
     fns = [flight_function(st), _summary_function_cached(st)]
@@ -157,7 +156,7 @@ def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca
     return fns[0], fns[1]
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def batch_summary(st: Structure, batch: int, compiled: bool) -> ca.Function:
     """``f(Z (6 x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
     summary = simulation_functions(st, compiled)[1]
@@ -262,7 +261,7 @@ def _ipopt_options(max_iter: int, warm: bool = False) -> dict:
     }
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _nlp_parts(
     ns: NlpStructure, max_iter: int
 ) -> tuple[ca.Function, list[ca.Function], np.ndarray, np.ndarray]:
@@ -298,7 +297,7 @@ def prepare(st: Structure, ns: NlpStructure | None = None, max_iter: int = 80) -
     cached_compile_groups(groups, prefixes=prefixes)
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def nlp_solver(
     ns: NlpStructure, compiled: bool, max_iter: int = 80, warm: bool = False
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
@@ -353,7 +352,7 @@ def sqp_available() -> bool:
     return bool(ca.has_conic(SQP_QPSOLVER))
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def sqp_solver(
     ns: NlpStructure, compiled: bool, max_iter: int = 80
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
@@ -435,7 +434,7 @@ def _theta_of(z, th, start):
     return ca.vertcat(*parts)
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def _sens_step(
     model_name: str, neutral: bool, forced: bool, dirs: tuple[int, ...] = tuple(range(6))
 ) -> ca.Function:
@@ -486,7 +485,7 @@ def _sens_step(
         return ca.Function("plan_sens_step", args, [xan, knot], names, ["xa_next", "knot"])
 
 
-@lru_cache(maxsize=8)
+@registry_cache(maxsize=8)
 def _free_step_depends_on_plan(model_name: str, neutral: bool) -> bool:
     """Whether a step before the flick depends on the plan ``z`` at all (structurally, in SX): the
     force-free step on the grid before the flick, whose times do not involve the duration (the
@@ -512,7 +511,7 @@ def _step_coefficients(st: Structure) -> np.ndarray:
     return np.array(cols, float).T
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def sensitivity_function(st: Structure, dirs: tuple[int, ...] = tuple(range(6))) -> ca.Function:
     """``sens(z (6), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
 

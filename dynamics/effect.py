@@ -1,0 +1,231 @@
+"""What an effect is: its parameters and its terms in the one symbolic model.
+
+An `Effect` subclass owns everything about one effect: its parameters
+(`Param`: name, unit, neutral value, bounds, scale and typical size), its
+description, the models it applies to, its CasADi term on its channel and the
+measurements that separate it from its look-alikes.  The model
+(`kickflip.dynamics.model`) loops over the registered effects
+(`kickflip.dynamics.effects`) and calls their term methods; nothing looks an
+effect up by its name.
+
+Channels (an effect overrides the hooks of its channel; the others are identities):
+
+``torque``      a term in Euler's equations: an extra body torque (`Effect.torque_Nm`) or a
+                change of the effective principal inertia (`Effect.inertia_kgm2`);
+``constraint``  a constraint on the rates: a gate on the body angular acceleration
+                (`Effect.angular_accel`);
+``sensor``      a transform of the true body rates into gyro readings (`Effect.gyro_reading`),
+                in two stages: ``frame`` (rotations of the rate vector into the sensor frame)
+                before ``axes`` (errors of each sensor axis);
+``input``       a transform of the measured force record: its delay (`Effect.input_delay_s`).
+
+An effect is "off" when its parameters hold their neutral values; the terms
+must then vanish (zero torque, unit scale, open gate, no delay), so one model
+serves every combination of effects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any, ClassVar
+
+import casadi as ca
+
+#: the channels an effect can act through (module docstring)
+CHANNELS: tuple[str, ...] = ("torque", "constraint", "sensor", "input")
+#: the stages of the sensor channel, applied in this order
+SENSOR_STAGES: tuple[str, ...] = ("frame", "axes")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One scalar parameter of the shared vector ``theta``.
+
+    Parameters
+    ----------
+    name : str
+        Full name, ``"<effect>.<quantity>_<unit>"`` for an effect parameter.
+    unit : str
+        Unit (``"1"`` for a dimensionless number).
+    default : float
+        Neutral value: the effect is off (for a base parameter: its default).
+    lower, upper : float
+        Bounds of a fit.
+    scale : float
+        Magnitude used to scale the parameter inside optimisers.
+    description : str
+        One line.
+    typical : float or None
+        Plausible "on" value used when an effect is switched on without values
+        (``simulate --effects``) and as the first start of a fit; None: the
+        neutral value.
+    within_fit_window : bool
+        A time that a fit bounds by the recording's fit window (outside it the
+        parameter has no effect on the data).
+    start_scan_s : tuple of float or None
+        A time whose fit cost is multimodal: the fit starts from the best of a
+        scan of this span (s, relative to the flick end) instead of ``typical``.
+    """
+
+    name: str
+    unit: str
+    default: float
+    lower: float
+    upper: float
+    scale: float
+    description: str = ""
+    typical: float | None = None
+    within_fit_window: bool = False
+    start_scan_s: tuple[float, float] | None = None
+
+
+class ThetaView:
+    """Named read access to a parameter vector (CasADi SX/MX or numpy).
+
+    Parameters
+    ----------
+    theta : casadi.SX, casadi.MX or numpy.ndarray
+        The parameter vector.
+    index : Mapping[str, int]
+        Position of each parameter name in ``theta`` (`ParameterLayout.index`).
+    """
+
+    def __init__(self, theta: Any, index: Mapping[str, int]) -> None:
+        self.theta = theta
+        self._index = index
+
+    def __getitem__(self, name: str) -> Any:
+        """The entry ``name`` of theta."""
+        return self.theta[self._index[name]]
+
+    def vector(self, *names: str) -> ca.SX | ca.MX:
+        """The entries ``names`` as one column (CasADi ``vertcat``)."""
+        return ca.vertcat(*(self[n] for n in names))
+
+
+@dataclass(frozen=True)
+class DynamicsContext:
+    """The quantities a term in Euler's equations may use (CasADi SX).
+
+    Attributes
+    ----------
+    t_s : casadi.SX
+        Time, s.
+    force_N : casadi.SX
+        Flick force magnitude (after the input channel), N.
+    omega_rps : casadi.SX
+        Body angular velocity (3), rad/s.
+    rotation : casadi.SX
+        Body-to-world rotation matrix (3 x 3).
+    point_m : casadi.SX
+        Flick point in the body frame (3), m.
+    force_world_N : casadi.SX
+        Flick force in the world frame (3), N.
+    inertia_kgm2 : casadi.SX
+        Effective principal inertia (3), kg m^2 (after the inertia terms).
+    theta : ThetaView
+        The parameters, by name.
+    """
+
+    t_s: ca.SX
+    force_N: ca.SX
+    omega_rps: ca.SX
+    rotation: ca.SX
+    point_m: ca.SX
+    force_world_N: ca.SX
+    inertia_kgm2: ca.SX
+    theta: ThetaView
+
+    def with_inertia(self, inertia_kgm2: ca.SX) -> DynamicsContext:
+        """The same context with another effective inertia."""
+        return replace(self, inertia_kgm2=inertia_kgm2)
+
+
+class Effect:
+    """A candidate effect: subclass it, set the class attributes, override the hooks of its channel.
+
+    Class attributes
+    ----------------
+    name : str
+        The effect's name (``docs/interfaces.md``); its parameters are named ``"<name>.*"``.
+    channel : str
+        One of `CHANNELS`.
+    summary : str
+        One line: what the effect is (listings such as ``--help``).
+    description : str
+        What the effect is, with its formula.
+    params : tuple of Param
+        Its parameters, in the order they take in ``theta``.
+    models : tuple of str
+        The models it applies to.
+    sensor_stage : str
+        Sensor channel only: one of `SENSOR_STAGES`.
+    onset_at_flick_end : bool
+        The term switches on when the flick ends (a fit of it frees the flick end when asked).
+    isolated_by : str or None
+        The measurement that isolates this effect from any other (removes it or measures it
+        alone), named when it is confounded with an effect that has no pair-specific measurement.
+    isolation_rank : int
+        When both confounded effects have ``isolated_by``, the one with the lower rank is named
+        (the library ranks 0 to 3; an effect that does not set it comes after them).
+    separated_from : Mapping[str, str]
+        The measurement that separates it from a specific look-alike (effect name -> text);
+        a pair is given by one of its two effects only.
+    """
+
+    name: ClassVar[str]
+    channel: ClassVar[str]
+    summary: ClassVar[str]
+    description: ClassVar[str]
+    params: ClassVar[tuple[Param, ...]]
+    models: ClassVar[tuple[str, ...]] = ("rigid", "paper")
+    sensor_stage: ClassVar[str] = "axes"
+    onset_at_flick_end: ClassVar[bool] = False
+    isolated_by: ClassVar[str | None] = None
+    isolation_rank: ClassVar[int] = 10
+    separated_from: ClassVar[Mapping[str, str]] = {}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """The full names of its parameters, in ``theta`` order."""
+        return tuple(p.name for p in self.params)
+
+    def typical_values(self, flick_end_s: float) -> dict[str, float]:
+        """Plausible "on" values (name -> value) for a flick ending at ``flick_end_s``.
+
+        Parameters
+        ----------
+        flick_end_s : float
+            Time the flick force ends, s (effects timed by the flick override this method).
+
+        Returns
+        -------
+        dict
+            Every parameter's `Param.typical` (its neutral value when None).
+        """
+        return {p.name: float(p.default if p.typical is None else p.typical) for p in self.params}
+
+    # -------------------------------------------------------------- the channel hooks
+    def inertia_kgm2(self, ctx: DynamicsContext, inertia_kgm2: ca.SX) -> ca.SX:
+        """Torque channel: the effective principal inertia (3) given the inertia so far."""
+        return inertia_kgm2
+
+    def torque_Nm(self, ctx: DynamicsContext) -> ca.SX | None:
+        """Torque channel: an extra body torque (3), N m; None for no term."""
+        return None
+
+    def angular_accel(self, ctx: DynamicsContext, omega_dot: ca.SX) -> ca.SX:
+        """Constraint channel: the body angular acceleration (3) after this constraint, rad/s^2."""
+        return omega_dot
+
+    def gyro_reading(self, rates: ca.SX, theta: ThetaView) -> ca.SX:
+        """Sensor channel: the rates (3) after this stage of the sensor, rad/s."""
+        return rates
+
+    def input_delay_s(self, theta: ThetaView) -> Any:
+        """Input channel: the delay of the force record behind the IMU clock, s; None for none."""
+        return None
