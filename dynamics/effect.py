@@ -145,8 +145,8 @@ class DynamicsContext:
 class Effect:
     """A candidate effect: subclass it, set the class attributes, override the hooks of its channel.
 
-    Class attributes
-    ----------------
+    Attributes
+    ----------
     name : str
         The effect's name (``docs/interfaces.md``); its parameters are named ``"<name>.*"``.
     channel : str
