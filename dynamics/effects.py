@@ -212,6 +212,9 @@ def _validate(e: Effect, known: Mapping[str, Effect]) -> None:
     name = getattr(e, "name", None)
     if not isinstance(name, str) or not name or "." in name:
         raise ValueError(f"{e!r}: an effect needs a name without dots")
+    missing = [a for a in ("channel", "summary", "description", "params") if not hasattr(e, a)]
+    if missing:
+        raise ValueError(f"effect {name!r} does not set {', '.join(missing)}")
     if name in known:
         raise ValueError(f"effect {name!r} is registered twice")
     if e.channel not in CHANNELS:

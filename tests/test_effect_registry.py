@@ -89,6 +89,12 @@ def test_registry_rejects_malformed_effects():
     with pytest.raises(ValueError, match="channel 'magic'"):
         registry().with_effects(NoChannel())
 
+    class Bare(Effect):
+        name = "bare"
+
+    with pytest.raises(ValueError, match="does not set channel, summary, description, params"):
+        registry().with_effects(Bare())
+
 
 @pytest.mark.parametrize("model", ["rigid", "paper"])
 def test_the_term_enters_eulers_equations(damping, model):
