@@ -47,7 +47,7 @@ __all__ = ["KINDS", "StreetSession", "generate_session"]
 
 CSV_HEADER = "time_s,acc_x_g,acc_y_g,acc_z_g,gyro_x_dps,gyro_y_dps,gyro_z_dps"
 TRICK_SPACING_S = 2.5
-MAX_ATTEMPTS = 8
+MAX_ATTEMPTS = 20
 
 
 @dataclass(frozen=True)
@@ -196,7 +196,8 @@ def generate_session(seed: int, **options) -> StreetSession:
     stance = str(_pick(rng, options, "stance", lambda: "regular" if rng.random() < 0.6 else "goofy"))
     if stance not in ("regular", "goofy"):
         raise ValueError(f"stance must be 'regular' or 'goofy', got {stance!r}")
-    trick_free = bool(_pick(rng, options, "trick_free", lambda: rng.random() < 0.15))
+    asked = options.get("n_tricks") is not None
+    trick_free = bool(_pick(rng, options, "trick_free", lambda: (not asked) and rng.random() < 0.15))
     kinds = options.get("kinds") or KINDS
     if isinstance(kinds, str):
         kinds = (kinds,)
@@ -212,6 +213,11 @@ def generate_session(seed: int, **options) -> StreetSession:
     n_default = 0 if trick_free else max(1, int(round(riding_total / rng.uniform(6.0, 12.0))))
     n_tricks = 0 if trick_free else int(_pick(rng, options, "n_tricks", lambda: n_default))
     pops = _trick_times(rng, intervals, n_tricks)
+    if asked and len(pops) < n_tricks:
+        raise ValueError(
+            f"{n_tricks} tricks do not fit in {riding_total:.1f} s of riding "
+            f"({TRICK_SPACING_S} s apart, 1.5 s from a stop); give a longer duration_s"
+        )
     n_bumps = int(
         _pick(rng, options, "n_bumps", lambda: int(rng.poisson(riding_total * rng.uniform(0.05, 0.4))))
     )
@@ -227,8 +233,6 @@ def generate_session(seed: int, **options) -> StreetSession:
     kind_list = [str(kinds[int(rng.integers(len(kinds)))]) for _ in pops]
     for pop, kind in zip(pops, kind_list, strict=True):
         piece = _one_trick(rng, kind, stance, pop, board, sig, yaw_offset)
-        if piece is None:
-            continue
         pieces.append(piece)
         yaw_offset[grid >= piece.plan.landing_s] += piece.yaw_offset_rad
     quat, omega, domega, f_com = _assemble(sig, yaw_offset, pieces, board)
@@ -291,7 +295,7 @@ def _travel_accel(sig, yaw_offset: np.ndarray, idx: slice | np.ndarray) -> np.nd
     return sig.accel_mps2[idx, None] * d + (sig.speed_mps[idx] * sig.dyaw[idx])[:, None] * d_perp
 
 
-def _one_trick(rng, kind, stance, pop, board, sig, yaw_offset) -> TrickPiece | None:
+def _one_trick(rng, kind, stance, pop, board, sig, yaw_offset) -> TrickPiece:
     t = sig.time_s
     for _ in range(MAX_ATTEMPTS):
         plan = draw_plan(kind, stance, pop, rng)
@@ -307,7 +311,7 @@ def _one_trick(rng, kind, stance, pop, board, sig, yaw_offset) -> TrickPiece | N
             return simulate_trick(plan, board, base)
         except TrickRejected:
             continue
-    return None
+    raise RuntimeError(f"no {kind} plan at {pop:.2f} s landed in {MAX_ATTEMPTS} draws")
 
 
 def _assemble(sig, yaw_offset: np.ndarray, pieces: Sequence[TrickPiece], board: StreetBoardTruth):

@@ -186,7 +186,7 @@ def draw_plan(kind: str, stance: str, pop_s: float, rng: np.random.Generator) ->
     second = landing + dt2
     q1 = rng.uniform(5.0, 10.0)
     yaw_total = sgn * half_turns * math.pi
-    yaw_rate = yaw_total / airtime * rng.uniform(0.3, 0.6) if half_turns else rng.normal(0.0, 0.3)
+    yaw_rate = yaw_total / airtime * rng.uniform(0.6, 0.95) if half_turns else rng.normal(0.0, 0.3)
     flick_start = takeoff + rng.uniform(0.01, 0.04)
     flick_dur = min(rng.uniform(0.02, 0.05), takeoff + feet - 0.01 - flick_start)
     side = -sgn * math.copysign(1.0, flips) if flips else sgn * (1.0 if rng.random() < 0.5 else -1.0)
@@ -216,9 +216,9 @@ def draw_plan(kind: str, stance: str, pop_s: float, rng: np.random.Generator) ->
         pop_impact_s=rng.uniform(0.006, 0.012),
         pop_impact_share=rng.uniform(0.15, 0.35),
         takeoff_speed_mps=GRAVITY_MPS2 * airtime / 2.0,
-        level_wn_rps=rng.uniform(18.0, 30.0),
-        level_zeta=rng.uniform(0.9, 1.4),
-        foot_max_N=rng.uniform(150.0, 300.0),
+        level_wn_rps=rng.uniform(35.0, 50.0),
+        level_zeta=rng.uniform(0.9, 1.2),
+        foot_max_N=rng.uniform(200.0, 400.0),
         level_x_m=rng.uniform(0.12, 0.25),
         back_x_m=-rng.uniform(0.28, 0.34),
         flick_start_s=flick_start,
@@ -536,11 +536,17 @@ WINDOW_LEAD_S = 0.03
 
 def _ground_phase(plan: TrickPlan, board: StreetBoardTruth, base: RideBase, t: np.ndarray):
     b = base.at(t)
-    d_roll, d_pitch, d_yaw = ground_rate_offsets(plan, t)
+    d_roll, d_pitch, r_body = ground_rate_offsets(plan, t)
     dt = np.diff(t, prepend=t[0])
 
     def integral(rate: np.ndarray) -> np.ndarray:
         return np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt[1:])])
+
+    # the scoop turns the board about its own normal, not the world vertical: a body-z rate r on a
+    # board pitched by theta is the Euler rates (r tan(theta), 0, r / cos(theta)) (roll ~ 0)
+    theta = b.angles[1] + integral(d_pitch)
+    d_roll = d_roll + r_body * np.tan(theta)
+    d_yaw = r_body / np.cos(theta)
 
     angles = tuple(a + integral(r) for a, r in zip(b.angles, (d_roll, d_pitch, d_yaw), strict=True))
     rates = tuple(r0 + r for r0, r in zip(b.rates, (d_roll, d_pitch, d_yaw), strict=True))
