@@ -155,6 +155,8 @@ def _trick_times(rng: np.random.Generator, intervals: list[tuple[float, float]],
 def _obstacles(
     rng: np.random.Generator, intervals, tricks: list[float], n_bumps: int, n_curbs: int
 ) -> tuple[tuple[Bump, ...], tuple[CurbDrop, ...]]:
+    curb_times: list[float] = []
+
     def free_time() -> float | None:
         lengths = np.array([b - a for a, b in intervals])
         for _ in range(100):
@@ -163,7 +165,7 @@ def _obstacles(
             if b - a < 1.0:
                 continue
             t = rng.uniform(a + 0.4, b - 0.4)
-            if all(abs(t - u) > 1.2 for u in tricks):
+            if all(abs(t - u) > 1.2 for u in tricks) and all(abs(t - c) > 3.0 for c in curb_times):
                 return float(t)
         return None
 
@@ -177,6 +179,7 @@ def _obstacles(
     for _ in range(n_curbs):
         t = free_time()
         if t is not None:
+            curb_times.append(t)
             curbs.append(
                 CurbDrop(t, rng.uniform(0.04, 0.16), rng.uniform(0.05, 0.3), rng.uniform(0.025, 0.05))
             )
