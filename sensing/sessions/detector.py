@@ -154,12 +154,15 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     bias0 = gyro_bias(t, gyro, still, np.ones(n, bool))
     w = np.radians(gyro - bias0.bias_dps)
     lever = flight.lever_matrices(w, flight.angular_acceleration(t, w))
-    score = flight.free_fall_score(t, acc, lever)
+    score = flight.free_fall_score(t, acc, lever, asat)
     cand = [
         (a, b)
         for a, b in runs(
-            np.where(gsat.any(axis=1), flight.smooth_force(t, acc) < SMOOTH_G, score < CANDIDATE_G)
-            & ~asat.any(axis=1)
+            np.where(
+                gsat.any(axis=1),
+                (flight.smooth_force(t, acc) < SMOOTH_G) & ~asat.any(axis=1),
+                score < CANDIDATE_G,
+            )
         )
         if t[b - 1] - t[a] >= MIN_FREE_FALL_S
     ]
@@ -206,23 +209,25 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
             sc[k_peak:a] = True
         fl &= ~gsat.any(axis=1)
         sc &= ~gsat.any(axis=1) & ~asat.any(axis=1)
-        r = flight.sensor_position(acc, lever, fl, sc, limit)
+        r = flight.sensor_position(acc, lever, fl, sc, limit, asat)
         r_from = "estimated from the flights" if fl.any() else "none (no flight to estimate it from)"
     r_board = tilt @ r
 
     # 3. flights proper: the centre of mass falls freely
     fc = flight.centre_of_mass_force(acc, lever, r)
-    fc_norm = np.linalg.norm(fc, axis=1)
+    fc_norm = np.linalg.norm(flight.clipped_residual(fc, acc, asat), axis=1)
     # a clipped gyro spoils the lever-arm terms: there, torque-free flight shows as a specific
     # force that changes slowly (no ground contact, no impact)
     clipped = gsat.any(axis=1)
     smooth = flight.smooth_force(t, acc)
+    # free fall by the one r of the recording, or by a window's own r (a fast tumble at a low
+    # rate: the gyro's lever-arm terms are off by a few per cent of many g, an r error as well)
+    score = flight.free_fall_score(t, acc, lever, asat)
     free = np.where(
         clipped,
-        smooth < SMOOTH_G,
-        flight.free_fall_force(t, w, acc, r) < FREE_FALL_G,
+        (smooth < SMOOTH_G) & ~asat.any(axis=1),
+        (flight.free_fall_force(t, w, acc, r, asat) < FREE_FALL_G) | (score < CANDIDATE_G),
     )
-    free &= ~asat.any(axis=1)
     flights = [
         (a, b)
         for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped, smooth < SMOOTH_G)

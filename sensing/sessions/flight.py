@@ -32,6 +32,10 @@ SCORE_WINDOW_S = 0.04
 #: ridge of the window's fit: an ``r`` of this length costs as much as 1 g of misfit, m (a board is
 #: shorter: the ridge only keeps windows without rotation from fitting gravity)
 RIDGE_LENGTH_M = 2.0
+#: the lever-arm terms from sampled, filtered gyro rates are uncertain by this share of their size
+#: (a few ms of filter delay and finite differences in a tumble at 2000 deg/s): `free_fall_force`
+#: scales the force by ``1 + LEVER_ERROR |A r|``
+LEVER_ERROR = 0.08
 #: weights of `sensor_position`: flight samples, scoop samples (g)
 FLIGHT_SIGMA_G = 0.03
 SCOOP_SIGMA_G = 0.5
@@ -63,17 +67,36 @@ def one_sided_accelerations(time_s: np.ndarray, omega_rps: np.ndarray) -> tuple[
 
 
 def free_fall_force(
-    time_s: np.ndarray, omega_rps: np.ndarray, acc_g: np.ndarray, r_m: np.ndarray
+    time_s: np.ndarray,
+    omega_rps: np.ndarray,
+    acc_g: np.ndarray,
+    r_m: np.ndarray,
+    saturated: np.ndarray | None = None,
 ) -> np.ndarray:
-    """|specific force at the centre of mass| (N,), g: the smaller of the two one-sided
-    estimates of dw/dt (so that a flight's first and last samples are judged on their own)."""
+    """|specific force at the centre of mass| (N,), g, relative to its uncertainty
+    ``1 + LEVER_ERROR |A r|``: the smaller of the two one-sided estimates of dw/dt (so that a
+    flight's first and last samples are judged on their own).
+    ``saturated`` (N, 3): axes read at full scale, which bound the force (`clipped_residual`)."""
     out = np.full(len(time_s), np.inf)
     if len(time_s) < 2:
         return out
     for wd in one_sided_accelerations(time_s, omega_rps):
         fc = centre_of_mass_force(acc_g, lever_matrices(omega_rps, wd), r_m)
-        out = np.minimum(out, np.linalg.norm(fc, axis=1))
+        if saturated is not None:
+            fc = clipped_residual(fc, acc_g, saturated)
+        size = np.linalg.norm(lever_matrices(omega_rps, wd) @ np.asarray(r_m, float), axis=1) / GRAVITY_MPS2
+        out = np.minimum(out, np.linalg.norm(fc, axis=1) / (1.0 + LEVER_ERROR * size))
     return out
+
+
+def clipped_residual(fc_g: np.ndarray, acc_g: np.ndarray, saturated: np.ndarray) -> np.ndarray:
+    """The centre of mass's specific force (N, 3), g, with saturated accelerometer axes read as
+    bounds: a clipped axis only says the true reading lies at or beyond full scale, so there the
+    force counts only where the lever-arm terms fall short of the reading (a clipped impact on
+    the ground still counts in full; a fast tumble whose lever-arm terms pass full scale does
+    not)."""
+    beyond = saturated & (np.sign(acc_g) * fc_g < 0.0)
+    return np.where(beyond, 0.0, fc_g)
 
 
 def smooth_force(time_s: np.ndarray, acc_g: np.ndarray) -> np.ndarray:
@@ -112,18 +135,22 @@ def _window_sums(x: np.ndarray, half: int) -> np.ndarray:
     return c[np.minimum(idx + half + 1, n)] - c[np.maximum(idx - half, 0)]
 
 
-def free_fall_score(time_s: np.ndarray, acc_g: np.ndarray, lever: np.ndarray) -> np.ndarray:
-    """RMS specific force (g) a window's own best ``r`` cannot explain, per sample."""
+def free_fall_score(
+    time_s: np.ndarray, acc_g: np.ndarray, lever: np.ndarray, saturated: np.ndarray | None = None
+) -> np.ndarray:
+    """RMS specific force (g) a window's own best ``r`` cannot explain, per sample; saturated
+    accelerometer axes (``saturated`` (N, 3)) are left out of the window's fit."""
     n = len(time_s)
     if n < 3:
         return np.full(n, np.inf)
     period = float(np.median(np.diff(time_s)))
     half = max(1, int(round(SCORE_WINDOW_S / period / 2)))
-    f = acc_g * GRAVITY_MPS2
-    ata = _window_sums(np.einsum("nji,njk->nik", lever, lever), half)
+    m = np.ones((n, 3)) if saturated is None else (~saturated).astype(float)
+    f = acc_g * GRAVITY_MPS2 * m
+    ata = _window_sums(np.einsum("nji,nj,njk->nik", lever, m, lever), half)
     atf = _window_sums(np.einsum("nji,nj->ni", lever, f), half)
     ff = _window_sums(np.einsum("ni,ni->n", f, f), half)
-    count = _window_sums(np.ones(n), half)
+    count = np.maximum(_window_sums(m.sum(axis=1) / 3.0, half), 1.0 / 3.0)
     ridge = count * (GRAVITY_MPS2 / RIDGE_LENGTH_M) ** 2
     r = np.linalg.solve(ata + ridge[:, None, None] * np.eye(3), atf[..., None])[..., 0]
     res = ff - 2 * np.einsum("ni,ni->n", r, atf) + np.einsum("ni,nij,nj->n", r, ata, r)
@@ -131,17 +158,24 @@ def free_fall_score(time_s: np.ndarray, acc_g: np.ndarray, lever: np.ndarray) ->
 
 
 def sensor_position(
-    acc_g: np.ndarray, lever: np.ndarray, flight: np.ndarray, scoop: np.ndarray, limit_m: np.ndarray
+    acc_g: np.ndarray,
+    lever: np.ndarray,
+    flight: np.ndarray,
+    scoop: np.ndarray,
+    limit_m: np.ndarray,
+    saturated: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Weighted least-squares ``r`` (m) from flight and scoop samples, clipped to ``limit_m``."""
+    """Weighted least-squares ``r`` (m) from flight and scoop samples, clipped to ``limit_m``;
+    saturated accelerometer axes (``saturated`` (N, 3)) left out."""
     f = acc_g * GRAVITY_MPS2
     w = np.where(flight, 1 / FLIGHT_SIGMA_G**2, 0.0) + np.where(scoop & ~flight, 1 / SCOOP_SIGMA_G**2, 0.0)
     use = w > 0
     if not use.any():
         return np.zeros(3)
-    a, fw, ww = lever[use], f[use], w[use]
-    ata = np.einsum("n,nji,njk->ik", ww, a, a)
-    atf = np.einsum("n,nji,nj->i", ww, a, fw)
+    m = np.ones((int(use.sum()), 3)) if saturated is None else (~saturated[use]).astype(float)
+    a, fw, ww = lever[use], f[use] * m, w[use][:, None] * m
+    ata = np.einsum("nj,nji,njk->ik", ww, a, a)
+    atf = np.einsum("nj,nji,nj->i", ww, a, fw)
     # a weak pull towards the centre keeps unobservable components at zero
     ridge = 1e-6 * np.trace(ata) / 3 + 1e-9
     r = np.linalg.solve(ata + ridge * np.eye(3), atf)
