@@ -26,7 +26,7 @@ from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.rotations import euler_to_quat, gravity_tilt, quat_to_euler_unwrapped_deg
 from kickflip.sensing.filters.ekf import repair_saturation
 from kickflip.sensing.filters.gyro import integrate_gyro
-from kickflip.sensing.recording import Recording, gyro_full_scale_dps
+from kickflip.sensing.recording import Recording, acc_full_scale_g, gyro_full_scale_dps
 from kickflip.sensing.sessions import events, flight
 from kickflip.sensing.sessions.kinds import classify, turns
 from kickflip.sensing.sessions.mounting import Mounting, axes_matrix, estimate_tilt
@@ -234,6 +234,10 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         if t[b - 1] - t[a] >= MIN_FREE_FALL_S
     ]
     normal = fc @ tilt[2]  # deck-normal component, board frame
+    # a tail strike that drives the deck-normal axis to full scale reads as full scale, whatever
+    # the lever-arm terms of the pop's angular acceleration leave of the clipped reading
+    clipped_up = asat[:, 2] & (acc[:, 2] > 0)
+    normal = np.where(clipped_up, np.maximum(normal, acc_full_scale_g(exp.sensor)), normal)
 
     full_scale = gyro_full_scale_dps(exp.sensor) - float(np.max(np.abs(bias.bias_dps)))
     inertia = tuple(exp.board.inertia)
