@@ -60,6 +60,33 @@ class Board:
         return plate_inertia_kgm2(self.length_m, self.width_m, self.mass_kg)
 
 
+#: the range of real boards, from a fingerboard to a longboard: (low, high) per dimension
+REAL_BOARD_RANGES: dict[str, tuple[float, float]] = {
+    "length_m": (0.08, 1.6),
+    "width_m": (0.02, 0.4),
+    "mass_kg": (0.005, 10.0),
+}
+#: unit slips to name when a value is outside the range: (factor to apply, what the value held)
+_UNIT_SLIPS: dict[str, tuple[tuple[float, str], ...]] = {
+    "length_m": ((1e-3, "millimetres? divide by 1000"), (1e-2, "centimetres? divide by 100")),
+    "width_m": ((1e-3, "millimetres? divide by 1000"), (1e-2, "centimetres? divide by 100")),
+    "mass_kg": ((1e-3, "grams? divide by 1000"),),
+}
+
+
+def check_real_board(board: Board, source: str = "<board>") -> None:
+    """Refuse (`InputError`) a board no real board resembles, naming the likely unit slip
+    (a length of 303.72 "m" is millimetres)."""
+    for name, (lo, hi) in REAL_BOARD_RANGES.items():
+        value = getattr(board, name)
+        if lo <= value <= hi:
+            continue
+        hint = next((h for f, h in _UNIT_SLIPS[name] if lo <= value * f <= hi), None)
+        if hint is None:
+            hint = f"real boards have {lo:g}-{hi:g} {name.rsplit('_', 1)[1]}"
+        raise InputError(f"{source}: [board] {name} = {value:g} is not a skateboard's: {hint}")
+
+
 #: The seed paper's 3D-printed miniature board (its Table 2).
 PAPER_BOARD = Board(length_m=0.30372, width_m=0.120, mass_kg=0.300)
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from kickflip.dynamics.board import PRESETS, Board
+from kickflip.dynamics.board import PRESETS, Board, check_real_board
 from kickflip.dynamics.errors import InputError
 
 DEFAULT_FORCE_N = 5.0
@@ -180,9 +180,11 @@ def _check_unknown(data: dict, source: str) -> None:
 def _check_flick(flick: Flick, board: Board, source: str) -> None:
     x, y, _ = flick.point_m
     if abs(x) > board.length_m / 2 or abs(y) > board.width_m / 2:
+        in_mm = abs(x) * 1e-3 <= board.length_m / 2 and abs(y) * 1e-3 <= board.width_m / 2
         raise InputError(
             f"{_where(source, 'flick', 'point_m')} {list(flick.point_m)} is off the deck "
             f"(|x| <= {board.length_m / 2:.4f} m, |y| <= {board.width_m / 2:.4f} m)"
+            + (": millimetres? divide by 1000" if in_mm else "")
         )
     if flick.force_N < 0:
         raise InputError(f"{_where(source, 'flick', 'force_N')} must be >= 0, got {flick.force_N}")
@@ -221,6 +223,7 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
         board = Board(**dims, inertia_kgm2=inertia)
     except InputError as exc:  # say which file
         raise InputError(f"{source}: {exc}") from None
+    check_real_board(board, source)
 
     f = _section(data, "flick", source, required=False)
     defaults = Flick()

@@ -20,6 +20,7 @@ import numpy as np
 
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.experiment import Sensor
+from kickflip.sensing.plausibility import check_samples
 
 #: columns of the CSV of spec section 3 (force_N optional)
 CSV_COLUMNS = ("time_s", "acc_x_g", "acc_y_g", "acc_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps")
@@ -237,7 +238,19 @@ def load_recording(path: str | Path, sensor: Sensor | None = None) -> Recording:
         )
     acc = values[:, idx[1:4]]
     gyro = values[:, idx[4:7]]
-    if kind == "raw":
+    raw = kind == "raw"
+    check_samples(
+        str(path),
+        need[0],
+        t,
+        acc / sensor.accel_lsb_per_g if raw else acc,
+        gyro / sensor.gyro_lsb_per_dps if raw else gyro,
+        gyro_full_scale_dps(sensor),
+        raw=raw,
+        range_g=sensor.accel_range_g,
+        lsb_per_dps=sensor.gyro_lsb_per_dps,
+    )
+    if raw:
         for j, name in zip(idx[1:7], need[1:7], strict=True):
             col = values[:, j]
             off = (col != np.round(col)) | (col < INT16_MIN) | (col > INT16_MAX)

@@ -31,6 +31,17 @@ def experiment_for(meta: str | None, recording: str | None = None) -> Experiment
     return default_experiment()
 
 
+def load_recording_for(path: str | Path, exp: Experiment):
+    """The recording at ``path`` read with the experiment's sensor and checked against the
+    experiment (units of the gyro against the measured flick on this board), before any work."""
+    from kickflip.sensing.plausibility import check_against_experiment
+    from kickflip.sensing.recording import load_recording
+
+    rec = load_recording(path, exp.sensor)
+    check_against_experiment(rec, exp)
+    return rec
+
+
 def require_file(path: str, what: str = "input") -> Path:
     p = Path(path)
     if not p.exists():

@@ -6,7 +6,7 @@ import argparse
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import experiment_for, require_file
+from kickflip.planner.commands.common import experiment_for, load_recording_for, require_file
 from kickflip.planner.output import save_figure, write_json
 
 
@@ -40,7 +40,6 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.diagnosis import diagnose
-    from kickflip.sensing.recording import load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -48,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     exp = experiment_for(args.meta, args.recording)
-    rec = load_recording(args.recording, exp.sensor)
+    rec = load_recording_for(args.recording, exp)
     d = diagnose(rec, exp, args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     causes = ", ".join(d.causes) if d.causes else "none (the base model fits to within the noise)"

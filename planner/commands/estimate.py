@@ -7,7 +7,7 @@ from pathlib import Path
 
 from kickflip.dynamics.experiment import default_experiment, load_experiment, meta_path_for
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import require_file
+from kickflip.planner.commands.common import load_recording_for, require_file
 from kickflip.planner.output import save_figure, write_csv
 
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg")
@@ -43,7 +43,6 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 def run(args: argparse.Namespace) -> int:
     from kickflip.sensing.events import detect_events
     from kickflip.sensing.filters import estimate
-    from kickflip.sensing.recording import load_recording
     from kickflip.sensing.rest import calibrate_rest
 
     require_file(args.recording, "recording")
@@ -55,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         progress(f"{args.recording}: no experiment file beside it; using the paper's defaults")
         exp = default_experiment()
-    rec = load_recording(args.recording, exp.sensor)
+    rec = load_recording_for(args.recording, exp)
     progress(rec.summary())
     rest = calibrate_rest(rec)
     events = detect_events(rec, rest)

@@ -7,7 +7,7 @@ import argparse
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import add_model_arg, experiment_for, require_file
+from kickflip.planner.commands.common import add_model_arg, experiment_for, load_recording_for, require_file
 from kickflip.planner.output import check_output_path, save_figure, write_json
 
 
@@ -35,7 +35,6 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.fit import fit_recording
-    from kickflip.sensing.recording import load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -48,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         if out:
             check_output_path(out, inputs)
     exp = experiment_for(args.meta, args.recording)
-    rec = load_recording(args.recording, exp.sensor)
+    rec = load_recording_for(args.recording, exp)
     r = fit_recording(rec, exp, effects, model=args.model, starts=args.starts)
     progress(
         f"fit: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s "

@@ -185,8 +185,7 @@ def render_plan(data: dict, source: str, meta: str | None = None):
 
 def _recording_of(data: dict, source: str, meta: str | None):
     """The recording a fit or diagnosis was made on (its ``source``) and its experiment."""
-    from kickflip.planner.commands.common import experiment_for
-    from kickflip.sensing.recording import load_recording
+    from kickflip.planner.commands.common import experiment_for, load_recording_for
 
     rec_path = data.get("source")
     if not isinstance(rec_path, str) or not rec_path:
@@ -194,7 +193,7 @@ def _recording_of(data: dict, source: str, meta: str | None):
     if not Path(rec_path).is_file():
         raise InputError(f"{source}: its recording {rec_path} is not there any more")
     exp = experiment_for(meta, rec_path)
-    return load_recording(rec_path, exp.sensor), exp
+    return load_recording_for(rec_path, exp), exp
 
 
 def _params(data: dict, key: str, source: str) -> dict[str, float]:
