@@ -100,6 +100,8 @@ class Experiment:
     source: str = "<defaults>"
     #: keys given explicitly in [flick] (force_N, start_s, duration_s)
     flick_keys: frozenset[str] = frozenset()
+    #: the [board] preset the board's missing values came from (None: every value given)
+    board_preset: str | None = None
 
     def with_flick(self, **changes: Any) -> Experiment:
         """A copy with some flick fields changed (validated again)."""
@@ -309,6 +311,7 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
         plan=plan,
         source=source,
         flick_keys=frozenset(k for k in ("force_N", "start_s", "duration_s") if k in f),
+        board_preset=b["preset"] if base is not None and any(k not in b for k in dims) else None,
     )
 
 

@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="kickflip",
         description="Skateboard kickflip simulation, estimation, calibration, diagnosis and planning.",
     )
+    parser.add_argument("--version", action="version", version=f"kickflip {package_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, module in COMMANDS.items():
@@ -47,16 +48,47 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def package_version() -> str:
+    """The installed distribution's version (the source tree's when not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("kickflip")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def progress(message: str) -> None:
     """A progress line on stderr (long work says what it is doing)."""
     print(message, file=sys.stderr, flush=True)
 
 
+#: commands that write their outputs as they go (a report folder that reads its own files back);
+#: every other command's outputs are committed together at its end, or none
+STREAMING_COMMANDS = frozenset({"demo"})
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Validate the outputs the command declares, then run it with all its outputs or none."""
+    from kickflip.planner.output import all_or_none, check_outputs
+
+    check_outputs(args)
+    if args.command in STREAMING_COMMANDS:
+        return int(args.run(args) or 0)
+    with all_or_none():
+        return int(args.run(args) or 0)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     debug = os.environ.get("KICKFLIP_DEBUG") == "1"
     try:
-        args = build_parser().parse_args(argv)
-        return int(args.run(args) or 0)
+        parser = build_parser()
+        argv = sys.argv[1:] if argv is None else list(argv)
+        if not argv:  # a bare `kickflip`: the usage line, then the one-line error
+            print(parser.format_usage().strip(), file=sys.stderr)
+            raise InputError(f"a command is required: one of {', '.join(COMMANDS)} (kickflip --help)")
+        args = parser.parse_args(argv)
+        return run_command(args)
     except InputError as exc:
         if debug:
             raise

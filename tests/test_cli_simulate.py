@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import main
 from kickflip.planner.output import atomic_write
 
@@ -190,7 +191,7 @@ def test_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
         p.write_text("half a ")
         raise OSError("disk full")
 
-    with pytest.raises(OSError):
+    with pytest.raises(InputError, match="result.csv: cannot write \\(disk full\\)"):
         atomic_write(target, half)
     assert target.read_text() == "complete old result\n"
     assert [p.name for p in tmp_path.iterdir()] == ["result.csv"]

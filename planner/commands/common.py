@@ -31,14 +31,55 @@ def experiment_for(meta: str | None, recording: str | None = None) -> Experiment
     return default_experiment()
 
 
+#: the [flick] values a rectangular pulse needs
+FLICK_KEYS = ("force_N", "start_s", "duration_s")
+
+
+def stated_defaults(exp: Experiment, flick: tuple[str, ...] = FLICK_KEYS) -> list[str]:
+    """One line per default that fills a value the command uses: the flick's ``flick`` fields
+    missing from ``[flick]``, a board preset's values."""
+    from kickflip.dynamics.board import PRESETS
+
+    lines = []
+    missing = [k for k in flick if k not in exp.flick_keys]
+    if missing:
+        f = exp.flick
+        given = {
+            "force_N": f"{f.force_N:g} N",
+            "start_s": f"from {f.start_s:g} s",
+            "duration_s": f"for {1e3 * f.duration_s:g} ms",
+        }
+        lines.append(
+            f"{exp.source}: [flick] has no {', '.join(missing)}: using the seed paper's "
+            + " ".join(given[k] for k in missing)
+        )
+    if exp.board_preset is not None:
+        b = PRESETS[exp.board_preset]
+        lines.append(
+            f"{exp.source}: [board] from preset {exp.board_preset!r} where not given "
+            f"({b.length_m:g} m x {b.width_m:g} m, {b.mass_kg:g} kg)"
+        )
+    return lines
+
+
+def state_defaults(exp: Experiment, flick: tuple[str, ...] = FLICK_KEYS) -> None:
+    """Say on stderr which defaults fill values that matter (`stated_defaults`)."""
+    from kickflip.planner.cli import progress
+
+    for line in stated_defaults(exp, flick):
+        progress(line)
+
+
 def load_recording_for(path: str | Path, exp: Experiment):
     """The recording at ``path`` read with the experiment's sensor and checked against the
-    experiment (units of the gyro against the measured flick on this board), before any work."""
+    experiment (units of the gyro against the measured flick on this board), before any work.
+    Without a force column the flick's size comes from ``[flick] force_N``: a default is stated."""
     from kickflip.sensing.plausibility import check_against_experiment
     from kickflip.sensing.recording import load_recording
 
     rec = load_recording(path, exp.sensor)
     check_against_experiment(rec, exp)
+    state_defaults(exp, () if rec.force_N is not None else ("force_N",))
     return rec
 
 
@@ -49,6 +90,22 @@ def require_file(path: str, what: str = "input") -> Path:
     if p.is_dir():
         raise InputError(f"{path}: is a folder, expected a {what} file")
     return p
+
+
+def effect_descriptions() -> dict[str, tuple[str, tuple[str, ...]]]:
+    """Effect name -> (one-line description, models it applies to), from the effect registry."""
+    from kickflip.dynamics.effects import EFFECTS
+
+    return {name: (e.description.split(":")[0].strip(), tuple(e.models)) for name, e in EFFECTS.items()}
+
+
+def effects_epilog() -> str:
+    """The ``--effects`` names for a command's ``--help`` (one line each)."""
+    lines = ["effects (for --effects):"]
+    for name, (text, models) in effect_descriptions().items():
+        only = "" if set(models) >= {"rigid", "paper"} else f" [model {', '.join(models)} only]"
+        lines.append(f"  {name:<20} {text}{only}")
+    return "\n".join(lines)
 
 
 def add_model_arg(p: argparse.ArgumentParser, flag: str = "--model") -> None:

@@ -35,7 +35,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument(
         "--workers", type=int, default=None, help="worker processes for the candidate fits (default 2)"
     )
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,6 +11,8 @@ from kickflip.planner.commands.common import load_recording_for, require_file
 from kickflip.planner.output import save_figure, write_csv
 
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg")
+#: recordings longer than this many samples say what they are doing before the filter runs
+LARGE_RECORDING_SAMPLES = 20_000
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
@@ -32,12 +34,20 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         default=None,
         help="experiment file (default: the .toml beside the recording, else the paper's defaults)",
     )
-    p.add_argument("--filter", choices=FILTERS, default=DEFAULT_FILTER, help=f"(default {DEFAULT_FILTER})")
+    p.add_argument(
+        "--filter",
+        choices=FILTERS,
+        default=DEFAULT_FILTER,
+        help=f"(default {DEFAULT_FILTER}) ekf-rts: the EKF with a backward smoothing pass; ekf: causal; "
+        "complementary, kalman: the seed paper's; gyro: gyro integration only (no accelerometer); "
+        "tilt: roll and pitch from the accelerometer alone, meaningless in flight and during the flick "
+        "(the accelerometer reads about 0 g in free fall, not gravity)",
+    )
     p.add_argument("--out", required=True, help="output attitude CSV: time_s,roll_deg,pitch_deg,yaw_deg")
     p.add_argument(
         "--plot", default=None, help="figure of the angles, the paper's filter beside, events (PNG)"
     )
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"out": "file", "plot": "figure"})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,6 +73,13 @@ def run(args: argparse.Namespace) -> int:
         f"rest to {rec.time_s[rest.end_index - 1]:.3f} s; flick {events.flick_start_s:.3f}-"
         f"{events.flick_end_s:.3f} s (from {events.flick_source}); landing {landing}"
     )
+    if args.filter == "tilt":
+        progress(
+            "estimate: warning: the tilt filter reads gravity from the accelerometer; in flight it reads "
+            "about 0 g, so roll and pitch there are meaningless"
+        )
+    if rec.n > LARGE_RECORDING_SAMPLES:
+        progress(f"estimate: {args.filter} over {rec.n} samples ({rec.time_s[-1] - rec.time_s[0]:.1f} s)")
     att = estimate(rec, exp, args.filter, rest, events)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     write_csv(

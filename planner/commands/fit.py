@@ -7,13 +7,21 @@ import argparse
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import add_model_arg, experiment_for, load_recording_for, require_file
+from kickflip.planner.commands.common import (
+    add_model_arg,
+    effects_epilog,
+    experiment_for,
+    load_recording_for,
+    require_file,
+)
 from kickflip.planner.output import check_output_path, save_figure, write_json
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
+        epilog=effects_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="fit effects of the model to a recording",
         description=(
             "Fit the base model's force nuisances and the parameters of the named effects to a recording's "
@@ -30,17 +38,18 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument("--plot", default=None, metavar="FIG.png", help="figure: measured, base and fitted rates")
     add_model_arg(p)
     p.add_argument("--starts", type=int, default=1, help="multi-starts of the effect parameters (default 1)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.fit import fit_recording
+    from kickflip.planner.fit.problem import MAX_STARTS
 
     require_file(args.recording, "recording")
     if args.meta is not None:
         require_file(args.meta, "experiment")
-    if args.starts < 1 or args.starts > 50:
-        raise InputError(f"--starts {args.starts}: must be between 1 and 50")
+    if args.starts < 1 or args.starts > MAX_STARTS:
+        raise InputError(f"--starts {args.starts}: must be between 1 and {MAX_STARTS}")
     effects = parse_effects(args.effects, args.model)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     for out in (args.json, args.plot):
@@ -48,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
             check_output_path(out, inputs)
     exp = experiment_for(args.meta, args.recording)
     rec = load_recording_for(args.recording, exp)
-    r = fit_recording(rec, exp, effects, model=args.model, starts=args.starts)
+    r = fit_recording(rec, exp, effects, model=args.model, starts=args.starts, progress=progress)
     progress(
         f"fit: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s "
         f"({100 * r.rms_relative_to_peak:.2f} % of the peak roll rate {r.peak_roll_dps:.0f} deg/s), "

@@ -7,7 +7,14 @@ import json
 
 from kickflip.dynamics.effects import parse_effects, typical_values
 from kickflip.dynamics.errors import InputError
-from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
+from kickflip.planner.commands.common import (
+    add_model_arg,
+    effects_epilog,
+    experiment_for,
+    positive_float,
+    require_file,
+    state_defaults,
+)
 from kickflip.planner.output import save_figure, write_json
 from kickflip.planner.plan.nlp import SOLVERS
 from kickflip.planner.plan.problem import (
@@ -23,6 +30,8 @@ from kickflip.planner.plan.problem import (
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
+        epilog=effects_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="plan the flick: target roll with the least pitch",
         description=(
             "Find the flick (force, point, direction, optionally duration) whose roll at the target "
@@ -109,7 +118,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     )
     p.add_argument("--json", default=None, help="write the plan JSON here (else printed)")
     p.add_argument("--plot", default=None, help="roll and pitch of the plan and the paper's plans (PNG)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
 def problem_from_args(args: argparse.Namespace) -> PlanProblem:
@@ -117,6 +126,9 @@ def problem_from_args(args: argparse.Namespace) -> PlanProblem:
     if args.meta is not None:
         require_file(args.meta, "experiment")
     exp = experiment_for(args.meta)
+    # the plan frees the force (and the duration with --vary ...,duration); the rest is the experiment's
+    vary = parse_vary(getattr(args, "vary", None))
+    state_defaults(exp, ("start_s",) if "duration" in vary else ("start_s", "duration_s"))
     values: dict[str, float] = {}
     effects = parse_effects(args.effects, args.model)
     for e in effects:

@@ -18,7 +18,7 @@ import numpy as np
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.commands.common import require_file
-from kickflip.planner.output import save_figure
+from kickflip.planner.output import check_output_path, save_figure
 
 #: keys that identify each kind of result (spec section 6), checked in this order
 KIND_KEYS: dict[str, tuple[str, ...]] = {
@@ -96,8 +96,12 @@ def output_path(result: str | Path, out: str | None) -> Path:
     if out is None:
         return Path(result).with_suffix(".png")
     o = Path(out)
-    if o.is_dir() or out.endswith(("/", "\\")):
-        if not o.is_dir():
+    try:
+        is_dir = o.is_dir()
+    except OSError:  # e.g. a name too long: check_output_path says so
+        is_dir = False
+    if is_dir or out.endswith(("/", "\\")):
+        if not is_dir:
             raise InputError(f"{out}: output folder does not exist")
         return o / f"{stem}.png"
     if o.suffix.lower() not in (".png", ".pdf", ".svg"):
@@ -325,6 +329,7 @@ def run(args: argparse.Namespace) -> int:
     if args.meta is not None:
         require_file(args.meta, "experiment")
     target = output_path(args.result, args.out)
+    check_output_path(target, [p for p in (args.result, args.meta) if p], "figure")
     progress(f"report: {args.result} is a {kind} result; drawing {target}")
     fig = render(kind, data, args.result, args.meta)
     inputs = [p for p in (args.result, args.meta) if p]

@@ -8,7 +8,14 @@ import math
 from kickflip.dynamics.effects import LAYOUT, parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.simulate import simulate
-from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
+from kickflip.planner.commands.common import (
+    add_model_arg,
+    effects_epilog,
+    experiment_for,
+    positive_float,
+    require_file,
+    state_defaults,
+)
 from kickflip.planner.output import check_output_path, save_figure, write_csv
 
 #: longest simulated time, s (a flip lasts under a second; this bounds the work and the file)
@@ -19,6 +26,8 @@ HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dp
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
+        epilog=effects_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="simulate the flick of an experiment file",
         description="Simulate the board's airborne rotation from the flick of an experiment file.",
     )
@@ -39,7 +48,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument("--out", required=True, help="output trajectory CSV")
     p.add_argument("--plot", default=None, help="write a figure of angles and rates (PNG)")
     p.add_argument("--compare", action="store_true", help="also simulate the other model (in the plot)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"out": "file", "plot": "figure"})
 
 
 def parse_params(items: list[str]) -> dict[str, float]:
@@ -66,6 +75,7 @@ def parse_params(items: list[str]) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     require_file(args.meta, "experiment")
     exp = experiment_for(args.meta)
+    state_defaults(exp)
     effects = parse_effects(args.effects, args.model)
     values = parse_params(args.param)
     if args.fs > 1e5:

@@ -11,7 +11,7 @@ import numpy as np
 
 from kickflip.dynamics.effects import parse_effects, typical_values
 from kickflip.dynamics.errors import InputError
-from kickflip.planner.commands.common import experiment_for, positive_float, require_file
+from kickflip.planner.commands.common import effects_epilog, experiment_for, positive_float, require_file
 from kickflip.planner.output import save_figure, write_json, write_text
 from kickflip.planner.plan.problem import PlanProblem, load_calibration
 from kickflip.planner.plan.sweep import FACTORS, sweep
@@ -20,6 +20,8 @@ from kickflip.planner.plan.sweep import FACTORS, sweep
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
+        epilog=effects_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="roll at the target time against force, point or direction (both models)",
         description="One-factor sweeps of the roll at the target time, the seed paper's Figures 15-17, "
         "in the rigid and the paper model side by side.",
@@ -44,7 +46,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         help="write the sweep as CSV (series,x,model,roll_deg,pitch_deg,max_abs_pitch_deg)",
     )
     p.add_argument("--plot", default=None, help="figure of roll at the target against the factor (PNG)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"json": "file", "out": "file", "plot": "figure"})
 
 
 def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:

@@ -36,7 +36,7 @@ shooting from a poor parameter guess falls into wrong minima).
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple
 
 import casadi as ca
@@ -48,6 +48,7 @@ from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.rotations import quat_from_rotvec, quat_multiply
 from kickflip.dynamics.simulate import initial_state, theta_for
+from kickflip.planner.fit.budget import MAX_COMPILED_SUBSTEPS, check_fit_work
 from kickflip.planner.fit.covariance import gauss_newton_covariance
 from kickflip.planner.fit.data import FitData, prepare
 from kickflip.planner.fit.force import LAG_INDEX
@@ -88,6 +89,15 @@ class Run(NamedTuple):
     iterations: int
     lo: np.ndarray
     hi: np.ndarray
+
+
+#: most starts `fit` takes (``kickflip fit --starts``)
+MAX_STARTS = 50
+
+
+def more_starts_hint(starts: int) -> str:
+    """``"--starts N, "`` with N more than this run used, or ``""`` when it used the most."""
+    return f"--starts {min(MAX_STARTS, max(5, 4 * starts))}, " if starts < MAX_STARTS else ""
 
 
 def _best(runs: Sequence[Run]) -> Run:
@@ -135,6 +145,8 @@ class FitSession:
 
             events = detect_events(rec, rest)
         self.rec, self.exp, self.rest, self.events = rec, exp, rest, events
+        #: called with a line after every IPOPT solve of `fit` (None: quiet)
+        self.progress: Callable[[str], None] | None = None
         self.model = get_model(model)
         self.data: FitData = prepare(rec, exp, rest, events, timing_sigma_s)
         self.theta0 = theta_for(exp, (), None, self.model.name)
@@ -164,6 +176,7 @@ class FitSession:
         knots = tn[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub + 1)[None, :]
         t0 = knots[:, :-1].ravel()
         h = np.diff(knots, axis=1).ravel()
+        check_fit_work(str(getattr(self.rec, "source", "")), n_int, nsub)
         self._nsub, self._n_int = nsub, n_int
         self._nu_scale = np.array([n.scale for n in d.force.nuisances])
         self._n_eff = nth - N_BASE
@@ -216,7 +229,9 @@ class FitSession:
         self._cost_batch = ca.Function("fit_cost", [zth, znu], [cost_ss]).map(SCAN_POINTS, "serial")
         # the explicit constraint Jacobian (`planner.fit.shooting`): the compiled interval function
         # and the sensitivities of its inputs to z (rows padded to Z_SIZE)
-        self._interval_jac = compiled_interval_jacobian(m.name, nsub)
+        self._interval_jac = (
+            compiled_interval_jacobian(m.name, nsub) if nsub <= MAX_COMPILED_SUBSTEPS else None
+        )
         if self._interval_jac is not None:
             u_all = ca.vertcat(forces, t0_row, h_row)
             th_cols = ca.vertcat(*[theta_used[i] for i in THETA_COLUMNS])
@@ -468,6 +483,7 @@ class FitSession:
                 raise InputError(f"unknown parameter {k!r} to hold fixed")
         if self._base is None and (effects or fixed):
             self.base(strict)
+        check_fit_work(str(getattr(self.rec, "source", "")), self._n_int, self._nsub, starts)
         t_all = time.perf_counter()
         names = effect_param_names(effects)
         # the flick end is held at its falling-edge estimate unless asked (freed, it trades off
@@ -477,12 +493,25 @@ class FitSession:
         ]
         free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
-        runs = [self._run(free, {**v, **fixed}, fixed) for v in starts_list]
+        runs = []
+        for i, v in enumerate(starts_list):
+            runs.append(self._run(free, {**v, **fixed}, fixed))
+            if self.progress is not None:
+                self.progress(
+                    f"fit: {', '.join(effects) or 'base model'}: start {i + 1}/{len(starts_list)}: "
+                    f"{runs[-1].status}, {runs[-1].iterations} iterations"
+                )
         if effects and not any(r.status in _OK_STATUS for r in runs):
             # no start converged: two more random starts before giving up
             extra = self._effect_starts(effects, len(starts_list) + RETRY_STARTS, fixed)[len(starts_list) :]
             for v in extra:
                 runs.append(self._run(free, {**v, **fixed}, fixed))
+                if self.progress is not None:
+                    self.progress(
+                        f"fit: {', '.join(effects)}: no start converged; retry "
+                        f"{len(runs) - len(starts_list)}/{len(extra)}: {runs[-1].status}, "
+                        f"{runs[-1].iterations} iterations"
+                    )
                 if runs[-1].status in _OK_STATUS:
                     break
         base_cost = self._base.cost if self._base is not None else np.inf
@@ -503,10 +532,14 @@ class FitSession:
             if strict or not np.isfinite(best.cost):
                 raise SolverError(
                     f"the fit of {', '.join(effects) or 'the base model'} did not converge "
-                    f"(IPOPT status {', '.join(sorted({r.status for r in runs}))}); try more starts "
-                    "(--starts 5), fewer effects, or check the recording's fit window and force column"
+                    f"(IPOPT status {', '.join(sorted({r.status for r in runs}))}); try "
+                    f"{more_starts_hint(starts)}fewer effects, or check the recording's fit window and "
+                    "force column"
                 )
-            notes.append(f"IPOPT stopped with {best.status}: the fit is not proven optimal (try more starts)")
+            notes.append(
+                f"IPOPT stopped with {best.status}: the fit is not proven optimal"
+                + (f" (try {more_starts_hint(starts).rstrip(', ')})" if more_starts_hint(starts) else "")
+            )
         w, status, iters, lo, hi = best.w, best.status, best.iterations, best.lo, best.hi
         elapsed = time.perf_counter() - t_all
         result = self._result(effects, w, lo, hi, status, iters, elapsed, fixed, len(runs), notes)
@@ -635,8 +668,17 @@ def fit_recording(
     starts: int = 1,
     fixed: Mapping[str, float] | None = None,
     strict: bool = True,
+    progress: Callable[[str], None] | None = None,
 ) -> FitResult:
-    """Fit ``effects`` (plus the base model's force nuisances) to one recording (`FitSession.fit`)."""
+    """Fit ``effects`` (plus the base model's force nuisances) to one recording (`FitSession.fit`);
+    ``progress`` gets the size of the work first, then a line per IPOPT solve."""
     effects = parse_effects(effects if isinstance(effects, str) else list(effects), model)
     session = FitSession(rec, exp, model, rest, events)
+    if progress is not None:
+        session.progress = progress
+        t = session.data.time_s
+        progress(
+            f"fit: {session.data.n_samples} samples from {t[0]:.3f} to {t[-1]:.3f} s: "
+            f"{session._n_int} intervals x {session._nsub} RK4 substeps x {starts} start(s)"
+        )
     return session.fit(effects, starts, fixed, strict)

@@ -51,6 +51,18 @@ class PlanResult:
     solver: str = SOLVERS[0]
 
 
+def _unreached_hint(problem: PlanProblem, n_screen: int) -> str:
+    """What to try when no plan reaches the target: only what this run did not already do."""
+    from kickflip.planner.plan.problem import VARY_GROUPS
+
+    missing = [g for g in VARY_GROUPS if g not in problem.vary]
+    tips = [f"--vary {','.join((*problem.vary, *missing))}"] if missing else []
+    tips += ["a later --target-time", "wider [plan] bounds"]
+    if n_screen < 1024:
+        tips.append(f"--starts {max(4 * n_screen, 64)} (this run screened {n_screen})")
+    return ", ".join(tips[:-1]) + " or " + tips[-1]
+
+
 def solve_plan(
     problem: PlanProblem,
     n_screen: int | None = None,
@@ -93,8 +105,7 @@ def solve_plan(
         best_err = min(abs(s.roll_error_deg) for s in sols)
         raise SolverError(
             f"no plan reaches the target roll {problem.target_deg} deg at {problem.target_s} s "
-            f"(closest misses by {best_err:.1f} deg); try --vary with more factors, a later "
-            "--target-time, wider [plan] bounds or more --starts"
+            f"(closest misses by {best_err:.1f} deg); try {_unreached_hint(problem, n_screen)}"
         )
     best = min(feasible, key=lambda s: s.objective_deg)
     return PlanResult(
