@@ -121,6 +121,41 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
+def success_share(mc: dict) -> str:
+    """A Monte Carlo success probability with its standard error, in per cent."""
+    return f"{100 * mc['probability']:.1f} +- {100 * mc['stderr']:.1f} %"
+
+
+def flick_line(plan: dict) -> str:
+    """One line of a plan's flick and its result (the summary line of ``kickflip plan``)."""
+    return (
+        f"F {plan['force_N']:.3f} N at [{plan['point_m'][0] * 1e3:.1f}, {plan['point_m'][1] * 1e3:.1f}] mm"
+        f" for {1e3 * plan['duration_s']:.1f} ms: roll {plan['roll_deg']:.2f} deg, peak |pitch| "
+        f"{plan['max_abs_pitch_deg']:.2f} deg"
+    )
+
+
+def bounds_reached(problem: PlanProblem, z) -> list[str]:
+    """The free plan variables that sit on a bound of the box, as one phrase each."""
+    from kickflip.planner.plan.problem import VARIABLES
+
+    lo, hi = problem.bounds()
+    out = []
+    for k in problem.free_index:
+        span = max(float(hi[k] - lo[k]), 1e-12)
+        for side, b in (("lower", lo[k]), ("upper", hi[k])):
+            if abs(float(z[k]) - float(b)) <= 1e-6 * span:
+                out.append(f"{VARIABLES[k]} = {float(z[k]):.4g} at its {side} bound")
+    return out
+
+
+def experiment_name(exp) -> str:
+    """The experiment file's name for titles (not its full path), or what stands in for it."""
+    from pathlib import Path
+
+    return "the seed paper's experiment" if exp.source.startswith("<") else Path(exp.source).name
+
+
 def problem_from_args(args: argparse.Namespace) -> PlanProblem:
     """The `PlanProblem` of the command line (also used by ``kickflip sweep``)."""
     if args.meta is not None:
@@ -177,26 +212,48 @@ def run(args: argparse.Namespace) -> int:
             robust["robust_plan"] = {**flick_summary(problem, z_r), **rep_r.as_dict()}
             robust["nominal_plan_same_draws"] = nominal_fresh.as_dict()
         report["robust"] = robust
+    report["at_bound"] = bounds_reached(problem, result.z)
     text = json.dumps(report, indent=2)
     if args.json:
         inputs = [p for p in (args.meta, args.calibration) if p]
         write_json(args.json, report, inputs=inputs)
     else:
         print(text)
-    progress(
-        f"plan: F {report['force_N']:.3f} N at "
-        f"[{report['point_m'][0] * 1e3:.1f}, {report['point_m'][1] * 1e3:.1f}] mm: "
-        f"roll {report['roll_deg']:.2f} deg, peak |pitch| {report['max_abs_pitch_deg']:.2f} deg "
-        f"({report['solve_time_s']:.2f} s)"
-    )
+    progress(f"plan: {flick_line(report)} ({report['solve_time_s']:.2f} s)")
+    for entry in report["at_bound"]:
+        progress(f"plan: {entry}: the best plan may lie beyond it")
+    robust = report.get("robust")
+    if robust:
+        p0 = robust["nominal_plan"]
+        progress(
+            f"plan: the plan lands (|roll - target| <= {success.roll_tol_deg:g} deg, peak |pitch| < "
+            f"{success.pitch_limit_deg:g} deg) in {success_share(p0)} of {p0['n']} flips under "
+            "execution noise"
+        )
+        if "robust_plan" in robust:
+            r = robust["robust_plan"]
+            progress(
+                f"plan: robust plan: {flick_line(r)}: lands in {success_share(r)}, the plan in "
+                f"{success_share(robust['nominal_plan_same_draws'])} of the same flips"
+            )
     if args.plot:
         from kickflip.planner.plots.plan import plan_figure
 
-        trajs = {f"plan ({problem.objective})": trajectory_of(problem, result.z)}
-        for name, z in paper_plan_vectors(problem).items():
-            trajs[name] = trajectory_of(problem, z)
-        fig = plan_figure(
-            trajs, problem, title=f"{problem.experiment.source}: model {problem.model}, {problem.objective}"
-        )
+        name = f"plan ({problem.objective})"
+        if robust:
+            name += f", lands {success_share(robust.get('nominal_plan_same_draws', robust['nominal_plan']))}"
+        trajs = {name: trajectory_of(problem, result.z)}
+        flicks = {name: (report["start_s"], report["start_s"] + report["duration_s"])}
+        if robust and "robust_plan" in robust:
+            r = robust["robust_plan"]
+            rname = f"robust plan, lands {success_share(r)}"
+            trajs[rname] = trajectory_of(problem, z_r)
+            flicks[rname] = (r["start_s"], r["start_s"] + r["duration_s"])
+        for pname, z in paper_plan_vectors(problem).items():
+            trajs[pname] = trajectory_of(problem, z)
+        title = f"{experiment_name(problem.experiment)}: model {problem.model}, {problem.objective}"
+        if report["at_bound"]:
+            title += "\n" + "; ".join(report["at_bound"])
+        fig = plan_figure(trajs, problem, title=title, flicks=flicks)
         save_figure(args.plot, fig, inputs=[p for p in (args.meta, args.calibration) if p])
     return 0

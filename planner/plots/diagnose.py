@@ -2,13 +2,48 @@
 
 from __future__ import annotations
 
+import textwrap
+from pathlib import Path
+
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.transforms import blended_transform_factory
 
 import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
 
 _AXES = ("roll rate x", "pitch rate y", "yaw rate z")
+
+
+def percent(fraction: float) -> str:
+    """A share as a percentage with the decimals it needs: 99.6 % is never shown as 100 %."""
+    if not np.isfinite(fraction):
+        return "n/a"
+    value = 100.0 * fraction
+    for decimals in range(1, 4):
+        text = f"{value:.{decimals}f}"
+        if (float(text) != 100.0 or fraction >= 1.0) and (float(text) != 0.0 or fraction <= 0.0):
+            return text
+    return f"{value:.3g}"
+
+
+def _decision_of(d, effect: str) -> str:
+    """The decision of the round that accepted ``effect`` (rounds as objects or saved dicts)."""
+    for r in getattr(d, "rounds", None) or ():
+        chosen = r.get("chosen") if isinstance(r, dict) else r.chosen
+        if chosen == effect:
+            return str(r.get("decision", "") if isinstance(r, dict) else r.decision)
+    return ""
+
+
+def below_line_reason(d, effect: str) -> str:
+    """Why a cause whose score is below the decisive line was accepted (short, for the figure)."""
+    decision = _decision_of(d, effect)
+    if decision.startswith("accepted far above the noise floor"):
+        return "accepted below the line: far above the noise floor" + decision.split("floor", 1)[1]
+    if decision:
+        return f"accepted below the line: {decision}"
+    return "accepted below the line (see the JSON's rounds)"
 
 
 def diagnosis_figure(d) -> Figure:
@@ -79,6 +114,24 @@ def diagnosis_figure(d) -> Figure:
             va="center",
             fontsize=7.5,
         )
+    # every cause below its own decisive line says why it was accepted
+    below = [
+        (yi, c)
+        for yi, s, c in zip(y, scores, cands, strict=True)
+        if c.effect in d.causes and np.isfinite(s) and s < d.rule.decisive_score
+    ]
+    if below:  # room for the note under the lowest bar
+        axb.set_ylim(-1.5 if min(yi for yi, _ in below) == 0 else -0.6, len(names) - 0.4)
+    for yi, c in below:
+        axb.text(
+            0.02,
+            yi - 0.42,
+            textwrap.fill(below_line_reason(d, c.effect), 48),
+            transform=blended_transform_factory(axb.transAxes, axb.transData),
+            fontsize=6.5,
+            color="tab:blue",
+            va="top",
+        )
     axb.set_yticks(y, names, fontsize=8.5)
     axb.set_xscale("symlog", linthresh=10.0)
     axb.axvline(d.rule.decisive_score, color="k", ls=":", lw=1)
@@ -88,8 +141,8 @@ def diagnosis_figure(d) -> Figure:
     )
     axb.grid(alpha=0.3, axis="x")
     title = (
-        f"{d.source} ({d.baseline} baseline): causes {', '.join(d.causes) or 'none'}; "
-        f"rms {d.baseline_rms_dps:.2f} -> {d.extended_rms_dps:.2f} deg/s (gain {100 * d.gain:.0f} %), "
+        f"{Path(d.source).name} ({d.baseline} baseline): causes {', '.join(d.causes) or 'none'}; "
+        f"rms {d.baseline_rms_dps:.2f} -> {d.extended_rms_dps:.2f} deg/s (gain {percent(d.gain)} %), "
         f"noise {d.noise_dps:.2f} deg/s"
     )
     if d.not_identifiable:

@@ -20,18 +20,28 @@ def _label(name: str, tr: Trajectory, t_target: float) -> str:
     return f"{name}: roll {tr.euler_deg[k, 0]:.1f}, peak |pitch| {peak:.1f} deg"
 
 
-def plan_figure(trajs: Mapping[str, Trajectory], problem, title: str = "") -> Figure:
+def plan_figure(
+    trajs: Mapping[str, Trajectory],
+    problem,
+    title: str = "",
+    flicks: Mapping[str, tuple[float, float]] | None = None,
+) -> Figure:
     """Roll (top) and pitch (bottom) in degrees against time for each named trajectory,
-    with the flick, the target time and the target roll marked."""
+    with the flick, the target time and the target roll marked.  ``flicks``: (start, end) of
+    the plans' own flicks, s, shaded in their colours (default: the experiment's flick in grey)."""
     fig, (ax_r, ax_p) = plt.subplots(2, 1, figsize=(8.5, 7), sharex=True)
     f = problem.experiment.flick
+    shades = dict(flicks) if flicks else {"": (f.start_s, f.end_s)}
+    for ax in (ax_r, ax_p):
+        for name, (t0, t1) in shades.items():
+            color = _COLORS[list(trajs).index(name) % len(_COLORS)] if name in trajs else "0.5"
+            ax.axvspan(t0, t1, color=color, alpha=0.15, zorder=0, lw=0)
     for i, (name, tr) in enumerate(trajs.items()):
         c = _COLORS[i % len(_COLORS)]
         lw = 2.2 if i == 0 else 1.4
         ax_r.plot(tr.time_s, tr.euler_deg[:, 0], color=c, lw=lw, label=_label(name, tr, problem.target_s))
         ax_p.plot(tr.time_s, tr.euler_deg[:, 1], color=c, lw=lw, label=name)
     for ax in (ax_r, ax_p):
-        ax.axvspan(f.start_s, f.end_s, color="0.88", zorder=0)
         ax.axvline(problem.target_s, color="0.3", ls=":", lw=1)
         ax.grid(alpha=0.3)
     ax_r.axhline(problem.target_deg, color="0.3", ls="--", lw=1)
@@ -39,7 +49,17 @@ def plan_figure(trajs: Mapping[str, Trajectory], problem, title: str = "") -> Fi
     ax_p.axhline(0, color="0.5", lw=0.8)
     ax_r.set_ylabel("roll (deg, unwrapped)")
     ax_p.set_ylabel("pitch (deg)")
-    ax_p.set_xlabel("time (s); grey: flick, dotted: target time")
+    if flicks:
+        parts = [
+            f"{name.split(' (')[0].split(',')[0]}'s flick {t0:.3f}-{t1:.3f} s"
+            for name, (t0, t1) in shades.items()
+        ]
+        if any(name not in shades for name in trajs):
+            parts.append(f"the others' {f.start_s:.3f}-{f.end_s:.3f} s")
+        shaded = "shaded in its colour: " + ", ".join(parts)
+    else:
+        shaded = f"shaded: the flick {f.start_s:.3f}-{f.end_s:.3f} s"
+    ax_p.set_xlabel(f"time (s); {shaded}; dotted: target time")
     ax_r.legend(fontsize=8, loc="lower left")
     ax_p.legend(fontsize=8, loc="best")
     ax_r.set_title(title or "plan", fontsize=10)
