@@ -93,6 +93,7 @@ def test_figure_titles_name_the_moments_and_the_missing_ones():
     assert len(titles) == 2 * len(ROLL_MOMENTS_DEG)
     assert titles[3].startswith("roll -360° at 0.360 s")
     assert "not reached" in titles[7] and "not reached" not in titles[6]
+    assert "closest -280° at 0.400 s" in titles[7]
 
 
 def test_end_frame_shows_how_a_short_flip_ended():
@@ -104,4 +105,5 @@ def test_end_frame_shows_how_a_short_flip_ended():
     n = len(ROLL_MOMENTS_DEG) + 1
     assert len(titles) == 2 * n
     assert titles[n - 1] == "landing at 0.400 s\nroll -280°, pitch 0°"
-    assert titles[2 * n - 1] == ""  # no end frame for the flip without an end label
+    assert titles[2 * n - 1] == "end at 0.400 s\nroll -400°, pitch 0°"  # no empty frame
+    assert all(ax.collections for ax in fig.axes)  # every frame draws the board

@@ -83,6 +83,11 @@ def load_recording_for(path: str | Path, exp: Experiment):
     return rec
 
 
+def experiment_name(exp: Experiment) -> str:
+    """The experiment file's name for titles (not its full path), or what stands in for it."""
+    return "the seed paper's experiment" if exp.source.startswith("<") else Path(exp.source).name
+
+
 def require_file(path: str, what: str = "input") -> Path:
     p = Path(path)
     if not p.exists():

@@ -11,6 +11,7 @@ from kickflip.planner.commands.common import (
     add_model_arg,
     effects_epilog,
     experiment_for,
+    experiment_name,
     positive_float,
     require_file,
     state_defaults,
@@ -147,13 +148,6 @@ def bounds_reached(problem: PlanProblem, z) -> list[str]:
             if abs(float(z[k]) - float(b)) <= 1e-6 * span:
                 out.append(f"{VARIABLES[k]} = {float(z[k]):.4g} at its {side} bound")
     return out
-
-
-def experiment_name(exp) -> str:
-    """The experiment file's name for titles (not its full path), or what stands in for it."""
-    from pathlib import Path
-
-    return "the seed paper's experiment" if exp.source.startswith("<") else Path(exp.source).name
 
 
 def problem_from_args(args: argparse.Namespace) -> PlanProblem:

@@ -24,6 +24,7 @@ from kickflip.planner.output import check_output_path, save_figure
 KIND_KEYS: dict[str, tuple[str, ...]] = {
     "diagnose": ("causes", "candidates", "baseline_rms_dps", "extended_rms_dps", "gain"),
     "fit": ("effects", "params", "stderr", "rms_dps", "baseline_rms_dps"),
+    "sweep": ("factor", "models", "series", "target_roll_deg", "x_label"),
     "plan": (
         "force_N",
         "point_m",
@@ -39,10 +40,10 @@ KIND_KEYS: dict[str, tuple[str, ...]] = {
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
-        help="draw the figure of a saved fit, diagnose or plan JSON",
+        help="draw the figure of a saved fit, diagnose, plan or sweep JSON",
         description=(
-            "Render the figure of a saved 'kickflip fit', 'diagnose' or 'plan' result (the kind is told "
-            "from the JSON keys), re-simulated from the saved numbers."
+            "Render the figure of a saved 'kickflip fit', 'diagnose', 'plan' or 'sweep' result (the kind "
+            "is told from the JSON keys), re-simulated from the saved numbers (a sweep: redrawn from them)."
         ),
     )
     p.add_argument("result", metavar="RESULT.json", help="a FIT.json, DIAG.json or PLAN.json")
@@ -343,7 +344,30 @@ def render_diagnose(data: dict, source: str, meta: str | None = None):
     return diagnosis_figure(SimpleNamespace(**values, gain=_num(data["gain"])))
 
 
-RENDERERS = {"plan": render_plan, "fit": render_fit, "diagnose": render_diagnose}
+def render_sweep(data: dict, source: str, meta: str | None = None):
+    """The sweep figure from the saved series (nothing is recomputed)."""
+    from kickflip.planner.plots.plan import sweep_figure
+
+    models, series = data["models"], data["series"]
+    ok = isinstance(models, list) and all(isinstance(m, str) for m in models) and isinstance(series, list)
+    for s in series if ok else ():
+        rolls = s.get("roll_deg") if isinstance(s, dict) else None
+        ok = (
+            ok
+            and isinstance(s.get("x"), list)
+            and isinstance(rolls, dict)
+            and all(m in rolls for m in models)
+        )
+    if not ok:
+        raise InputError(f"{source}: 'models' and 'series' must hold model names and sweeps with x, roll_deg")
+    title = data["title"] if isinstance(data.get("title"), str) else f"{Path(source).name}: sweep"
+    try:
+        return sweep_figure(data, title)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise InputError(f"{source}: malformed sweep ({' '.join(str(exc).split())})") from None
+
+
+RENDERERS = {"plan": render_plan, "fit": render_fit, "diagnose": render_diagnose, "sweep": render_sweep}
 
 
 def render(kind: str, data: dict, source: str, meta: str | None = None):

@@ -12,6 +12,7 @@ from kickflip.planner.commands.common import (
     add_model_arg,
     effects_epilog,
     experiment_for,
+    experiment_name,
     positive_float,
     require_file,
     state_defaults,
@@ -99,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
             trajs.append(simulate(exp, other, other_effects, values, t_end_s=args.t_end, fs_hz=args.fs))
         fig = trajectory_figure(
             trajs,
-            title=f"{exp.source}: {', '.join(t.model for t in trajs)}",
+            title=f"{experiment_name(exp)}: {', '.join(t.model for t in trajs)}",
             flick=(exp.flick.start_s, exp.flick.end_s),
         )
         save_figure(args.plot, fig, inputs=[args.meta])

@@ -11,7 +11,13 @@ import numpy as np
 
 from kickflip.dynamics.effects import parse_effects, typical_values
 from kickflip.dynamics.errors import InputError
-from kickflip.planner.commands.common import effects_epilog, experiment_for, positive_float, require_file
+from kickflip.planner.commands.common import (
+    effects_epilog,
+    experiment_for,
+    experiment_name,
+    positive_float,
+    require_file,
+)
 from kickflip.planner.output import save_figure, write_json, write_text
 from kickflip.planner.plan.problem import PlanProblem, load_calibration
 from kickflip.planner.plan.sweep import FACTORS, sweep
@@ -74,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     problems = _problems(args)
     progress(f"sweep: {args.factor}, {args.points} values per series, models {', '.join(problems)}")
     result = sweep(problems, args.factor, args.points)
+    result["title"] = sweep_title(problems[result["models"][0]].experiment, args)
     inputs = [p for p in (args.meta, args.calibration) if p]
     if args.json:
         write_json(args.json, result, inputs=inputs)
@@ -84,9 +91,20 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from kickflip.planner.plots.plan import sweep_figure
 
-        title = f"{problems[result['models'][0]].experiment.source}: roll at the target vs {args.factor}"
-        save_figure(args.plot, sweep_figure(result, title), inputs=inputs)
+        save_figure(args.plot, sweep_figure(result, result["title"]), inputs=inputs)
     return 0
+
+
+def sweep_title(exp, args: argparse.Namespace) -> str:
+    """What the sweep was computed on: the experiment's name, the calibration and effects."""
+    from pathlib import Path
+
+    what = experiment_name(exp)
+    if args.calibration:
+        what += f", calibrated by {Path(args.calibration).name}"
+    if args.effects:
+        what += f", effects {args.effects} at typical sizes"
+    return f"{what}: roll at the target vs {args.factor}"
 
 
 def sweep_csv(result: dict) -> str:

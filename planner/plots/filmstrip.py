@@ -4,7 +4,7 @@ The paper shows its board at the moments the roll about the long axis
 reaches -90, -180, -270 and -360 deg.  `filmstrip_figure` draws one row of
 such frames per flip (a measured attitude estimate, a planned simulation,
 ...), each frame the deck as a box in the world frame (z up), its grip side
-dark with a red arrow pointing to the nose, the underside light, the nose
+dark with a red triangle pointing to the nose, the underside light, the nose
 end face red.
 
 Times are in seconds, angles in degrees, lengths in metres; quaternions are
@@ -194,8 +194,8 @@ def filmstrip_figure(
 
     Each frame shows the deck at the first moment its roll reaches the target,
     titled with the time and the ZYX pitch and yaw there; a flip that never
-    reaches a target gets an empty frame saying so.  A last column shows the
-    final sample of the flips that have an ``end_label``.  ``view`` is the camera's
+    reaches a target shows its closest approach, titled in red.  When any flip
+    has an ``end_label`` a last column shows every flip's final sample.  ``view`` is the camera's
     (elevation, azimuth) in degrees; the default looks obliquely at the nose.
     """
     if not flips:
@@ -215,21 +215,24 @@ def filmstrip_figure(
             ax.set_box_aspect((1, 1, 1))
             ax.view_init(elev=view[0], azim=view[1])
             ax.set_axis_off()
-            if j == len(targets_deg):  # the end frame
-                if flip.end_label:
-                    t = float(flip.time_s[-1])
-                    eul = _euler_near(flip, t)
-                    _draw_deck(ax, board, flip.quat[-1], view)
-                    ax.set_title(
-                        f"{flip.end_label} at {t:.3f} s\nroll {_deg(roll[-1])}°, pitch {_deg(eul[1])}°",
-                        fontsize=9,
-                        color="tab:blue",
-                    )
+            if j == len(targets_deg):  # the end frame: every row has one (no empty frame)
+                t = float(flip.time_s[-1])
+                eul = _euler_near(flip, t)
+                _draw_deck(ax, board, flip.quat[-1], view)
+                ax.set_title(
+                    f"{flip.end_label or 'end'} at {t:.3f} s\nroll {_deg(roll[-1])}°, pitch {_deg(eul[1])}°",
+                    fontsize=9,
+                    color="tab:blue",
+                )
                 continue
             target, t = targets_deg[j], times[j]
-            if t is None:
+            if t is None:  # the board at its closest approach to the target, said in red
+                k = int(np.argmin(roll)) if target < 0 else int(np.argmax(roll))
+                _draw_deck(ax, board, flip.quat[k], view)
                 ax.set_title(
-                    f"roll {target:.0f}°\nnot reached (min {roll.min():.0f}°)", fontsize=9, color="tab:red"
+                    f"roll {target:.0f}° not reached\nclosest {roll[k]:.0f}° at {flip.time_s[k]:.3f} s",
+                    fontsize=9,
+                    color="tab:red",
                 )
             else:
                 q = attitude_at(flip.time_s, flip.quat, t)
@@ -257,7 +260,7 @@ def filmstrip_figure(
     fig.text(
         0.5,
         0.005,
-        "dark: grip side (+z body), light: underside; red arrows and red end face: the nose (+x body); "
+        "dark: grip side (+z body), light: underside; red triangles and red end face: the nose (+x body); "
         "dotted: world vertical",
         ha="center",
         fontsize=8,
