@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from functools import lru_cache
 
 from kickflip.dynamics.errors import InputError, SolverError
 
@@ -35,6 +36,7 @@ class _Parser(argparse.ArgumentParser):
         raise InputError(f"{self.prog.split()[-1] if ' ' in self.prog else 'usage'}: {message}")
 
 
+@lru_cache(maxsize=1)
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="kickflip",

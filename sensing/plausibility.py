@@ -94,10 +94,16 @@ def check_sample_rate(source: str, time_s: np.ndarray) -> None:
         )
 
 
+def _rolling_mean(x: np.ndarray, w: int) -> np.ndarray:
+    """Means of every window of ``w`` consecutive values (len(x) - w + 1,), O(n)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    return (c[w:] - c[:-w]) / w
+
+
 def still_gravity(time_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray) -> float:
     """Median |a| over the quietest ``STILL_WINDOW_S`` stretch anywhere in the recording: among
-    the windows turning least (the slowest tenth by median |gyro|, so a steady spin's centripetal
-    reading is never taken for gravity), the one whose |a| varies least."""
+    the windows turning least (the slowest tenth by mean |gyro|, so a steady spin's centripetal
+    reading is never taken for gravity), the one whose |a| varies least (relative spread)."""
     t = np.asarray(time_s, float)
     an = np.linalg.norm(np.asarray(acc, float), axis=1)
     rate = np.linalg.norm(np.asarray(gyro, float), axis=1)
@@ -105,12 +111,12 @@ def still_gravity(time_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray) -> floa
     w = int(np.clip(round(STILL_WINDOW_S / dt), 3, max(3, len(an))))
     if len(an) <= w:
         return float(np.median(an))
-    windows = np.lib.stride_tricks.sliding_window_view(an, w)
-    turning = np.median(np.lib.stride_tricks.sliding_window_view(rate, w), axis=1)
-    spread = windows.std(axis=1) / np.maximum(np.median(windows, axis=1), 1e-12)
+    mean = _rolling_mean(an, w)
+    spread = np.sqrt(np.maximum(_rolling_mean(an * an, w) - mean * mean, 0.0)) / np.maximum(mean, 1e-12)
+    turning = _rolling_mean(rate, w)
     spread[turning > np.quantile(turning, 0.1)] = np.inf
     k = int(np.argmin(spread))
-    return float(np.median(windows[k]))
+    return float(np.median(an[k : k + w]))
 
 
 def check_accelerometer_units(
