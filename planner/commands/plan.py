@@ -27,6 +27,10 @@ from kickflip.planner.plan.problem import (
     parse_vary,
 )
 
+#: most Monte Carlo flips and screened starts (each is a simulated flight held in memory at once)
+MAX_MC = 200_000
+MAX_SCREEN = 8192
+
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
@@ -182,8 +186,12 @@ def run(args: argparse.Namespace) -> int:
 
     if (args.starts is not None and args.starts < 1) or (args.local is not None and args.local < 1):
         raise InputError("--starts and --local must be at least 1")
-    if args.robust and args.mc < 100:
-        raise InputError(f"--mc {args.mc}: need at least 100 flips")
+    if args.robust and not 100 <= args.mc <= MAX_MC:
+        raise InputError(f"--mc {args.mc}: between 100 and {MAX_MC} flips")
+    if args.starts is not None and args.starts > MAX_SCREEN:
+        raise InputError(
+            f"--starts {args.starts}: at most {MAX_SCREEN} (one batched evaluation holds them all)"
+        )
     problem = problem_from_args(args)
     noise = ExecutionNoise(args.force_noise, args.point_noise_mm / 1000.0, args.direction_noise_deg)
     success = Success(args.roll_tol, args.pitch_limit)

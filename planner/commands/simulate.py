@@ -7,7 +7,7 @@ import math
 
 from kickflip.dynamics.effects import LAYOUT, parse_effects
 from kickflip.dynamics.errors import InputError
-from kickflip.dynamics.simulate import simulate
+from kickflip.dynamics.simulate import PAPER_FLIGHT_AFTER_START_S, simulate
 from kickflip.planner.commands.common import (
     add_model_arg,
     effects_epilog,
@@ -21,6 +21,8 @@ from kickflip.planner.output import check_output_path, save_figure, write_csv
 
 #: longest simulated time, s (a flip lasts under a second; this bounds the work and the file)
 MAX_T_END_S = 60.0
+#: most rows of the trajectory CSV (a second at 100 kHz; bounds the work and the file)
+MAX_ROWS = 1e6
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dps", "rate_z_dps")
 
 
@@ -83,6 +85,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--fs {args.fs}: at most 100000 Hz")
     if args.t_end is not None and args.t_end > MAX_T_END_S:
         raise InputError(f"--t-end {args.t_end}: at most {MAX_T_END_S:g} s")
+    t_end = args.t_end if args.t_end is not None else exp.flick.start_s + PAPER_FLIGHT_AFTER_START_S
+    if t_end * args.fs > MAX_ROWS:
+        raise InputError(
+            f"--t-end {t_end:g} s at --fs {args.fs:g} Hz would write {t_end * args.fs:.3g} rows; at most "
+            f"{MAX_ROWS:g} (lower --fs or --t-end)"
+        )
     # every output is checked before the work: a bad name never leaves some outputs written
     check_output_path(args.out, [args.meta])
     if args.plot:

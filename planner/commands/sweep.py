@@ -22,6 +22,9 @@ from kickflip.planner.output import save_figure, write_json, write_text
 from kickflip.planner.plan.problem import PlanProblem, load_calibration
 from kickflip.planner.plan.sweep import FACTORS, sweep
 
+#: most values per series (each is one simulated flip per model and series)
+MAX_POINTS = 2001
+
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
@@ -77,6 +80,8 @@ def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.cli import progress
 
+    if not 2 <= args.points <= MAX_POINTS:
+        raise InputError(f"--points {args.points}: between 2 and {MAX_POINTS}")
     problems = _problems(args)
     progress(f"sweep: {args.factor}, {args.points} values per series, models {', '.join(problems)}")
     result = sweep(problems, args.factor, args.points)
