@@ -57,13 +57,25 @@ RADS_TURN_DEG = 20.0
 DEG_PER_RAD = 180.0 / np.pi
 
 
+def median_interval(time_s: np.ndarray) -> float | None:
+    """Median of the positive sample intervals (held repeats with equal times left out), or None."""
+    dt = np.diff(np.asarray(time_s, float))
+    dt = dt[dt > 0]
+    return float(np.median(dt)) if len(dt) else None
+
+
+def _live_rows(acc: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+    """Rows that are not dropouts (all six readings exactly zero)."""
+    return ~(np.all(np.asarray(acc) == 0, axis=1) & np.all(np.asarray(gyro) == 0, axis=1))
+
+
 def check_time_units(source: str, column: str, time_s: np.ndarray, per_second: float = 1.0) -> None:
     """The sample rate must be an IMU's: a column holding milliseconds (or microseconds) is
     named.  ``per_second``: the column's units per second (1 for ``time_s``, 1000 for ``t_ms``)."""
     t = np.asarray(time_s, float)
-    if len(t) < 2:
+    dt = median_interval(t)
+    if dt is None:
         return
-    dt = float(np.median(np.diff(t)))
     rate = 1.0 / dt
     if rate >= 1.0 / (FLICK_S * 10):  # at least one sample per 0.3 s: time is in seconds
         return
@@ -82,10 +94,10 @@ def check_time_units(source: str, column: str, time_s: np.ndarray, per_second: f
 
 def check_sample_rate(source: str, time_s: np.ndarray) -> None:
     """Enough samples per flick for the model (names the rate needed)."""
-    t = np.asarray(time_s, float)
-    if len(t) < 2:
+    dt = median_interval(time_s)
+    if dt is None:
         return
-    rate = 1.0 / float(np.median(np.diff(t)))
+    rate = 1.0 / dt
     if rate < MIN_RATE_HZ:
         need = MIN_SAMPLES_PER_FLICK / FLICK_S
         raise InputError(
@@ -103,11 +115,14 @@ def _rolling_mean(x: np.ndarray, w: int) -> np.ndarray:
 def still_gravity(time_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray) -> float:
     """Median |a| over the quietest ``STILL_WINDOW_S`` stretch anywhere in the recording: among
     the windows turning least (the slowest tenth by mean |gyro|, so a steady spin's centripetal
-    reading is never taken for gravity), the one whose |a| varies least (relative spread)."""
-    t = np.asarray(time_s, float)
-    an = np.linalg.norm(np.asarray(acc, float), axis=1)
-    rate = np.linalg.norm(np.asarray(gyro, float), axis=1)
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    reading is never taken for gravity), the one whose |a| varies least (relative spread).
+    Dropouts (rows of zeros) are left out."""
+    live = _live_rows(acc, gyro)
+    if not live.any():
+        return 0.0
+    an = np.linalg.norm(np.asarray(acc, float)[live], axis=1)
+    rate = np.linalg.norm(np.asarray(gyro, float)[live], axis=1)
+    dt = median_interval(time_s) or 1.0
     w = int(np.clip(round(STILL_WINDOW_S / dt), 3, max(3, len(an))))
     if len(an) <= w:
         return float(np.median(an))

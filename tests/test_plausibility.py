@@ -154,6 +154,15 @@ def test_sessions_with_no_rest_pass(seed):
     fs = float(rng.choice([100.0, 200.0, 400.0, 1000.0]))
     t, acc, gyro = _session(rng, fs, float(rng.uniform(5.0, 30.0)))
     plausibility.check_samples("session", "time_s", t, acc, gyro, 2000.0)
+    # dropouts (rows of zeros, a stretch longer than the still window) and held repeats (a BLE logger
+    # writing the same row again, with the same time stamp) are not unit errors
+    k = int(rng.integers(0, len(t) // 3))
+    acc_d, gyro_d = acc.copy(), gyro.copy()
+    acc_d[k : k + int(0.3 * fs)] = 0.0
+    gyro_d[k : k + int(0.3 * fs)] = 0.0
+    plausibility.check_samples("dropouts", "time_s", t, acc_d, gyro_d, 2000.0)
+    held = np.repeat(np.arange(len(t)), 2 + (np.arange(len(t)) % 3 == 0))
+    plausibility.check_samples("held", "time_s", t[held], acc[held], gyro[held], 2000.0)
     # ... and the same session in the wrong units is caught
     with pytest.raises(Exception, match="m/s\\^2"):
         plausibility.check_samples("session", "time_s", t, acc * 9.80665, gyro, 2000.0)
