@@ -40,6 +40,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.diagnosis import diagnose
+    from kickflip.planner.plots.diagnose import percent
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -53,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     causes = ", ".join(d.causes) if d.causes else "none (the base model fits to within the noise)"
     progress(
         f"diagnose: causes: {causes}; rms {d.baseline_rms_dps:.3f} -> {d.extended_rms_dps:.3f} deg/s "
-        f"(gain {100 * d.gain:.1f} %), noise at rest {d.noise_dps:.3f} deg/s; "
+        f"(gain {percent(d.gain)} %), noise at rest {d.noise_dps:.3f} deg/s; "
         f"{d.n_fits} fits in {d.elapsed_s:.1f} s"
     )
     for c in d.not_identifiable:
