@@ -245,17 +245,15 @@ def run(args: argparse.Namespace) -> int:
         if robust:
             name += f", lands {success_share(robust.get('nominal_plan_same_draws', robust['nominal_plan']))}"
         trajs = {name: trajectory_of(problem, result.z)}
-        flicks = {name: (report["start_s"], report["start_s"] + report["duration_s"])}
         if robust and "robust_plan" in robust:
             r = robust["robust_plan"]
             rname = f"robust plan, lands {success_share(r)}"
             trajs[rname] = trajectory_of(problem, z_r)
-            flicks[rname] = (r["start_s"], r["start_s"] + r["duration_s"])
         for pname, z in paper_plan_vectors(problem).items():
             trajs[pname] = trajectory_of(problem, z)
         title = f"{experiment_name(problem.experiment)}: model {problem.model}, {problem.objective}"
         if report["at_bound"]:
             title += "\n" + "; ".join(report["at_bound"])
-        fig = plan_figure(trajs, problem, title=title, flicks=flicks)
+        fig = plan_figure(trajs, problem, title=title)
         save_figure(args.plot, fig, inputs=[p for p in (args.meta, args.calibration) if p])
     return 0

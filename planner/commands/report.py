@@ -190,31 +190,21 @@ def render_plan(data: dict, source: str, meta: str | None = None):
     if data.get("at_bound"):
         title += "\n" + "; ".join(str(b) for b in data["at_bound"])
     trajs = plan_trajectories(problem, data, source)
-    flicks = {
-        "plan": (
-            _number(data, "start_s", source),
-            _number(data, "start_s", source) + _number(data, "duration_s", source),
-        )
-    }
     robust = data.get("robust")
     if isinstance(robust, dict) and isinstance(robust.get("robust_plan"), dict):
         r = robust["robust_plan"]
         nominal = robust.get("nominal_plan_same_draws") or robust.get("nominal_plan") or {}
         named = {}
-        for key, traj in trajs.items():
-            named[f"plan, lands {success_share(nominal)}" if key == "plan" and nominal else key] = traj
-            if key == "plan":
-                rname = f"robust plan, lands {success_share(r)}"
-                named[rname] = trajectory_of(problem, plan_vector(r, source))
-        flicks = {
-            next(iter(named)): flicks["plan"],
-            rname: (
-                _number(r, "start_s", source),
-                _number(r, "start_s", source) + _number(r, "duration_s", source),
-            ),
-        }
+        try:
+            for key, traj in trajs.items():
+                named[f"plan, lands {success_share(nominal)}" if key == "plan" and nominal else key] = traj
+                if key == "plan":
+                    rname = f"robust plan, lands {success_share(r)}"
+                    named[rname] = trajectory_of(problem, plan_vector(r, source))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{source}: malformed 'robust' entry ({type(exc).__name__}: {exc})") from None
         trajs = named
-    return plan_figure(trajs, problem, title=title, flicks=flicks)
+    return plan_figure(trajs, problem, title=title)
 
 
 def _recording_of(data: dict, source: str, meta: str | None):

@@ -9,6 +9,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
+from kickflip.dynamics.effects import LAYOUT
 from kickflip.dynamics.simulate import Trajectory
 
 _COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
@@ -28,14 +29,18 @@ def plan_figure(
 ) -> Figure:
     """Roll (top) and pitch (bottom) in degrees against time for each named trajectory,
     with the flick, the target time and the target roll marked.  ``flicks``: (start, end) of
-    the plans' own flicks, s, shaded in their colours (default: the experiment's flick in grey)."""
+    the plans' flicks, s (default: each trajectory's own, from the flick end in its parameters),
+    shaded in their colours."""
     fig, (ax_r, ax_p) = plt.subplots(2, 1, figsize=(8.5, 7), sharex=True)
     f = problem.experiment.flick
-    shades = dict(flicks) if flicks else {"": (f.start_s, f.end_s)}
+    # each plan's own flick: the experiment's start to the flick end in its parameters
+    end = LAYOUT.index["flick_end_s"]
+    shades = {name: (f.start_s, float(tr.theta[end])) for name, tr in trajs.items()}
+    shades.update(flicks or {})
     for ax in (ax_r, ax_p):
         for name, (t0, t1) in shades.items():
             color = _COLORS[list(trajs).index(name) % len(_COLORS)] if name in trajs else "0.5"
-            ax.axvspan(t0, t1, color=color, alpha=0.15, zorder=0, lw=0)
+            ax.axvspan(t0, t1, color=color, alpha=0.12, zorder=0, lw=0)
     for i, (name, tr) in enumerate(trajs.items()):
         c = _COLORS[i % len(_COLORS)]
         lw = 2.2 if i == 0 else 1.4
@@ -49,16 +54,14 @@ def plan_figure(
     ax_p.axhline(0, color="0.5", lw=0.8)
     ax_r.set_ylabel("roll (deg, unwrapped)")
     ax_p.set_ylabel("pitch (deg)")
-    if flicks:
+    if len({tuple(np.round(v, 6)) for v in shades.values()}) > 1:
         parts = [
-            f"{name.split(' (')[0].split(',')[0]}'s flick {t0:.3f}-{t1:.3f} s"
-            for name, (t0, t1) in shades.items()
+            f"{name.split(' (')[0].split(',')[0]} {t0:.3f}-{t1:.3f} s" for name, (t0, t1) in shades.items()
         ]
-        if any(name not in shades for name in trajs):
-            parts.append(f"the others' {f.start_s:.3f}-{f.end_s:.3f} s")
-        shaded = "shaded in its colour: " + ", ".join(parts)
+        shaded = "shaded in its colour, each plan's flick: " + ", ".join(parts)
     else:
-        shaded = f"shaded: the flick {f.start_s:.3f}-{f.end_s:.3f} s"
+        t0, t1 = next(iter(shades.values()))
+        shaded = f"shaded: the flick {t0:.3f}-{t1:.3f} s"
     ax_p.set_xlabel(f"time (s); {shaded}; dotted: target time")
     ax_r.legend(fontsize=8, loc="lower left")
     ax_p.legend(fontsize=8, loc="best")
