@@ -42,6 +42,8 @@ COUNTS_PER_G = (16384.0, 8192.0, 4096.0, 2048.0)
 STANDARD_GRAVITY = 9.80665
 #: |a| while still (g) inside which the accelerometer is taken to read g
 GRAVITY_RANGE_G = (0.5, 2.0)
+#: a stretch turning slower than this (mean |gyro|, deg/s) is still
+STILL_RATE_DPS = 20.0
 #: the quietest stretch judged for gravity, s
 STILL_WINDOW_S = 0.1
 #: a gyro beyond this many full scales holds counts, not deg/s
@@ -112,26 +114,26 @@ def _rolling_mean(x: np.ndarray, w: int) -> np.ndarray:
     return (c[w:] - c[:-w]) / w
 
 
-def still_gravity(time_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray) -> float:
+def still_gravity(time_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray) -> tuple[float, float]:
     """Median |a| over the quietest ``STILL_WINDOW_S`` stretch anywhere in the recording: among
     the windows turning least (the slowest tenth by mean |gyro|, so a steady spin's centripetal
     reading is never taken for gravity), the one whose |a| varies least (relative spread).
-    Dropouts (rows of zeros) are left out."""
+    Dropouts (rows of zeros) are left out.  Returns ``(|a|, mean |gyro|)`` of that stretch."""
     live = _live_rows(acc, gyro)
     if not live.any():
-        return 0.0
+        return 0.0, 0.0
     an = np.linalg.norm(np.asarray(acc, float)[live], axis=1)
     rate = np.linalg.norm(np.asarray(gyro, float)[live], axis=1)
     dt = median_interval(time_s) or 1.0
     w = int(np.clip(round(STILL_WINDOW_S / dt), 3, max(3, len(an))))
     if len(an) <= w:
-        return float(np.median(an))
+        return float(np.median(an)), float(np.mean(rate))
     mean = _rolling_mean(an, w)
     spread = np.sqrt(np.maximum(_rolling_mean(an * an, w) - mean * mean, 0.0)) / np.maximum(mean, 1e-12)
     turning = _rolling_mean(rate, w)
     spread[turning > np.quantile(turning, 0.1)] = np.inf
     k = int(np.argmin(spread))
-    return float(np.median(an[k : k + w]))
+    return float(np.median(an[k : k + w])), float(turning[k])
 
 
 def check_accelerometer_units(
@@ -144,9 +146,13 @@ def check_accelerometer_units(
 ) -> None:
     """Gravity while still must read about 1 g.  For a CSV the likely unit is named (m/s^2,
     raw counts); for a raw log (already converted with ``range_g``) the range that fits."""
-    g = still_gravity(time_s, acc_g, gyro)
+    g, turning = still_gravity(time_s, acc_g, gyro)
     lo, hi = GRAVITY_RANGE_G
     if lo <= g <= hi:
+        return
+    if g < lo and (not raw or turning > STILL_RATE_DPS):
+        # no unit makes gravity read less (a recording with no still stretch: free fall, a spin):
+        # left to the recording's own checks; a raw log's range set too high is named when still
         return
     what = f"{source}: the accelerometer reads {g:.4g} while still (1 g expected)"
     if raw:
@@ -157,6 +163,8 @@ def check_accelerometer_units(
         raise InputError(f"{what}: check [sensor] accel_range_g ({range_g:g} g) and the ax, ay, az columns")
     if abs(g - STANDARD_GRAVITY) < 0.25 * STANDARD_GRAVITY:
         raise InputError(f"{what}: m/s^2? divide by {STANDARD_GRAVITY}")
+    if abs(g - 1000.0) < 250.0:
+        raise InputError(f"{what}: milli-g? divide by 1000")
     for lsb in COUNTS_PER_G:
         if abs(g - lsb) < 0.25 * lsb:
             raise InputError(

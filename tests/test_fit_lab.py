@@ -108,4 +108,7 @@ def test_cli_fit_solver_failure_is_exit_1_with_advice(lab, capsys, monkeypatch):
     monkeypatch.setitem(problem.IPOPT_OPTIONS, "max_iter", 1)
     assert main(["fit", str(lab), "--effects", "rebound"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "Maximum_Iterations_Exceeded" in err[0] and "try" in err[0]
+    # progress lines (the size of the work, each IPOPT solve), then one error line
+    assert all(line.startswith("fit: ") for line in err[:-1])
+    assert err[-1].startswith("kickflip: error: ") and "Maximum_Iterations_Exceeded" in err[-1]
+    assert "try --starts 5" in err[-1]  # something this run (one start) did not do

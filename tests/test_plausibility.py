@@ -179,3 +179,21 @@ def test_a_board_dropped_flat_is_not_taken_for_rad_s():
     acc[340] = [0.0, 0.0, 6.0]
     gyro = rng.normal(0.0, 0.3, (len(t), 3))
     plausibility.check_samples("drop", "time_s", t, acc, gyro, 2000.0)
+
+
+def test_a_raw_log_read_with_too_small_a_range_is_named(tmp_path, capsys):
+    csv, toml = lab_paths("flip-5N-raw")
+    shutil.copy(csv, tmp_path / "raw.csv")
+    (tmp_path / "raw.toml").write_text(
+        Path(toml).read_text().replace("[sensor]\n", "[sensor]\naccel_range_g = 2\n")
+    )
+    assert main(["estimate", str(tmp_path / "raw.csv"), "--out", str(tmp_path / "o.csv")]) == 2
+    assert "set [sensor] accel_range_g = 16" in capsys.readouterr().err
+
+
+def test_free_fall_with_no_still_stretch_is_not_a_unit_error():
+    """A recording that starts in the flick (no still stretch): |a| near 0 g is free fall, not a unit."""
+    t = np.arange(0.0, 0.5, 0.005)
+    acc = np.full((len(t), 3), 0.01)
+    gyro = np.tile([-700.0, 5.0, 3.0], (len(t), 1))
+    plausibility.check_samples("flight", "time_s", t, acc, gyro, 2000.0)
