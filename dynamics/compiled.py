@@ -26,6 +26,16 @@ else ``~/.cache/kickflip``.  ``KICKFLIP_COMPILE=0`` disables compiling; when no
 C compiler works the functions are returned uncompiled (CasADi's virtual
 machine gives the same numbers, slower), with one warning.
 
+Every compiled CasADi function of kickflip goes through here (integrator batches,
+the EKF's chunks, the fit's shooting Jacobians, the planner's functions), and
+nothing remembers the *outcome* of a call beyond what decides it: the loaded
+library is memoised by the function and the library path (content, compiler,
+cache folder), a failed compile by that same path only, so turning
+``KICKFLIP_COMPILE`` off and on again, another ``CC`` or another cache folder
+compiles (or loads) afresh.  `compile_if` is the one switch callers use:
+``compile_if(fn, requested)`` is ``fn`` itself when not requested, compiling
+is off or no compiler works.
+
 Only compile functions whose graph is small: loops built with ``map`` /
 ``mapaccum`` stay loops in the generated C (code the size of one step and its
 derivatives); an unrolled graph of thousands of steps is not small (its C can
@@ -163,6 +173,8 @@ def _finish_compile(proc: subprocess.Popen, out: Path, target: Path, opts: Compi
 
 #: generated sources of this process, by the identities of the functions (kept alive here)
 _sources: dict[tuple[int, ...], tuple[list[ca.Function], str, str]] = {}
+_sources_by_target: dict[Path, str] = {}
+_keys: dict[tuple[tuple[int, ...], str], str] = {}
 
 
 def _source_and_target(fns: list[ca.Function], prefix: str, opts: CompileOptions) -> tuple[str, Path]:
@@ -180,7 +192,27 @@ def _source_and_target(fns: list[ca.Function], prefix: str, opts: CompileOptions
             )
         _sources[key] = (fns, source, libname)
     _, source, libname = _sources[key]
-    return source, cache_dir() / f"{libname}_{library_key(source, opts)}.so"
+    lib_key = (key, " ".join(opts.command()))
+    if lib_key not in _keys:  # hashing megabytes of C once per function and compiler
+        _keys[lib_key] = library_key(source, opts)
+    target = cache_dir() / f"{libname}_{_keys[lib_key]}.so"
+    _sources_by_target[target] = source
+    return source, target
+
+
+#: libraries whose compile failed in this process (the path is the source, compiler and folder:
+#: the same compile would fail the same way; anything that changes it is another path)
+_failed: set[Path] = set()
+
+
+def _load(group: list[ca.Function], target: Path) -> list[ca.Function]:
+    out = []
+    for f in group:
+        key = (str(target), f.name())
+        if key not in _loaded:
+            _loaded[key] = ca.external(f.name(), str(target))
+        out.append(_loaded[key])
+    return out
 
 
 def cached_compile_groups(
@@ -191,7 +223,8 @@ def cached_compile_groups(
     """Several libraries at once: one library per group of functions, the missing ones compiled
     concurrently (one compiler process each); the loaded functions, group by group.
 
-    A group whose compile fails comes back uncompiled (one warning per process).
+    A group whose compile fails comes back uncompiled (one warning per process); with compiling
+    off (``KICKFLIP_COMPILE=0``) every group does.
     """
     opts = opts or DEFAULT_OPTIONS
     groups = [list(g) for g in groups]
@@ -200,39 +233,32 @@ def cached_compile_groups(
         LAST.update(status="uncompiled", seconds=0.0, path=None)
         return groups
     t = time.perf_counter()
-    targets = [_source_and_target(g, pre, opts) for g, pre in zip(groups, prefixes, strict=True)]
-    status = ["hit" if target.is_file() else "compiled" for _, target in targets]
-    failed: set[int] = set()
+    targets = [_source_and_target(g, pre, opts)[1] for g, pre in zip(groups, prefixes, strict=True)]
+    status = ["hit" if target.is_file() else "compiled" for target in targets]
+    failed = {k for k, target in enumerate(targets) if status[k] == "compiled" and target in _failed}
     with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
-        running = {}
-        for k, (source, target) in enumerate(targets):
-            if status[k] == "compiled" and target not in [targets[j][1] for j in running]:
-                try:
-                    running[k] = _start_compile(source, target, opts, tmp)
-                except OSError as exc:
-                    failed.add(k)
-                    _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+        running: dict[int, tuple[subprocess.Popen, Path]] = {}
+        for k, target in enumerate(targets):
+            if status[k] != "compiled" or k in failed or target in [targets[j] for j in running]:
+                continue
+            try:
+                running[k] = _start_compile(_sources_by_target[target], target, opts, tmp)
+            except OSError as exc:
+                failed.add(k)
+                _failed.add(target)
+                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
         for k, (proc, out) in running.items():
             try:
-                _finish_compile(proc, out, targets[k][1], opts)
+                _finish_compile(proc, out, targets[k], opts)
             except (OSError, RuntimeError) as exc:
                 failed.add(k)
+                _failed.add(targets[k])
                 _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
-    result = []
-    for k, g in enumerate(groups):
-        target = targets[k][1]
-        if k in failed or not target.is_file():
-            result.append(g)
-            continue
-        loaded = []
-        for f in g:
-            key = (str(target), f.name())
-            if key not in _loaded:
-                _loaded[key] = ca.external(f.name(), str(target))
-            loaded.append(_loaded[key])
-        result.append(loaded)
+    result = [
+        g if k in failed or not targets[k].is_file() else _load(g, targets[k]) for k, g in enumerate(groups)
+    ]
     worst = "uncompiled" if failed else ("compiled" if "compiled" in status else "hit")
-    LAST.update(status=worst, seconds=time.perf_counter() - t, path=str(targets[-1][1]) if targets else None)
+    LAST.update(status=worst, seconds=time.perf_counter() - t, path=str(targets[-1]) if targets else None)
     return result
 
 
@@ -250,3 +276,9 @@ def cached_compile_all(
 def cached_compile(fn: ca.Function, opts: CompileOptions | None = None) -> ca.Function:
     """``fn`` compiled to native code through the on-disk cache (see the module docstring)."""
     return cached_compile_all([fn], opts)[0]
+
+
+def compile_if(fn: ca.Function, requested: bool = True, opts: CompileOptions | None = None) -> ca.Function:
+    """``fn`` compiled through the disk cache when ``requested`` (and compiling is on and works),
+    else ``fn`` itself.  Cheap to call again: the loaded library is memoised (module docstring)."""
+    return cached_compile(fn, opts) if requested else fn

@@ -11,7 +11,6 @@ Inside one step the force is given at the step's start, middle and end
 
 from __future__ import annotations
 
-import tempfile
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from kickflip.dynamics.compiled import compile_if
 from kickflip.dynamics.effects import EFFECTS, LAYOUT, effect_param_names
 from kickflip.dynamics.model import ONE_SIDED_EPS, Model, get_model
 
@@ -107,38 +107,6 @@ def record_force(t_s: np.ndarray, force_N: np.ndarray, lag_s: float = 0.0, scale
     return f
 
 
-_JIT_DIR: str | None = None
-
-
-def _jit_options() -> dict:
-    """CasADi options that compile a Function to native code with the system C compiler,
-    building in a private temporary folder (never the working directory)."""
-    global _JIT_DIR
-    if _JIT_DIR is None:
-        _JIT_DIR = tempfile.mkdtemp(prefix="kickflip-jit-")
-    return {
-        "jit": True,
-        "compiler": "shell",
-        "jit_cleanup": True,
-        "jit_name": "kickflip",
-        "jit_options": {"flags": ["-O3", "-march=native"], "verbose": False, "directory": _JIT_DIR},
-    }
-
-
-def _maybe_compile(fn: ca.Function, compiled: bool) -> ca.Function:
-    """Compile ``fn`` (loops stay loops: mapaccum/map generate C for-loops, so the code
-    is the size of one step) or, if no C compiler works, return it uncompiled."""
-    if not compiled:
-        return fn
-    try:
-        args = fn.mx_in()  # one set of symbols: a Map's mx_in() makes fresh ones per call
-        return ca.Function(
-            fn.name() + "_jit", args, fn.call(args), fn.name_in(), fn.name_out(), _jit_options()
-        )
-    except RuntimeError:  # no working C compiler: the virtual machine is exact, only slower
-        return fn
-
-
 #: positions in theta of every effect parameter (neutral = effect off)
 _EFFECT_INDEX = np.array(LAYOUT.indices(effect_param_names(EFFECTS)), int)
 
@@ -178,7 +146,6 @@ def neutral_step(model_name: str) -> ca.Function:
         return ca.Function(name, args, [out], step.name_in(), step.name_out())
 
 
-@lru_cache(maxsize=64)
 def trajectory_function(
     model_name: str,
     steps: int,
@@ -192,8 +159,17 @@ def trajectory_function(
     the scalar ``fscale``.  ``X`` is the state after every step (nx x N), or
     at the knots listed in ``select`` (knot 0 is the initial state).
     ``neutral_effects=True`` uses `neutral_step` (faster; only valid when every
-    effect parameter is neutral).
+    effect parameter is neutral).  ``compiled``: through the disk cache
+    (`dynamics.compiled.compile_if`).
     """
+    return compile_if(_trajectory(model_name, steps, select, neutral_effects), compiled)
+
+
+@lru_cache(maxsize=64)
+def _trajectory(
+    model_name: str, steps: int, select: tuple[int, ...] | None, neutral_effects: bool
+) -> ca.Function:
+    """The symbolic `trajectory_function`."""
     model = get_model(model_name)
     step = neutral_step(model_name) if neutral_effects else model.step
     acc = step.mapaccum("acc", steps)
@@ -207,13 +183,11 @@ def trajectory_function(
     xs = acc(x0, fs[0, :], fs[1, :], fs[2, :], t0, h, ca.repmat(theta, 1, steps))
     if select is not None:
         xs = ca.horzcat(*[x0 if k == 0 else xs[:, k - 1] for k in select])
-    fn = ca.Function(
+    return ca.Function(
         "traj", [x0, forces, t0, h, theta, fscale], [xs], ["x0", "F", "t0", "h", "theta", "fscale"], ["X"]
     )
-    return _maybe_compile(fn, compiled)
 
 
-@lru_cache(maxsize=32)
 def batch_function(
     model_name: str,
     steps: int,
@@ -229,12 +203,26 @@ def batch_function(
     Each of ``threads`` threads runs a compiled serial loop over its share
     (CasADi's per-call thread map is slower than one compiled loop per core).
     """
-    traj = trajectory_function(model_name, steps, False, select, neutral_effects)
     threads = max(1, min(threads, batch))
     if batch % threads:
         threads = 1
-    inner = traj.map("chunk", "serial", batch // threads, [1, 2, 3], [])
-    inner = _maybe_compile(inner, compiled)
+    inner = _batch_chunk(model_name, steps, select, batch // threads, neutral_effects)
+    return _threaded(compile_if(inner, compiled), threads)
+
+
+@lru_cache(maxsize=32)
+def _batch_chunk(
+    model_name: str, steps: int, select: tuple[int, ...], chunk: int, neutral_effects: bool
+) -> ca.Function:
+    """``chunk`` trajectories in one serial loop (what `batch_function` compiles)."""
+    traj = _trajectory(model_name, steps, select, neutral_effects)
+    return traj.map("chunk", "serial", chunk, [1, 2, 3], [])
+
+
+@lru_cache(maxsize=32)
+def _threaded(inner: ca.Function, threads: int) -> ca.Function:
+    """``inner`` mapped over ``threads`` threads (``inner`` itself for one), made once per Function
+    (compiled or not): the batch's FunctionBuffer (`_buffer_for`) is kept per Function object."""
     return inner if threads == 1 else inner.map("batch", "thread", threads, [1, 2, 3], [])
 
 
@@ -300,7 +288,6 @@ def force_segments(forces: np.ndarray) -> tuple[tuple[bool, int], ...]:
     return tuple((bool(free[a]), int(n)) for a, n in zip(starts, lengths, strict=True))
 
 
-@lru_cache(maxsize=32)
 def _wide_batch_function(
     model_name: str,
     segments: tuple[tuple[bool, int], ...],
@@ -315,6 +302,21 @@ def _wide_batch_function(
     with ``batch`` a multiple of ``width * threads``: flip after flip, its selected knots in order.
     ``segments`` (see `force_segments`) splits the N steps into runs, each under ``mapaccum``
     with the force-free or the general step."""
+    inner = _wide_chunk(model_name, segments, select, batch // threads, width, neutral_effects)
+    return _threaded(compile_if(inner, compiled), threads)
+
+
+@lru_cache(maxsize=32)
+def _wide_chunk(
+    model_name: str,
+    segments: tuple[tuple[bool, int], ...],
+    select: tuple[int, ...],
+    batch: int,
+    width: int,
+    neutral_effects: bool,
+) -> ca.Function:
+    """One thread's share of `_wide_batch_function`: ``batch`` flips (a multiple of ``width``) in a
+    serial loop over groups of ``width`` side by side."""
     nx = get_model(model_name).nx
     steps = sum(n for _, n in segments)
     x0 = ca.MX.sym("x0", nx, width)
@@ -346,9 +348,7 @@ def _wide_batch_function(
         *[x0[:, j] if k == 0 else xs[:, (k - 1) * width + j] for j in range(width) for k in select]
     )
     group = ca.Function("traj_wide", [x0, forces, t0, h, theta, fscale], [xs])
-    groups = batch // width
-    inner = _maybe_compile(group.map("chunk", "serial", groups // threads, [1, 2, 3], []), compiled)
-    return inner if threads == 1 else inner.map("batch", "thread", threads, [1, 2, 3], [])
+    return group.map("chunk", "serial", batch // width, [1, 2, 3], [])
 
 
 def integrate_batch(

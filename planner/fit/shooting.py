@@ -32,7 +32,7 @@ from functools import lru_cache
 
 import casadi as ca
 
-from kickflip.dynamics.compiled import CompileOptions, cached_compile, compiling_enabled
+from kickflip.dynamics.compiled import CompileOptions, compile_if
 from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT
 from kickflip.dynamics.model import get_model
 
@@ -50,6 +50,7 @@ Z_SIZE = LAYOUT.size - len(BASE_PARAMS) + MAX_NUISANCES
 COMPILE_OPTIONS = CompileOptions(flags=("-O1", "-march=native", "-fPIC", "-shared"))
 
 
+@lru_cache(maxsize=16)
 def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
     """``(x (nx), U (5 x nsub), theta, JuT (Z_SIZE x 5 nsub), JthT (Z_SIZE x len(THETA_COLUMNS)))
     -> (x_end rotational part, A = d x_end / d x (rotational), GzT = -(d x_end / d z)^T)``.
@@ -80,12 +81,10 @@ def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
     )
 
 
-@lru_cache(maxsize=16)
 def compiled_interval_jacobian(model_name: str, nsub: int) -> ca.Function | None:
     """`interval_jacobian_function` as native code, or None when compiling is off or fails
-    (the NLP then keeps CasADi's own Jacobian: same numbers, slower)."""
-    if not compiling_enabled():
-        return None
+    (the NLP then keeps CasADi's own Jacobian: same numbers, slower).  Asked afresh on every call
+    (the library is memoised by `dynamics.compiled`, the outcome here is not)."""
     fn = interval_jacobian_function(model_name, nsub)
-    out = cached_compile(fn, COMPILE_OPTIONS)
+    out = compile_if(fn, True, COMPILE_OPTIONS)
     return None if out is fn else out

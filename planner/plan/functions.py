@@ -148,7 +148,6 @@ def _summary_function_cached(st: Structure) -> ca.Function:
     return ca.Function("plan_summary", [z, p], [out], ["z", "p"], ["s"])
 
 
-@lru_cache(maxsize=32)
 def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca.Function]:
     """(flight, summary) of `flight_function` / the summary, compiled through the disk cache or not."""
     fns = [flight_function(st), _summary_function_cached(st)]
@@ -157,10 +156,14 @@ def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca
     return fns[0], fns[1]
 
 
-@lru_cache(maxsize=64)
 def batch_summary(st: Structure, batch: int, compiled: bool) -> ca.Function:
     """``f(Z (6 x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
-    summary = simulation_functions(st, compiled)[1]
+    return _thread_map(simulation_functions(st, compiled)[1], batch)
+
+
+@lru_cache(maxsize=64)
+def _thread_map(summary: ca.Function, batch: int) -> ca.Function:
+    """``summary`` over ``batch`` columns on two threads, made once per (compiled or not) Function."""
     return summary.map(batch, "thread", 2)
 
 
@@ -298,20 +301,35 @@ def prepare(st: Structure, ns: NlpStructure | None = None, max_iter: int = 80) -
     cached_compile_groups(groups, prefixes=prefixes)
 
 
-@lru_cache(maxsize=32)
 def nlp_solver(
     ns: NlpStructure, compiled: bool, max_iter: int = 80, warm: bool = False
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
-    """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``; ``warm``: with `WARM_OPTIONS`."""
+    """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``; ``warm``: with `WARM_OPTIONS`.
+    ``compiled``: on the functions compiled through the disk cache, when that works (asked on every
+    call: a solver is kept per library, never the interpreted one in place of a compiled one)."""
+    fns = _nlp_parts(ns, max_iter)[1]
+    out = cached_compile_all(fns, prefix=_nlp_prefix(ns)) if compiled else fns
+    if out[0] is fns[0]:  # not asked, compiling off or no compiler: the interpreted solver
+        return _interpreted_nlp_solver(ns, max_iter, warm)
+    return _compiled_nlp_solver(ns, tuple(out), max_iter, warm)
+
+
+@lru_cache(maxsize=32)
+def _interpreted_nlp_solver(
+    ns: NlpStructure, max_iter: int, warm: bool
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
     solver, fns, lbg, ubg = _nlp_parts(ns, max_iter)
-    if not compiled:
-        if warm:
-            opts = {**_ipopt_options(max_iter, True), "jac_g": fns[2]}
-            solver = ca.nlpsol("plan", "ipopt", _nlp(ns)[0], opts)
-        return solver, lbg, ubg
-    out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
-    if out[0] is fns[0]:  # no compiler: the interpreted solver
-        return nlp_solver(ns, False, max_iter, warm)
+    if warm:
+        opts = {**_ipopt_options(max_iter, True), "jac_g": fns[2]}
+        solver = ca.nlpsol("plan", "ipopt", _nlp(ns)[0], opts)
+    return solver, lbg, ubg
+
+
+@lru_cache(maxsize=32)
+def _compiled_nlp_solver(
+    ns: NlpStructure, out: tuple[ca.Function, ...], max_iter: int, warm: bool
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    _, _, lbg, ubg = _nlp_parts(ns, max_iter)
     copts = {
         **_ipopt_options(max_iter, warm),
         "grad_f": out[1],
@@ -353,7 +371,6 @@ def sqp_available() -> bool:
     return bool(ca.has_conic(SQP_QPSOLVER))
 
 
-@lru_cache(maxsize=32)
 def sqp_solver(
     ns: NlpStructure, compiled: bool, max_iter: int = 80
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
@@ -368,12 +385,17 @@ def sqp_solver(
     the same dimensions), the SQP 0.02 ms; and at the optimum most constraints are active (roll,
     point bounds, cone, a pitch knot), which an active-set method identifies without a barrier
     path."""
-    _, fns, lbg, ubg = _nlp_parts(ns, max_iter)
-    oracle, jac_g = fns[0], fns[2]
-    if compiled:
-        out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
-        if out[0] is not fns[0]:
-            oracle, jac_g = out[0], out[2]
+    fns = _nlp_parts(ns, max_iter)[1]
+    out = cached_compile_all(fns, prefix=_nlp_prefix(ns)) if compiled else fns
+    return _sqp_solver(ns, out[0], out[2], max_iter)
+
+
+@lru_cache(maxsize=32)
+def _sqp_solver(
+    ns: NlpStructure, oracle: ca.Function, jac_g: ca.Function, max_iter: int
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    """`sqp_solver` on the given (compiled or interpreted) oracle and constraint Jacobian."""
+    _, _, lbg, ubg = _nlp_parts(ns, max_iter)
     nx = len(ns.free) + 1
     u = ca.MX.sym("u", nx)  # the SQP's variables: x = SQP_STRETCH * u (decision variables), zeta
     p = ca.MX.sym("p", oracle.sparsity_in(1).size1())

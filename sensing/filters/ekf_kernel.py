@@ -35,6 +35,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from kickflip.dynamics.compiled import compile_if
+
 NP = 21
 #: q (4), b (3), P (21), seconds of consecutive rejected updates (1)
 NX = 4 + 3 + NP + 1
@@ -42,8 +44,10 @@ NY = 7
 #: outputs per step with the smoother's data: q, b, phi (3, the propagation rotation vector), dt,
 #: the process noise added to the tilt and bias variances (2), the predicted covariance (NP)
 NY_SMOOTH = 7 + 3 + 3 + NP
-#: steps per compiled chunk (the last chunk is padded with no-op steps)
-CHUNK = 8192
+#: steps per compiled chunk (the last chunk is padded with no-op steps); CasADi builds a mapaccum
+#: of up to 512 steps in one level, a longer one nests and costs every process more set-up time
+#: than the filter takes to run (measured in benchmarks/RESULTS.md, "kickflip estimate")
+CHUNK = 512
 #: inputs per step: w0 (3), w1 (3), dt, z (3), r_var, use, q_scale
 NU = 13
 
@@ -173,25 +177,27 @@ def step_function(smoother: bool = False) -> ca.Function:
     return ca.Function("ekf_step", [xs, us, ns], [xn, y], ["x", "u", "noise"], ["xn", "y"])
 
 
-@lru_cache(maxsize=4)
 def chunk_function(steps: int = CHUNK, compiled: bool = True, smoother: bool = False) -> ca.Function:
-    """``chunk(x0 (NX), U (NU x steps), noise (4)) -> (Y (NY or NY_SMOOTH x steps), x_last (NX))``."""
-    from kickflip.dynamics.integrators import _maybe_compile
+    """``chunk(x0 (NX), U (NU x steps), noise (4)) -> (Y (NY or NY_SMOOTH x steps), x_last (NX))``,
+    ``compiled``: through the disk cache (`dynamics.compiled.compile_if`)."""
+    return compile_if(_chunk(steps, smoother), compiled)
 
+
+@lru_cache(maxsize=4)
+def _chunk(steps: int, smoother: bool) -> ca.Function:
     step = step_function(smoother)
     acc = step.mapaccum("ekf_chunk", steps, [0], [0])
     x0 = ca.MX.sym("x0", NX)
     U = ca.MX.sym("U", NU, steps)
     noise = ca.MX.sym("noise", 4)
     X, Y = acc(x0, U, ca.repmat(noise, 1, steps))
-    fn = ca.Function(
+    return ca.Function(
         "ekf_run_s" if smoother else "ekf_run",
         [x0, U, noise],
         [Y, X[:, steps - 1]],
         ["x0", "U", "noise"],
         ["Y", "x_last"],
     )
-    return _maybe_compile(fn, compiled)
 
 
 def _qlog_err(qa: list, qb: list) -> list:
@@ -255,24 +261,20 @@ def smoother_step() -> ca.Function:
     return ca.Function("ekf_smooth_step", [ss, us], [sn, sn])
 
 
-@lru_cache(maxsize=4)
 def smoother_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
-    """``chunk(s (7), F (NY_SMOOTH x (steps + 1))) -> (Y (7 x steps), s_first (7))``.
+    """``chunk(s (7), U (NY_SMOOTH x steps)) -> (Y (7 x steps), s_last (7))``: ``steps`` backward
+    steps (`smoother_step`) from the smoothed state ``s``, in the order of ``U``'s columns (the
+    caller hands them latest first); ``compiled`` through the disk cache."""
+    return compile_if(_smoother_chunk(steps), compiled)
 
-    ``F`` holds ``steps + 1`` consecutive rows of the forward pass's output in time order; the
-    chunk runs the backward step from its last row to its first (step ``j`` combines the filtered
-    state of row ``j`` with the propagation data of row ``j + 1``) starting from the smoothed state
-    ``s`` of the row after it, and returns the smoothed states in time order and the earliest."""
-    from kickflip.dynamics.integrators import _maybe_compile
 
+@lru_cache(maxsize=4)
+def _smoother_chunk(steps: int) -> ca.Function:
     acc = smoother_step().mapaccum("ekf_smooth_chunk", steps, [0], [0])
     s0 = ca.MX.sym("s0", 7)
-    F = ca.MX.sym("F", NY_SMOOTH, steps + 1)
-    U = ca.vertcat(F[0:NY, 0:steps], F[NY:, 1 : steps + 1])
-    rev = list(range(steps - 1, -1, -1))
-    S, Y = acc(s0, U[:, rev])
-    fn = ca.Function("ekf_smooth_run", [s0, F], [Y[:, rev], S[:, steps - 1]])
-    return _maybe_compile(fn, compiled)
+    U = ca.MX.sym("U", NY_SMOOTH, steps)
+    S, Y = acc(s0, U)
+    return ca.Function("ekf_smooth_run", [s0, U], [Y, S[:, steps - 1]])
 
 
 @lru_cache(maxsize=1)
@@ -292,16 +294,19 @@ def strapdown_step() -> ca.Function:
     return ca.Function("strapdown_step", [qs, us], [ca.vertcat(*q), ca.vertcat(*q, *af)])
 
 
-@lru_cache(maxsize=4)
 def strapdown_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
-    """``chunk(q0 (4), U (10 x steps)) -> (Y (7 x steps), q_last (4))``."""
-    from kickflip.dynamics.integrators import _maybe_compile
+    """``chunk(q0 (4), U (10 x steps)) -> (Y (7 x steps), q_last (4))``, ``compiled`` through the
+    disk cache."""
+    return compile_if(_strapdown_chunk(steps), compiled)
 
+
+@lru_cache(maxsize=4)
+def _strapdown_chunk(steps: int) -> ca.Function:
     acc = strapdown_step().mapaccum("strapdown_chunk", steps, [0], [0])
     q0 = ca.MX.sym("q0", 4)
     U = ca.MX.sym("U", 10, steps)
     Q, Y = acc(q0, U)
-    return _maybe_compile(ca.Function("strapdown_run", [q0, U], [Y, Q[:, steps - 1]]), compiled)
+    return ca.Function("strapdown_run", [q0, U], [Y, Q[:, steps - 1]])
 
 
 def _run_chunks(
@@ -370,35 +375,16 @@ def run_smoothed(
     out[-1] = fwd[-1, 0:NY]
     if n < 2:
         return out
-    fn = smoother_chunk(CHUNK, compiled)
-    buf, evaluate = fn.buffer()
-    s = out[-1].copy()
-    s_first = np.zeros(NY)
-    buf.set_arg(0, memoryview(s))
-    buf.set_res(1, memoryview(s_first))
-    # the padded block of the earliest, partial chunk: identity quaternions and P_pred = I ahead of
-    # the real rows (processed last, their output dropped)
+    # backward step k (k = n-2 ... 0) combines the filtered state at k with the propagation data of
+    # the step k -> k+1; the steps run latest first, so their inputs are handed over reversed
+    steps = np.hstack([fwd[:-1, 0:NY], fwd[1:, NY:]])[::-1]
+    # padding (after the earliest step, its output dropped): identity quaternion, P_pred = I
     pad = np.zeros(NY_SMOOTH)
     pad[0] = 1.0
     for i in range(6):
         pad[13 + _IDX[(i, i)]] = 1.0
-    end = n - 1  # backward steps k = end - 1 ... 0 remain
-    while end > 0:
-        start = max(0, end - CHUNK)
-        m = end - start
-        if m == CHUNK:
-            block, y = fwd[start : end + 1], out[start:end]
-        else:
-            block, y = np.empty((CHUNK + 1, NY_SMOOTH)), np.empty((CHUNK, NY))
-            block[: CHUNK - m] = pad
-            block[CHUNK - m :] = fwd[start : end + 1]
-        buf.set_arg(1, memoryview(block))
-        buf.set_res(0, memoryview(y))
-        evaluate()
-        if m < CHUNK:
-            out[start:end] = y[CHUNK - m :]
-        s[:] = s_first
-        end = start
+    fn = smoother_chunk(CHUNK, compiled)
+    out[:-1] = _run_chunks(fn, out[-1], steps, [], NY, pad)[::-1]
     return out
 
 
