@@ -35,7 +35,9 @@ class _Parser(argparse.ArgumentParser):
         raise InputError(f"{self.prog.split()[-1] if ' ' in self.prog else 'usage'}: {message}")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand, or of ``only`` that one (a command line naming its subcommand
+    imports that module alone: a short command does not pay for importing the planner)."""
     parser = _Parser(
         prog="kickflip",
         description="Skateboard kickflip simulation, estimation, calibration, diagnosis and planning.",
@@ -43,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, module in COMMANDS.items():
-        importlib.import_module(module).add_parser(sub, name)
+        if only is None or name == only:
+            importlib.import_module(module).add_parser(sub, name)
     return parser
 
 
@@ -55,7 +58,8 @@ def progress(message: str) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     debug = os.environ.get("KICKFLIP_DEBUG") == "1"
     try:
-        args = build_parser().parse_args(argv)
+        argv = sys.argv[1:] if argv is None else list(argv)
+        args = build_parser(argv[0] if argv and argv[0] in COMMANDS else None).parse_args(argv)
         return int(args.run(args) or 0)
     except InputError as exc:
         if debug:
