@@ -33,7 +33,11 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         "--plot", default=None, metavar="FIG.png", help="write a figure: rates and candidate scores"
     )
     p.add_argument(
-        "--workers", type=int, default=None, help="worker processes for the candidate fits (default 2)"
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes for the candidate fits (default: one per available CPU, at most one "
+        "per candidate; 1 fits in this process)",
     )
     p.set_defaults(run=run)
 

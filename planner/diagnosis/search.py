@@ -27,12 +27,15 @@ redundant; a confounded pair is judged again on the final model (a stand-in
 that loses to its rival there is swapped, and the backward check runs again).
 The extended model (all causes) is fitted last; ``gain = 1 - extended/baseline``
 from the RMS residuals.
+
+`DiagnosisSearch` holds the state of one diagnosis (the fits by effect set, the
+rounds, the causes) with one method per step; the fits are made in this process
+or in worker processes (`planner.diagnosis.workers`), and a failed fit is a
+recorded outcome with its reason.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -45,6 +48,13 @@ from kickflip.dynamics.experiment import Experiment
 from kickflip.planner.diagnosis.confounding import separating_measurement
 from kickflip.planner.diagnosis.phases import PhaseMisfit, phase_misfit
 from kickflip.planner.diagnosis.scoring import FitStats, SelectionRule, fit_stats, rivalry, score
+from kickflip.planner.diagnosis.workers import (
+    FitOutcome,
+    LocalFits,
+    SessionRecipe,
+    WorkerFits,
+    available_cpus,
+)
 
 #: candidates against each baseline (spec section 5); the paper model also lacks the gyroscopic term
 RIGID_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "rigid" in e.models)
@@ -203,36 +213,10 @@ class Diagnosis:
         }
 
 
-# --------------------------------------------------------------------------- fitting many sets
-
-_SESSION = None  # the session a forked worker inherits
-
-
-def _fit_one(effects: tuple[str, ...]):
-    try:
-        # strict=False: a fit IPOPT did not prove optimal still has a consistent cost (its parameters
-        # integrated in one piece), which is all the score needs; only a fit with no usable cost fails
-        return _SESSION.fit(list(effects), strict=False)  # type: ignore[union-attr]
-    except SolverError as exc:
-        return exc
-
-
-def _fit_many(session, sets: Sequence[tuple[str, ...]], workers: int) -> list:
-    """Fit every effect set; a failed fit comes back as its `SolverError`."""
-    global _SESSION
-    _SESSION = session
-    try:
-        if workers <= 1 or len(sets) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-            return [_fit_one(s) for s in sets]
-        ctx = multiprocessing.get_context("fork")
-        with ctx.Pool(min(workers, len(sets))) as pool:
-            return pool.map(_fit_one, list(sets), chunksize=1)
-    finally:
-        _SESSION = None
-
-
-def default_workers() -> int:
-    return max(1, min(2, os.cpu_count() or 1))
+def default_workers(n_candidates: int) -> int:
+    """Worker processes for the candidate fits: one per available CPU, at most one per candidate
+    (1: the fits run in this process)."""
+    return max(1, min(available_cpus(), n_candidates))
 
 
 # --------------------------------------------------------------------------- the search
@@ -296,11 +280,323 @@ def _excess_explained(
     return ref.cost - stats[current + (c,)].cost, ref.cost - (ref.n_residuals - ref.n_params)
 
 
-def _key(current: tuple[str, ...], causes: list[str], results: dict) -> tuple[str, ...]:
-    """The fitted model holding every cause (and any stand-ins), as a key of ``results``."""
-    if current in results:
-        return current
-    return tuple(causes)
+Key = tuple[str, ...]
+
+
+class DiagnosisSearch:
+    """The state of one diagnosis: the fits made so far (by effect set), the rounds, the causes.
+
+    ``fits`` makes the fits (`workers.LocalFits` or `workers.WorkerFits`); the steps are
+    `fit_base`, `forward_round` (until it says stop), `backward_check`, `rejudge_confounded` and
+    `final_fit`, as in the module docstring.  A failed fit is a `FitOutcome` with its reason:
+    it scores minus infinity, and the search goes on without it.
+    """
+
+    def __init__(
+        self,
+        fits: LocalFits | WorkerFits,
+        rule: SelectionRule,
+        candidates: Sequence[str],
+        say: Callable[[str], None],
+    ) -> None:
+        self.fits = fits
+        self.rule = rule
+        self.candidates = tuple(candidates)
+        self.say = say
+        self.outcomes: dict[Key, FitOutcome] = {}
+        self.stats: dict[Key, FitStats] = {}
+        self.n_fits = 0
+        self.current: Key = ()
+        self.causes: list[str] = []
+        self.confounded: list[Confounded] = []
+        self.rounds: list[Round] = []
+        #: each candidate's fit on top of the base model (the first round)
+        self.first: dict[str, FitOutcome] = {}
+        self.round_scores: dict[str, list[float]] = {c: [] for c in self.candidates}
+        self.dropped: set[str] = set()
+        self.stop = "every candidate tried"
+        self.base = None
+        self.events = None
+        self.sigma_dps: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ fits and their statistics
+    def _record(self, outcome: FitOutcome) -> None:
+        """Keep an outcome (a failed refit never replaces a good fit of the same set)."""
+        key = outcome.effects
+        if outcome.ok:
+            self.outcomes[key] = outcome
+            self.stats[key] = fit_stats(outcome.result, self.sigma_dps)
+        elif key not in self.stats:
+            self.outcomes[key] = outcome
+
+    def result(self, key: Key):
+        return self.outcomes[key].result
+
+    def fit_set(self, key: Key) -> FitOutcome:
+        """The outcome of the effect set ``key`` (fitted once, then kept)."""
+        if key not in self.outcomes:
+            self._record(self.fits.fit_many([key])[0])
+            self.n_fits += 1
+        return self.outcomes[key]
+
+    def _full_key(self) -> Key:
+        """The fitted model holding every cause (and any stand-ins)."""
+        return self.current if self.current in self.outcomes else tuple(self.causes)
+
+    # ------------------------------------------------------------------ the steps
+    def fit_base(self) -> None:
+        """The base model (force nuisances only).  It may stop at the iteration cap far from a good
+        fit (the paper model on rigid-body data): its cost is still consistent, and the candidates
+        start from it."""
+        self.say("diagnose: fitting the base model (force nuisances only)")
+        self.base, self.events = self.fits.base()
+        self.sigma_dps = np.asarray(self.base.sigma_dps)
+        self.n_fits = 1
+        self._record(FitOutcome((), self.base))
+        st = self.stats[()]
+        self.say(f"diagnose: base model rms {self.base.rms_dps:.3f} deg/s, reduced chi-square {st.chi2:.2f}")
+
+    def forward_round(self) -> bool:
+        """One forward-selection round on the current model; False when the search stops."""
+        rule, current = self.rule, self.current
+        cur_stats = self.stats[current]
+        if cur_stats.chi2 <= rule.floor_chi2:
+            self.stop = (
+                f"residual at the noise floor (reduced chi-square {cur_stats.chi2:.2f} <= {rule.floor_chi2})"
+            )
+            return False
+        remaining = [c for c in self.candidates if c not in current and c not in self.dropped]
+        if not remaining:
+            return False
+        sets = [current + (c,) for c in remaining]
+        self.say(f"diagnose: round {len(self.rounds) + 1}: trying {', '.join(remaining)}")
+        outcomes = self.fits.fit_many(sets)
+        self.n_fits += len(sets)
+        scores: dict[str, float] = {}
+        for c, s, outcome in zip(remaining, sets, outcomes, strict=True):
+            if not current:
+                self.first[c] = outcome
+            if not outcome.ok:
+                scores[c] = float("-inf")
+                continue
+            self._record(outcome)
+            scores[c] = score(cur_stats, self.stats[s], rule)
+        round_stats = self._round_stats(remaining, sets, scores, cur_stats)
+        self._drop_hopeless(remaining, sets, cur_stats)
+        order = sorted(remaining, key=lambda c: scores[c], reverse=True)
+        best = order[0]
+        self.say(
+            "diagnose:   scores " + ", ".join(f"{c} {scores[c]:.1f}" for c in order if np.isfinite(scores[c]))
+        )
+        decisive = _decisive(self.stats, current, best, scores[best], rule)
+        far = not decisive and _explains_most_far_from_floor(self.stats, current, best, scores[best], rule)
+        if not (far or decisive):
+            self.rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
+            self.stop = (
+                f"no candidate improves the score by more than {rule.decisive_score:g} while explaining "
+                f"{100 * rule.min_excess_fraction:.0f} % of the excess misfit"
+            )
+            return False
+        decision = "accepted"
+        if far:
+            explained, excess = _excess_explained(self.stats, current, best)
+            decision = (
+                f"accepted far above the noise floor (reduced chi-square {self.stats[current].chi2:.0f} > "
+                f"{rule.far_chi2:g}): explains {100 * explained / excess:.0f} % of the excess misfit"
+            )
+            self.say(f"diagnose:   {best}: {decision}")
+        rivals = self._rivals(best, order[1:], scores)
+        if rivals:
+            joint = self.confounded_pair(best, rivals[0], scores, round_stats)
+            if joint is None:
+                return True
+            decision = joint
+        self.causes.append(best)
+        self.current = current + (best,)
+        self.rounds.append(Round(current, scores, best, decision, round_stats))
+        self.say(f"diagnose:   cause {len(self.causes)}: {best} (score {scores[best]:.1f})")
+        return True
+
+    def _round_stats(
+        self, remaining: list[str], sets: list[Key], scores: dict[str, float], cur_stats: FitStats
+    ) -> dict[str, dict[str, float]]:
+        """Each candidate's score history extended, and the fit statistics of the round."""
+        round_stats = {}
+        for c, s in zip(remaining, sets, strict=True):
+            self.round_scores[c].append(scores[c])
+            if s in self.stats:
+                st = self.stats[s]
+                round_stats[c] = {"cost": st.cost, "chi2": st.chi2, "rho": st.rho, "n_params": st.n_params}
+        round_stats["<reference>"] = {
+            "cost": cur_stats.cost,
+            "chi2": cur_stats.chi2,
+            "rho": cur_stats.rho,
+            "n_params": cur_stats.n_params,
+        }
+        return round_stats
+
+    def _drop_hopeless(self, remaining: list[str], sets: list[Key], cur_stats: FitStats) -> None:
+        """A candidate that cannot lower even the plain BIC (raw cost, no model-error scaling) now
+        will not later either: it is not refitted in later rounds (saves fits, changes no decision
+        unless a later cause makes it relevant, which a plain-BIC loss here makes implausible).
+        A fit left at the reference (no start moved it: its effect held at neutral, e.g. a force
+        lag or table release whose start sat in a flat spot of the cost while another cause
+        dominated the misfit) is no evidence against it: it is tried again next round."""
+        stats = self.stats
+        for c, s in zip(remaining, sets, strict=True):
+            if s in stats and stats[s].cost >= cur_stats.cost * (1 - 1e-9):
+                continue
+            if s not in stats or cur_stats.cost - stats[s].cost <= (
+                stats[s].n_params - cur_stats.n_params
+            ) * np.log(stats[s].n_residuals):
+                self.dropped.add(c)
+
+    def _rivals(self, best: str, others: list[str], scores: dict[str, float]) -> list[str]:
+        """Candidates that explain the data about as well as the best.  A rival need not be decisive
+        on its own (the best's score, 10.2, and a rival's, 9.9, straddle the threshold: picking the
+        best would be picking at random); it must improve on the reference at all."""
+        current, stats, rule = self.current, self.stats, self.rule
+        return [
+            c
+            for c in others
+            if current + (c,) in stats
+            and scores[c] > 0
+            and _excess_explained(stats, current, c)[0]
+            >= rule.min_excess_fraction * _excess_explained(stats, current, c)[1]
+            and rivalry(stats[current + (best,)], stats[current + (c,)], rule) < rule.confound_margin
+        ]
+
+    def confounded_pair(
+        self, best: str, rival: str, scores: dict[str, float], round_stats: dict[str, dict[str, float]]
+    ) -> str | None:
+        """Fit the best and its rival together.  When the pair adds nothing decisive over the best
+        alone, or their parameters come out strongly correlated while the joint fit explains no
+        decisive share of what the best leaves, the pair is not identifiable from this recording:
+        it is recorded, the best stands in for it in later rounds (not named a cause) and None is
+        returned; otherwise the decision of accepting the best with the rival kept for later."""
+        current, stats, rule = self.current, self.stats, self.rule
+        pair = current + (best, rival)
+        self.say(f"diagnose:   {best} and {rival} score alike; fitting both")
+        joint = self.fit_set(pair)
+        if joint.ok:
+            joint_score = score(stats[current + (best,)], stats[pair], rule)
+            corr = _max_corr(joint.result, best, rival)
+        else:
+            joint_score, corr = float("-inf"), 1.0
+        # strongly correlated parameters make the pair interchangeable only when the joint fit
+        # does not explain a decisive share of what the best leaves: when the data demand both
+        # (seed 100007: both sensor errors hidden, joint score 3764), both act
+        both_needed = joint.ok and _decisive(stats, current + (best,), rival, joint_score, rule)
+        if not (joint_score <= rule.decisive_score or (corr >= rule.strong_correlation and not both_needed)):
+            return f"accepted ({rival} adds {joint_score:.1f} on top: both kept for later rounds)"
+        info = Confounded(
+            effects=(best, rival),
+            collect=separating_measurement(best, rival),
+            rms_dps={
+                best: float(self.result(current + (best,)).rms_dps),
+                rival: float(self.result(current + (rival,)).rms_dps),
+            },
+            score_difference=rivalry(stats[current + (best,)], stats[current + (rival,)], rule),
+            joint_score=float(joint_score),
+            max_correlation=float(corr),
+        )
+        self.confounded.append(info)
+        self.say(
+            f"diagnose:   not identifiable from this recording: {best} or {rival}; "
+            f"to separate them, collect {info.collect}"
+        )
+        self.rounds.append(Round(current, scores, None, f"not identifiable: {best} / {rival}", round_stats))
+        self.current = current + (best,)
+        self.candidates = tuple(c for c in self.candidates if c != rival)
+        return None
+
+    def backward_check(self) -> None:
+        """A cause that a later one made redundant (its removal costs nothing decisive) is dropped,
+        the least needed first."""
+        while len(self.causes) >= 2:
+            keep_scores = {}
+            full = self._full_key()
+            for c in self.causes:
+                without = tuple(x for x in full if x != c)
+                if self.fit_set(without).ok:
+                    keep_scores[c] = score(self.stats[without], self.stats[full], self.rule)
+            if not keep_scores:
+                return
+            weakest = min(keep_scores, key=keep_scores.get)
+            kept = keep_scores[weakest]
+            if kept > self.rule.decisive_score:
+                return
+            self.say(f"diagnose:   {weakest} is redundant next to the other causes (score {kept:.1f})")
+            self.causes.remove(weakest)
+            self.current = tuple(x for x in full if x != weakest)
+            self.rounds.append(Round(full, keep_scores, None, f"removed {weakest}: redundant"))
+
+    def rejudge_confounded(self) -> None:
+        """A confounded pair judged while another cause still dominated the misfit is judged again
+        on the final model (stand-in plus the later causes): when swapping the stand-in for its
+        rival now costs more than the confounding margin, the better of the two is a cause."""
+        rule = self.rule
+        for info in list(self.confounded):
+            best, rival = info.effects
+            full = self._full_key()
+            if best not in full or len(full) < 2 or rival in full:
+                continue
+            swapped = tuple(rival if x == best else x for x in full)
+            if not self.fit_set(swapped).ok:
+                continue
+            diff = score(self.stats[swapped], self.stats[full], rule)
+            winner, winner_key = (best, full) if diff > 0 else (rival, swapped)
+            if abs(diff) < rule.confound_margin or self.stats[winner_key].chi2 > rule.floor_chi2:
+                continue
+            self.confounded.remove(info)
+            self.causes.insert(0, winner)
+            self.current = winner_key
+            self.rounds.append(
+                Round(full, {best: diff, rival: -diff}, winner, f"separated on the final model: {winner}")
+            )
+            self.say(
+                f"diagnose:   on the final model {winner} beats "
+                f"{best if winner == rival else rival} by {abs(diff):.1f}"
+            )
+            # a cause accepted while the stand-in held the wrong one of the pair may have soaked up
+            # what the stand-in could not explain: with the winner in, it is checked again
+            self.backward_check()
+
+    def final_fit(self):
+        """The extended model (every cause); a failed fit of it raises `SolverError`."""
+        final = tuple(self.causes)
+        if final not in self.outcomes:
+            self.say(f"diagnose: fitting the extended model ({', '.join(final)})")
+        outcome = self.fit_set(final)
+        if not outcome.ok:
+            raise SolverError(outcome.failure)
+        return outcome.result
+
+    # ------------------------------------------------------------------ the result
+    def candidate_summary(self, listed: Sequence[str]) -> tuple[Candidate, ...]:
+        """Each listed candidate as first tried on the base model."""
+        out = []
+        for c in listed:
+            first = self.first.get(c)
+            scores = tuple(self.round_scores.get(c, ()))
+            if first is None or not first.ok:
+                status = "failed" if first is not None else "not tried"
+                out.append(Candidate(c, float("nan"), float("-inf"), {}, {}, status, scores))
+                continue
+            r = first.result
+            names = effect_param_names([c])
+            out.append(
+                Candidate(
+                    effect=c,
+                    rms_dps=float(r.rms_dps),
+                    score=float(scores[0]) if scores else float("nan"),
+                    params={k: float(r.params[k]) for k in names if k in r.params},
+                    stderr={k: float(r.stderr[k]) for k in names if k in r.stderr},
+                    status=str(r.status),
+                    round_scores=scores,
+                )
+            )
+        return tuple(out)
 
 
 def diagnose(
@@ -313,246 +609,42 @@ def diagnose(
     progress: Callable[[str], None] | None = None,
     session=None,
 ) -> Diagnosis:
-    """Find which effects of the library the base model lacks on this recording (module doc)."""
-    from kickflip.planner.fit import FitSession
+    """Find which effects of the library the base model lacks on this recording (module doc).
 
+    ``workers``: processes for the fits (default `default_workers`; 1 fits in this process);
+    ``session``: a `FitSession` of this recording to fit with (else one is built, with the
+    candidate fits' iteration cap `CANDIDATE_MAX_ITER`)."""
     t_start = time.perf_counter()
     rule = rule or SelectionRule()
     say = progress or (lambda _m: None)
-    cands = tuple(candidates) if candidates is not None else candidates_for(baseline)
-    for c in cands:
+    listed = tuple(candidates) if candidates is not None else candidates_for(baseline)
+    for c in listed:
         if baseline not in EFFECTS[c].models:
             raise InputError(f"effect {c!r} does not apply to baseline {baseline!r}")
-    workers = default_workers() if workers is None else workers
+    workers = default_workers(len(listed)) if workers is None else min(workers, max(1, len(listed)))
     if session is None:
         say(f"diagnose: building the fit of {getattr(rec, 'source', 'the recording')} ({baseline} model)")
-        session = FitSession(rec, exp, baseline, ipopt={"max_iter": CANDIDATE_MAX_ITER})
-    sigma_dps = np.degrees(session.data.sigma_rps)
-    say("diagnose: fitting the base model (force nuisances only)")
-    # the base fit may stop at the iteration cap far from a good fit (the paper model on rigid-body
-    # data): its cost is still consistent, and the candidates start from it
-    base = session.base(strict=False)
-    n_fits = 1
-    stats: dict[tuple[str, ...], FitStats] = {(): fit_stats(base, sigma_dps)}
-    results: dict[tuple[str, ...], object] = {(): base}
-    say(f"diagnose: base model rms {base.rms_dps:.3f} deg/s, reduced chi-square {stats[()].chi2:.2f}")
+        session = SessionRecipe(rec, exp, baseline, {"max_iter": CANDIDATE_MAX_ITER})
+    # the workers build their sessions from the recipe (or the given session's pickle); in this
+    # process the recipe is built here
+    fits = WorkerFits(session, workers) if workers > 1 else LocalFits(session)
+    try:
+        search = DiagnosisSearch(fits, rule, listed, say)
+        search.fit_base()
+        while search.forward_round():
+            pass
+        search.backward_check()
+        search.rejudge_confounded()
+        ext = search.final_fit()
+    finally:
+        fits.close()
+    return _diagnosis(search, rec, baseline, listed, ext, time.perf_counter() - t_start)
 
-    def fit_set(key: tuple[str, ...]) -> object:
-        """The fit of the effect set ``key`` (fitted once, then kept with its statistics), or the
-        exception its fit raised."""
-        nonlocal n_fits
-        if key in results:
-            return results[key]
-        r = _fit_many(session, [key], 1)[0]
-        n_fits += 1
-        if not isinstance(r, Exception):
-            results[key] = r
-            stats[key] = fit_stats(r, sigma_dps)
-        return r
 
-    current: tuple[str, ...] = ()
-    causes: list[str] = []
-    confounded: list[Confounded] = []
-    rounds: list[Round] = []
-    first: dict[str, object] = {}
-    round_scores: dict[str, list[float]] = {c: [] for c in cands}
-    dropped: set[str] = set()
-    stop = "every candidate tried"
-    while True:
-        cur_stats = stats[current]
-        if cur_stats.chi2 <= rule.floor_chi2:
-            stop = (
-                f"residual at the noise floor (reduced chi-square {cur_stats.chi2:.2f} <= {rule.floor_chi2})"
-            )
-            break
-        remaining = [c for c in cands if c not in current and c not in dropped]
-        if not remaining:
-            break
-        sets = [current + (c,) for c in remaining]
-        say(f"diagnose: round {len(rounds) + 1}: trying {', '.join(remaining)}")
-        fits = _fit_many(session, sets, workers)
-        n_fits += len(sets)
-        scores: dict[str, float] = {}
-        for c, s, r in zip(remaining, sets, fits, strict=True):
-            if isinstance(r, Exception):
-                scores[c] = float("-inf")
-                if not current:
-                    first[c] = r
-                continue
-            results[s] = r
-            stats[s] = fit_stats(r, sigma_dps)
-            scores[c] = score(cur_stats, stats[s], rule)
-            if not current:
-                first[c] = r
-        round_stats = {}
-        for c, s in zip(remaining, sets, strict=True):
-            round_scores[c].append(scores[c])
-            if s in stats:
-                st = stats[s]
-                round_stats[c] = {"cost": st.cost, "chi2": st.chi2, "rho": st.rho, "n_params": st.n_params}
-        round_stats["<reference>"] = {
-            "cost": cur_stats.cost,
-            "chi2": cur_stats.chi2,
-            "rho": cur_stats.rho,
-            "n_params": cur_stats.n_params,
-        }
-        # a candidate that cannot lower even the plain BIC (raw cost, no model-error scaling) now
-        # will not later either: it is not refitted in later rounds (saves fits, changes no decision
-        # unless a later cause makes it relevant, which a plain-BIC loss here makes implausible)
-        # A fit left at the reference (no start moved it: its effect held at neutral, e.g. a force
-        # lag or table release whose start sat in a flat spot of the cost while another cause
-        # dominated the misfit) is no evidence against it: it is tried again next round
-        for c, s in zip(remaining, sets, strict=True):
-            if s in stats and stats[s].cost >= cur_stats.cost * (1 - 1e-9):
-                continue
-            if s not in stats or cur_stats.cost - stats[s].cost <= (
-                stats[s].n_params - cur_stats.n_params
-            ) * np.log(stats[s].n_residuals):
-                dropped.add(c)
-        order = sorted(remaining, key=lambda c: scores[c], reverse=True)
-        best = order[0]
-        say(
-            "diagnose:   scores " + ", ".join(f"{c} {scores[c]:.1f}" for c in order if np.isfinite(scores[c]))
-        )
-
-        decisive = _decisive(stats, current, best, scores[best], rule)
-        far = not decisive and _explains_most_far_from_floor(stats, current, best, scores[best], rule)
-        if not (far or decisive):
-            rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
-            stop = (
-                f"no candidate improves the score by more than {rule.decisive_score:g} while explaining "
-                f"{100 * rule.min_excess_fraction:.0f} % of the excess misfit"
-            )
-            break
-        rivals = [
-            c
-            for c in order[1:]
-            # a rival need not be decisive on its own: it explains the data about as well as the
-            # best (the best's score, 10.2, and a rival's, 9.9, straddle the threshold: picking the
-            # best would be picking at random); it must improve on the reference at all
-            if current + (c,) in stats
-            and scores[c] > 0
-            and _excess_explained(stats, current, c)[0]
-            >= rule.min_excess_fraction * _excess_explained(stats, current, c)[1]
-            and rivalry(stats[current + (best,)], stats[current + (c,)], rule) < rule.confound_margin
-        ]
-        decision = "accepted"
-        if far:
-            explained, excess = _excess_explained(stats, current, best)
-            share = explained / excess
-            decision = (
-                f"accepted far above the noise floor (reduced chi-square {stats[current].chi2:.0f} > "
-                f"{rule.far_chi2:g}): explains {100 * share:.0f} % of the excess misfit"
-            )
-            say(f"diagnose:   {best}: {decision}")
-        if rivals:
-            rival = rivals[0]
-            pair = current + (best, rival)
-            say(f"diagnose:   {best} and {rival} score alike; fitting both")
-            joint = fit_set(pair)
-            if isinstance(joint, Exception):
-                joint_score, corr = float("-inf"), 1.0
-            else:
-                joint_score = score(stats[current + (best,)], stats[pair], rule)
-                corr = _max_corr(joint, best, rival)
-            # strongly correlated parameters make the pair interchangeable only when the joint fit
-            # does not explain a decisive share of what the best leaves: when the data demand both
-            # (seed 100007: both sensor errors hidden, joint score 3764), both act
-            both_needed = not isinstance(joint, Exception) and _decisive(
-                stats, current + (best,), rival, joint_score, rule
-            )
-            if joint_score <= rule.decisive_score or (corr >= rule.strong_correlation and not both_needed):
-                info = Confounded(
-                    effects=(best, rival),
-                    collect=separating_measurement(best, rival),
-                    rms_dps={
-                        best: float(results[current + (best,)].rms_dps),
-                        rival: float(results[current + (rival,)].rms_dps),
-                    },
-                    score_difference=rivalry(stats[current + (best,)], stats[current + (rival,)], rule),
-                    joint_score=float(joint_score),
-                    max_correlation=float(corr),
-                )
-                confounded.append(info)
-                say(
-                    f"diagnose:   not identifiable from this recording: {best} or {rival}; "
-                    f"to separate them, collect {info.collect}"
-                )
-                rounds.append(
-                    Round(current, scores, None, f"not identifiable: {best} / {rival}", round_stats)
-                )
-                # the best stands in for the pair in later rounds (it is not named a cause)
-                current = current + (best,)
-                cands = tuple(c for c in cands if c != rival)
-                continue
-            decision = f"accepted ({rival} adds {joint_score:.1f} on top: both kept for later rounds)"
-        causes.append(best)
-        current = current + (best,)
-        rounds.append(Round(current[:-1], scores, best, decision, round_stats))
-        say(f"diagnose:   cause {len(causes)}: {best} (score {scores[best]:.1f})")
-
-    def backward() -> None:
-        """Backward check: a cause that a later one made redundant (its removal costs nothing
-        decisive) is dropped, the least needed first."""
-        nonlocal current
-        while len(causes) >= 2:
-            keep_scores = {}
-            full = _key(current, causes, results)
-            for c in causes:
-                without = tuple(x for x in full if x != c)
-                if isinstance(fit_set(without), Exception):
-                    continue
-                keep_scores[c] = score(stats[without], stats[full], rule)
-            if not keep_scores:
-                break
-            weakest = min(keep_scores, key=keep_scores.get)
-            if keep_scores[weakest] > rule.decisive_score:
-                break
-            kept = keep_scores[weakest]
-            say(f"diagnose:   {weakest} is redundant next to the other causes (score {kept:.1f})")
-            causes.remove(weakest)
-            current = tuple(x for x in full if x != weakest)
-            rounds.append(Round(full, keep_scores, None, f"removed {weakest}: redundant"))
-
-    backward()
-
-    # a confounded pair judged while another cause still dominated the misfit is judged again on
-    # the final model (stand-in plus the later causes): when swapping the stand-in for its rival
-    # now costs more than the confounding margin, the better of the two is a cause after all
-    for info in list(confounded):
-        best, rival = info.effects
-        full = _key(current, causes, results)
-        if best not in full or len(full) < 2 or rival in full:
-            continue
-        swapped = tuple(rival if x == best else x for x in full)
-        if isinstance(fit_set(swapped), Exception):
-            continue
-        diff = score(stats[swapped], stats[full], rule)
-        winner, winner_key = (best, full) if diff > 0 else (rival, swapped)
-        if abs(diff) < rule.confound_margin or stats[winner_key].chi2 > rule.floor_chi2:
-            continue
-        confounded.remove(info)
-        causes.insert(0, winner)
-        current = winner_key
-        rounds.append(
-            Round(full, {best: diff, rival: -diff}, winner, f"separated on the final model: {winner}")
-        )
-        say(
-            f"diagnose:   on the final model {winner} beats "
-            f"{best if winner == rival else rival} by {abs(diff):.1f}"
-        )
-        # a cause accepted while the stand-in held the wrong one of the pair may have soaked up
-        # what the stand-in could not explain: with the winner in, it is checked again
-        backward()
-
-    final = tuple(causes)
-    if final not in results:
-        say(f"diagnose: fitting the extended model ({', '.join(final)})")
-        r = fit_set(final)
-        if isinstance(r, Exception):
-            raise r
-    ext = results[final]
-    ev = session.events
+def _diagnosis(search: DiagnosisSearch, rec, baseline: str, listed, ext, elapsed_s: float) -> Diagnosis:
+    """The `Diagnosis` of a finished search whose extended fit is ``ext``."""
+    base, ev = search.base, search.events
+    final = tuple(search.causes)
     noise = np.asarray(base.noise_dps, float)
     # free flight starts when the board leaves every contact: the toe (events) and, when the
     # table edge is a cause, its fitted release time
@@ -566,34 +658,6 @@ def diagnose(
     misfit_ext = phase_misfit(
         ext.time_s, ext.fitted_dps - ext.measured_dps, noise, ev.flick_start_s, ev.flick_end_s, flight_s
     )
-    cand_out = []
-    for c in candidates_for(baseline) if candidates is None else tuple(candidates):
-        r = first.get(c)
-        if r is None or isinstance(r, Exception):
-            cand_out.append(
-                Candidate(
-                    c,
-                    float("nan"),
-                    float("-inf"),
-                    {},
-                    {},
-                    "failed" if r is not None else "not tried",
-                    tuple(round_scores.get(c, ())),
-                )
-            )
-            continue
-        names = effect_param_names([c])
-        cand_out.append(
-            Candidate(
-                effect=c,
-                rms_dps=float(r.rms_dps),
-                score=float(round_scores[c][0]) if round_scores.get(c) else float("nan"),
-                params={k: float(r.params[k]) for k in names if k in r.params},
-                stderr={k: float(r.stderr[k]) for k in names if k in r.stderr},
-                status=str(r.status),
-                round_scores=tuple(round_scores.get(c, ())),
-            )
-        )
     ext_names = effect_param_names(final)
     return Diagnosis(
         source=str(getattr(rec, "source", "")),
@@ -603,19 +667,19 @@ def diagnose(
         extended_rms_dps=float(ext.rms_dps),
         noise_dps=float(np.sqrt(np.mean(noise**2))),
         noise_per_axis_dps=tuple(float(v) for v in noise),
-        candidates=tuple(cand_out),
-        not_identifiable=tuple(confounded),
-        rounds=tuple(rounds),
-        stop_reason=stop,
+        candidates=search.candidate_summary(listed),
+        not_identifiable=tuple(search.confounded),
+        rounds=tuple(search.rounds),
+        stop_reason=search.stop,
         base_misfit=misfit_base,
         extended_misfit=misfit_ext,
-        base_chi2=stats[()].chi2,
-        extended_chi2=stats[final].chi2,
+        base_chi2=search.stats[()].chi2,
+        extended_chi2=search.stats[final].chi2,
         extended_params={k: float(ext.params[k]) for k in ext.params if k in ext_names or "." in k},
         extended_stderr={k: float(ext.stderr[k]) for k in ext.stderr},
-        rule=rule,
-        n_fits=n_fits,
-        elapsed_s=time.perf_counter() - t_start,
+        rule=search.rule,
+        n_fits=search.n_fits,
+        elapsed_s=elapsed_s,
         time_s=np.asarray(base.time_s),
         measured_dps=np.asarray(base.measured_dps),
         base_dps=np.asarray(base.fitted_dps),

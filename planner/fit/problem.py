@@ -100,9 +100,7 @@ class FitSession:
     """The calibration NLP of one recording, built once, solved for any set of effects.
 
     ``rest``/``events`` default to `sensing.rest.calibrate_rest` and
-    `sensing.events.detect_events` of the recording.  ``jit`` compiles each NLP to C
-    (about 4x faster iterations, but 20-30 s of compiling per NLP size on this machine:
-    only worth it for hundreds of fits of one recording).  ``fit_flick_end`` frees the
+    `sensing.events.detect_events` of the recording.  ``fit_flick_end`` frees the
     flick end (rebound onset) within its sample interval when rebound is fitted.
     ``ipopt`` overrides `IPOPT_OPTIONS` (e.g. ``{"max_iter": 60}``) for this session's solves.
     """
@@ -117,15 +115,22 @@ class FitSession:
         timing_sigma_s: float | None = None,
         max_step_s: float = MAX_STEP_S,
         hessian: str = "gauss-newton",
-        jit: bool = False,
         fit_flick_end: bool = False,
         ipopt: Mapping[str, object] | None = None,
     ) -> None:
+        #: what rebuilds this session elsewhere (`__reduce__`), besides the recording and experiment
+        self._options = {
+            "model": model,
+            "timing_sigma_s": timing_sigma_s,
+            "max_step_s": max_step_s,
+            "hessian": hessian,
+            "fit_flick_end": fit_flick_end,
+            "ipopt": dict(ipopt or {}),
+        }
         self._fit_end = fit_flick_end
         # IPOPT options are fixed when the session is made (module defaults, then ``ipopt``)
         self._ipopt = {**IPOPT_OPTIONS, **dict(ipopt or {})}
         self._hessian = hessian
-        self._jit = jit
         if rest is None:
             from kickflip.sensing.rest import calibrate_rest
 
@@ -150,6 +155,17 @@ class FitSession:
         self._build()
         self._base: FitResult | None = None
         self._base_w: np.ndarray | None = None
+
+    def __reduce__(self):
+        """Pickled as what builds it (recording, experiment, rest, events, options) and its base fit:
+        unpickled (in a worker process) the NLP is built afresh, the base fit is not repeated."""
+        return (
+            _rebuilt_session,
+            (self.rec, self.exp, self.rest, self.events, self._options, self._base_state()),
+        )
+
+    def _base_state(self) -> tuple[FitResult, np.ndarray] | None:
+        return None if self._base is None else (self._base, self._base_w)
 
     # ------------------------------------------------------------------ building
     def _build(self) -> None:
@@ -272,11 +288,6 @@ class FitSession:
         }
         if self._interval_jac is not None:
             opts["jac_g"] = self._constraint_jacobian(xn, zf, z, select, w, p, x_all)
-        if self._jit:
-            from kickflip.dynamics.integrators import _jit_options
-
-            opts.update(_jit_options())
-            opts["jit_options"]["flags"] = ["-O1"]
         if self._hessian == "gauss-newton":
             opts["hess_lag"] = hess
         solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
@@ -623,6 +634,14 @@ class FitSession:
             source=str(getattr(self.rec, "source", "")),
             theta=theta,
         )
+
+
+def _rebuilt_session(rec, exp, rest, events, options: dict, base) -> FitSession:
+    """`FitSession.__reduce__`'s counterpart."""
+    session = FitSession(rec, exp, rest=rest, events=events, **options)
+    if base is not None:
+        session._base, session._base_w = base
+    return session
 
 
 def fit_recording(

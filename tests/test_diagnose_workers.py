@@ -1,0 +1,89 @@
+"""The diagnosis's fits in worker processes (`kickflip.planner.diagnosis.workers`).
+
+Users rely on: the same diagnosis whatever the number of workers, workers started safely (no
+"fork") and as many as the machine and the candidates allow, a candidate whose fit fails being
+recorded with its reason while the search goes on, and an internal failure in a worker reported
+as an error instead of a hang.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from kickflip.dynamics.errors import SolverError
+from kickflip.planner.diagnosis import diagnose, search, workers
+from kickflip.planner.fit import FitSession
+from kickflip.testing.hidden_effects import draw_case
+
+
+@pytest.fixture(scope="module")
+def rebound_case():
+    return draw_case(21, ("rebound",))
+
+
+def _summary(d):
+    return (
+        d.causes,
+        d.baseline_rms_dps,
+        d.extended_rms_dps,
+        d.n_fits,
+        [(c.effect, c.rms_dps, c.score, c.status) for c in d.candidates],
+        [(r.reference, r.chosen, r.decision, r.scores) for r in d.rounds],
+    )
+
+
+@pytest.mark.slow
+def test_two_workers_give_the_in_process_diagnosis(rebound_case):
+    cands = ("rebound", "air_drag", "inertia")
+    here = diagnose(rebound_case.recording, rebound_case.experiment, candidates=cands, workers=1)
+    there = diagnose(rebound_case.recording, rebound_case.experiment, candidates=cands, workers=2)
+    assert here.causes == ("rebound",)
+    assert _summary(there) == _summary(here)  # the same fits, bit for bit
+
+
+def test_workers_follow_the_machine_and_the_candidates(monkeypatch):
+    assert workers.start_method() in ("forkserver", "spawn")
+    monkeypatch.setattr(search, "available_cpus", lambda: 64)
+    assert search.default_workers(8) == 8
+    monkeypatch.setattr(search, "available_cpus", lambda: 1)
+    assert search.default_workers(8) == 1
+    assert 1 <= workers.available_cpus()
+
+
+def test_a_failed_candidate_fit_is_recorded_and_the_search_goes_on(rebound_case, monkeypatch):
+    session = FitSession(rebound_case.recording, rebound_case.experiment, "rigid", ipopt={"max_iter": 60})
+    real_fit = session.fit
+
+    def fit(effects, *args, **kwargs):
+        if "inertia" in effects:
+            raise SolverError("inertia: no usable cost")
+        return real_fit(effects, *args, **kwargs)
+
+    monkeypatch.setattr(session, "fit", fit)
+    outcome = workers.fit_outcome(session, ("inertia",))
+    assert not outcome.ok and "no usable cost" in outcome.failure
+    d = diagnose(
+        rebound_case.recording,
+        rebound_case.experiment,
+        candidates=("rebound", "inertia"),
+        workers=1,
+        session=session,
+    )
+    assert d.causes == ("rebound",)
+    status = {c.effect: c.status for c in d.candidates}
+    assert status["inertia"] == "failed" and status["rebound"] != "failed"
+    assert d.rounds[0].scores["inertia"] == float("-inf")
+
+
+def test_an_internal_failure_in_a_worker_is_raised_not_hung():
+    broken = workers.SessionRecipe(rec=None, exp=None, model="rigid", ipopt={})
+    with workers.WorkerFits(broken, 2) as fits, pytest.raises(workers.WorkerError, match="worker failed"):
+        fits.base()
+
+
+def test_a_worker_that_dies_is_reported():
+    with workers.WorkerFits(workers.SessionRecipe(rec=None, exp=None, model="rigid", ipopt={}), 1) as fits:
+        fits._procs[0].kill()
+        fits._procs[0].join()
+        with pytest.raises(workers.WorkerError, match="ended unexpectedly"):
+            fits.fit_many([("rebound",)])
