@@ -1,12 +1,15 @@
 """The diagnosis's fits in worker processes (`kickflip.planner.diagnosis.workers`).
 
-Users rely on: the same diagnosis whatever the number of workers, workers started safely (no
-"fork") and as many as the machine and the candidates allow, a candidate whose fit fails being
-recorded with its reason while the search goes on, and an internal failure in a worker reported
-as an error instead of a hang.
+Users rely on: the same diagnosis whatever the number of workers, as many workers as the machine
+and the candidates allow, a script without a ``__main__`` guard working (no fork, no re-run of the
+script in the workers), a candidate whose fit fails being recorded with its reason while the
+search goes on, and an internal failure in a worker reported as an error instead of a hang.
 """
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import pytest
 
@@ -42,7 +45,6 @@ def test_two_workers_give_the_in_process_diagnosis(rebound_case):
 
 
 def test_workers_follow_the_machine_and_the_candidates(monkeypatch):
-    assert workers.start_method() in ("forkserver", "spawn")
     monkeypatch.setattr(search, "available_cpus", lambda: 64)
     assert search.default_workers(8) == 8
     monkeypatch.setattr(search, "available_cpus", lambda: 1)
@@ -50,6 +52,7 @@ def test_workers_follow_the_machine_and_the_candidates(monkeypatch):
     assert 1 <= workers.available_cpus()
 
 
+@pytest.mark.slow
 def test_a_failed_candidate_fit_is_recorded_and_the_search_goes_on(rebound_case, monkeypatch):
     session = FitSession(rebound_case.recording, rebound_case.experiment, "rigid", ipopt={"max_iter": 60})
     real_fit = session.fit
@@ -83,7 +86,30 @@ def test_an_internal_failure_in_a_worker_is_raised_not_hung():
 
 def test_a_worker_that_dies_is_reported():
     with workers.WorkerFits(workers.SessionRecipe(rec=None, exp=None, model="rigid", ipopt={}), 1) as fits:
-        fits._procs[0].kill()
-        fits._procs[0].join()
+        fits._workers[0].proc.kill()
+        fits._workers[0].proc.wait()
         with pytest.raises(workers.WorkerError, match="ended unexpectedly"):
             fits.fit_many([("rebound",)])
+
+
+_UNGUARDED_SCRIPT = """
+from kickflip.planner.diagnosis import workers
+from kickflip.sensing.data import load_lab
+print("script top level ran", flush=True)
+rec, exp = load_lab("flip-scuff")
+with workers.WorkerFits(workers.SessionRecipe(rec, exp, "rigid", {"max_iter": 1}), 2) as fits:
+    base, events = fits.base()
+print("base", base.effects, events.flick_start_s > 0)
+"""
+
+
+@pytest.mark.slow
+def test_a_script_without_a_main_guard_runs_once(tmp_path):
+    # multiprocessing's spawn and forkserver re-import the calling script in every worker; these
+    # workers are fresh interpreters that never import it
+    script = tmp_path / "unguarded.py"
+    script.write_text(_UNGUARDED_SCRIPT)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.count("script top level ran") == 1
+    assert "base () True" in out.stdout

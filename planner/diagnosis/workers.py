@@ -2,14 +2,14 @@
 
 `LocalFits` fits on the recording's `FitSession` here; `WorkerFits` starts
 worker processes once per diagnosis, each building its own session from what
-it is sent (a `SessionRecipe`, or a pickled `FitSession`: its recording,
+it is sent first (a `SessionRecipe`, or a pickled `FitSession`: its recording,
 experiment and options, never CasADi objects), and hands each worker the next
-effect set as soon as it answers.  The workers are started with "forkserver"
-where the platform has it (Linux, macOS; the fit modules preloaded in the
-server) and "spawn" elsewhere, never "fork" (unsafe with threads, and on
-macOS).  A script that calls the diagnosis with more than one worker must
-guard its top level with ``if __name__ == "__main__":`` (as for any
-multiprocessing program started with spawn or forkserver).
+effect set as soon as it answers.  A worker is a fresh interpreter
+(``python -c``, the current environment: ``KICKFLIP_COMPILE``, the cache
+folder, ``CC``) talking over two pipes: nothing is forked (unsafe with
+threads, and on macOS), and unlike multiprocessing's "spawn" and
+"forkserver" it never re-runs the calling script's ``__main__``, so a script
+needs no ``if __name__ == "__main__":`` guard.
 
 Either way a fit comes back as a `FitOutcome`: its result, or the reason it
 failed (the `SolverError` of a fit with no usable cost); an unexpected error in
@@ -18,17 +18,15 @@ a worker is raised here as `WorkerError`.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
+import subprocess
+import sys
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 
 from kickflip.dynamics.errors import SolverError
-
-#: modules the forkserver imports once, so that each worker starts with them loaded
-PRELOAD = ("kickflip.planner.fit.problem",)
 
 
 class WorkerError(RuntimeError):
@@ -84,11 +82,6 @@ def available_cpus() -> int:
     return max(1, n or 1)
 
 
-def start_method() -> str:
-    """ "forkserver" where available, else "spawn" (both safe on Linux and macOS)."""
-    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-
-
 class LocalFits:
     """Fits in this process, on the session ``source`` is or builds (a `SessionRecipe`)."""
 
@@ -106,38 +99,80 @@ class LocalFits:
         pass
 
 
-def _is_setting(name: str) -> bool:
-    """The environment variables a worker takes from the process that starts it (the forkserver
-    keeps the environment of the moment it started): ``KICKFLIP_*`` (compiling on or off, the
-    cache folder) and ``CC`` (the compiler)."""
-    return name.startswith("KICKFLIP_") or name == "CC"
-
-
-def _worker_env() -> dict[str, str]:
-    return {k: v for k, v in os.environ.items() if _is_setting(k)}
-
-
-def _serve(conn: Connection, source, env: dict[str, str]) -> None:
-    """A worker's loop: take the starting process's settings (``env``), build the session once, then
-    answer requests until told to stop."""
-    for k in [k for k in os.environ if _is_setting(k)]:
-        del os.environ[k]
-    os.environ.update(env)
+def _serve(requests: Connection, answers: Connection) -> None:
+    """A worker's loop: build the session from the first message, then answer requests until told
+    to stop (None) or the parent goes away."""
     try:
-        session = LocalFits(source).session
+        session = LocalFits(requests.recv()).session
         while True:
-            request = conn.recv()
+            request = requests.recv()
             if request is None:
                 return
             kind, effects = request
             if kind == "base":
-                conn.send(("ok", (session.base(strict=False), session.events)))
+                answers.send(("ok", (session.base(strict=False), session.events)))
             else:
-                conn.send(("ok", fit_outcome(session, effects)))
-    except (EOFError, KeyboardInterrupt):  # the parent went away or was interrupted
+                answers.send(("ok", fit_outcome(session, effects)))
+    except (EOFError, BrokenPipeError, KeyboardInterrupt):  # the parent went away or was interrupted
         return
     except BaseException:  # sent back to be raised in the parent
-        conn.send(("error", traceback.format_exc()))
+        answers.send(("error", traceback.format_exc()))
+
+
+def _stderr_fd() -> int | None:
+    try:
+        return sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stderr (captured): inherit stdout
+        return None
+
+
+class _Worker:
+    """One worker process: a fresh interpreter running this module, two pipes (requests, answers)."""
+
+    def __init__(self, source) -> None:
+        req_r, req_w = os.pipe()
+        ans_r, ans_w = os.pipe()
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", _WORKER_CODE, str(req_r), str(ans_w)],
+                pass_fds=(req_r, ans_w),
+                stdin=subprocess.DEVNULL,
+                stdout=_stderr_fd(),  # anything a solver prints: stdout is the caller's, for results
+            )
+        finally:
+            os.close(req_r)
+            os.close(ans_w)
+        self.requests = Connection(req_w, readable=False)
+        self.answers = Connection(ans_r, writable=False)
+        self.send(source)
+
+    def send(self, message) -> None:
+        try:
+            self.requests.send(message)
+        except OSError:  # broken pipe: the worker is gone
+            raise WorkerError("a diagnosis worker process ended unexpectedly") from None
+
+    def receive(self):
+        try:
+            status, payload = self.answers.recv()
+        except (EOFError, OSError):
+            raise WorkerError("a diagnosis worker process ended unexpectedly") from None
+        if status == "error":
+            raise WorkerError(f"a diagnosis worker failed:\n{payload}")
+        return payload
+
+    def stop(self) -> None:
+        try:
+            self.requests.send(None)
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.requests.close()
+        self.answers.close()
 
 
 class WorkerFits:
@@ -145,19 +180,10 @@ class WorkerFits:
     a `FitSession`); use as a context manager (the workers stop on exit)."""
 
     def __init__(self, source, n: int) -> None:
-        ctx = multiprocessing.get_context(start_method())
-        if ctx.get_start_method() == "forkserver":
-            ctx.set_forkserver_preload(list(PRELOAD))
-        self._procs = []
-        self._conns: list[Connection] = []
+        self._workers: list[_Worker] = []
         try:
             for _ in range(n):
-                here, there = ctx.Pipe()
-                proc = ctx.Process(target=_serve, args=(there, source, _worker_env()), daemon=True)
-                proc.start()
-                there.close()
-                self._procs.append(proc)
-                self._conns.append(here)
+                self._workers.append(_Worker(source))
         except BaseException:
             self.close()
             raise
@@ -168,59 +194,45 @@ class WorkerFits:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    @staticmethod
-    def _send(conn: Connection, request) -> None:
-        try:
-            conn.send(request)
-        except OSError:  # broken pipe, connection reset: the worker is gone
-            raise WorkerError("a diagnosis worker process ended unexpectedly") from None
-
-    def _receive(self, conn: Connection):
-        try:
-            status, payload = conn.recv()
-        except (EOFError, OSError):
-            raise WorkerError("a diagnosis worker process ended unexpectedly") from None
-        if status == "error":
-            raise WorkerError(f"a diagnosis worker failed:\n{payload}")
-        return payload
-
     def base(self):
         """The base fit (every worker makes it, as each one's later fits start from it) and the
         session's events."""
-        for conn in self._conns:
-            self._send(conn, ("base", ()))
-        answers = [self._receive(conn) for conn in self._conns]
-        return answers[0]
+        for w in self._workers:
+            w.send(("base", ()))
+        return [w.receive() for w in self._workers][0]
 
     def fit_many(self, sets: Sequence[tuple[str, ...]]) -> list[FitOutcome]:
         """The outcome of every set, in order; each worker gets the next set when it answers."""
         out: list[FitOutcome | None] = [None] * len(sets)
         pending = list(enumerate(sets))
-        idle = list(self._conns)
-        busy: dict[Connection, int] = {}
+        idle = list(self._workers)
+        busy: dict[Connection, tuple[_Worker, int]] = {}
         while pending or busy:
             while pending and idle:
-                conn = idle.pop()
+                w = idle.pop()
                 i, effects = pending.pop(0)
-                self._send(conn, ("fit", tuple(effects)))
-                busy[conn] = i
+                w.send(("fit", tuple(effects)))
+                busy[w.answers] = (w, i)
             for conn in wait(list(busy)):
-                out[busy.pop(conn)] = self._receive(conn)  # type: ignore[index]
-                idle.append(conn)  # type: ignore[arg-type]
+                w, i = busy.pop(conn)  # type: ignore[index]
+                out[i] = w.receive()
+                idle.append(w)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:
-        """Stop the workers (a stop request, then termination of any still running)."""
-        for conn in self._conns:
-            try:
-                conn.send(None)
-            except (OSError, ValueError):
-                pass
-        for proc in self._procs:
-            proc.join(timeout=5)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join()
-        for conn in self._conns:
-            conn.close()
-        self._procs, self._conns = [], []
+        """Stop the workers (a stop request, then kill any still running after 5 s)."""
+        for w in self._workers:
+            w.stop()
+        self._workers = []
+
+
+def serve_pipes(requests_fd: int, answers_fd: int) -> None:
+    """The entry of a worker process (`_Worker`): serve on the two inherited pipe descriptors."""
+    _serve(Connection(requests_fd, writable=False), Connection(answers_fd, readable=False))
+
+
+#: what a worker process runs (``python -c``: the calling script's ``__main__`` is never imported)
+_WORKER_CODE = (
+    "import sys; from kickflip.planner.diagnosis.workers import serve_pipes; "
+    "serve_pipes(int(sys.argv[1]), int(sys.argv[2]))"
+)
