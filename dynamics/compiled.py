@@ -19,7 +19,9 @@ The library file is named by a SHA-256 of the generated C source, the CasADi
 version, the compiler command and flags and the CPU (``-march=native``), so any change of the model, the
 problem structure or CasADi compiles afresh and a stale library is never
 loaded.  A new library is written under a temporary name and renamed into
-place (atomic: concurrent processes never see half a file).
+place (atomic: concurrent processes never see half a file); a lock file per
+library makes a second process that needs the same library wait for the
+first one's compile instead of compiling it again.
 
 Cache folder: ``$KICKFLIP_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/kickflip``,
 else ``~/.cache/kickflip``.  ``KICKFLIP_COMPILE=0`` disables compiling; when no
@@ -57,11 +59,17 @@ import tempfile
 import time
 import warnings
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no lock across processes
+    fcntl = None  # type: ignore[assignment]
 
 #: refuse to compile generated C larger than this (bytes): a sign of an unrolled graph
 MAX_SOURCE_BYTES = 20_000_000
@@ -215,6 +223,69 @@ def _load(group: list[ca.Function], target: Path) -> list[ca.Function]:
     return out
 
 
+#: what `_lock` returns when no lock file can be made
+_NO_LOCK = object()
+
+
+def _lock(target: Path, wait: bool):
+    """An exclusive lock on the library ``target`` across processes (an open lock file), or None when
+    ``wait`` is False and another process holds it; a no-op lock where ``fcntl`` is missing."""
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(target.parent / f".{target.name}.lock", "a")  # noqa: SIM115 (held past this function)
+    except OSError:  # e.g. a read-only cache folder: no lock (the compile itself reports the failure)
+        return _NO_LOCK
+    if fcntl is None:
+        return fh
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        return None
+    return fh
+
+
+def _unlock(fh) -> None:
+    if fh is _NO_LOCK:
+        return
+    if fcntl is not None:
+        fcntl.flock(fh, fcntl.LOCK_UN)
+    fh.close()
+
+
+@contextmanager
+def _held(fh):
+    try:
+        yield fh
+    finally:
+        _unlock(fh)
+
+
+def _compile(targets: list[Path], ks: list[int], opts: CompileOptions, failed: set[int]) -> set[int]:
+    """Compile the missing libraries ``targets[k]`` for ``k`` in ``ks`` concurrently (their locks
+    held); a compile that fails adds ``k`` to ``failed``.  The ``k`` compiled here."""
+    ks = [k for k in ks if not targets[k].is_file()]  # another process may have made it meanwhile
+    if not ks:
+        return set()
+    with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
+        running: dict[int, tuple[subprocess.Popen, Path]] = {}
+        for k in ks:
+            try:
+                running[k] = _start_compile(_sources_by_target[targets[k]], targets[k], opts, tmp)
+            except OSError as exc:
+                failed.add(k)
+                _failed.add(targets[k])
+                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+        for k, (proc, out) in running.items():
+            try:
+                _finish_compile(proc, out, targets[k], opts)
+            except (OSError, RuntimeError) as exc:
+                failed.add(k)
+                _failed.add(targets[k])
+                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+    return set(ks) - failed
+
+
 def cached_compile_groups(
     groups: Sequence[Sequence[ca.Function]],
     opts: CompileOptions | None = None,
@@ -236,24 +307,20 @@ def cached_compile_groups(
     targets = [_source_and_target(g, pre, opts)[1] for g, pre in zip(groups, prefixes, strict=True)]
     status = ["hit" if target.is_file() else "compiled" for target in targets]
     failed = {k for k, target in enumerate(targets) if status[k] == "compiled" and target in _failed}
-    with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
-        running: dict[int, tuple[subprocess.Popen, Path]] = {}
-        for k, target in enumerate(targets):
-            if status[k] != "compiled" or k in failed or target in [targets[j] for j in running]:
-                continue
-            try:
-                running[k] = _start_compile(_sources_by_target[target], target, opts, tmp)
-            except OSError as exc:
-                failed.add(k)
-                _failed.add(target)
-                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
-        for k, (proc, out) in running.items():
-            try:
-                _finish_compile(proc, out, targets[k], opts)
-            except (OSError, RuntimeError) as exc:
-                failed.add(k)
-                _failed.add(targets[k])
-                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+    todo = [k for k, target in enumerate(targets) if status[k] == "compiled" and k not in failed]
+    todo = [k for i, k in enumerate(todo) if targets[k] not in [targets[j] for j in todo[:i]]]
+    # another process compiling the same library (its lock held): wait for it, then load its library
+    locks = {k: _lock(targets[k], wait=False) for k in todo}
+    made = _compile(targets, [k for k in todo if locks[k] is not None], opts, failed)
+    for k in todo:
+        if locks[k] is None:
+            with _held(_lock(targets[k], wait=True)):
+                made |= _compile(targets, [k], opts, failed)
+        else:
+            _unlock(locks[k])
+    for k in todo:
+        if k not in made and k not in failed:
+            status[k] = "hit"  # made by another process meanwhile
     result = [
         g if k in failed or not targets[k].is_file() else _load(g, targets[k]) for k, g in enumerate(groups)
     ]

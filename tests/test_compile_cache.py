@@ -98,6 +98,7 @@ def _ekf_run() -> np.ndarray:
     return ekf_kernel.run_smoothed(x0, u, (1e-3, 1e-4, 25.0, 0.5), compiled=True)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_compile_off_gives_the_compiled_numbers_and_switching_back_compiles_again(tmp_path, monkeypatch):
     monkeypatch.setenv("KICKFLIP_CACHE_DIR", str(tmp_path))
@@ -114,6 +115,7 @@ def test_compile_off_gives_the_compiled_numbers_and_switching_back_compiles_agai
     np.testing.assert_allclose(ekf_c, ekf_vm, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_the_fit_jacobian_is_not_remembered_as_missing(monkeypatch):
     # compiling off at the first call: no library; on again: the library (the shared cache)
@@ -136,3 +138,29 @@ def test_a_failed_compile_is_retried_when_the_compiler_changes(tmp_path, monkeyp
     if _compiler_works():
         monkeypatch.delenv("CC")
         assert compiled.cached_compile(fn) is not fn
+
+
+_CONCURRENT = """
+import sys, time
+from kickflip.dynamics import compiled
+from kickflip.sensing.filters import ekf_kernel
+while time.time() < float(sys.argv[1]):  # start together
+    time.sleep(0.01)
+fn = ekf_kernel.strapdown_chunk(ekf_kernel.CHUNK, True)
+print(compiled.LAST["status"], fn is not ekf_kernel._strapdown_chunk(ekf_kernel.CHUNK))
+"""
+
+
+@pytest.mark.slow
+@needs_cc
+def test_two_processes_needing_one_library_compile_it_once(tmp_path):
+    import time
+
+    env = {**os.environ, "KICKFLIP_CACHE_DIR": str(tmp_path), "KICKFLIP_COMPILE": "1"}
+    start = str(time.time() + 8.0)
+    cmd = [sys.executable, "-c", _CONCURRENT, start]
+    procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = sorted(p.communicate(timeout=300)[0].split() for p in procs)
+    # one compiled it, the other waited for its lock and loaded the library (both native)
+    assert outs == [["compiled", "True"], ["hit", "True"]]
+    assert len(list(tmp_path.glob("*.so"))) == 1
