@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from kickflip.dynamics.compiled import compile_if
-from kickflip.dynamics.effects import EFFECTS, LAYOUT, effect_param_names
+from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.model import ONE_SIDED_EPS, Model, get_model
 
 #: default largest integration step, s.  Chosen for an integration error well below the MPU6050's
@@ -107,22 +107,14 @@ def record_force(t_s: np.ndarray, force_N: np.ndarray, lag_s: float = 0.0, scale
     return f
 
 
-#: positions in theta of every effect parameter (neutral = effect off)
-_EFFECT_INDEX = np.array(LAYOUT.indices(effect_param_names(EFFECTS)), int)
-
-
 def effects_neutral(thetas: np.ndarray) -> bool:
     """True when every effect parameter of every row of ``thetas`` is at its neutral default."""
     th = np.atleast_2d(np.asarray(thetas, float))
-    return bool(
-        np.array_equal(
-            th[:, _EFFECT_INDEX],
-            np.broadcast_to(LAYOUT.default[_EFFECT_INDEX], (len(th), len(_EFFECT_INDEX))),
-        )
-    )
+    idx = LAYOUT.effect_index
+    return bool(np.array_equal(th[:, idx], np.broadcast_to(LAYOUT.default[idx], (len(th), len(idx)))))
 
 
-@lru_cache(maxsize=4)
+@registry_cache(maxsize=4)
 def neutral_step(model_name: str) -> ca.Function:
     """The model's RK4 ``step`` with every effect parameter fixed at its neutral value.
 
@@ -136,7 +128,7 @@ def neutral_step(model_name: str) -> ca.Function:
     args = step.sx_in()
     theta = args[6]
     fixed = ca.SX(theta)
-    for k in _EFFECT_INDEX:
+    for k in LAYOUT.effect_index:
         fixed[int(k)] = float(LAYOUT.default[k])
     out = step(*args[:6], fixed)
     name = step.name() + "_neutral"
@@ -165,7 +157,7 @@ def trajectory_function(
     return compile_if(_trajectory(model_name, steps, select, neutral_effects), compiled)
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def _trajectory(
     model_name: str, steps: int, select: tuple[int, ...] | None, neutral_effects: bool
 ) -> ca.Function:
@@ -210,7 +202,7 @@ def batch_function(
     return _threaded(compile_if(inner, compiled), threads)
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _batch_chunk(
     model_name: str, steps: int, select: tuple[int, ...], chunk: int, neutral_effects: bool
 ) -> ca.Function:
@@ -246,7 +238,7 @@ def integrate(
 BATCH_WIDTH = 8
 
 
-@lru_cache(maxsize=16)
+@registry_cache(maxsize=16)
 def _wide_step(model_name: str, width: int, neutral_effects: bool, force_free: bool = False) -> ca.Function:
     """``width`` independent copies of the RK4 step in one Function:
     ``(x (nx x W), F0, Fm, F1 (1 x W), t0, h, theta (ntheta x W)) -> xn (nx x W)``.
@@ -306,7 +298,7 @@ def _wide_batch_function(
     return _threaded(compile_if(inner, compiled), threads)
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _wide_chunk(
     model_name: str,
     segments: tuple[tuple[bool, int], ...],

@@ -42,7 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from kickflip.dynamics.effects import EFFECTS, effect_param_names
+from kickflip.dynamics.effect_library import BUILTIN_EFFECTS
+from kickflip.dynamics.effects import EFFECTS, effect_param_names, registry
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
 from kickflip.planner.diagnosis.confounding import separating_measurement
@@ -56,17 +57,17 @@ from kickflip.planner.diagnosis.workers import (
     available_cpus,
 )
 
-#: candidates against each baseline (spec section 5); the paper model also lacks the gyroscopic term
+#: the library's candidates against each baseline (spec section 5); the paper model also lacks the
+#: gyroscopic term
 RIGID_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "rigid" in e.models)
 PAPER_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "paper" in e.models)
 
 
 def candidates_for(baseline: str) -> tuple[str, ...]:
-    if baseline == "rigid":
-        return RIGID_CANDIDATES
-    if baseline == "paper":
-        return PAPER_CANDIDATES
-    raise InputError(f"unknown baseline {baseline!r}; choose rigid or paper")
+    """Every registered effect that applies to the baseline model, in registry order."""
+    if baseline not in ("rigid", "paper"):
+        raise InputError(f"unknown baseline {baseline!r}; choose rigid or paper")
+    return tuple(e.name for e in registry().for_model(baseline))
 
 
 @dataclass(frozen=True)
@@ -622,6 +623,11 @@ def diagnose(
         if baseline not in EFFECTS[c].models:
             raise InputError(f"effect {c!r} does not apply to baseline {baseline!r}")
     workers = default_workers(len(listed)) if workers is None else min(workers, max(1, len(listed)))
+    if workers > 1 and registry().names() != tuple(e.name for e in BUILTIN_EFFECTS):
+        # a worker process starts with the library's effects only: with effects registered in this
+        # process (`register`, `extra_effects`) the fits are made here
+        say("diagnose: effects registered in this process: the fits run here, not in worker processes")
+        workers = 1
     if session is None:
         say(f"diagnose: building the fit of {getattr(rec, 'source', 'the recording')} ({baseline} model)")
         session = SessionRecipe(rec, exp, baseline, {"max_iter": CANDIDATE_MAX_ITER})

@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from kickflip.dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
-from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.integrators import neutral_step, trajectory_function
 from kickflip.dynamics.model import get_model
 
@@ -86,7 +86,7 @@ def flight_params(theta_base: np.ndarray, x0: np.ndarray, start_s: float, target
     return np.concatenate([np.asarray(theta_base, float), np.asarray(x0, float), [start_s, target_s]])
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def flight_function(st: Structure) -> ca.Function:
     """``flight(z (6), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
@@ -137,7 +137,7 @@ def flight_function(st: Structure) -> ca.Function:
     )
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _summary_function_cached(st: Structure) -> ca.Function:
     """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
     z = ca.MX.sym("z", 6)
@@ -265,7 +265,7 @@ def _ipopt_options(max_iter: int, warm: bool = False) -> dict:
     }
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _nlp_parts(
     ns: NlpStructure, max_iter: int
 ) -> tuple[ca.Function, list[ca.Function], np.ndarray, np.ndarray]:
@@ -314,7 +314,7 @@ def nlp_solver(
     return _compiled_nlp_solver(ns, tuple(out), max_iter, warm)
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _interpreted_nlp_solver(
     ns: NlpStructure, max_iter: int, warm: bool
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
@@ -457,7 +457,7 @@ def _theta_of(z, th, start):
     return ca.vertcat(*parts)
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def _sens_step(
     model_name: str, neutral: bool, forced: bool, dirs: tuple[int, ...] = tuple(range(6))
 ) -> ca.Function:
@@ -508,7 +508,7 @@ def _sens_step(
         return ca.Function("plan_sens_step", args, [xan, knot], names, ["xa_next", "knot"])
 
 
-@lru_cache(maxsize=8)
+@registry_cache(maxsize=8)
 def _free_step_depends_on_plan(model_name: str, neutral: bool) -> bool:
     """Whether a step before the flick depends on the plan ``z`` at all (structurally, in SX): the
     force-free step on the grid before the flick, whose times do not involve the duration (the
@@ -534,7 +534,7 @@ def _step_coefficients(st: Structure) -> np.ndarray:
     return np.array(cols, float).T
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def sensitivity_function(st: Structure, dirs: tuple[int, ...] = tuple(range(6))) -> ca.Function:
     """``sens(z (6), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
 
