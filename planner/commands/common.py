@@ -70,14 +70,14 @@ def state_defaults(exp: Experiment, flick: tuple[str, ...] = FLICK_KEYS) -> None
         progress(line)
 
 
-def load_recording_for(path: str | Path, exp: Experiment):
+def load_recording_for(path: str | Path, exp: Experiment, rest: bool = False):
     """The recording at ``path`` read with the experiment's sensor and checked against the
     experiment (units of the gyro against the measured flick on this board), before any work.
     Without a force column the flick's size comes from ``[flick] force_N``: a default is stated."""
     from kickflip.sensing.plausibility import check_against_experiment
     from kickflip.sensing.recording import load_recording
 
-    rec = load_recording(path, exp.sensor)
+    rec = load_recording(path, exp.sensor, rest=rest)
     check_against_experiment(rec, exp)
     state_defaults(exp, () if rec.force_N is not None else ("force_N",))
     return rec
@@ -86,6 +86,19 @@ def load_recording_for(path: str | Path, exp: Experiment):
 def experiment_name(exp: Experiment) -> str:
     """The experiment file's name for titles (not its full path), or what stands in for it."""
     return "the seed paper's experiment" if exp.source.startswith("<") else Path(exp.source).name
+
+
+def require_one_flip(rec, exp: Experiment, command: str) -> None:
+    """Refuse (`InputError`, exit 2) a recording that is not one lab flip: a session, or motion
+    without a flight.  The message names ``--trick N``, the way to pick one trick of a session."""
+    from kickflip.sensing.sessions.filter_inputs import not_one_flip
+
+    why = not_one_flip(rec, exp)
+    if why is not None:
+        raise InputError(
+            f"{rec.source}: not one lab flip ({why}); {command} models one flick from rest: pick one trick "
+            f"of a session with --trick N (not available in this version yet; `kickflip tricks` lists them)"
+        )
 
 
 def require_file(path: str, what: str = "input") -> Path:
@@ -99,9 +112,9 @@ def require_file(path: str, what: str = "input") -> Path:
 
 def effect_descriptions() -> dict[str, tuple[str, tuple[str, ...]]]:
     """Effect name -> (one-line description, models it applies to), from the effect registry."""
-    from kickflip.dynamics.effects import EFFECTS
+    from kickflip.dynamics.effects import registry
 
-    return {name: (e.description.split(":")[0].strip(), tuple(e.models)) for name, e in EFFECTS.items()}
+    return {e.name: (e.summary, tuple(e.models)) for e in registry().effects()}
 
 
 def effects_epilog() -> str:
