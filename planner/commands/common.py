@@ -70,15 +70,18 @@ def state_defaults(exp: Experiment, flick: tuple[str, ...] = FLICK_KEYS) -> None
         progress(line)
 
 
-def load_recording_for(path: str | Path, exp: Experiment, rest: bool = False):
+def load_recording_for(path: str | Path, exp: Experiment, rest: bool = False, one_flip: str | None = None):
     """The recording at ``path`` read with the experiment's sensor and checked against the
     experiment (units of the gyro against the measured flick on this board), before any work.
-    Without a force column the flick's size comes from ``[flick] force_N``: a default is stated."""
+    Without a force column the flick's size comes from ``[flick] force_N``: a default is stated.
+    ``one_flip`` (the command's name): refuse a recording that is not one lab flip (`require_one_flip`)."""
     from kickflip.sensing.plausibility import check_against_experiment
     from kickflip.sensing.recording import load_recording
 
     rec = load_recording(path, exp.sensor, rest=rest)
     check_against_experiment(rec, exp)
+    if one_flip is not None:  # the command (fit, diagnose) models one lab flip: refuse a session first
+        require_one_flip(rec, exp, one_flip)
     state_defaults(exp, () if rec.force_N is not None else ("force_N",))
     return rec
 

@@ -10,7 +10,6 @@ from kickflip.planner.commands.common import (
     experiment_for,
     load_recording_for,
     require_file,
-    require_one_flip,
 )
 from kickflip.planner.output import save_figure, write_json
 
@@ -57,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     exp = experiment_for(args.meta, args.recording)
-    rec = load_recording_for(args.recording, exp)
-    require_one_flip(rec, exp, "diagnose")
+    rec = load_recording_for(args.recording, exp, one_flip="diagnose")
     d = diagnose(rec, exp, args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     if d.causes:

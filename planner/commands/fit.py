@@ -13,7 +13,6 @@ from kickflip.planner.commands.common import (
     experiment_for,
     load_recording_for,
     require_file,
-    require_one_flip,
 )
 from kickflip.planner.output import check_output_path, save_figure, write_json
 
@@ -57,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
         if out:
             check_output_path(out, inputs)
     exp = experiment_for(args.meta, args.recording)
-    rec = load_recording_for(args.recording, exp)
-    require_one_flip(rec, exp, "fit")
+    rec = load_recording_for(args.recording, exp, one_flip="fit")
     r = fit_recording(rec, exp, effects, model=args.model, starts=args.starts, progress=progress)
     progress(
         f"fit: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s "
