@@ -19,12 +19,24 @@ The library file is named by a SHA-256 of the generated C source, the CasADi
 version, the compiler command and flags and the CPU (``-march=native``), so any change of the model, the
 problem structure or CasADi compiles afresh and a stale library is never
 loaded.  A new library is written under a temporary name and renamed into
-place (atomic: concurrent processes never see half a file).
+place (atomic: concurrent processes never see half a file); a lock file per
+library makes a second process that needs the same library wait for the
+first one's compile instead of compiling it again.
 
 Cache folder: ``$KICKFLIP_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/kickflip``,
 else ``~/.cache/kickflip``.  ``KICKFLIP_COMPILE=0`` disables compiling; when no
 C compiler works the functions are returned uncompiled (CasADi's virtual
 machine gives the same numbers, slower), with one warning.
+
+Every compiled CasADi function of kickflip goes through here (integrator batches,
+the EKF's chunks, the fit's shooting Jacobians, the planner's functions), and
+nothing remembers the *outcome* of a call beyond what decides it: the loaded
+library is memoised by the function and the library path (content, compiler,
+cache folder), a failed compile by that same path only, so turning
+``KICKFLIP_COMPILE`` off and on again, another ``CC`` or another cache folder
+compiles (or loads) afresh.  `compile_if` is the one switch callers use:
+``compile_if(fn, requested)`` is ``fn`` itself when not requested, compiling
+is off or no compiler works.
 
 Only compile functions whose graph is small: loops built with ``map`` /
 ``mapaccum`` stay loops in the generated C (code the size of one step and its
@@ -47,11 +59,17 @@ import tempfile
 import time
 import warnings
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no lock across processes
+    fcntl = None  # type: ignore[assignment]
 
 #: refuse to compile generated C larger than this (bytes): a sign of an unrolled graph
 MAX_SOURCE_BYTES = 20_000_000
@@ -163,6 +181,8 @@ def _finish_compile(proc: subprocess.Popen, out: Path, target: Path, opts: Compi
 
 #: generated sources of this process, by the identities of the functions (kept alive here)
 _sources: dict[tuple[int, ...], tuple[list[ca.Function], str, str]] = {}
+_sources_by_target: dict[Path, str] = {}
+_keys: dict[tuple[tuple[int, ...], str], str] = {}
 
 
 def _source_and_target(fns: list[ca.Function], prefix: str, opts: CompileOptions) -> tuple[str, Path]:
@@ -180,7 +200,90 @@ def _source_and_target(fns: list[ca.Function], prefix: str, opts: CompileOptions
             )
         _sources[key] = (fns, source, libname)
     _, source, libname = _sources[key]
-    return source, cache_dir() / f"{libname}_{library_key(source, opts)}.so"
+    lib_key = (key, " ".join(opts.command()))
+    if lib_key not in _keys:  # hashing megabytes of C once per function and compiler
+        _keys[lib_key] = library_key(source, opts)
+    target = cache_dir() / f"{libname}_{_keys[lib_key]}.so"
+    _sources_by_target[target] = source
+    return source, target
+
+
+#: libraries whose compile failed in this process (the path is the source, compiler and folder:
+#: the same compile would fail the same way; anything that changes it is another path)
+_failed: set[Path] = set()
+
+
+def _load(group: list[ca.Function], target: Path) -> list[ca.Function]:
+    out = []
+    for f in group:
+        key = (str(target), f.name())
+        if key not in _loaded:
+            _loaded[key] = ca.external(f.name(), str(target))
+        out.append(_loaded[key])
+    return out
+
+
+#: what `_lock` returns when no lock file can be made
+_NO_LOCK = object()
+
+
+def _lock(target: Path, wait: bool):
+    """An exclusive lock on the library ``target`` across processes (an open lock file), or None when
+    ``wait`` is False and another process holds it; a no-op lock where ``fcntl`` is missing."""
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(target.parent / f".{target.name}.lock", "a")  # noqa: SIM115 (held past this function)
+    except OSError:  # e.g. a read-only cache folder: no lock (the compile itself reports the failure)
+        return _NO_LOCK
+    if fcntl is None:
+        return fh
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        return None
+    return fh
+
+
+def _unlock(fh) -> None:
+    if fh is _NO_LOCK:
+        return
+    if fcntl is not None:
+        fcntl.flock(fh, fcntl.LOCK_UN)
+    fh.close()
+
+
+@contextmanager
+def _held(fh):
+    try:
+        yield fh
+    finally:
+        _unlock(fh)
+
+
+def _compile(targets: list[Path], ks: list[int], opts: CompileOptions, failed: set[int]) -> set[int]:
+    """Compile the missing libraries ``targets[k]`` for ``k`` in ``ks`` concurrently (their locks
+    held); a compile that fails adds ``k`` to ``failed``.  The ``k`` compiled here."""
+    ks = [k for k in ks if not targets[k].is_file()]  # another process may have made it meanwhile
+    if not ks:
+        return set()
+    with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
+        running: dict[int, tuple[subprocess.Popen, Path]] = {}
+        for k in ks:
+            try:
+                running[k] = _start_compile(_sources_by_target[targets[k]], targets[k], opts, tmp)
+            except OSError as exc:
+                failed.add(k)
+                _failed.add(targets[k])
+                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+        for k, (proc, out) in running.items():
+            try:
+                _finish_compile(proc, out, targets[k], opts)
+            except (OSError, RuntimeError) as exc:
+                failed.add(k)
+                _failed.add(targets[k])
+                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
+    return set(ks) - failed
 
 
 def cached_compile_groups(
@@ -191,7 +294,8 @@ def cached_compile_groups(
     """Several libraries at once: one library per group of functions, the missing ones compiled
     concurrently (one compiler process each); the loaded functions, group by group.
 
-    A group whose compile fails comes back uncompiled (one warning per process).
+    A group whose compile fails comes back uncompiled (one warning per process); with compiling
+    off (``KICKFLIP_COMPILE=0``) every group does.
     """
     opts = opts or DEFAULT_OPTIONS
     groups = [list(g) for g in groups]
@@ -200,39 +304,28 @@ def cached_compile_groups(
         LAST.update(status="uncompiled", seconds=0.0, path=None)
         return groups
     t = time.perf_counter()
-    targets = [_source_and_target(g, pre, opts) for g, pre in zip(groups, prefixes, strict=True)]
-    status = ["hit" if target.is_file() else "compiled" for _, target in targets]
-    failed: set[int] = set()
-    with tempfile.TemporaryDirectory(prefix="kickflip-cc-") as tmp:
-        running = {}
-        for k, (source, target) in enumerate(targets):
-            if status[k] == "compiled" and target not in [targets[j][1] for j in running]:
-                try:
-                    running[k] = _start_compile(source, target, opts, tmp)
-                except OSError as exc:
-                    failed.add(k)
-                    _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
-        for k, (proc, out) in running.items():
-            try:
-                _finish_compile(proc, out, targets[k][1], opts)
-            except (OSError, RuntimeError) as exc:
-                failed.add(k)
-                _warn_once(f"kickflip: compiling CasADi functions failed ({exc}); using the interpreter")
-    result = []
-    for k, g in enumerate(groups):
-        target = targets[k][1]
-        if k in failed or not target.is_file():
-            result.append(g)
-            continue
-        loaded = []
-        for f in g:
-            key = (str(target), f.name())
-            if key not in _loaded:
-                _loaded[key] = ca.external(f.name(), str(target))
-            loaded.append(_loaded[key])
-        result.append(loaded)
+    targets = [_source_and_target(g, pre, opts)[1] for g, pre in zip(groups, prefixes, strict=True)]
+    status = ["hit" if target.is_file() else "compiled" for target in targets]
+    failed = {k for k, target in enumerate(targets) if status[k] == "compiled" and target in _failed}
+    todo = [k for k, target in enumerate(targets) if status[k] == "compiled" and k not in failed]
+    todo = [k for i, k in enumerate(todo) if targets[k] not in [targets[j] for j in todo[:i]]]
+    # another process compiling the same library (its lock held): wait for it, then load its library
+    locks = {k: _lock(targets[k], wait=False) for k in todo}
+    made = _compile(targets, [k for k in todo if locks[k] is not None], opts, failed)
+    for k in todo:
+        if locks[k] is None:
+            with _held(_lock(targets[k], wait=True)):
+                made |= _compile(targets, [k], opts, failed)
+        else:
+            _unlock(locks[k])
+    for k in todo:
+        if k not in made and k not in failed:
+            status[k] = "hit"  # made by another process meanwhile
+    result = [
+        g if k in failed or not targets[k].is_file() else _load(g, targets[k]) for k, g in enumerate(groups)
+    ]
     worst = "uncompiled" if failed else ("compiled" if "compiled" in status else "hit")
-    LAST.update(status=worst, seconds=time.perf_counter() - t, path=str(targets[-1][1]) if targets else None)
+    LAST.update(status=worst, seconds=time.perf_counter() - t, path=str(targets[-1]) if targets else None)
     return result
 
 
@@ -250,3 +343,9 @@ def cached_compile_all(
 def cached_compile(fn: ca.Function, opts: CompileOptions | None = None) -> ca.Function:
     """``fn`` compiled to native code through the on-disk cache (see the module docstring)."""
     return cached_compile_all([fn], opts)[0]
+
+
+def compile_if(fn: ca.Function, requested: bool = True, opts: CompileOptions | None = None) -> ca.Function:
+    """``fn`` compiled through the disk cache when ``requested`` (and compiling is on and works),
+    else ``fn`` itself.  Cheap to call again: the loaded library is memoised (module docstring)."""
+    return cached_compile(fn, opts) if requested else fn

@@ -7,10 +7,12 @@ from pathlib import Path
 
 from kickflip.dynamics.experiment import default_experiment, load_experiment, meta_path_for
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import require_file
+from kickflip.planner.commands.common import load_recording_for, require_file
 from kickflip.planner.output import save_figure, write_csv
 
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg")
+#: recordings longer than this many samples say what they are doing before the filter runs
+LARGE_RECORDING_SAMPLES = 20_000
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
@@ -32,19 +34,26 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         default=None,
         help="experiment file (default: the .toml beside the recording, else the paper's defaults)",
     )
-    p.add_argument("--filter", choices=FILTERS, default=DEFAULT_FILTER, help=f"(default {DEFAULT_FILTER})")
+    p.add_argument(
+        "--filter",
+        choices=FILTERS,
+        default=DEFAULT_FILTER,
+        help=f"(default {DEFAULT_FILTER}) ekf-rts: the EKF with a backward smoothing pass; ekf: causal; "
+        "complementary, kalman: the seed paper's; gyro: gyro integration only (no accelerometer); "
+        "tilt: roll and pitch from the accelerometer alone, meaningless in flight and during the flick "
+        "(the accelerometer reads about 0 g in free fall, not gravity)",
+    )
     p.add_argument("--out", required=True, help="output attitude CSV: time_s,roll_deg,pitch_deg,yaw_deg")
     p.add_argument(
         "--plot", default=None, help="figure of the angles, the paper's filter beside, events (PNG)"
     )
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"out": "file", "plot": "figure"})
 
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from kickflip.sensing.filters import estimate
-    from kickflip.sensing.recording import load_recording
     from kickflip.sensing.sessions.filter_inputs import board_recording, filter_inputs
 
     require_file(args.recording, "recording")
@@ -56,13 +65,20 @@ def run(args: argparse.Namespace) -> int:
     else:
         progress(f"{args.recording}: no experiment file beside it; using the paper's defaults")
         exp = default_experiment()
-    rec = load_recording(args.recording, exp.sensor, rest=False)
+    rec = load_recording_for(args.recording, exp)
     progress(rec.summary())
     # the board's attitude: the samples in board axes ([sensor] axes), flights found by physics
     rec = board_recording(rec, exp.sensor.axes)
     exp = replace(exp, sensor=replace(exp.sensor, axes=("x", "y", "z")))
     rest, events, what = filter_inputs(rec, exp)
     progress(what)
+    if args.filter == "tilt":
+        progress(
+            "estimate: warning: the tilt filter reads gravity from the accelerometer; in flight it reads "
+            "about 0 g, so roll and pitch there are meaningless"
+        )
+    if rec.n > LARGE_RECORDING_SAMPLES:
+        progress(f"estimate: {args.filter} over {rec.n} samples ({rec.time_s[-1] - rec.time_s[0]:.1f} s)")
     att = estimate(rec, exp, args.filter, rest, events)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     write_csv(

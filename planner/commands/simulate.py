@@ -7,18 +7,30 @@ import math
 
 from kickflip.dynamics.effects import EFFECTS, LAYOUT, parse_effects
 from kickflip.dynamics.errors import InputError
-from kickflip.dynamics.simulate import simulate
-from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
+from kickflip.dynamics.simulate import PAPER_FLIGHT_AFTER_START_S, simulate
+from kickflip.planner.commands.common import (
+    add_model_arg,
+    effects_epilog,
+    experiment_for,
+    experiment_name,
+    positive_float,
+    require_file,
+    state_defaults,
+)
 from kickflip.planner.output import check_output_path, save_figure, write_csv
 
 #: longest simulated time, s (a flip lasts under a second; this bounds the work and the file)
 MAX_T_END_S = 60.0
+#: most rows of the trajectory CSV (a second at 100 kHz; bounds the work and the file)
+MAX_ROWS = 1e6
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dps", "rate_z_dps")
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
+        epilog=effects_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="simulate the flick of an experiment file",
         description="Simulate the board's airborne rotation from the flick of an experiment file.",
     )
@@ -39,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument("--out", required=True, help="output trajectory CSV")
     p.add_argument("--plot", default=None, help="write a figure of angles and rates (PNG)")
     p.add_argument("--compare", action="store_true", help="also simulate the other model (in the plot)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"out": "file", "plot": "figure"})
 
 
 def parse_params(items: list[str]) -> dict[str, float]:
@@ -66,12 +78,19 @@ def parse_params(items: list[str]) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     require_file(args.meta, "experiment")
     exp = experiment_for(args.meta)
+    state_defaults(exp)
     effects = parse_effects(args.effects, args.model)
     values = parse_params(args.param)
     if args.fs > 1e5:
         raise InputError(f"--fs {args.fs}: at most 100000 Hz")
     if args.t_end is not None and args.t_end > MAX_T_END_S:
         raise InputError(f"--t-end {args.t_end}: at most {MAX_T_END_S:g} s")
+    t_end = args.t_end if args.t_end is not None else exp.flick.start_s + PAPER_FLIGHT_AFTER_START_S
+    if t_end * args.fs > MAX_ROWS:
+        raise InputError(
+            f"--t-end {t_end:g} s at --fs {args.fs:g} Hz would write {t_end * args.fs:.3g} rows; at most "
+            f"{MAX_ROWS:g} (lower --fs or --t-end)"
+        )
     # every output is checked before the work: a bad name never leaves some outputs written
     check_output_path(args.out, [args.meta])
     if args.plot:
@@ -89,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
             trajs.append(simulate(exp, other, other_effects, values, t_end_s=args.t_end, fs_hz=args.fs))
         fig = trajectory_figure(
             trajs,
-            title=f"{exp.source}: {', '.join(t.model for t in trajs)}",
+            title=f"{experiment_name(exp)}: {', '.join(t.model for t in trajs)}",
             flick=(exp.flick.start_s, exp.flick.end_s),
         )
         save_figure(args.plot, fig, inputs=[args.meta])

@@ -11,15 +11,26 @@ import numpy as np
 
 from kickflip.dynamics.effects import EFFECTS, parse_effects, typical_values
 from kickflip.dynamics.errors import InputError
-from kickflip.planner.commands.common import experiment_for, positive_float, require_file
+from kickflip.planner.commands.common import (
+    effects_epilog,
+    experiment_for,
+    experiment_name,
+    positive_float,
+    require_file,
+)
 from kickflip.planner.output import save_figure, write_json, write_text
 from kickflip.planner.plan.problem import PlanProblem, load_calibration
 from kickflip.planner.plan.sweep import FACTORS, sweep
+
+#: most values per series (each is one simulated flip per model and series)
+MAX_POINTS = 2001
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
+        epilog=effects_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="roll at the target time against force, point or direction (both models)",
         description="One-factor sweeps of the roll at the target time, the seed paper's Figures 15-17, "
         "in the rigid and the paper model side by side.",
@@ -44,7 +55,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         help="write the sweep as CSV (series,x,model,roll_deg,pitch_deg,max_abs_pitch_deg)",
     )
     p.add_argument("--plot", default=None, help="figure of roll at the target against the factor (PNG)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"json": "file", "out": "file", "plot": "figure"})
 
 
 def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
@@ -69,9 +80,12 @@ def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.cli import progress
 
+    if not 2 <= args.points <= MAX_POINTS:
+        raise InputError(f"--points {args.points}: between 2 and {MAX_POINTS}")
     problems = _problems(args)
     progress(f"sweep: {args.factor}, {args.points} values per series, models {', '.join(problems)}")
     result = sweep(problems, args.factor, args.points)
+    result["title"] = sweep_title(problems[result["models"][0]].experiment, args)
     inputs = [p for p in (args.meta, args.calibration) if p]
     if args.json:
         write_json(args.json, result, inputs=inputs)
@@ -82,9 +96,20 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from kickflip.planner.plots.plan import sweep_figure
 
-        title = f"{problems[result['models'][0]].experiment.source}: roll at the target vs {args.factor}"
-        save_figure(args.plot, sweep_figure(result, title), inputs=inputs)
+        save_figure(args.plot, sweep_figure(result, result["title"]), inputs=inputs)
     return 0
+
+
+def sweep_title(exp, args: argparse.Namespace) -> str:
+    """What the sweep was computed on: the experiment's name, the calibration and effects."""
+    from pathlib import Path
+
+    what = experiment_name(exp)
+    if args.calibration:
+        what += f", calibrated by {Path(args.calibration).name}"
+    if args.effects:
+        what += f", effects {args.effects} at typical sizes"
+    return f"{what}: roll at the target vs {args.factor}"
 
 
 def sweep_csv(result: dict) -> str:
