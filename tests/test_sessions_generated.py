@@ -40,16 +40,7 @@ def test_a_session_without_tricks_gives_none(seed: int, tmp_path, capsys) -> Non
     [
         (11, 100.0, 0.3),
         (12, 1000.0, 0.0),
-        pytest.param(
-            13,
-            400.0,
-            0.0,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known miss: the sensor position fitted to the scoops is 11 cm off along x, so "
-                "the shove-it's yawing flight reads 0.4 g, not free fall",
-            ),
-        ),
+        (13, 400.0, 0.0),
     ],
 )
 def test_generated_tricks_kinds_airtime_and_roll(seed: int, rate_hz: float, held: float, tmp_path) -> None:
