@@ -34,6 +34,9 @@ TAKEOFF_HOLD_S = 0.015
 TAKEOFF_HOLD_G = 1.8
 #: the tail strike rises at least this far above the force before it, g
 STRIKE_RISE_G = 1.5
+#: the run-up to a tail strike (the tail loaded, the board pivoting on its rear wheels) lasts
+#: at most this, s
+RUN_UP_S = 0.15
 #: the tail strike lasts at most this, s
 POP_MAX_S = 0.1
 
@@ -89,7 +92,11 @@ def tail_strike(
         )
     ]
     base = float(np.median(pre)) if len(pre) else 1.0
-    if peak < POP_FORCE_G or peak - base < STRIKE_RISE_G:
+    # the rise counts from the lowest level of the run-up (a rider who loads the tail first
+    # raises the force over tens of ms before the strike itself)
+    run_up = normal_g[int(np.searchsorted(time_s, time_s[k_peak] - RUN_UP_S)) : max(k_peak - 1, lo)]
+    low = min(base, float(np.min(run_up))) if len(run_up) else base
+    if peak < POP_FORCE_G or peak - low < STRIKE_RISE_G:
         return None
     level = base + max(STRIKE_RISE_G, 0.2 * (peak - base))
     k = k_peak
