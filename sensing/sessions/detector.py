@@ -50,6 +50,8 @@ BRIDGE_S = 0.3
 SMOOTH_G = 0.02
 #: the free fall starts at most this long after the takeoff (the feet leave the board), s
 SCOOP_MAX_S = 0.3
+#: a pop starts from the ground: at least this long after the last trick's landing, s
+ON_GROUND_S = 0.2
 #: around each candidate flight this much is not riding (bias and tilt), s
 TRICK_MARGIN_S = 0.6
 #: riding samples for the tilt: rates below this, deg/s
@@ -253,8 +255,8 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         if strike is None or t[a] - strike[1] > SCOOP_MAX_S:
             continue  # nose up without a tail strike, or no free fall after it: not a pop
         pop_s, takeoff = strike
-        if tricks and pop_s < tricks[-1].landing_s:
-            continue
+        if tricks and pop_s < tricks[-1].landing_s + ON_GROUND_S:
+            continue  # within the last trick, or its landing (front truck first, the rear slapping down)
         trick = _measure(
             t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff, a, b, quality, keep, recording, r
         )

@@ -39,6 +39,9 @@ LEVER_ERROR = 0.08
 #: weights of `sensor_position`: flight samples, scoop samples (g)
 FLIGHT_SIGMA_G = 0.03
 SCOOP_SIGMA_G = 0.5
+#: `sensor_position`: reweighting rounds and the Huber threshold, in sigmas
+ROBUST_ITERATIONS = 3
+HUBER_K = 2.0
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -138,8 +141,9 @@ def _window_sums(x: np.ndarray, half: int) -> np.ndarray:
 def free_fall_score(
     time_s: np.ndarray, acc_g: np.ndarray, lever: np.ndarray, saturated: np.ndarray | None = None
 ) -> np.ndarray:
-    """RMS specific force (g) a window's own best ``r`` cannot explain, per sample; saturated
-    accelerometer axes (``saturated`` (N, 3)) are left out of the window's fit."""
+    """RMS specific force (g) a window's own best ``r`` cannot explain, per sample, relative to
+    the uncertainty of the lever-arm terms (``1 + LEVER_ERROR`` times the window's RMS force);
+    saturated accelerometer axes (``saturated`` (N, 3)) are left out of the window's fit."""
     n = len(time_s)
     if n < 3:
         return np.full(n, np.inf)
@@ -154,7 +158,8 @@ def free_fall_score(
     ridge = count * (GRAVITY_MPS2 / RIDGE_LENGTH_M) ** 2
     r = np.linalg.solve(ata + ridge[:, None, None] * np.eye(3), atf[..., None])[..., 0]
     res = ff - 2 * np.einsum("ni,ni->n", r, atf) + np.einsum("ni,nij,nj->n", r, ata, r)
-    return np.sqrt(np.maximum(res, 0.0) / count) / GRAVITY_MPS2
+    size = np.sqrt(ff / count) / GRAVITY_MPS2  # about |A r| in free fall
+    return np.sqrt(np.maximum(res, 0.0) / count) / GRAVITY_MPS2 / (1.0 + LEVER_ERROR * size)
 
 
 def sensor_position(
@@ -173,10 +178,17 @@ def sensor_position(
     if not use.any():
         return np.zeros(3)
     m = np.ones((int(use.sum()), 3)) if saturated is None else (~saturated[use]).astype(float)
-    a, fw, ww = lever[use], f[use] * m, w[use][:, None] * m
-    ata = np.einsum("nj,nji,njk->ik", ww, a, a)
-    atf = np.einsum("nj,nji,nj->i", ww, a, fw)
-    # a weak pull towards the centre keeps unobservable components at zero
-    ridge = 1e-6 * np.trace(ata) / 3 + 1e-9
-    r = np.linalg.solve(ata + ridge * np.eye(3), atf)
+    a, fu, sigma = lever[use], f[use], GRAVITY_MPS2 / np.sqrt(w[use])
+    huber = np.ones(len(a))
+    for _ in range(ROBUST_ITERATIONS + 1):
+        ww = (w[use] * huber)[:, None] * m
+        ata = np.einsum("nj,nji,njk->ik", ww, a, a)
+        atf = np.einsum("nj,nji,nj->i", ww, a, fu)
+        # a weak pull towards the centre keeps unobservable components at zero
+        ridge = 1e-6 * np.trace(ata) / 3 + 1e-9
+        r = np.linalg.solve(ata + ridge * np.eye(3), atf)
+        # Huber weights: a sample its noise cannot explain (a flight's ragged edge, a foot still
+        # on the deck) counts as if it lay at HUBER_K sigma
+        misfit = np.linalg.norm((fu - a @ r) * m, axis=1) / sigma
+        huber = np.minimum(1.0, HUBER_K / np.maximum(misfit, 1e-12))
     return np.clip(r, -limit_m, limit_m)
