@@ -59,6 +59,8 @@ TILT_RATE_DPS = 60.0
 #: landed: from this long after the impact, the deck normal within `LANDED_DEG` of up
 SETTLE_S = (0.15, 0.45)
 LANDED_DEG = 30.0
+#: a heading change beyond this (deg) is a shove
+SHOVE_DEG = 90.0
 
 
 def session_experiment() -> Experiment:
@@ -307,6 +309,17 @@ def _close_roll(
     return out
 
 
+def _attitude(
+    seg_t: np.ndarray, seg_w: np.ndarray, tilt: np.ndarray, pop_s: float, landing_s: float, g0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, board-frame rates (deg/s) from ``pop_s`` to ``landing_s`` and the unwrapped ZYX
+    angles (deg) from level (gravity ``g0`` before the pop, heading 0) through the trick."""
+    ts, vs = _window(seg_t, seg_w @ tilt.T, pop_s, landing_s)
+    r0, p0 = gravity_tilt(g0)
+    quat = integrate_gyro(ts, np.radians(vs), euler_to_quat(float(r0), float(p0), 0.0))
+    return ts, vs, quat_to_euler_unwrapped_deg(quat)
+
+
 def _measure(
     t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording, r
 ) -> Trick:
@@ -337,16 +350,13 @@ def _measure(
         notes.append(
             f"{n_sat} samples with the gyro at full scale, rebuilt (torque-free rotation, level landing)"
         )
-        if landed:
+        # closing the roll by gravity holds where the body-x integral is whole turns: not for a
+        # shove, whose precession leaves it off by up to a quarter turn
+        if landed and abs(_attitude(seg_t, seg_w, tilt, pop_s, landing_s, g0)[2][-1, 2]) < SHOVE_DEG:
             seg_w = _close_roll(seg_t, seg_w, seg_sat[:, 0] & in_flight, tilt, pop_s, landing_s, g0, g1)
-    rates = seg_w @ tilt.T  # board frame, deg/s
-    ts, vs = _window(seg_t, rates, pop_s, landing_s)
+    ts, vs, euler = _attitude(seg_t, seg_w, tilt, pop_s, landing_s, g0)
     roll = float(np.sum(0.5 * (vs[1:, 0] + vs[:-1, 0]) * np.diff(ts)))
     peak = tuple(float(v) for v in np.max(np.abs(vs), axis=0))
-    # attitude from level (gravity before the pop) through the trick
-    r0, p0 = gravity_tilt(g0)
-    quat = integrate_gyro(ts, np.radians(vs), euler_to_quat(float(r0), float(p0), 0.0))
-    euler = quat_to_euler_unwrapped_deg(quat)
     d_roll, d_yaw = float(euler[-1, 0] - euler[0, 0]), float(euler[-1, 2] - euler[0, 2])
     flip, shove = turns(d_roll, d_yaw, exp.rider.stance)
     kind = classify(d_roll, d_yaw, exp.rider.stance)
