@@ -164,7 +164,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         for a, b in runs(
             np.where(
                 gsat.any(axis=1),
-                (flight.smooth_force(t, acc) < SMOOTH_G) & ~asat.any(axis=1),
+                (flight.smooth_force(t, acc) < SMOOTH_G) & ~asat.all(axis=1),
                 score < CANDIDATE_G,
             )
         )
@@ -229,7 +229,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     score = flight.free_fall_score(t, acc, lever, asat)
     free = np.where(
         clipped,
-        (smooth < SMOOTH_G) & ~asat.any(axis=1),
+        (smooth < SMOOTH_G) & ~asat.all(axis=1),
         (flight.free_fall_force(t, w, acc, r, asat) < FREE_FALL_G) | (score < CANDIDATE_G),
     )
     flights = [
