@@ -23,6 +23,7 @@ import numpy as np
 
 from kickflip.dynamics.board import STREET_BOARD
 from kickflip.dynamics.experiment import Experiment
+from kickflip.dynamics.model import GRAVITY_MPS2
 from kickflip.dynamics.rotations import euler_to_quat, gravity_tilt, quat_to_euler_unwrapped_deg
 from kickflip.sensing.filters.ekf import repair_saturation
 from kickflip.sensing.filters.gyro import integrate_gyro
@@ -59,6 +60,8 @@ TILT_RATE_DPS = 60.0
 #: landed: from this long after the impact, the deck normal within `LANDED_DEG` of up
 SETTLE_S = (0.15, 0.45)
 LANDED_DEG = 30.0
+#: the centripetal roll rate needs the sensor at least this far from the board's long axis, m
+MIN_SPIN_ARM_M = 0.02
 #: a heading change beyond this (deg) is a shove
 SHOVE_DEG = 90.0
 
@@ -260,7 +263,23 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         if tricks and pop_s < tricks[-1].landing_s + ON_GROUND_S:
             continue  # within the last trick, or its landing (front truck first, the rear slapping down)
         trick = _measure(
-            t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff, a, b, quality, keep, recording, r
+            t,
+            w,
+            gsat,
+            asat,
+            acc,
+            tilt,
+            exp,
+            full_scale,
+            inertia,
+            pop_s,
+            takeoff,
+            a,
+            b,
+            quality,
+            keep,
+            recording,
+            r,
         )
         tricks.append(trick)
     return replace(
@@ -283,13 +302,16 @@ def _close_roll(
     landing_s: float,
     g0: np.ndarray,
     g1: np.ndarray,
+    spin_dps: float | None = None,
 ) -> np.ndarray:
     """Clipped roll rates of a flight that landed level, raised until the roll from the pop to the
     settled board agrees with gravity before and after (modulo whole turns).
 
     A clipped sample is a lower bound of the rate; the gyro outside the clip and gravity either
     side fix the rest: the missing roll is the part of a turn, in the spin's direction, that
-    closes the roll between the two gravity directions, spread evenly over the clipped samples."""
+    closes the roll between the two gravity directions, spread evenly over the clipped samples.
+    Which part: with ``spin_dps`` (the clipped samples' roll rate from the centripetal force,
+    `_centripetal_rate`) the whole turns nearest to what that rate implies, else the least."""
     if not clipped_x.any():
         return seg_w
     t_end = landing_s + 0.5 * (SETTLE_S[0] + SETTLE_S[1])
@@ -302,11 +324,28 @@ def _close_roll(
     expected = float(np.degrees(np.arctan2(g1[1], g1[2]) - np.arctan2(g0[1], g0[2])))
     spin = np.sign(np.median(seg_w[clipped_x, 0]))
     missing = spin * ((spin * (expected - rolled)) % 360.0)
-    if abs(missing) > 300.0:  # the rebuild overshot by a little rather than fell short by most of a turn
+    if spin_dps is not None:
+        implied = spin * max(spin_dps - float(np.mean(np.abs(seg_w[clipped_x, 0]))), 0.0) * clip_s
+        missing += spin * 360.0 * np.round((implied - missing) * spin / 360.0)
+    elif abs(missing) > 300.0:  # the rebuild overshot by a little rather than fell short by most of a turn
         missing -= spin * 360.0
     out = seg_w.copy()
     out[clipped_x, 0] += missing / clip_s
     return out
+
+
+def _centripetal_rate(acc_g: np.ndarray, r_m: np.ndarray, tilt: np.ndarray, use: np.ndarray) -> float | None:
+    """The roll rate (deg/s) of the samples ``use`` of a flight from the centripetal force: a board
+    spinning at ``s`` about its long axis ``e`` reads ``-s^2 r_perp`` at ``r`` (``r_perp``: the part
+    of ``r`` across ``e``), whatever the gyro's range.  None with the sensor within
+    `MIN_SPIN_ARM_M` of the axis or no sample."""
+    e = tilt[0]  # the board's x in the permuted sensor frame
+    r_perp = r_m - (e @ r_m) * e
+    arm = float(np.linalg.norm(r_perp))
+    if arm < MIN_SPIN_ARM_M or not use.any():
+        return None
+    s2 = -(acc_g[use] @ r_perp) * GRAVITY_MPS2 / arm**2
+    return float(np.degrees(np.sqrt(max(float(np.median(s2)), 0.0))))
 
 
 def _attitude(
@@ -321,7 +360,7 @@ def _attitude(
 
 
 def _measure(
-    t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording, r
+    t, w, gsat, asat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording, r
 ) -> Trick:
     """Roll, heading, kind and the rest of one trick (pop at ``pop_s``, free fall ``[a, b)``)."""
     landing_s = events.midpoint(t, b - 1)
@@ -332,6 +371,7 @@ def _measure(
     seg_t = t[lo:hi]
     seg_w = np.degrees(w[lo:hi])
     seg_sat = gsat[lo:hi]
+    seg_asat = asat[lo:hi]
     in_flight = np.zeros(hi - lo, bool)
     in_flight[max(a - lo, 0) : max(b - lo, 0)] = True
     n_sat = int(seg_sat[(seg_t >= pop_s) & (seg_t <= landing_s)].any(axis=1).sum())
@@ -353,7 +393,16 @@ def _measure(
         # closing the roll by gravity holds where the body-x integral is whole turns: not for a
         # shove, whose precession leaves it off by up to a quarter turn
         if landed and abs(_attitude(seg_t, seg_w, tilt, pop_s, landing_s, g0)[2][-1, 2]) < SHOVE_DEG:
-            seg_w = _close_roll(seg_t, seg_w, seg_sat[:, 0] & in_flight, tilt, pop_s, landing_s, g0, g1)
+            clipped_x = seg_sat[:, 0] & in_flight
+            readable = clipped_x & ~seg_asat.any(axis=1)
+            # the readable samples must be most of the clipped ones: where the accelerometer clips
+            # too, the ones left are the slowest (the edges of the clip)
+            spin = (
+                _centripetal_rate(acc[lo:hi], np.asarray(r, float), tilt, readable)
+                if readable.sum() >= 0.5 * clipped_x.sum()
+                else None
+            )
+            seg_w = _close_roll(seg_t, seg_w, clipped_x, tilt, pop_s, landing_s, g0, g1, spin)
     ts, vs, euler = _attitude(seg_t, seg_w, tilt, pop_s, landing_s, g0)
     roll = float(np.sum(0.5 * (vs[1:, 0] + vs[:-1, 0]) * np.diff(ts)))
     peak = tuple(float(v) for v in np.max(np.abs(vs), axis=0))
