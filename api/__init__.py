@@ -1,8 +1,67 @@
-"""kickflip: a trajectory-optimisation trick planner for the skateboard kickflip."""
+"""kickflip: a trajectory-optimisation trick planner for the skateboard kickflip.
+
+The Python API (the ``kickflip`` command is a thin layer over it)::
+
+    import kickflip
+
+    rec = kickflip.lab_recording("flip-5N")          # or kickflip.load_recording("flip.csv")
+    diag = kickflip.diagnose(rec)                     # what the base model lacks: diag.causes
+    cal = kickflip.fit(rec, effects=diag.causes)      # a Calibration: model values, nuisances apart
+    p = kickflip.plan(calibration=cal)                # the flick with the least pitch
+    print(p.force_N, p.point_m, p.roll_deg, p.max_abs_pitch_deg)
+
+``load_recording``, ``load_experiment``, ``lab_recording``, ``lab_names``  read data
+``simulate``   an experiment's flick through the model -> `Trajectory`
+``estimate``   attitude at every sample -> ``Attitude``
+``fit``        calibrate effects -> `Calibration`
+``diagnose``   name the causes of the misfit -> ``Diagnosis``
+``plan``       the perfect flip -> `Plan`
+
+Wrong arguments raise `InputError` (one clear message); numerical failures `SolverError`.
+The steps of the pipeline are in ``kickflip.pipeline``, their results in ``kickflip.results``.
+"""
 
 from importlib.metadata import PackageNotFoundError, version
+
+from kickflip.dynamics.errors import InputError, SolverError
+from kickflip.dynamics.experiment import Experiment
+from kickflip.pipeline import (
+    diagnose,
+    estimate,
+    fit,
+    lab_names,
+    lab_recording,
+    load_experiment,
+    load_recording,
+    plan,
+    simulate,
+)
+from kickflip.planner.calibration import Calibration
+from kickflip.results import Plan, RecordedFlip, Robustness, Trajectory
 
 try:
     __version__ = version("kickflip")
 except PackageNotFoundError:  # pragma: no cover - running from an uninstalled tree
     __version__ = "0+unknown"
+
+# the pipeline's steps, in the order a session runs them (a trick finder joins them here)
+__all__ = [
+    "Calibration",
+    "Experiment",
+    "InputError",
+    "Plan",
+    "RecordedFlip",
+    "Robustness",
+    "SolverError",
+    "Trajectory",
+    "__version__",
+    "diagnose",
+    "estimate",
+    "fit",
+    "lab_names",
+    "lab_recording",
+    "load_experiment",
+    "load_recording",
+    "plan",
+    "simulate",
+]

@@ -143,13 +143,14 @@ def test_saved_fit_and_diagnosis_are_redrawn_from_their_numbers(reduced_demo):
 def test_the_raw_log_of_a_flip_is_recognised_as_the_same_samples():
     from dataclasses import replace
 
-    from kickflip.planner.commands.demo import lab_flips, same_samples
+    from kickflip.planner.demo.pipeline import load_lab_flips, same_samples
 
-    flips = {f.name: f for f in lab_flips(("flip-5N", "flip-5N-raw", "flip-2.2N"))}
+    flips = {f.name: f for f in load_lab_flips(("flip-5N", "flip-5N-raw", "flip-2.2N"))}
     csv, raw = flips["flip-5N"], flips["flip-5N-raw"]
     assert same_samples(raw, csv)  # the CSV rounds the counts to 1e-4 deg/s: within half a count
     assert not same_samples(flips["flip-2.2N"], csv)
     # one gyro sample off by a whole count (1/16.4 deg/s) is a different recording
-    gyro = raw.rec.gyro_dps.copy()
-    gyro[80, 1] += 1.0 / raw.exp.sensor.gyro_lsb_per_dps
-    assert not same_samples(replace(raw, rec=replace(raw.rec, gyro_dps=gyro)), csv)
+    gyro = raw.flip.samples.gyro_dps.copy()
+    gyro[80, 1] += 1.0 / raw.flip.experiment.sensor.gyro_lsb_per_dps
+    samples = replace(raw.flip.samples, gyro_dps=gyro)
+    assert not same_samples(replace(raw, flip=replace(raw.flip, samples=samples)), csv)

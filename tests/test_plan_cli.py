@@ -117,9 +117,10 @@ def test_calibrated_table_release_moves_to_the_plans_clock(tmp_path):
     fit = {"effects": ["table_contact"], "params": {"table_contact.release_s": 0.352}, "flick_start_s": 0.31}
     path = tmp_path / "fit.json"
     path.write_text(json.dumps(fit))
-    moved = load_calibration(str(path), "rigid", default_experiment().flick.start_s)
+    cal = load_calibration(str(path))
+    moved = cal.plan_values("rigid", default_experiment().flick.start_s)
     assert moved["table_contact.release_s"] == pytest.approx(0.029 + 0.042, abs=1e-12)
-    assert load_calibration(str(path), "rigid")["table_contact.release_s"] == 0.352
+    assert cal.plan_values("rigid")["table_contact.release_s"] == 0.352
     del fit["flick_start_s"]
     path.write_text(json.dumps(fit))
-    assert load_calibration(str(path), "rigid", 0.029)["table_contact.release_s"] == 0.352
+    assert load_calibration(str(path)).plan_values("rigid", 0.029)["table_contact.release_s"] == 0.352

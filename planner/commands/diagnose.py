@@ -39,17 +39,15 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip.planner.diagnosis import diagnose
-    from kickflip.sensing.recording import load_recording
+    from kickflip import diagnose, load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
         require_file(args.meta, "experiment")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
-    exp = experiment_for(args.meta, args.recording)
-    rec = load_recording(args.recording, exp.sensor)
-    d = diagnose(rec, exp, args.baseline, workers=args.workers, progress=progress)
+    rec = load_recording(args.recording, experiment_for(args.meta, args.recording))
+    d = diagnose(rec, args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     causes = ", ".join(d.causes) if d.causes else "none (the base model fits to within the noise)"
     progress(

@@ -41,10 +41,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip.sensing.events import detect_events
-    from kickflip.sensing.filters import estimate
-    from kickflip.sensing.recording import load_recording
-    from kickflip.sensing.rest import calibrate_rest
+    from kickflip import estimate, load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -55,16 +52,15 @@ def run(args: argparse.Namespace) -> int:
     else:
         progress(f"{args.recording}: no experiment file beside it; using the paper's defaults")
         exp = default_experiment()
-    rec = load_recording(args.recording, exp.sensor)
-    progress(rec.summary())
-    rest = calibrate_rest(rec)
-    events = detect_events(rec, rest)
+    flip = load_recording(args.recording, exp)
+    progress(flip.samples.summary())
+    rec, rest, events = flip.samples, flip.rest, flip.events
     landing = "none" if events.landing_s is None else f"{events.landing_s:.3f} s"
     progress(
         f"rest to {rec.time_s[rest.end_index - 1]:.3f} s; flick {events.flick_start_s:.3f}-"
         f"{events.flick_end_s:.3f} s (from {events.flick_source}); landing {landing}"
     )
-    att = estimate(rec, exp, args.filter, rest, events)
+    att = estimate(flip, args.filter)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     write_csv(
         args.out, HEADER, [att.time_s, *att.euler_deg.T], ["%.6f", "%.4f", "%.4f", "%.4f"], inputs=inputs
@@ -74,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
 
         others = []
         if args.filter != "complementary":
-            others.append(estimate(rec, exp, "complementary", rest, events))
+            others.append(estimate(flip, "complementary"))
         fig = attitude_figure(att, others, events, rec, title=f"{Path(args.recording).name}: attitude")
         save_figure(args.plot, fig, inputs=inputs)
     return 0

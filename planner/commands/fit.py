@@ -34,8 +34,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip.planner.fit import fit_recording
-    from kickflip.sensing.recording import load_recording
+    from kickflip import fit, load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -47,9 +46,8 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.plot):
         if out:
             check_output_path(out, inputs)
-    exp = experiment_for(args.meta, args.recording)
-    rec = load_recording(args.recording, exp.sensor)
-    r = fit_recording(rec, exp, effects, model=args.model, starts=args.starts)
+    rec = load_recording(args.recording, experiment_for(args.meta, args.recording))
+    r = fit(rec, effects, model=args.model, starts=args.starts).fit
     progress(
         f"fit: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s "
         f"({100 * r.rms_relative_to_peak:.2f} % of the peak roll rate {r.peak_roll_dps:.0f} deg/s), "

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from kickflip.dynamics.effects import parse_effects, typical_values
+from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
 from kickflip.planner.output import save_figure, write_json
@@ -14,7 +14,6 @@ from kickflip.planner.plan.problem import (
     DEFAULT_LOCAL,
     OBJECTIVES,
     STARTS_BY_SOLVER,
-    PlanProblem,
     load_calibration,
     parse_vary,
 )
@@ -112,59 +111,51 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.set_defaults(run=run)
 
 
-def problem_from_args(args: argparse.Namespace) -> PlanProblem:
-    """The `PlanProblem` of the command line (also used by ``kickflip sweep``)."""
+def _plan_inputs(args: argparse.Namespace) -> tuple:
+    """The experiment and the calibration of the command line (files checked first)."""
     if args.meta is not None:
         require_file(args.meta, "experiment")
-    exp = experiment_for(args.meta)
-    values: dict[str, float] = {}
-    effects = parse_effects(args.effects, args.model)
-    for e in effects:
-        values.update(typical_values(e, exp.flick.end_s))
-    if getattr(args, "calibration", None):
-        values.update(load_calibration(args.calibration, args.model, exp.flick.start_s))
-    return PlanProblem(
-        exp,
-        args.model,
-        parse_vary(getattr(args, "vary", None)),
-        getattr(args, "objective", "peak-pitch"),
-        values,
-        target_time_s=args.target_time,
-        target_roll_deg=args.target_roll,
-    )
+    calibration = load_calibration(args.calibration) if getattr(args, "calibration", None) else None
+    return experiment_for(args.meta), calibration
+
+
+def _problem_options(args: argparse.Namespace) -> dict:
+    return {
+        "vary": parse_vary(getattr(args, "vary", None)),
+        "objective": getattr(args, "objective", "peak-pitch"),
+        "model": args.model,
+        "effects": parse_effects(args.effects, args.model),
+        "target_time_s": args.target_time,
+        "target_roll_deg": args.target_roll,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
+    from kickflip import plan
     from kickflip.planner.cli import progress
-    from kickflip.planner.plan.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
-    from kickflip.planner.plan.solve import paper_plan_vectors, plan_report, solve_plan, trajectory_of
+    from kickflip.planner.plan.solve import paper_plan_vectors, trajectory_of
 
     if (args.starts is not None and args.starts < 1) or (args.local is not None and args.local < 1):
         raise InputError("--starts and --local must be at least 1")
     if args.robust and args.mc < 100:
         raise InputError(f"--mc {args.mc}: need at least 100 flips")
-    problem = problem_from_args(args)
-    noise = ExecutionNoise(args.force_noise, args.point_noise_mm / 1000.0, args.direction_noise_deg)
-    success = Success(args.roll_tol, args.pitch_limit)
-    n_local = DEFAULT_LOCAL[problem.objective] if args.local is None else args.local
-    if args.starts is not None:  # no more local solves than screened starts (the flick's own included)
-        n_local = min(n_local, args.starts + 1)
-    result = solve_plan(problem, args.starts, n_local, args.seed, progress=progress, solver=args.solver)
-    report = plan_report(result)
-    if args.robust:
-        progress(f"plan: Monte Carlo of {args.mc} flips under execution noise")
-        nominal = monte_carlo(problem, result.z, noise, success, args.mc, seed=args.seed + 1)
-        robust = {"noise": noise.__dict__, "success": success.__dict__, "nominal_plan": nominal.as_dict()}
-        if args.robust == "optimise":
-            progress("plan: maximising the success probability (common random numbers, Nelder-Mead)")
-            z_r = optimise_robust(problem, result.z, noise, success, seed=args.seed + 2, progress=progress)
-            rep_r = monte_carlo(problem, z_r, noise, success, args.mc, seed=args.seed + 3)
-            nominal_fresh = monte_carlo(problem, result.z, noise, success, args.mc, seed=args.seed + 3)
-            from kickflip.planner.plan.solve import flick_summary
-
-            robust["robust_plan"] = {**flick_summary(problem, z_r), **rep_r.as_dict()}
-            robust["nominal_plan_same_draws"] = nominal_fresh.as_dict()
-        report["robust"] = robust
+    result = plan(
+        *_plan_inputs(args),
+        robust=args.robust,
+        **_problem_options(args),
+        solver=args.solver,
+        starts=args.starts,
+        local=args.local,
+        seed=args.seed,
+        mc=args.mc,
+        force_noise=args.force_noise,
+        point_noise_m=args.point_noise_mm / 1000.0,
+        direction_noise_deg=args.direction_noise_deg,
+        roll_tol_deg=args.roll_tol,
+        pitch_limit_deg=args.pitch_limit,
+        progress=progress,
+    )
+    problem, report = result.problem, result.to_json()
     text = json.dumps(report, indent=2)
     if args.json:
         inputs = [p for p in (args.meta, args.calibration) if p]
@@ -180,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from kickflip.planner.plots.plan import plan_figure
 
-        trajs = {f"plan ({problem.objective})": trajectory_of(problem, result.z)}
+        trajs = {f"plan ({problem.objective})": trajectory_of(problem, result.solution.z)}
         for name, z in paper_plan_vectors(problem).items():
             trajs[name] = trajectory_of(problem, z)
         fig = plan_figure(

@@ -7,7 +7,7 @@ import math
 
 from kickflip.dynamics.effects import LAYOUT, parse_effects
 from kickflip.dynamics.errors import InputError
-from kickflip.dynamics.simulate import simulate
+from kickflip.pipeline import simulate
 from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
 from kickflip.planner.output import check_output_path, save_figure, write_csv
 
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_path(args.out, [args.meta])
     if args.plot:
         check_output_path(args.plot, [args.meta, args.out])
-    tr = simulate(exp, args.model, effects, values, t_end_s=args.t_end, fs_hz=args.fs)
+    tr = simulate(exp, args.model, effects, values=values, t_end_s=args.t_end, fs_hz=args.fs)
     cols = [tr.time_s, *tr.euler_deg.T, *tr.rates_dps.T]
     write_csv(args.out, HEADER, cols, ["%.6f"] + ["%.4f"] * 6, inputs=[args.meta])
     if args.plot:
@@ -86,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
         if args.compare:
             other = "paper" if args.model == "rigid" else "rigid"
             other_effects = parse_effects([e for e in effects if e != "gyroscopic_coupling"], other)
-            trajs.append(simulate(exp, other, other_effects, values, t_end_s=args.t_end, fs_hz=args.fs))
+            trajs.append(
+                simulate(exp, other, other_effects, values=values, t_end_s=args.t_end, fs_hz=args.fs)
+            )
         fig = trajectory_figure(
             trajs,
             title=f"{exp.source}: {', '.join(t.model for t in trajs)}",

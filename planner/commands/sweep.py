@@ -9,8 +9,9 @@ import json
 
 import numpy as np
 
-from kickflip.dynamics.effects import parse_effects, typical_values
+from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
+from kickflip.pipeline import plan_problem
 from kickflip.planner.commands.common import experiment_for, positive_float, require_file
 from kickflip.planner.output import save_figure, write_json, write_text
 from kickflip.planner.plan.problem import PlanProblem, load_calibration
@@ -54,15 +55,14 @@ def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     if not models or any(m not in ("rigid", "paper") for m in models) or len(set(models)) != len(models):
         raise InputError(f"--models {args.models!r}: a comma-separated list of rigid, paper")
+    calibration = load_calibration(args.calibration) if args.calibration else None
     out = {}
     for m in models:
-        values: dict[str, float] = {}
         requested = parse_effects(args.effects, "paper") if args.effects else ()
-        for e in parse_effects([e for e in requested if e != "gyroscopic_coupling" or m == "paper"], m):
-            values.update(typical_values(e, exp.flick.end_s))
-        if args.calibration:
-            values.update(load_calibration(args.calibration, m, exp.flick.start_s))
-        out[m] = PlanProblem(exp, m, ("force",), "peak-pitch", values, target_time_s=args.target_time)
+        effects = parse_effects([e for e in requested if e != "gyroscopic_coupling" or m == "paper"], m)
+        out[m] = plan_problem(
+            exp, calibration, ("force",), model=m, effects=effects, target_time_s=args.target_time
+        )
     return out
 
 

@@ -36,12 +36,13 @@ from functools import cached_property, lru_cache
 import casadi as ca
 import numpy as np
 
-from kickflip.dynamics.effects import EFFECTS, LAYOUT
+from kickflip.dynamics.effects import LAYOUT
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.experiment import Experiment, Initial, default_experiment
 from kickflip.dynamics.integrators import effects_neutral
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
+from kickflip.planner.calibration import PLAN_OWNED, Calibration
 from kickflip.planner.plan.functions import (
     Structure,
     flight_function,
@@ -108,22 +109,10 @@ def tilt_from_direction(direction: Sequence[float]) -> tuple[float, float]:
     return float(d[0] / -d[2]), float(d[1] / -d[2])
 
 
-#: base parameters the planner sets itself; a calibration does not override them
-PLAN_OWNED = ("point_x_m", "point_y_m", "dir_x", "dir_y", "dir_z", "flick_end_s")
+def load_calibration(path: str) -> Calibration:
+    """The `Calibration` in a ``kickflip fit`` JSON file; a missing or malformed file is an InputError.
 
-
-def load_calibration(path: str, model: str = "rigid", flick_start_s: float | None = None) -> dict[str, float]:
-    """Model parameters from a ``kickflip fit`` JSON: ``params`` keyed by LAYOUT names.
-
-    Nuisance keys of the fit that are not model parameters (force scale, ...)
-    and the flick parameters the planner chooses itself (`PLAN_OWNED`) are
-    ignored; an effect that does not apply to ``model``, a value outside its
-    LAYOUT bounds or a malformed file is an InputError.
-
-    Fitted times are on the recording's clock: with ``flick_start_s`` (the plan's
-    flick start, s) the table release ``table_contact.release_s`` keeps its delay
-    after the flick start, taken from the file's ``flick_start_s`` (written by
-    ``kickflip fit``); without either it stays as fitted.
+    Its `Calibration.plan_values` are what a plan takes (fitted times moved to the plan's clock).
     """
     import json
     from pathlib import Path
@@ -135,40 +124,7 @@ def load_calibration(path: str, model: str = "rigid", flick_start_s: float | Non
         data = json.loads(p.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: not a JSON file ({exc})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
-        raise InputError(f"{path}: expected a 'kickflip fit' JSON with a 'params' object")
-    effects = data.get("effects", [])
-    if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
-        raise InputError(f"{path}: 'effects' must be a list of effect names")
-    for e in effects:
-        if e not in EFFECTS:
-            raise InputError(f"{path}: unknown effect {e!r} in 'effects'")
-    out: dict[str, float] = {}
-    for name, value in data["params"].items():
-        if name not in LAYOUT.index or name in PLAN_OWNED:
-            continue  # nuisance parameter of the fit, or a flick parameter the plan decides
-        owner = name.split(".")[0]
-        if "." in name and owner in EFFECTS and model not in EFFECTS[owner].models:
-            raise InputError(
-                f"{path}: parameter {name!r} belongs to effect {owner!r}, not in model {model!r}"
-            )
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise InputError(f"{path}: params[{name!r}] must be a finite number, got {value!r}")
-        k = LAYOUT.index[name]
-        if not LAYOUT.lower[k] <= value <= LAYOUT.upper[k]:
-            raise InputError(
-                f"{path}: params[{name!r}] = {value} is outside [{LAYOUT.lower[k]}, {LAYOUT.upper[k]}]"
-            )
-        out[name] = float(value)
-    if effects and not out:
-        raise InputError(f"{path}: 'params' holds none of the fitted effects' parameters")
-    fitted_start = data.get("flick_start_s")
-    release = out.get("table_contact.release_s")
-    if flick_start_s is not None and fitted_start is not None and release is not None and release >= 0:
-        if isinstance(fitted_start, bool) or not isinstance(fitted_start, int | float):
-            raise InputError(f"{path}: 'flick_start_s' must be a number, got {fitted_start!r}")
-        out["table_contact.release_s"] = max(0.0, release - float(fitted_start) + flick_start_s)
-    return out
+    return Calibration.from_json(data, source=str(path))
 
 
 @lru_cache(maxsize=64)
@@ -218,6 +174,16 @@ class PlanProblem:
         for name in self.values:
             if name in PLAN_OWNED:
                 raise InputError(f"parameter {name!r} is set by the planner, not by the calibration")
+            if name not in LAYOUT.index:
+                nuisance = name.split(".")[0] in ("force", "pulse")
+                raise InputError(
+                    f"unknown model parameter {name!r} in the plan's values"
+                    + (
+                        " (a nuisance of the fit's recording; a Calibration's plan_values() leaves them out)"
+                        if nuisance
+                        else ""
+                    )
+                )
         tilt_from_direction(self.experiment.flick.direction)
 
     # ------------------------------------------------------------------ targets, bounds

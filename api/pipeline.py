@@ -1,0 +1,578 @@
+"""The public API's functions: load, simulate, estimate, fit, diagnose and plan.
+
+Each function checks its arguments and raises `InputError` with one clear message for
+bad ones; a numerical failure is a `SolverError`.  The command line (``kickflip ...``)
+is a thin layer over these functions.  The heavy modules (CasADi models, filters,
+NLPs) are imported by the functions that need them, so ``import kickflip`` stays cheap.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.experiment import Experiment, default_experiment, meta_path_for
+from kickflip.dynamics.experiment import load_experiment as _load_experiment
+from kickflip.planner.calibration import Calibration
+from kickflip.results import Plan, RecordedFlip, Robustness, Trajectory
+
+if TYPE_CHECKING:
+    from kickflip.planner.diagnosis import Diagnosis
+    from kickflip.planner.plan.problem import PlanProblem
+    from kickflip.sensing.filters import Attitude
+
+PathLike = str | Path
+Progress = Callable[[str], None]
+
+#: the highest output rate of `simulate`, Hz, and its longest simulated time, s (a flip lasts
+#: under a second; these bound the work and the output)
+MAX_FS_HZ = 1e5
+MAX_T_END_S = 60.0
+#: most multi-starts of a fit
+MAX_FIT_STARTS = 50
+#: fewest Monte Carlo flips of a robustness estimate
+MIN_MC = 100
+ROBUST_MODES = ("evaluate", "optimise")
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def load_experiment(path: PathLike) -> Experiment:
+    """Read an experiment file (TOML, ``docs/interfaces.md`` section 4).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.toml`` file: board, flick, sensor, initial attitude, plan bounds.
+
+    Returns
+    -------
+    Experiment
+        The validated experiment (``board``, ``flick``, ``sensor``, ``initial``, ``plan``).
+
+    Raises
+    ------
+    InputError
+        The file is missing, not TOML, or holds an unknown key or an implausible value.
+    """
+    return _load_experiment(_path(path, "path"))
+
+
+def load_recording(path: PathLike, meta: PathLike | Experiment | None = None) -> RecordedFlip:
+    """Read a recording and its experiment.
+
+    Parameters
+    ----------
+    path : str or Path
+        The recording: the CSV of ``docs/interfaces.md`` section 3
+        (``time_s, acc_*_g, gyro_*_dps[, force_N]``) or a raw MPU6050 int16 log.
+    meta : str, Path, Experiment or None
+        The experiment file (or an `Experiment`); default: the ``.toml`` beside the recording.
+
+    Returns
+    -------
+    RecordedFlip
+        The samples with their experiment attached.
+
+    Raises
+    ------
+    InputError
+        A missing or malformed file (the message names file, row and column), or no
+        experiment file beside the recording when ``meta`` is not given.
+    """
+    from kickflip.sensing.recording import load_recording as read_samples
+
+    p = _path(path, "path")
+    if not p.is_file():
+        raise InputError(f"{p}: no such recording file")
+    if isinstance(meta, Experiment):
+        exp = meta
+    elif meta is None:
+        beside = meta_path_for(p)
+        if not beside.is_file():
+            raise InputError(f"{p}: no experiment file {beside} beside it; pass meta=EXP.toml")
+        exp = _load_experiment(beside)
+    else:
+        exp = _load_experiment(_path(meta, "meta"))
+    return RecordedFlip(read_samples(p, exp.sensor), exp, p.stem)
+
+
+def lab_names() -> list[str]:
+    """Names of the embedded lab recordings (``flip-5N``, ...), sorted.
+
+    They are SIMULATED recordings of the seed paper's set-up, made by an independent
+    simulator with effects the tool has to find (``sensing/data/lab/README.md``).
+    """
+    from kickflip.sensing.data import lab_names as names
+
+    return names()
+
+
+def lab_recording(name: str) -> RecordedFlip:
+    """One of the embedded (simulated) lab recordings, with its experiment.
+
+    Parameters
+    ----------
+    name : str
+        One of `lab_names` (``"flip-2.2N"``, ``"flip-5N"``, ``"flip-5N-raw"``, ``"flip-scuff"``).
+
+    Returns
+    -------
+    RecordedFlip
+
+    Raises
+    ------
+    InputError
+        An unknown name (the message lists the known ones).
+    """
+    from kickflip.sensing.data import load_lab
+
+    if not isinstance(name, str):
+        raise InputError(f"lab recording name must be a string, got {type(name).__name__}")
+    samples, exp = load_lab(name)
+    return RecordedFlip(samples, exp, name)
+
+
+# ----------------------------------------------------------------------------- simulate
+
+
+def simulate(
+    experiment: Experiment | PathLike | None = None,
+    model: str = "rigid",
+    effects: Sequence[str] | str = (),
+    *,
+    values: Mapping[str, float] | None = None,
+    t_end_s: float | None = None,
+    fs_hz: float = 500.0,
+) -> Trajectory:
+    """Simulate an experiment's flick from rest through the one CasADi model.
+
+    Parameters
+    ----------
+    experiment : Experiment, str, Path or None
+        The experiment (or its file); default: the seed paper's pre-experiment.
+    model : {"rigid", "paper"}
+        Euler's equations with quaternion kinematics, or the seed paper's simplification.
+    effects : sequence of str or str
+        Effects switched on at typical sizes (``"rebound,table_contact"`` or a list).
+    values : Mapping[str, float], optional
+        Model parameters by name (e.g. ``{"rebound.torque_Nm": -0.01}``), overriding the typical
+        sizes; a `Calibration`'s ``plan_values()`` fits here.
+    t_end_s : float, optional
+        End time, s (default: the flick start + 0.424 s, the seed paper's recording), at most 60 s.
+    fs_hz : float
+        Output rate, Hz (the integration step is at most 1 ms whatever the rate), at most 1e5.
+
+    Returns
+    -------
+    Trajectory
+        ``time_s``, ``roll_deg``, ``pitch_deg``, ``yaw_deg``, ``rate_x_dps`` ... at the output times.
+
+    Raises
+    ------
+    InputError
+        An unknown model, effect or parameter, a value outside its bounds, or a rate or time
+        out of range.
+    """
+    from kickflip.dynamics.effects import LAYOUT, parse_effects
+    from kickflip.dynamics.model import get_model
+    from kickflip.dynamics.simulate import simulate as integrate
+
+    exp = _experiment(experiment)
+    get_model(model)
+    names = parse_effects(effects, model)
+    if not _finite(fs_hz) or not 0 < fs_hz <= MAX_FS_HZ:
+        raise InputError(f"the output rate must be in (0, {MAX_FS_HZ:.0f}] Hz, got {fs_hz!r}")
+    if t_end_s is not None and (not _finite(t_end_s) or not 0 < t_end_s <= MAX_T_END_S):
+        raise InputError(f"the end time must be in (0, {MAX_T_END_S:g}] s, got {t_end_s!r}")
+    checked: dict[str, float] = {}
+    for name, v in dict(values or {}).items():
+        if name not in LAYOUT.index:
+            raise InputError(f"unknown model parameter {name!r}")
+        k = LAYOUT.index[name]
+        lo, hi = float(LAYOUT.lower[k]), float(LAYOUT.upper[k])
+        if not _finite(v) or not lo <= v <= hi:
+            raise InputError(f"model parameter {name} must be within [{lo:g}, {hi:g}], got {v!r}")
+        checked[name] = float(v)
+    tr = integrate(exp, model, names, checked, t_end_s=t_end_s, fs_hz=float(fs_hz))
+    return Trajectory.from_simulation(tr, names)
+
+
+# ----------------------------------------------------------------------------- estimate
+
+
+def estimate(recording: RecordedFlip | PathLike, filter: str = "ekf-rts") -> Attitude:
+    """The board's attitude at every sample of a recording.
+
+    Parameters
+    ----------
+    recording : RecordedFlip, str or Path
+        From `load_recording` or `lab_recording` (a path is loaded with its experiment).
+    filter : str
+        ``"ekf-rts"`` (default: error-state quaternion EKF with gyro bias, lever-arm correction,
+        accelerometer off in flight, RTS smoother), ``"ekf"``, the seed paper's
+        ``"complementary"`` and ``"kalman"``, ``"gyro"`` (integration only) or ``"tilt"``.
+
+    Returns
+    -------
+    Attitude
+        ``time_s`` (N,), ``quat`` (N, 4) body to world, ``euler_deg`` (N, 3) roll, pitch, yaw in
+        degrees (roll and yaw unwrapped), at the logged times (a sensor delay compensated).
+    """
+    from kickflip.sensing.filters import FILTERS
+    from kickflip.sensing.filters import estimate as run_filter
+
+    flip = _recording(recording)
+    if filter not in FILTERS:
+        raise InputError(f"unknown filter {filter!r}; choose from {', '.join(FILTERS)}")
+    return run_filter(flip.samples, flip.experiment, filter, rest=flip.rest, events=flip.events)
+
+
+# ----------------------------------------------------------------------------- fit, diagnose
+
+
+def fit(
+    recording: RecordedFlip | PathLike,
+    effects: Sequence[str] | str = (),
+    *,
+    model: str = "rigid",
+    starts: int = 1,
+    fixed: Mapping[str, float] | None = None,
+    strict: bool = True,
+) -> Calibration:
+    """Calibrate the model to a recording: the named effects with the force nuisances.
+
+    Weighted least squares on the gyro rates over the flight (multiple shooting, IPOPT,
+    Gauss-Newton Hessian), with standard errors and identifiability warnings.
+
+    Parameters
+    ----------
+    recording : RecordedFlip, str or Path
+        From `load_recording` or `lab_recording` (a path is loaded with its experiment).
+    effects : sequence of str or str
+        Effects to fit (``docs/interfaces.md`` section 5); none fits the base model only.
+    model : {"rigid", "paper"}
+        The model to fit.
+    starts : int
+        Starts of the effect parameters (typical sizes, then random draws), 1 to 50.
+    fixed : Mapping[str, float], optional
+        Parameters (model or nuisance names) held at the given values.
+    strict : bool
+        Raise `SolverError` when no start converged (else return it, with a warning).
+
+    Returns
+    -------
+    Calibration
+        ``values`` (model parameters, what `plan` uses) apart from ``nuisances`` (``force.*``,
+        ``pulse.*``), ``stderr``, the residuals and the full fit (``calibration.fit``).
+
+    Raises
+    ------
+    InputError
+        An unknown effect or model, one that does not apply to the model, or bad ``starts``.
+    SolverError
+        With ``strict``, when the fit did not converge.
+    """
+    from kickflip.dynamics.effects import parse_effects
+    from kickflip.dynamics.model import get_model
+    from kickflip.planner.fit import FitSession
+
+    flip = _recording(recording)
+    get_model(model)
+    names = parse_effects(effects, model)
+    if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_FIT_STARTS:
+        raise InputError(f"starts must be a whole number from 1 to {MAX_FIT_STARTS}, got {starts!r}")
+    session = flip._fit_sessions.get(model)
+    if session is None:
+        session = FitSession(flip.samples, flip.experiment, model, flip.rest, flip.events)
+        flip._fit_sessions[model] = session
+    result = session.fit(names, starts, fixed, strict)
+    return Calibration.from_fit(result, flip.experiment)
+
+
+def diagnose(
+    recording: RecordedFlip | PathLike,
+    baseline: str = "rigid",
+    *,
+    candidates: Sequence[str] | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+) -> Diagnosis:
+    """Name what the base model lacks on a recording.
+
+    Fits the base model, then adds candidate effects by forward selection while one improves
+    a noise-aware BIC decisively; pairs the recording cannot tell apart are reported with the
+    measurement that would separate them.
+
+    Parameters
+    ----------
+    recording : RecordedFlip, str or Path
+        From `load_recording` or `lab_recording` (a path is loaded with its experiment).
+    baseline : {"rigid", "paper"}
+        The base model.
+    candidates : sequence of str, optional
+        Effects to try (default: every effect that applies to the baseline).
+    workers : int, optional
+        Worker processes for the candidate fits (default: from the machine).
+    progress : callable, optional
+        Called with a line of text as the search goes.
+
+    Returns
+    -------
+    Diagnosis
+        ``causes`` (most important first), ``baseline_rms_dps``, ``extended_rms_dps``, ``gain``,
+        ``noise_dps``, ``candidates``, ``not_identifiable``; ``to_json()`` is the JSON of
+        ``kickflip diagnose``.
+    """
+    from kickflip.dynamics.model import get_model
+    from kickflip.planner.diagnosis import diagnose as search
+
+    flip = _recording(recording)
+    get_model(baseline)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError(f"workers must be a whole number of at least 1, got {workers!r}")
+    if candidates is not None:
+        from kickflip.dynamics.effects import parse_effects
+
+        candidates = parse_effects(list(candidates), baseline)
+    return search(
+        flip.samples, flip.experiment, baseline, candidates=candidates, workers=workers, progress=progress
+    )
+
+
+# ----------------------------------------------------------------------------- plan
+
+
+def plan_problem(
+    experiment: Experiment | PathLike | None = None,
+    calibration: Calibration | None = None,
+    vary: Sequence[str] | str | None = None,
+    objective: str = "peak-pitch",
+    *,
+    model: str | None = None,
+    effects: Sequence[str] | str = (),
+    target_time_s: float | None = None,
+    target_roll_deg: float | None = None,
+) -> PlanProblem:
+    """The planning problem `plan` solves (arguments as there); ``kickflip sweep`` uses it too."""
+    from kickflip.dynamics.effects import parse_effects, typical_values
+    from kickflip.planner.plan.problem import PlanProblem, parse_vary
+
+    if calibration is not None and not isinstance(calibration, Calibration):
+        raise InputError(
+            f"calibration must be a Calibration (from kickflip.fit or load_calibration), "
+            f"got {type(calibration).__name__}"
+        )
+    if experiment is None and calibration is not None and calibration.experiment is not None:
+        exp = calibration.experiment
+    else:
+        exp = _experiment(experiment)
+    model = (calibration.model if calibration is not None else "rigid") if model is None else model
+    values: dict[str, float] = {}
+    for e in parse_effects(effects, model):
+        values.update(typical_values(e, exp.flick.end_s))
+    if calibration is not None:
+        values.update(calibration.plan_values(model, exp.flick.start_s))
+    for name, t in (("target time", target_time_s), ("target roll", target_roll_deg)):
+        if t is not None and not _finite(t):
+            raise InputError(f"the {name} must be a finite number, got {t!r}")
+    return PlanProblem(
+        exp,
+        model,
+        parse_vary(vary),
+        objective,
+        values,
+        target_time_s=target_time_s,
+        target_roll_deg=target_roll_deg,
+    )
+
+
+def plan(
+    experiment: Experiment | PathLike | None = None,
+    calibration: Calibration | None = None,
+    vary: Sequence[str] | str | None = None,
+    objective: str = "peak-pitch",
+    robust: str | bool | None = None,
+    *,
+    model: str | None = None,
+    effects: Sequence[str] | str = (),
+    target_time_s: float | None = None,
+    target_roll_deg: float | None = None,
+    solver: str = "sqp",
+    starts: int | None = None,
+    local: int | None = None,
+    seed: int = 0,
+    mc: int = 10_000,
+    force_noise: float = 0.10,
+    point_noise_m: float = 0.005,
+    direction_noise_deg: float = 5.0,
+    roll_tol_deg: float = 30.0,
+    pitch_limit_deg: float = 30.0,
+    progress: Progress | None = None,
+) -> Plan:
+    """The flick that lands the target roll with the least pitch.
+
+    A batched multi-start screen, then a local NLP solve (active-set SQP, IPOPT where it does
+    not converge) from the best starts, on the same CasADi model as `simulate` and `fit`.
+
+    Parameters
+    ----------
+    experiment : Experiment, str, Path or None
+        The experiment (board, flick timing, ``[plan]`` bounds and targets); default: the
+        calibration's own (the recording's experiment), else the seed paper's.
+    calibration : Calibration, optional
+        A fitted board (`fit`, or ``planner.plan.problem.load_calibration`` of a saved fit): its
+        model values are planned with, the fitted table release moved to the plan's clock.
+    vary : sequence of str or str, optional
+        Factors to free: ``force``, ``point``, ``direction``, ``duration`` (default: the first three).
+    objective : {"peak-pitch", "pitch-at-target"}
+        Least peak |pitch| over the flight (default), or the seed paper's pitch at the target.
+    robust : {None, "evaluate", "optimise"} or bool
+        Also estimate the success probability under execution noise (Monte Carlo of ``mc``
+        flips; True is ``"evaluate"``); ``"optimise"`` also finds the plan that maximises it.
+    model : {"rigid", "paper"}, optional
+        Default: the calibration's model, else ``"rigid"``.
+    effects : sequence of str or str
+        Effects switched on at typical sizes (a calibration's values take precedence).
+    target_time_s, target_roll_deg : float, optional
+        Override the experiment's ``[plan]`` targets (s, deg).
+    solver : {"sqp", "ipopt"}
+        The local NLP solver.
+    starts, local : int, optional
+        Plans screened in the batched multi-start and local solves from the best of them.
+    seed : int
+        Seed of the screen and the Monte Carlo.
+    mc : int
+        Monte Carlo flips (at least 100).
+    force_noise, point_noise_m, direction_noise_deg : float
+        Execution errors (1 sigma): relative force, toe point (m), direction (deg).
+    roll_tol_deg, pitch_limit_deg : float
+        Landed: roll within ``roll_tol_deg`` of the target and peak |pitch| below ``pitch_limit_deg``.
+    progress : callable, optional
+        Called with a line of text as the work goes.
+
+    Returns
+    -------
+    Plan
+        ``force_N``, ``point_m``, ``direction``, ``roll_deg``, ``pitch_deg`` (at the target),
+        ``max_abs_pitch_deg``, ``robust`` (when asked); ``to_json()`` is the ``kickflip plan`` JSON.
+
+    Raises
+    ------
+    InputError
+        Bad arguments (unknown factor, objective, solver or model; a target before the flick;
+        a calibration of another model's effects).
+    SolverError
+        No plan reaches the target roll.
+    """
+    from kickflip.planner.plan.nlp import SOLVERS
+    from kickflip.planner.plan.problem import DEFAULT_LOCAL
+    from kickflip.planner.plan.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
+    from kickflip.planner.plan.solve import flick_summary, plan_report, solve_plan
+
+    if solver not in SOLVERS:
+        raise InputError(f"unknown solver {solver!r}; choose from {', '.join(SOLVERS)}")
+    robust = {True: "evaluate", False: None}.get(robust, robust) if isinstance(robust, bool) else robust
+    if robust is not None and robust not in ROBUST_MODES:
+        raise InputError(f"robust must be None or one of {', '.join(ROBUST_MODES)}, got {robust!r}")
+    for name, n in (("starts", starts), ("local", local)):
+        if n is not None and not _whole(n, 1):
+            raise InputError(f"{name} must be a whole number of at least 1, got {n!r}")
+    if robust and not _whole(mc, MIN_MC):
+        raise InputError(f"the Monte Carlo needs at least {MIN_MC} flips, got {mc!r}")
+    noise = ExecutionNoise(force_noise, point_noise_m, direction_noise_deg)
+    success = Success(roll_tol_deg, pitch_limit_deg)
+    problem = plan_problem(
+        experiment,
+        calibration,
+        vary,
+        objective,
+        model=model,
+        effects=effects,
+        target_time_s=target_time_s,
+        target_roll_deg=target_roll_deg,
+    )
+    n_local = DEFAULT_LOCAL[problem.objective] if local is None else local
+    if starts is not None:  # no more local solves than screened starts (the flick's own included)
+        n_local = min(n_local, starts + 1)
+    say = progress or (lambda _m: None)
+    result = solve_plan(problem, starts, n_local, seed, progress=progress, solver=solver)
+    report = plan_report(result)
+    robustness = None
+    if robust:
+        say(f"plan: Monte Carlo of {mc} flips under execution noise")
+        nominal = monte_carlo(problem, result.z, noise, success, mc, seed=seed + 1)
+        robustness = Robustness(robust, noise, success, nominal)
+        if robust == "optimise":
+            say("plan: maximising the success probability (common random numbers, Nelder-Mead)")
+            z_r = optimise_robust(problem, result.z, noise, success, seed=seed + 2, progress=progress)
+            robustness = Robustness(
+                robust,
+                noise,
+                success,
+                nominal,
+                optimised_flick=flick_summary(problem, z_r),
+                optimised=monte_carlo(problem, z_r, noise, success, mc, seed=seed + 3),
+                nominal_same_draws=monte_carlo(problem, result.z, noise, success, mc, seed=seed + 3),
+            )
+    return Plan(
+        force_N=float(report["force_N"]),
+        point_m=tuple(float(v) for v in report["point_m"]),  # type: ignore[arg-type]
+        direction=tuple(float(v) for v in report["direction"]),  # type: ignore[arg-type]
+        start_s=float(report["start_s"]),
+        duration_s=float(report["duration_s"]),
+        target_time_s=float(report["target_time_s"]),
+        target_roll_deg=float(report["target_roll_deg"]),
+        roll_deg=float(report["roll_deg"]),
+        pitch_deg=float(report["pitch_deg"]),
+        max_abs_pitch_deg=float(report["max_abs_pitch_deg"]),
+        objective=problem.objective,
+        model=problem.model,
+        values=dict(problem.values),
+        robust=robustness,
+        problem=problem,
+        solution=result,
+        report=report,
+    )
+
+
+# ----------------------------------------------------------------------------- argument checks
+
+
+def _finite(v: object) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v)
+
+
+def _whole(v: object, least: int) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int) and v >= least
+
+
+def _path(value: object, what: str) -> Path:
+    if not isinstance(value, str | Path):
+        raise InputError(f"{what} must be a file path (str or Path), got {type(value).__name__}")
+    return Path(value)
+
+
+def _experiment(value: Experiment | PathLike | None) -> Experiment:
+    if value is None:
+        return default_experiment()
+    if isinstance(value, Experiment):
+        return value
+    if isinstance(value, str | Path):
+        return _load_experiment(value)
+    raise InputError(f"experiment must be an Experiment or a TOML path, got {type(value).__name__}")
+
+
+def _recording(value: RecordedFlip | PathLike) -> RecordedFlip:
+    if isinstance(value, RecordedFlip):
+        return value
+    if isinstance(value, str | Path):
+        return load_recording(value)
+    raise InputError(
+        "recording must come from kickflip.load_recording or kickflip.lab_recording (or be a path), "
+        f"got {type(value).__name__}"
+    )
