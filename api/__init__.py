@@ -10,7 +10,7 @@ The Python API (the ``kickflip`` command is a thin layer over it)::
     p = kickflip.plan(calibration=cal)                # the flick with the least pitch
     print(p.force_N, p.point_m, p.roll_deg, p.max_abs_pitch_deg)
 
-``load_recording``, ``load_experiment``, ``lab_recording``, ``lab_names``  read data
+``load_recording``, ``load_experiment``, ``paper_experiment``, ``lab_recording``, ``lab_names``
 ``simulate``   an experiment's flick through the model -> `Trajectory`
 ``estimate``   attitude at every sample -> ``Attitude``
 ``fit``        calibrate effects -> `Calibration`
@@ -33,6 +33,7 @@ from kickflip.pipeline import (
     lab_recording,
     load_experiment,
     load_recording,
+    paper_experiment,
     plan,
     simulate,
 )
@@ -62,6 +63,7 @@ __all__ = [
     "lab_recording",
     "load_experiment",
     "load_recording",
+    "paper_experiment",
     "plan",
     "simulate",
 ]

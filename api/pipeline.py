@@ -62,6 +62,12 @@ def load_experiment(path: PathLike) -> Experiment:
     return _load_experiment(_path(path, "path"))
 
 
+def paper_experiment() -> Experiment:
+    """The seed paper's pre-experiment: its board (303.72 x 120 mm, 300 g), 5 N at [89.5, 42.5] mm
+    from 0.029 s for 25 ms, target roll -360 deg at 0.329 s, the spec's ``[plan]`` bounds."""
+    return default_experiment()
+
+
 def load_recording(path: PathLike, meta: PathLike | Experiment | None = None) -> RecordedFlip:
     """Read a recording and its experiment.
 

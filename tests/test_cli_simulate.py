@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -197,16 +198,23 @@ def test_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
 
 
 def test_real_console_process_exit_codes(tmp_path, meta):
-    """The installed entry point (a separate process, as a user runs it): 0 and 2, no traceback."""
+    """The installed ``kickflip`` console script (a separate process, as a user runs it, from a folder
+    outside the repository): 0 and 2, no traceback."""
+    script = shutil.which("kickflip", path=str(Path(sys.executable).parent))
+    assert script is not None, f"no kickflip console script beside {sys.executable}: is kickflip installed?"
     env = dict(os.environ, KICKFLIP_DEBUG="0")
     out = tmp_path / "traj.csv"
-    cmd = [sys.executable, "-m", "planner.cli", "simulate", "--meta", str(meta)]
-    ok = subprocess.run([*cmd, "--out", str(out)], capture_output=True, text=True, env=env, timeout=120)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    cmd = [script, "simulate", "--meta", str(meta)]
+
+    def run(*extra: str) -> subprocess.CompletedProcess:
+        return subprocess.run([*cmd, *extra], capture_output=True, text=True, env=env, cwd=work, timeout=120)
+
+    ok = run("--out", str(out))
     assert ok.returncode == 0, ok.stderr
     assert _read_csv(out)[0] == COLUMNS
-    bad = subprocess.run(
-        [*cmd, "--out", str(out), "--fs", "-1"], capture_output=True, text=True, env=env, timeout=120
-    )
+    bad = run("--out", str(out), "--fs", "-1")
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and bad.stderr.startswith("kickflip: error: ")
     assert "Traceback" not in bad.stderr

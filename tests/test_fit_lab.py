@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.effects import EFFECTS, LAYOUT
 from kickflip.planner.cli import main
 from kickflip.planner.fit import FitSession
 from kickflip.sensing.data import lab_paths, load_lab
@@ -52,11 +52,37 @@ def test_paper_story_base_model_misses_then_two_extensions_reach_the_noise(sessi
 
 
 def test_adding_an_effect_never_fits_worse_than_the_base(session):
+    """Nested models: the effect at its neutral value is the base model, so the extended fit itself
+    must reach a cost no higher than the base fit's.  `FitSession.fit` would report the base solution
+    instead if no start did (a fallback that says so in the warnings), so the test demands that the
+    fallback was not needed and that the effect's own parameters moved off neutral."""
     base = session.base()
     for effect in ("gyro_scale", "force_lag"):
         r = session.fit((effect,), strict=False)
-        # nested models: the effect at its neutral value is the base model
+        assert not any("no start improved on the base model" in w for w in r.warnings), r.warnings
+        assert r.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         assert r.cost <= base.cost * (1 + 1e-6)
+        neutral = {n: LAYOUT.default[LAYOUT.index[n]] for n in EFFECTS[effect].param_names}
+        assert any(r.params[n] != pytest.approx(v, abs=1e-9) for n, v in neutral.items())
+
+
+def test_the_fallback_to_the_base_solution_is_reported(session, monkeypatch):
+    """When no start of an extended fit improves on the base model, the base solution is returned
+    with the effect at neutral values, and the warnings say so (a user must not read it as a fit)."""
+    from kickflip.planner.fit import problem
+
+    base = session.base()
+    real_run = problem.FitSession._run
+
+    def worse(self, free, values, fixed):  # every extended start ends above the base cost
+        run = real_run(self, free, values, fixed)
+        return run._replace(cost=base.cost * 1.5)
+
+    monkeypatch.setattr(problem.FitSession, "_run", worse)
+    r = session.fit(("force_lag",), strict=False)
+    assert any("no start improved on the base model" in w for w in r.warnings)
+    assert r.params["force_lag.lag_s"] == LAYOUT.default[LAYOUT.index["force_lag.lag_s"]]
+    assert r.rms_dps == pytest.approx(base.rms_dps, rel=1e-9)
 
 
 def test_cli_fit_writes_the_spec_json_and_a_plot(lab, tmp_path, capsys):
