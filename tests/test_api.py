@@ -151,6 +151,7 @@ def test_a_saved_calibration_reads_back_as_the_same_calibration(table_fit, tmp_p
     assert table_fit.plan_values("rigid", start) == pytest.approx(back.plan_values("rigid", start))
 
 
+@pytest.mark.slow
 def test_plan_takes_the_calibration_directly(table_fit):
     p = kickflip.plan(calibration=table_fit, starts=16)
     assert p.roll_deg == pytest.approx(p.target_roll_deg, abs=2.0)
@@ -173,6 +174,7 @@ def test_a_calibration_of_the_paper_model_cannot_plan_the_rigid_one():
 # ----------------------------------------------------------------------------- named results
 
 
+@pytest.mark.slow
 def test_plan_of_the_paper_experiment_is_the_known_optimum():
     p = kickflip.plan()
     assert p.roll_deg == pytest.approx(-360.0, abs=0.05)
@@ -187,6 +189,7 @@ def test_plan_of_the_paper_experiment_is_the_known_optimum():
     assert tr.roll_deg[-1] == pytest.approx(p.roll_deg, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_plan_reports_its_robustness_when_asked():
     p = kickflip.plan(vary="force", robust="evaluate", mc=400, starts=8)
     assert p.robust is not None and 0.0 <= p.robust.probability <= 1.0
@@ -210,6 +213,7 @@ def test_simulate_returns_named_arrays():
     assert kickflip.simulate(exp, "paper", t_end_s=0.3).model == "paper"
 
 
+@pytest.mark.slow
 def test_estimate_and_diagnose_take_a_path_or_a_loaded_recording(tmp_path):
     from kickflip.sensing.data import lab_paths
 
@@ -277,6 +281,7 @@ def test_example_calibrate_then_plan_writes_no_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_example_sweep_writes_force_by_point_csv(tmp_path):
     out = tmp_path / "sweep.csv"
     r = _python([str(EXAMPLES / "sweep_force_point.py"), str(out)], tmp_path)

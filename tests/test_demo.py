@@ -39,6 +39,7 @@ def reduced_demo(tmp_path_factory):
     return out, report, text, path
 
 
+@pytest.mark.slow
 def test_every_stage_runs_and_the_report_links_real_figures(reduced_demo):
     out, report, text, path = reduced_demo
     assert [s.name for s in report.stages] == [name for name, _ in STAGES]
@@ -60,6 +61,7 @@ def test_every_stage_runs_and_the_report_links_real_figures(reduced_demo):
     assert "| flip-5N |" in text  # the summary has the recording's row
 
 
+@pytest.mark.slow
 def test_saved_results_are_what_the_other_commands_read(reduced_demo):
     out, _, _, _ = reduced_demo
     assert load_result(out / "diagnose-flip-5N.json")[0] == "diagnose"
@@ -125,6 +127,7 @@ def test_an_output_folder_that_cannot_be_made_is_bad_input(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("kickflip: error: --out")
 
 
+@pytest.mark.slow
 def test_saved_fit_and_diagnosis_are_redrawn_from_their_numbers(reduced_demo):
     from kickflip.planner.commands.report import refit_saved, render
 

@@ -34,6 +34,7 @@ def null_files(tmp_path_factory) -> tuple[Path, Path]:
     return rec, meta
 
 
+@pytest.mark.slow
 def test_json_contract_and_figure_on_a_null_recording(null_files, tmp_path, capsys) -> None:
     rec, meta = null_files
     before = rec.read_bytes()

@@ -63,6 +63,7 @@ def test_truth_friction_adds_yaw_and_contact_holds_pitch() -> None:
     assert np.abs(np.degrees(free.omega_rps[k, 1])) > 50
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect", HIDEABLE)
 def test_sizes_are_in_range_and_plausible(effect: str) -> None:
     case = draw_case(7, (effect,), record=False)
@@ -80,6 +81,7 @@ def test_sizes_are_in_range_and_plausible(effect: str) -> None:
         assert np.abs(case.sensor_truth.misalignment_zyx_rad).max() <= np.radians(4.0)
 
 
+@pytest.mark.slow
 def test_cases_are_reproducible_and_start_at_rest() -> None:
     a = draw_case(3, ("toe_friction",))
     b = draw_case(3, ("toe_friction",))

@@ -38,6 +38,7 @@ def test_null_recording_names_no_cause(seed: int) -> None:
     assert d.gain == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "seed, effect",
     [
@@ -62,6 +63,7 @@ def test_single_hidden_effect_is_found_exactly(seed: int, effect: str) -> None:
     assert d.gain > 0.3
 
 
+@pytest.mark.slow
 def test_a_pair_of_hidden_effects_is_found_exactly() -> None:
     case = draw_case(23, ("table_contact", "toe_friction"))
     d = _diagnose(case)
@@ -77,6 +79,7 @@ def _ends_after_flick(case, flight_s: float):
     return replace(rec, **cut, force_N=None if rec.force_N is None else rec.force_N[:k])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "seed, effect, variant, mimic, words",
     [
@@ -104,6 +107,7 @@ def test_confounded_pair_is_reported_not_identifiable_with_what_to_collect(
     assert set(js["effects"]) == {effect, mimic} and js["collect"] == c.collect
 
 
+@pytest.mark.slow
 def test_paper_baseline_names_the_gyroscopic_coupling_on_rigid_body_data() -> None:
     case = draw_case(42, ())  # rigid-body truth, no effect: the paper model lacks only w x Iw
     d = _diagnose(case, "paper")

@@ -61,6 +61,7 @@ def _compare(fast: FitSession, ref: FitSession, free_names: list[str], seed: int
     assert np.abs(g_f - g_r).max() <= 1e-9 * max(1.0, np.abs(g_r).max())
 
 
+@pytest.mark.slow
 def test_pulse_force_recording_rigid_and_paper() -> None:
     # without a force column the flick is the experiment's pulse, its magnitude a nuisance
     case = draw_case(22, ("toe_friction",))

@@ -478,6 +478,7 @@ def test_pulse_on_a_split_grid_is_constant_within_every_step(start, duration, ma
 # ------------------------------------------------------------------ batch = one flip at a time
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "model,compiled,neutral",
     [("rigid", True, True), ("rigid", False, False), ("paper", False, True), ("paper", False, False)],
@@ -515,6 +516,7 @@ def test_batch_integration_equals_single_flips(model, compiled, neutral):
     assert np.ptp(out[:, -1, 4 if model == "rigid" else 3]) > 0.1  # the flips really differ
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_pulses", [2, 6])
 def test_batch_force_free_segments_equal_single_flips(n_pulses):
     """Steps without flick force run a specialised force-free step (`force_segments`): with several

@@ -85,6 +85,7 @@ def test_the_fallback_to_the_base_solution_is_reported(session, monkeypatch):
     assert r.rms_dps == pytest.approx(base.rms_dps, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_cli_fit_writes_the_spec_json_and_a_plot(lab, tmp_path, capsys):
     before = lab.read_bytes()
     out, fig = tmp_path / "fit.json", tmp_path / "fit.png"

@@ -21,6 +21,7 @@ def fits():
     return out
 
 
+@pytest.mark.slow
 def test_right_effects_reach_the_noise(fits):
     for case, base, r in fits:
         # issue 4 done-when: < 1 % of the peak roll rate and < a tenth of the base model's residual
@@ -54,6 +55,7 @@ def test_pulse_without_force_column_flags_inertia_against_force():
     assert not np.isfinite(r.stderr["pulse.force_N"])
 
 
+@pytest.mark.slow
 def test_fixed_parameters_are_held(fits):
     case, _, _ = fits[0]
     s = FitSession(case.recording, case.experiment)
@@ -63,6 +65,7 @@ def test_fixed_parameters_are_held(fits):
     assert "rebound.decay_s" not in r.correlation_names
 
 
+@pytest.mark.slow
 def test_sensor_delay_is_modelled_by_the_fit():
     """A gyro behind a 4.8 ms low-pass filter (MPU6050 DLPF_CFG 3) lags the force record (the FSR
     is not filtered).  Ignored, the fit reads the delay as a late force (``force.shift_s`` grows by

@@ -62,6 +62,7 @@ def test_malformed_calibration_is_bad_input(tmp_path, fit, capsys):
     assert _error_line(capsys).startswith("kickflip: error: ")
 
 
+@pytest.mark.slow
 def test_unreachable_target_is_a_solver_error_saying_what_to_try(capsys):
     # 10 turns in 0.3 s is beyond a 10 N flick: exit 1, one line with advice
     assert main(["plan", "--target-roll", "-3600", "--starts", "64", "--local", "1"]) == 1

@@ -20,6 +20,7 @@ def _cold_compile_cache(tmp_path_factory):
         yield
 
 
+@pytest.mark.slow
 def test_pitch_at_target_hides_a_large_sway_that_peak_pitch_avoids():
     exp = default_experiment()
     peak_plan = solve_plan(PlanProblem(exp, "rigid"), n_screen=128, n_local=1)

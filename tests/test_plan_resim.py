@@ -175,6 +175,7 @@ def test_reference_integrator_agrees_with_the_model_on_the_papers_flick():
         assert abs(tr.euler_deg[-1, 1] - pitch[-1]) < 0.05
 
 
+@pytest.mark.slow
 def test_default_plan_lands_the_kickflip_and_reports_what_it_does(tmp_path):
     plan = run_plan(tmp_path)
     res = check_plan(plan, PAPER_INERTIA)
@@ -208,6 +209,7 @@ def check_plan_paper(paper: dict, inertia) -> dict:
     return {"roll_deg": float(roll[-1]), "max_abs_pitch_deg": peak}
 
 
+@pytest.mark.slow
 def test_papers_force_plan_overshoots_in_rigid_physics(tmp_path):
     # the issue: in rigid physics the paper's 7.1 N plan overshoots by most of a quarter turn
     plan = run_plan(tmp_path, "--vary", "force")
@@ -217,6 +219,7 @@ def test_papers_force_plan_overshoots_in_rigid_physics(tmp_path):
     assert plan["point_m"][:2] == [0.0895, 0.0425] and plan["direction"] == [0.0, 0.0, -1.0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("args", "model"),
     [

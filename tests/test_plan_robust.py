@@ -31,6 +31,7 @@ def planned():
     return pr, solve_plan(pr, n_screen=128, n_local=1).z
 
 
+@pytest.mark.slow
 def test_without_noise_success_is_certain_or_impossible(planned):
     pr, z = planned
     peak = pr.evaluate(z)["max_abs_pitch_deg"]
@@ -39,6 +40,7 @@ def test_without_noise_success_is_certain_or_impossible(planned):
     assert monte_carlo(pr, z, quiet, Success(1.0, peak - 0.5), n=N).probability == 0.0
 
 
+@pytest.mark.slow
 def test_batched_flips_equal_one_by_one_flights(planned):
     pr, z = planned
     zs = perturb(pr, z, ExecutionNoise(), draws(N, 5))
@@ -68,6 +70,7 @@ def test_execution_noise_has_the_stated_spread():
     assert math.sqrt(np.mean(angle**2) / 2) == pytest.approx(math.radians(5.0), rel=0.03)
 
 
+@pytest.mark.slow
 def test_optimising_the_probability_repairs_a_poor_plan(planned):
     pr, z = planned
     poor = z.copy()

@@ -27,6 +27,7 @@ def _cold_compile_cache(tmp_path_factory):
         yield
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["rigid", "paper"])
 def test_sqp_and_ipopt_find_the_same_optimum(model):
     exp = default_experiment()
@@ -38,6 +39,7 @@ def test_sqp_and_ipopt_find_the_same_optimum(model):
     assert sqp.objective_deg == pytest.approx(ipopt.objective_deg, abs=1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("objective", ["peak-pitch", "pitch-at-target"])
 def test_every_local_solve_ends_converged_on_the_target_roll(objective):
     pr = PlanProblem(default_experiment(), "rigid", objective=objective)
@@ -75,6 +77,7 @@ def test_without_a_qp_solver_for_the_sqp_the_planner_uses_ipopt(monkeypatch):
     assert abs(res.locals[0].roll_error_deg) <= FEASIBLE_ROLL_DEG
 
 
+@pytest.mark.slow
 def test_default_multistart_finds_the_thorough_optimum_for_every_seed():
     # free duration: the problem whose screen most often handed the local solve a poor basin (seeds
     # 61, 69 and 72 of these 96 before the screen judged starts by their pitch scaled to the target

@@ -75,6 +75,7 @@ def test_kinds_told_by_keys():
     assert result_kind({**_FLICK, "target_time_s": 0.3, "max_abs_pitch_deg": 3}) == "plan"
 
 
+@pytest.mark.slow
 def test_report_command_writes_the_figure_where_asked(tmp_path, capsys):
     path = _plan_json(tmp_path)
     out_dir = tmp_path / "figs"

@@ -287,6 +287,7 @@ def test_chunk_boundaries_change_nothing(monkeypatch, smoother):
     np.testing.assert_allclose(many.gyro_bias_dps, one.gyro_bias_dps, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_ekf_rts_by_name_is_the_smoothed_default_and_survives_a_flip(flip_truth):
     # the same < 1 deg budget as the forward filter (the smoother only adds information)
     rec, q_true, rest, ev, flight = synthetic(flip_truth, 200.0, 11)
