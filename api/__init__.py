@@ -13,7 +13,7 @@ The Python API (the ``kickflip`` command is a thin layer over it)::
 ``load_recording``, ``load_experiment``, ``paper_experiment``, ``lab_recording``, ``lab_names``
 ``simulate``   an experiment's flick through the model -> `Trajectory`
 ``estimate``   attitude at every sample -> ``Attitude``
-``fit``        calibrate effects -> `Calibration`
+``fit``        calibrate effects -> `Calibration` (``load_calibration`` reads a saved one)
 ``diagnose``   name the causes of the misfit -> ``Diagnosis``
 ``plan``       the perfect flip -> `Plan`
 
@@ -37,7 +37,7 @@ from kickflip.pipeline import (
     plan,
     simulate,
 )
-from kickflip.planner.calibration import Calibration
+from kickflip.planner.calibration import Calibration, load_calibration
 from kickflip.results import Plan, RecordedFlip, Robustness, Trajectory
 
 try:
@@ -61,6 +61,7 @@ __all__ = [
     "fit",
     "lab_names",
     "lab_recording",
+    "load_calibration",
     "load_experiment",
     "load_recording",
     "paper_experiment",

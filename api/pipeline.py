@@ -370,7 +370,7 @@ def plan_problem(
 
     if calibration is not None and not isinstance(calibration, Calibration):
         raise InputError(
-            f"calibration must be a Calibration (from kickflip.fit or load_calibration), "
+            f"calibration must be a Calibration (from kickflip.fit or kickflip.load_calibration), "
             f"got {type(calibration).__name__}"
         )
     if experiment is None and calibration is not None and calibration.experiment is not None:
@@ -431,7 +431,7 @@ def plan(
         The experiment (board, flick timing, ``[plan]`` bounds and targets); default: the
         calibration's own (the recording's experiment), else the seed paper's.
     calibration : Calibration, optional
-        A fitted board (`fit`, or ``planner.plan.problem.load_calibration`` of a saved fit): its
+        A fitted board (`fit`, or `load_calibration` of a saved fit): its
         model values are planned with, the fitted table release moved to the plan's clock.
     vary : sequence of str or str, optional
         Factors to free: ``force``, ``point``, ``direction``, ``duration`` (default: the first three).

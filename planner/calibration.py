@@ -9,16 +9,18 @@ column); they mean nothing for another flick.  A `Calibration` keeps them apart,
 the planner takes the model values directly and never sees a nuisance.
 
 `Calibration.from_fit` makes one from a `FitResult`; `Calibration.from_json` reads
-the JSON of ``kickflip fit`` into the same type (``planner.plan.problem.load_calibration``
-reads a file with it).  `Calibration.plan_values` gives the values for a plan of a
-model, with the fitted table release moved to the plan's clock.
+the JSON of ``kickflip fit`` into the same type, and `load_calibration` a file of it.
+`Calibration.plan_values` gives the values for a plan of a model, with the fitted table
+release moved to the plan's clock.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from kickflip.dynamics.effects import EFFECTS, LAYOUT
@@ -221,3 +223,32 @@ def _number_or_none(value: object) -> float | None:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         return None
     return float(value)
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """The `Calibration` in a ``kickflip fit`` JSON file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The JSON that ``kickflip fit --json`` (or ``Calibration.to_json``) wrote.
+
+    Returns
+    -------
+    Calibration
+        Its model values and nuisances; no experiment and no full fit are attached, so a plan
+        of it uses the experiment it is given (default: the seed paper's).
+
+    Raises
+    ------
+    InputError
+        A missing file, not JSON, or content `Calibration.from_json` refuses.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{path}: no such calibration file")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a JSON file ({exc})") from None
+    return Calibration.from_json(data, source=str(path))

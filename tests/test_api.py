@@ -23,7 +23,7 @@ import pytest
 
 import kickflip
 from kickflip.dynamics.simulate import simulate as simulate_internal
-from kickflip.planner.plan.problem import PlanProblem, load_calibration
+from kickflip.planner.plan.problem import PlanProblem
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 #: the seed paper's plan (rigid model, its experiment and bounds): least peak pitch, deg
@@ -134,7 +134,7 @@ def test_the_planner_refuses_a_fits_nuisances_when_the_problem_is_built(table_fi
 def test_a_saved_calibration_reads_back_as_the_same_calibration(table_fit, tmp_path):
     path = tmp_path / "fit.json"
     path.write_text(json.dumps(table_fit.to_json()))
-    back = load_calibration(str(path))
+    back = kickflip.load_calibration(path)
     assert back.values == pytest.approx(table_fit.values)
     assert back.nuisances == pytest.approx(table_fit.nuisances)
     assert (back.effects, back.model, back.flick_start_s) == (

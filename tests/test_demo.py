@@ -16,10 +16,10 @@ import sys
 
 import pytest
 
+from kickflip.planner.calibration import load_calibration
 from kickflip.planner.cli import main
 from kickflip.planner.commands.demo import STAGES, run_demo
 from kickflip.planner.commands.report import load_result
-from kickflip.planner.plan.problem import load_calibration
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -113,7 +113,7 @@ def test_calibrated_table_release_moves_to_the_plans_clock(tmp_path):
     """A fit's table release is a time on the recording's clock (flick at 0.31 s there); planned
     for the paper's experiment (flick at 0.029 s) it keeps its 42 ms after the flick start.  A file
     without the fit's flick start keeps the fitted time as it is."""
-    from kickflip.planner.plan.problem import load_calibration
+    from kickflip.planner.calibration import load_calibration
 
     fit = {"effects": ["table_contact"], "params": {"table_contact.release_s": 0.352}, "flick_start_s": 0.31}
     path = tmp_path / "fit.json"

@@ -7,6 +7,7 @@ import json
 
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
+from kickflip.planner.calibration import load_calibration
 from kickflip.planner.commands.common import add_model_arg, experiment_for, positive_float, require_file
 from kickflip.planner.output import save_figure, write_json
 from kickflip.planner.plan.nlp import SOLVERS
@@ -14,7 +15,6 @@ from kickflip.planner.plan.problem import (
     DEFAULT_LOCAL,
     OBJECTIVES,
     STARTS_BY_SOLVER,
-    load_calibration,
     parse_vary,
 )
 

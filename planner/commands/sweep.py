@@ -12,9 +12,10 @@ import numpy as np
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.pipeline import plan_problem
+from kickflip.planner.calibration import load_calibration
 from kickflip.planner.commands.common import experiment_for, positive_float, require_file
 from kickflip.planner.output import save_figure, write_json, write_text
-from kickflip.planner.plan.problem import PlanProblem, load_calibration
+from kickflip.planner.plan.problem import PlanProblem
 from kickflip.planner.plan.sweep import FACTORS, sweep
 
 

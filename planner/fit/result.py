@@ -56,7 +56,7 @@ class FitResult:
     source: str = ""
     theta: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     #: the flick start on the recording's clock, s: fitted times (``table_contact.release_s``)
-    #: are on that clock, and `planner.plan.problem.load_calibration` moves them to a plan's
+    #: are on that clock, and `planner.calibration.Calibration.plan_values` moves them to a plan's
     flick_start_s: float | None = None
 
     @property

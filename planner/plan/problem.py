@@ -42,7 +42,7 @@ from kickflip.dynamics.experiment import Experiment, Initial, default_experiment
 from kickflip.dynamics.integrators import effects_neutral
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
-from kickflip.planner.calibration import PLAN_OWNED, Calibration
+from kickflip.planner.calibration import PLAN_OWNED
 from kickflip.planner.plan.functions import (
     Structure,
     flight_function,
@@ -107,24 +107,6 @@ def tilt_from_direction(direction: Sequence[float]) -> tuple[float, float]:
     if not d[2] < -1e-9:
         raise InputError(f"flick direction {list(d)} must point downwards (negative world z) to plan")
     return float(d[0] / -d[2]), float(d[1] / -d[2])
-
-
-def load_calibration(path: str) -> Calibration:
-    """The `Calibration` in a ``kickflip fit`` JSON file; a missing or malformed file is an InputError.
-
-    Its `Calibration.plan_values` are what a plan takes (fitted times moved to the plan's clock).
-    """
-    import json
-    from pathlib import Path
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{path}: no such calibration file")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a JSON file ({exc})") from None
-    return Calibration.from_json(data, source=str(path))
 
 
 @lru_cache(maxsize=64)
