@@ -27,6 +27,7 @@ def _diagnose(case, baseline: str = "rigid"):
     return diagnose(case.recording, case.experiment, baseline)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [21, 22])
 def test_null_recording_names_no_cause(seed: int) -> None:
     case = draw_case(seed, ())

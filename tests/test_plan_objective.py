@@ -33,6 +33,7 @@ def test_pitch_at_target_hides_a_large_sway_that_peak_pitch_avoids():
     assert ev["max_abs_pitch_deg"] > peak_plan.objective_deg + 20.0
 
 
+@pytest.mark.slow
 def test_no_feasible_neighbour_has_less_peak_pitch():
     # move point and direction at random inside the bounds near the optimum, put the force back
     # on the roll constraint (root of roll - target), and compare the peak pitch

@@ -238,6 +238,7 @@ def test_plans_reach_their_target_in_an_independent_integrator(tmp_path, monkeyp
     check_plan(plan, PAPER_INERTIA, model)
 
 
+@pytest.mark.slow
 def test_heelflip_plan_on_the_other_side_of_the_board(tmp_path):
     meta = tmp_path / "heel.toml"
     meta.write_text(

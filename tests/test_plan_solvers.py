@@ -53,6 +53,7 @@ def test_every_local_solve_ends_converged_on_the_target_roll(objective):
             assert sol.solver in ("sqp", "sqp, then ipopt")
 
 
+@pytest.mark.slow
 def test_solver_option_on_the_command_line(tmp_path, capsys):
     out = {}
     for solver in ("sqp", "ipopt"):
