@@ -21,8 +21,6 @@ Wrong arguments raise `InputError` (one clear message); numerical failures `Solv
 The steps of the pipeline are in ``kickflip.pipeline``, their results in ``kickflip.results``.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
 from kickflip.pipeline import (
@@ -40,10 +38,18 @@ from kickflip.pipeline import (
 from kickflip.planner.calibration import Calibration, load_calibration
 from kickflip.results import Plan, RecordedFlip, Robustness, Trajectory
 
-try:
-    __version__ = version("kickflip")
-except PackageNotFoundError:  # pragma: no cover - running from an uninstalled tree
-    __version__ = "0+unknown"
+
+def __getattr__(name: str) -> str:
+    # the version is looked up on first use: importlib.metadata costs every command's start-up
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("kickflip")
+        except PackageNotFoundError:  # pragma: no cover - running from an uninstalled tree
+            return "0+unknown"
+    raise AttributeError(f"module 'kickflip' has no attribute {name!r}")
+
 
 # the pipeline's steps, in the order a session runs them (a trick finder joins them here)
 __all__ = [

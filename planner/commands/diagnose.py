@@ -6,7 +6,7 @@ import argparse
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import experiment_for, require_file
+from kickflip.planner.commands.common import experiment_for, require_file, require_one_flip
 from kickflip.planner.output import save_figure, write_json
 
 
@@ -33,23 +33,36 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         "--plot", default=None, metavar="FIG.png", help="write a figure: rates and candidate scores"
     )
     p.add_argument(
-        "--workers", type=int, default=None, help="worker processes for the candidate fits (default 2)"
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes for the candidate fits (default: one per available CPU, at most one "
+        "per candidate; 1 fits in this process)",
     )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip import diagnose, load_recording
+    from kickflip import RecordedFlip, diagnose
+    from kickflip.sensing.recording import load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
         require_file(args.meta, "experiment")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
-    rec = load_recording(args.recording, experiment_for(args.meta, args.recording))
-    d = diagnose(rec, args.baseline, workers=args.workers, progress=progress)
+    exp = experiment_for(args.meta, args.recording)
+    rec = load_recording(args.recording, exp.sensor, rest=False)
+    require_one_flip(rec, exp, "diagnose")
+    d = diagnose(RecordedFlip(rec, exp), args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
-    causes = ", ".join(d.causes) if d.causes else "none (the base model fits to within the noise)"
+    if d.causes:
+        causes = ", ".join(d.causes)
+    elif d.base_chi2 <= d.rule.floor_chi2:
+        causes = "none (the base model fits to within the noise)"
+    else:
+        times = d.baseline_rms_dps / d.noise_dps if d.noise_dps > 0 else float("inf")
+        causes = f"none: no candidate in the library explains the misfit ({times:.0f} times the noise)"
     progress(
         f"diagnose: causes: {causes}; rms {d.baseline_rms_dps:.3f} -> {d.extended_rms_dps:.3f} deg/s "
         f"(gain {100 * d.gain:.1f} %), noise at rest {d.noise_dps:.3f} deg/s; "

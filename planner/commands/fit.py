@@ -7,7 +7,7 @@ import argparse
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import add_model_arg, experiment_for, require_file
+from kickflip.planner.commands.common import add_model_arg, experiment_for, require_file, require_one_flip
 from kickflip.planner.output import check_output_path, save_figure, write_json
 
 
@@ -34,7 +34,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip import fit, load_recording
+    from kickflip import RecordedFlip, fit
+    from kickflip.sensing.recording import load_recording
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -46,8 +47,10 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.plot):
         if out:
             check_output_path(out, inputs)
-    rec = load_recording(args.recording, experiment_for(args.meta, args.recording))
-    r = fit(rec, effects, model=args.model, starts=args.starts).fit
+    exp = experiment_for(args.meta, args.recording)
+    rec = load_recording(args.recording, exp.sensor, rest=False)
+    require_one_flip(rec, exp, "fit")
+    r = fit(RecordedFlip(rec, exp), effects, model=args.model, starts=args.starts).fit
     progress(
         f"fit: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s "
         f"({100 * r.rms_relative_to_peak:.2f} % of the peak roll rate {r.peak_roll_dps:.0f} deg/s), "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
@@ -115,6 +116,12 @@ def _plan_inputs(args: argparse.Namespace) -> tuple:
     """The experiment and the calibration of the command line (files checked first)."""
     if args.meta is not None:
         require_file(args.meta, "experiment")
+        if Path(args.meta).suffix.lower() == ".csv":
+            raise InputError(
+                f"{args.meta}: a recording, not an experiment file; plan works from an experiment file "
+                "(and a fit of one flip, --calibration); for one trick of a session: --trick N "
+                "(not available in this version yet)"
+            )
     calibration = load_calibration(args.calibration) if getattr(args, "calibration", None) else None
     return experiment_for(args.meta), calibration
 

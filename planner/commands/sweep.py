@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 
-from kickflip.dynamics.effects import parse_effects
+from kickflip.dynamics.effects import EFFECTS, parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.pipeline import plan_problem
 from kickflip.planner.calibration import load_calibration
@@ -60,7 +60,7 @@ def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
     out = {}
     for m in models:
         requested = parse_effects(args.effects, "paper") if args.effects else ()
-        effects = parse_effects([e for e in requested if e != "gyroscopic_coupling" or m == "paper"], m)
+        effects = parse_effects([e for e in requested if m in EFFECTS[e].models], m)
         out[m] = plan_problem(
             exp, calibration, ("force",), model=m, effects=effects, target_time_s=args.target_time
         )

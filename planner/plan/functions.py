@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from kickflip.dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
-from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.integrators import neutral_step, trajectory_function
 from kickflip.dynamics.model import get_model
 
@@ -86,7 +86,7 @@ def flight_params(theta_base: np.ndarray, x0: np.ndarray, start_s: float, target
     return np.concatenate([np.asarray(theta_base, float), np.asarray(x0, float), [start_s, target_s]])
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def flight_function(st: Structure) -> ca.Function:
     """``flight(z (6), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
@@ -137,7 +137,7 @@ def flight_function(st: Structure) -> ca.Function:
     )
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _summary_function_cached(st: Structure) -> ca.Function:
     """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
     z = ca.MX.sym("z", 6)
@@ -148,7 +148,6 @@ def _summary_function_cached(st: Structure) -> ca.Function:
     return ca.Function("plan_summary", [z, p], [out], ["z", "p"], ["s"])
 
 
-@lru_cache(maxsize=32)
 def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca.Function]:
     """(flight, summary) of `flight_function` / the summary, compiled through the disk cache or not."""
     fns = [flight_function(st), _summary_function_cached(st)]
@@ -157,10 +156,14 @@ def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca
     return fns[0], fns[1]
 
 
-@lru_cache(maxsize=64)
 def batch_summary(st: Structure, batch: int, compiled: bool) -> ca.Function:
     """``f(Z (6 x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
-    summary = simulation_functions(st, compiled)[1]
+    return _thread_map(simulation_functions(st, compiled)[1], batch)
+
+
+@lru_cache(maxsize=64)
+def _thread_map(summary: ca.Function, batch: int) -> ca.Function:
+    """``summary`` over ``batch`` columns on two threads, made once per (compiled or not) Function."""
     return summary.map(batch, "thread", 2)
 
 
@@ -262,7 +265,7 @@ def _ipopt_options(max_iter: int, warm: bool = False) -> dict:
     }
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _nlp_parts(
     ns: NlpStructure, max_iter: int
 ) -> tuple[ca.Function, list[ca.Function], np.ndarray, np.ndarray]:
@@ -298,20 +301,35 @@ def prepare(st: Structure, ns: NlpStructure | None = None, max_iter: int = 80) -
     cached_compile_groups(groups, prefixes=prefixes)
 
 
-@lru_cache(maxsize=32)
 def nlp_solver(
     ns: NlpStructure, compiled: bool, max_iter: int = 80, warm: bool = False
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
-    """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``; ``warm``: with `WARM_OPTIONS`."""
+    """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``; ``warm``: with `WARM_OPTIONS`.
+    ``compiled``: on the functions compiled through the disk cache, when that works (asked on every
+    call: a solver is kept per library, never the interpreted one in place of a compiled one)."""
+    fns = _nlp_parts(ns, max_iter)[1]
+    out = cached_compile_all(fns, prefix=_nlp_prefix(ns)) if compiled else fns
+    if out[0] is fns[0]:  # not asked, compiling off or no compiler: the interpreted solver
+        return _interpreted_nlp_solver(ns, max_iter, warm)
+    return _compiled_nlp_solver(ns, tuple(out), max_iter, warm)
+
+
+@registry_cache(maxsize=32)
+def _interpreted_nlp_solver(
+    ns: NlpStructure, max_iter: int, warm: bool
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
     solver, fns, lbg, ubg = _nlp_parts(ns, max_iter)
-    if not compiled:
-        if warm:
-            opts = {**_ipopt_options(max_iter, True), "jac_g": fns[2]}
-            solver = ca.nlpsol("plan", "ipopt", _nlp(ns)[0], opts)
-        return solver, lbg, ubg
-    out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
-    if out[0] is fns[0]:  # no compiler: the interpreted solver
-        return nlp_solver(ns, False, max_iter, warm)
+    if warm:
+        opts = {**_ipopt_options(max_iter, True), "jac_g": fns[2]}
+        solver = ca.nlpsol("plan", "ipopt", _nlp(ns)[0], opts)
+    return solver, lbg, ubg
+
+
+@lru_cache(maxsize=32)
+def _compiled_nlp_solver(
+    ns: NlpStructure, out: tuple[ca.Function, ...], max_iter: int, warm: bool
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    _, _, lbg, ubg = _nlp_parts(ns, max_iter)
     copts = {
         **_ipopt_options(max_iter, warm),
         "grad_f": out[1],
@@ -353,7 +371,6 @@ def sqp_available() -> bool:
     return bool(ca.has_conic(SQP_QPSOLVER))
 
 
-@lru_cache(maxsize=32)
 def sqp_solver(
     ns: NlpStructure, compiled: bool, max_iter: int = 80
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
@@ -368,12 +385,17 @@ def sqp_solver(
     the same dimensions), the SQP 0.02 ms; and at the optimum most constraints are active (roll,
     point bounds, cone, a pitch knot), which an active-set method identifies without a barrier
     path."""
-    _, fns, lbg, ubg = _nlp_parts(ns, max_iter)
-    oracle, jac_g = fns[0], fns[2]
-    if compiled:
-        out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
-        if out[0] is not fns[0]:
-            oracle, jac_g = out[0], out[2]
+    fns = _nlp_parts(ns, max_iter)[1]
+    out = cached_compile_all(fns, prefix=_nlp_prefix(ns)) if compiled else fns
+    return _sqp_solver(ns, out[0], out[2], max_iter)
+
+
+@lru_cache(maxsize=32)
+def _sqp_solver(
+    ns: NlpStructure, oracle: ca.Function, jac_g: ca.Function, max_iter: int
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    """`sqp_solver` on the given (compiled or interpreted) oracle and constraint Jacobian."""
+    _, _, lbg, ubg = _nlp_parts(ns, max_iter)
     nx = len(ns.free) + 1
     u = ca.MX.sym("u", nx)  # the SQP's variables: x = SQP_STRETCH * u (decision variables), zeta
     p = ca.MX.sym("p", oracle.sparsity_in(1).size1())
@@ -435,7 +457,7 @@ def _theta_of(z, th, start):
     return ca.vertcat(*parts)
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def _sens_step(
     model_name: str, neutral: bool, forced: bool, dirs: tuple[int, ...] = tuple(range(6))
 ) -> ca.Function:
@@ -486,7 +508,7 @@ def _sens_step(
         return ca.Function("plan_sens_step", args, [xan, knot], names, ["xa_next", "knot"])
 
 
-@lru_cache(maxsize=8)
+@registry_cache(maxsize=8)
 def _free_step_depends_on_plan(model_name: str, neutral: bool) -> bool:
     """Whether a step before the flick depends on the plan ``z`` at all (structurally, in SX): the
     force-free step on the grid before the flick, whose times do not involve the duration (the
@@ -512,7 +534,7 @@ def _step_coefficients(st: Structure) -> np.ndarray:
     return np.array(cols, float).T
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def sensitivity_function(st: Structure, dirs: tuple[int, ...] = tuple(range(6))) -> ca.Function:
     """``sens(z (6), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
 
