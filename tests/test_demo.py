@@ -16,10 +16,10 @@ import sys
 
 import pytest
 
+from kickflip.planner.calibration import load_calibration
 from kickflip.planner.cli import main
 from kickflip.planner.commands.demo import STAGES, run_demo
 from kickflip.planner.commands.report import load_result
-from kickflip.planner.plan.problem import load_calibration
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -39,6 +39,7 @@ def reduced_demo(tmp_path_factory):
     return out, report, text, path
 
 
+@pytest.mark.slow
 def test_every_stage_runs_and_the_report_links_real_figures(reduced_demo):
     out, report, text, path = reduced_demo
     assert [s.name for s in report.stages] == [name for name, _ in STAGES]
@@ -60,6 +61,7 @@ def test_every_stage_runs_and_the_report_links_real_figures(reduced_demo):
     assert "| flip-5N |" in text  # the summary has the recording's row
 
 
+@pytest.mark.slow
 def test_saved_results_are_what_the_other_commands_read(reduced_demo):
     out, _, _, _ = reduced_demo
     assert load_result(out / "diagnose-flip-5N.json")[0] == "diagnose"
@@ -125,6 +127,7 @@ def test_an_output_folder_that_cannot_be_made_is_bad_input(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("kickflip: error: --out")
 
 
+@pytest.mark.slow
 def test_saved_fit_and_diagnosis_are_redrawn_from_their_numbers(reduced_demo):
     from kickflip.planner.commands.report import refit_saved, render
 
@@ -143,13 +146,14 @@ def test_saved_fit_and_diagnosis_are_redrawn_from_their_numbers(reduced_demo):
 def test_the_raw_log_of_a_flip_is_recognised_as_the_same_samples():
     from dataclasses import replace
 
-    from kickflip.planner.commands.demo import lab_flips, same_samples
+    from kickflip.planner.demo.pipeline import load_lab_flips, same_samples
 
-    flips = {f.name: f for f in lab_flips(("flip-5N", "flip-5N-raw", "flip-2.2N"))}
+    flips = {f.name: f for f in load_lab_flips(("flip-5N", "flip-5N-raw", "flip-2.2N"))}
     csv, raw = flips["flip-5N"], flips["flip-5N-raw"]
     assert same_samples(raw, csv)  # the CSV rounds the counts to 1e-4 deg/s: within half a count
     assert not same_samples(flips["flip-2.2N"], csv)
     # one gyro sample off by a whole count (1/16.4 deg/s) is a different recording
-    gyro = raw.rec.gyro_dps.copy()
-    gyro[80, 1] += 1.0 / raw.exp.sensor.gyro_lsb_per_dps
-    assert not same_samples(replace(raw, rec=replace(raw.rec, gyro_dps=gyro)), csv)
+    gyro = raw.flip.samples.gyro_dps.copy()
+    gyro[80, 1] += 1.0 / raw.flip.experiment.sensor.gyro_lsb_per_dps
+    samples = replace(raw.flip.samples, gyro_dps=gyro)
+    assert not same_samples(replace(raw, flip=replace(raw.flip, samples=samples)), csv)

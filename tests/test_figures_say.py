@@ -122,7 +122,7 @@ def test_the_plan_figure_shades_each_plans_own_flick():
 
 
 def test_a_plan_on_a_bound_says_so():
-    from kickflip.planner.commands.plan import bounds_reached
+    from kickflip.planner.plan.solve import bounds_reached
     from kickflip.planner.plan.problem import PlanProblem
 
     problem = PlanProblem(default_experiment(), "rigid", ("force", "point", "direction", "duration"))

@@ -62,6 +62,7 @@ def test_malformed_calibration_is_bad_input(tmp_path, fit, capsys):
     assert _error_line(capsys).startswith("kickflip: error: ")
 
 
+@pytest.mark.slow
 def test_unreachable_target_is_a_solver_error_saying_what_to_try(capsys):
     # 10 turns in 0.3 s is beyond a 10 N flick: exit 1, one line with advice
     assert main(["plan", "--target-roll", "-3600", "--starts", "64", "--local", "1"]) == 1
@@ -112,14 +113,15 @@ def test_calibrated_table_release_moves_to_the_plans_clock(tmp_path):
     """A fit's table release is a time on the recording's clock (flick at 0.31 s there); planned
     for the paper's experiment (flick at 0.029 s) it keeps its 42 ms after the flick start.  A file
     without the fit's flick start keeps the fitted time as it is."""
-    from kickflip.planner.plan.problem import load_calibration
+    from kickflip.planner.calibration import load_calibration
 
     fit = {"effects": ["table_contact"], "params": {"table_contact.release_s": 0.352}, "flick_start_s": 0.31}
     path = tmp_path / "fit.json"
     path.write_text(json.dumps(fit))
-    moved = load_calibration(str(path), "rigid", default_experiment().flick.start_s)
+    cal = load_calibration(str(path))
+    moved = cal.plan_values("rigid", default_experiment().flick.start_s)
     assert moved["table_contact.release_s"] == pytest.approx(0.029 + 0.042, abs=1e-12)
-    assert load_calibration(str(path), "rigid")["table_contact.release_s"] == 0.352
+    assert cal.plan_values("rigid")["table_contact.release_s"] == 0.352
     del fit["flick_start_s"]
     path.write_text(json.dumps(fit))
-    assert load_calibration(str(path), "rigid", 0.029)["table_contact.release_s"] == 0.352
+    assert load_calibration(str(path)).plan_values("rigid", 0.029)["table_contact.release_s"] == 0.352

@@ -47,7 +47,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip.planner.diagnosis import diagnose
+    from kickflip import RecordedFlip, diagnose
     from kickflip.planner.plots.diagnose import percent
 
     require_file(args.recording, "recording")
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     exp = experiment_for(args.meta, args.recording)
     rec = load_recording_for(args.recording, exp, one_flip="diagnose")
-    d = diagnose(rec, exp, args.baseline, workers=args.workers, progress=progress)
+    d = diagnose(RecordedFlip(rec, exp), args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     if d.causes:
         causes = ", ".join(d.causes)

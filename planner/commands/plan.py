@@ -6,8 +6,9 @@ import argparse
 import json
 from pathlib import Path
 
-from kickflip.dynamics.effects import parse_effects, typical_values
+from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
+from kickflip.planner.calibration import load_calibration
 from kickflip.planner.commands.common import (
     add_model_arg,
     effects_epilog,
@@ -23,8 +24,6 @@ from kickflip.planner.plan.problem import (
     DEFAULT_LOCAL,
     OBJECTIVES,
     STARTS_BY_SOLVER,
-    PlanProblem,
-    load_calibration,
     parse_vary,
 )
 
@@ -141,22 +140,8 @@ def flick_line(plan: dict) -> str:
     )
 
 
-def bounds_reached(problem: PlanProblem, z) -> list[str]:
-    """The free plan variables that sit on a bound of the box, as one phrase each."""
-    from kickflip.planner.plan.problem import VARIABLES
-
-    lo, hi = problem.bounds()
-    out = []
-    for k in problem.free_index:
-        span = max(float(hi[k] - lo[k]), 1e-12)
-        for side, b in (("lower", lo[k]), ("upper", hi[k])):
-            if abs(float(z[k]) - float(b)) <= 1e-6 * span:
-                out.append(f"{VARIABLES[k]} = {float(z[k]):.4g} at its {side} bound")
-    return out
-
-
-def problem_from_args(args: argparse.Namespace) -> PlanProblem:
-    """The `PlanProblem` of the command line (also used by ``kickflip sweep``)."""
+def _plan_inputs(args: argparse.Namespace) -> tuple:
+    """The experiment and the calibration of the command line (files checked first)."""
     if args.meta is not None:
         require_file(args.meta, "experiment")
         if Path(args.meta).suffix.lower() == ".csv":
@@ -169,27 +154,25 @@ def problem_from_args(args: argparse.Namespace) -> PlanProblem:
     # the plan frees the force (and the duration with --vary ...,duration); the rest is the experiment's
     vary = parse_vary(getattr(args, "vary", None))
     state_defaults(exp, ("start_s",) if "duration" in vary else ("start_s", "duration_s"))
-    values: dict[str, float] = {}
-    effects = parse_effects(args.effects, args.model)
-    for e in effects:
-        values.update(typical_values(e, exp.flick.end_s))
-    if getattr(args, "calibration", None):
-        values.update(load_calibration(args.calibration, args.model, exp.flick.start_s))
-    return PlanProblem(
-        exp,
-        args.model,
-        parse_vary(getattr(args, "vary", None)),
-        getattr(args, "objective", "peak-pitch"),
-        values,
-        target_time_s=args.target_time,
-        target_roll_deg=args.target_roll,
-    )
+    calibration = load_calibration(args.calibration) if getattr(args, "calibration", None) else None
+    return exp, calibration
+
+
+def _problem_options(args: argparse.Namespace) -> dict:
+    return {
+        "vary": parse_vary(getattr(args, "vary", None)),
+        "objective": getattr(args, "objective", "peak-pitch"),
+        "model": args.model,
+        "effects": parse_effects(args.effects, args.model),
+        "target_time_s": args.target_time,
+        "target_roll_deg": args.target_roll,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
+    from kickflip import plan
     from kickflip.planner.cli import progress
-    from kickflip.planner.plan.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
-    from kickflip.planner.plan.solve import paper_plan_vectors, plan_report, solve_plan, trajectory_of
+    from kickflip.planner.plan.solve import paper_plan_vectors, trajectory_of
 
     if (args.starts is not None and args.starts < 1) or (args.local is not None and args.local < 1):
         raise InputError("--starts and --local must be at least 1")
@@ -199,29 +182,23 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             f"--starts {args.starts}: at most {MAX_SCREEN} (one batched evaluation holds them all)"
         )
-    problem = problem_from_args(args)
-    noise = ExecutionNoise(args.force_noise, args.point_noise_mm / 1000.0, args.direction_noise_deg)
-    success = Success(args.roll_tol, args.pitch_limit)
-    n_local = DEFAULT_LOCAL[problem.objective] if args.local is None else args.local
-    if args.starts is not None:  # no more local solves than screened starts (the flick's own included)
-        n_local = min(n_local, args.starts + 1)
-    result = solve_plan(problem, args.starts, n_local, args.seed, progress=progress, solver=args.solver)
-    report = plan_report(result)
-    if args.robust:
-        progress(f"plan: Monte Carlo of {args.mc} flips under execution noise")
-        nominal = monte_carlo(problem, result.z, noise, success, args.mc, seed=args.seed + 1)
-        robust = {"noise": noise.__dict__, "success": success.__dict__, "nominal_plan": nominal.as_dict()}
-        if args.robust == "optimise":
-            progress("plan: maximising the success probability (common random numbers, Nelder-Mead)")
-            z_r = optimise_robust(problem, result.z, noise, success, seed=args.seed + 2, progress=progress)
-            rep_r = monte_carlo(problem, z_r, noise, success, args.mc, seed=args.seed + 3)
-            nominal_fresh = monte_carlo(problem, result.z, noise, success, args.mc, seed=args.seed + 3)
-            from kickflip.planner.plan.solve import flick_summary
-
-            robust["robust_plan"] = {**flick_summary(problem, z_r), **rep_r.as_dict()}
-            robust["nominal_plan_same_draws"] = nominal_fresh.as_dict()
-        report["robust"] = robust
-    report["at_bound"] = bounds_reached(problem, result.z)
+    result = plan(
+        *_plan_inputs(args),
+        robust=args.robust,
+        **_problem_options(args),
+        solver=args.solver,
+        starts=args.starts,
+        local=args.local,
+        seed=args.seed,
+        mc=args.mc,
+        force_noise=args.force_noise,
+        point_noise_m=args.point_noise_mm / 1000.0,
+        direction_noise_deg=args.direction_noise_deg,
+        roll_tol_deg=args.roll_tol,
+        pitch_limit_deg=args.pitch_limit,
+        progress=progress,
+    )
+    problem, report = result.problem, result.to_json()
     text = json.dumps(report, indent=2)
     if args.json:
         inputs = [p for p in (args.meta, args.calibration) if p]
@@ -233,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
         progress(f"plan: {entry}: the best plan may lie beyond it")
     robust = report.get("robust")
     if robust:
+        success = result.robust.success
         p0 = robust["nominal_plan"]
         progress(
             f"plan: the plan lands (|roll - target| <= {success.roll_tol_deg:g} deg, peak |pitch| < "
@@ -251,11 +229,10 @@ def run(args: argparse.Namespace) -> int:
         name = f"plan ({problem.objective})"
         if robust:
             name += f", lands {success_share(robust.get('nominal_plan_same_draws', robust['nominal_plan']))}"
-        trajs = {name: trajectory_of(problem, result.z)}
-        if robust and "robust_plan" in robust:
-            r = robust["robust_plan"]
-            rname = f"robust plan, lands {success_share(r)}"
-            trajs[rname] = trajectory_of(problem, z_r)
+        trajs = {name: trajectory_of(problem, result.solution.z)}
+        if result.robust is not None and result.robust.optimised_z is not None:
+            rname = f"robust plan, lands {success_share(robust['robust_plan'])}"
+            trajs[rname] = trajectory_of(problem, result.robust.optimised_z)
         for pname, z in paper_plan_vectors(problem).items():
             trajs[pname] = trajectory_of(problem, z)
         title = f"{experiment_name(problem.experiment)}: model {problem.model}, {problem.objective}"

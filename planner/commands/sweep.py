@@ -9,8 +9,10 @@ import json
 
 import numpy as np
 
-from kickflip.dynamics.effects import EFFECTS, parse_effects, typical_values
+from kickflip.dynamics.effects import EFFECTS, parse_effects
 from kickflip.dynamics.errors import InputError
+from kickflip.pipeline import plan_problem
+from kickflip.planner.calibration import load_calibration
 from kickflip.planner.commands.common import (
     effects_epilog,
     experiment_for,
@@ -19,7 +21,7 @@ from kickflip.planner.commands.common import (
     require_file,
 )
 from kickflip.planner.output import save_figure, write_json, write_text
-from kickflip.planner.plan.problem import PlanProblem, load_calibration
+from kickflip.planner.plan.problem import PlanProblem
 from kickflip.planner.plan.sweep import FACTORS, sweep
 
 #: most values per series (each is one simulated flip per model and series)
@@ -65,15 +67,14 @@ def _problems(args: argparse.Namespace) -> dict[str, PlanProblem]:
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     if not models or any(m not in ("rigid", "paper") for m in models) or len(set(models)) != len(models):
         raise InputError(f"--models {args.models!r}: a comma-separated list of rigid, paper")
+    calibration = load_calibration(args.calibration) if args.calibration else None
     out = {}
     for m in models:
-        values: dict[str, float] = {}
         requested = parse_effects(args.effects, "paper") if args.effects else ()
-        for e in parse_effects([e for e in requested if m in EFFECTS[e].models], m):
-            values.update(typical_values(e, exp.flick.end_s))
-        if args.calibration:
-            values.update(load_calibration(args.calibration, m, exp.flick.start_s))
-        out[m] = PlanProblem(exp, m, ("force",), "peak-pitch", values, target_time_s=args.target_time)
+        effects = parse_effects([e for e in requested if m in EFFECTS[e].models], m)
+        out[m] = plan_problem(
+            exp, calibration, ("force",), model=m, effects=effects, target_time_s=args.target_time
+        )
     return out
 
 

@@ -479,6 +479,17 @@ class FitSession:
             time.perf_counter() - t,
         )
 
+    def report_progress(self, progress: Callable[[str], None] | None, starts: int) -> None:
+        """Send the size of the work (samples, intervals, substeps, starts) and then a line per
+        IPOPT solve to ``progress`` (None: silent)."""
+        self.progress = progress
+        if progress is not None:
+            t = self.data.time_s
+            progress(
+                f"fit: {self.data.n_samples} samples from {t[0]:.3f} to {t[-1]:.3f} s: "
+                f"{self._n_int} intervals x {self._nsub} RK4 substeps x {starts} start(s)"
+            )
+
     def fit(
         self,
         effects: Sequence[str] | str = (),
@@ -703,11 +714,5 @@ def fit_recording(
     ``progress`` gets the size of the work first, then a line per IPOPT solve."""
     effects = parse_effects(effects if isinstance(effects, str) else list(effects), model)
     session = FitSession(rec, exp, model, rest, events)
-    if progress is not None:
-        session.progress = progress
-        t = session.data.time_s
-        progress(
-            f"fit: {session.data.n_samples} samples from {t[0]:.3f} to {t[-1]:.3f} s: "
-            f"{session._n_int} intervals x {session._nsub} RK4 substeps x {starts} start(s)"
-        )
+    session.report_progress(progress, starts)
     return session.fit(effects, starts, fixed, strict)

@@ -18,7 +18,7 @@ from kickflip.dynamics.errors import SolverError
 from kickflip.dynamics.integrators import DEFAULT_MAX_STEP_S
 from kickflip.dynamics.simulate import Trajectory, simulate
 from kickflip.planner.plan.nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution, PlanNLP
-from kickflip.planner.plan.problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, PlanProblem
+from kickflip.planner.plan.problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, VARIABLES, PlanProblem
 from kickflip.planner.plan.screening import objective_deg as screened_objective_deg
 from kickflip.planner.plan.screening import screen
 
@@ -165,6 +165,18 @@ def paper_plan_vectors(problem: PlanProblem) -> dict[str, np.ndarray]:
     return out
 
 
+def bounds_reached(problem: PlanProblem, z) -> list[str]:
+    """The free plan variables that sit on a bound of the box, as one phrase each."""
+    lo, hi = problem.bounds()
+    out = []
+    for k in problem.free_index:
+        span = max(float(hi[k] - lo[k]), 1e-12)
+        for side, b in (("lower", lo[k]), ("upper", hi[k])):
+            if abs(float(z[k]) - float(b)) <= 1e-6 * span:
+                out.append(f"{VARIABLES[k]} = {float(z[k]):.4g} at its {side} bound")
+    return out
+
+
 def plan_report(result: PlanResult) -> dict:
     """The JSON of ``kickflip plan`` (spec section 6 plus objective, status, timings, paper plans)."""
     pr = result.problem
@@ -179,6 +191,7 @@ def plan_report(result: PlanResult) -> dict:
             "free_variables": list(pr.free),
             "objective": pr.objective,
             "objective_deg": abs(rep[obj_key]),
+            "at_bound": bounds_reached(pr, result.z),
             "target_roll_deg": pr.target_deg,
             "status": result.status,
             "solve_time_s": result.total_s,
