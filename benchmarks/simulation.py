@@ -242,14 +242,15 @@ def reference(flips: Flips, t_out: np.ndarray) -> np.ndarray:
 def errors(states: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     """(largest end-attitude error in deg: rotation angle between the quaternions; largest rate
     error over all samples in deg/s) over the flips."""
-    qa, qb = states[:, -1, 0:4], ref[:, -1, 0:4]
+    lay = get_model("rigid").layout  # the reference integrates the rigid model's state
+    qa, qb = states[:, -1, lay.attitude], ref[:, -1, lay.attitude]
     qa = qa / np.linalg.norm(qa, axis=1, keepdims=True)
     qb = qb / np.linalg.norm(qb, axis=1, keepdims=True)
     # relative rotation conj(qb) (x) qa: angle = 2 atan2(|vector part|, |scalar part|) (well conditioned)
     w = np.sum(qa * qb, axis=1)
     v = qb[:, 0:1] * qa[:, 1:] - qa[:, 0:1] * qb[:, 1:] - np.cross(qb[:, 1:], qa[:, 1:])
     ang = np.degrees(2 * np.arctan2(np.linalg.norm(v, axis=1), np.abs(w)))
-    rate = np.degrees(np.abs(states[:, :, 4:7] - ref[:, :, 4:7]))
+    rate = np.degrees(np.abs(lay.rates_of(states) - lay.rates_of(ref)))
     return float(ang.max()), float(rate.max())
 
 

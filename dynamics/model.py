@@ -28,6 +28,9 @@ Every model exposes the same Functions:
 ``quat(x) -> q``  attitude quaternion, body to world
 ``accel(x, F, t, theta) -> (omega_dot, a_com)``  body angular acceleration and
 world acceleration of the centre of mass (for accelerometer synthesis).
+
+and its state layout (`dynamics.state.StateLayout`: named slices of the state, and the
+attitude's form), so callers never need the model's name to read a state.
 """
 
 from __future__ import annotations
@@ -36,9 +39,10 @@ from dataclasses import dataclass
 from functools import cache
 
 import casadi as ca
+import numpy as np
 
 from kickflip.dynamics.effects import CONTACT_SWITCH_WIDTH_S, LAYOUT
-from kickflip.dynamics.rotations import euler_to_quat
+from kickflip.dynamics.state import PAPER_STATE, RIGID_STATE, StateLayout
 
 GRAVITY_MPS2 = 9.80665
 MODEL_NAMES = ("rigid", "paper")
@@ -162,24 +166,38 @@ class Model:
     """One symbolic model and its CasADi Functions (see module docstring)."""
 
     name: str
-    nx: int
+    layout: StateLayout
     ode: ca.Function
     step: ca.Function
     gyro: ca.Function
     quat: ca.Function
     accel: ca.Function
-    state_names: tuple[str, ...]
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return self.layout.nx
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.layout.names
 
     def initial_state(self, roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[float]:
         """At rest (omega = 0, at the origin) in the given ZYX attitude."""
-        if self.name == "paper":
-            return [roll_rad, pitch_rad, yaw_rad] + [0.0] * 9
-        # the same formula as `euler_to_quat_sx`, in numpy (building a CasADi Function per call cost ~1 ms)
-        return [float(v) for v in euler_to_quat(roll_rad, pitch_rad, yaw_rad)] + [0.0] * 9
+        attitude = self.layout.form.from_euler(roll_rad, pitch_rad, yaw_rad)
+        return [float(v) for v in self.layout.state(attitude)]
+
+    def attitude_to_euler_deg(self, xs: np.ndarray, quat: np.ndarray | None = None) -> np.ndarray:
+        """ZYX Euler angles (N, 3) in degrees, roll and yaw unwrapped, of states ``xs`` (N, nx);
+        ``quat`` (N, 4): their quaternions from `quat` when already computed."""
+        xs = np.asarray(xs, float)
+        if quat is None:
+            quat = np.asarray(self.quat.map(len(xs))(xs.T)).T
+        return self.layout.form.euler_deg(self.layout.attitude_of(xs), quat)
 
 
-def _rk4(ode: ca.Function, nx: int, normalize_quat: bool) -> ca.Function:
-    x = ca.SX.sym("x", nx)
+def _rk4(ode: ca.Function, layout: StateLayout) -> ca.Function:
+    x = ca.SX.sym("x", layout.nx)
     f0, fm, f1 = ca.SX.sym("F0"), ca.SX.sym("Fm"), ca.SX.sym("F1")
     t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
     theta = ca.SX.sym("theta", LAYOUT.size)
@@ -192,22 +210,18 @@ def _rk4(ode: ca.Function, nx: int, normalize_quat: bool) -> ca.Function:
     k3 = ode(x + h / 2 * k2, fm, t0 + h / 2, theta)
     k4 = ode(x + h * k3, f1, t0 + h - eps, theta)
     xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    if normalize_quat:
-        q = xn[0:4]
-        xn = ca.vertcat(q / ca.norm_2(q), xn[4:])
+    xn = layout.with_attitude(xn, layout.form.renormalised(xn[layout.attitude]))
     return ca.Function(
         "step", [x, f0, fm, f1, t0, h, theta], [xn], ["x", "F0", "Fm", "F1", "t0", "h", "theta"], ["xn"]
     )
 
 
-_NAMES_TAIL = ("p", "q", "r", "pos_x", "pos_y", "pos_z", "vel_x", "vel_y", "vel_z")
-
-
 def _build_rigid() -> Model:
-    x = ca.SX.sym("x", 13)
+    lay = RIGID_STATE
+    x = ca.SX.sym("x", lay.nx)
     F, t = ca.SX.sym("F"), ca.SX.sym("t")
     theta = ca.SX.sym("theta", LAYOUT.size)
-    q, omega, vel = x[0:4], x[4:7], x[10:13]
+    q, omega, vel = x[lay.attitude], x[lay.rates], x[lay.velocity]
     R = quat_to_rotmat(q)
     wdot, a_com = _omega_dot(R, omega, F, t, theta, gyro_gain=ca.SX(1.0))
     w, qx, qy, qz = q[0], q[1], q[2], q[3]
@@ -218,44 +232,43 @@ def _build_rigid() -> Model:
         w * qq - qx * rr + qz * p,
         w * rr + qx * qq - qy * p,
     )
-    xdot = ca.vertcat(qdot, wdot, vel, a_com)
+    xdot = lay.join(attitude=qdot, rates=wdot, position=vel, velocity=a_com)
     ode = ca.Function("ode_rigid", [x, F, t, theta], [xdot], ["x", "F", "t", "theta"], ["xdot"])
     return Model(
         name="rigid",
-        nx=13,
+        layout=lay,
         ode=ode,
-        step=_rk4(ode, 13, normalize_quat=True),
+        step=_rk4(ode, lay),
         gyro=ca.Function("gyro", [x, theta], [_gyro_reading(omega, theta)], ["x", "theta"], ["rates"]),
         quat=ca.Function("quat", [x], [q / ca.norm_2(q)], ["x"], ["q"]),
         accel=ca.Function(
             "accel", [x, F, t, theta], [wdot, a_com], ["x", "F", "t", "theta"], ["wdot", "a_com"]
         ),
-        state_names=("qw", "qx", "qy", "qz") + _NAMES_TAIL,
     )
 
 
 def _build_paper() -> Model:
-    x = ca.SX.sym("x", 12)
+    lay = PAPER_STATE
+    x = ca.SX.sym("x", lay.nx)
     F, t = ca.SX.sym("F"), ca.SX.sym("t")
     theta = ca.SX.sym("theta", LAYOUT.size)
-    ang, omega, vel = x[0:3], x[3:6], x[9:12]
+    ang, omega, vel = x[lay.attitude], x[lay.rates], x[lay.velocity]
     R = euler_to_rotmat(ang[0], ang[1], ang[2])
     gain = _p(theta, "gyroscopic_coupling.gain")
     wdot, a_com = _omega_dot(R, omega, F, t, theta, gyro_gain=gain)
     # the paper's kinematics: body rates integrated as Euler-angle rates
-    xdot = ca.vertcat(omega, wdot, vel, a_com)
+    xdot = lay.join(attitude=omega, rates=wdot, position=vel, velocity=a_com)
     ode = ca.Function("ode_paper", [x, F, t, theta], [xdot], ["x", "F", "t", "theta"], ["xdot"])
     return Model(
         name="paper",
-        nx=12,
+        layout=lay,
         ode=ode,
-        step=_rk4(ode, 12, normalize_quat=False),
+        step=_rk4(ode, lay),
         gyro=ca.Function("gyro", [x, theta], [_gyro_reading(omega, theta)], ["x", "theta"], ["rates"]),
         quat=ca.Function("quat", [x], [euler_to_quat_sx(ang[0], ang[1], ang[2])], ["x"], ["q"]),
         accel=ca.Function(
             "accel", [x, F, t, theta], [wdot, a_com], ["x", "F", "t", "theta"], ["wdot", "a_com"]
         ),
-        state_names=("roll", "pitch", "yaw") + _NAMES_TAIL,
     )
 
 

@@ -24,7 +24,6 @@ from kickflip.dynamics.integrators import (
     step_forces,
 )
 from kickflip.dynamics.model import get_model
-from kickflip.dynamics.rotations import quat_to_euler_unwrapped_deg
 
 #: the seed paper's recording: flick at 0.029 s, 0.453 s in all
 PAPER_FLIGHT_AFTER_START_S = 0.424
@@ -146,9 +145,6 @@ def simulate_on_grid(
     x = integrate(m, initial_state(experiment, model), grid, forces, theta)
     xs = x[grid.out_index]
     quat = np.asarray(m.quat.map(len(xs))(xs.T)).T
-    if m.name == "paper":
-        euler = np.degrees(xs[:, 0:3])
-    else:
-        euler = quat_to_euler_unwrapped_deg(quat)
+    euler = m.attitude_to_euler_deg(xs, quat)
     rates = np.degrees(np.asarray(m.gyro.map(len(xs))(xs.T, theta)).T)
     return Trajectory(m.name, grid.t_s[grid.out_index], euler, rates, quat, xs, np.asarray(theta))

@@ -100,14 +100,11 @@ def test_torque_free_top_matches_jacobi_elliptic_solution(model, inertia, a, c):
     w0 = jacobi_rates(inertia, a, c, np.array([t_shift]))[0]
     theta = _theta(inertia, **({"gyroscopic_coupling.gain": 1.0} if model == "paper" else {}))
     m = get_model(model)
-    if model == "rigid":  # an arbitrary attitude: torque-free rates do not depend on it
-        q0 = np.array([0.9, 0.1, -0.3, 0.2])
-        x0 = np.concatenate([q0 / np.linalg.norm(q0), w0, np.zeros(6)])
-    else:
-        x0 = np.concatenate([[0.1, -0.2, 0.3], w0, np.zeros(6)])
+    # an arbitrary attitude: torque-free rates do not depend on it
+    x0 = m.layout.state(attitude=m.layout.attitude_of(m.initial_state(0.5, -0.4, 0.6)), rates=w0)
     t, xs = _free_run(model, x0, t_end, h, theta)
     exact = jacobi_rates(inertia, a, c, t + t_shift)
-    rates = xs[:, 4:7] if m.name == "rigid" else xs[:, 3:6]
+    rates = m.layout.rates_of(xs)
     err = np.max(np.abs(rates - exact))
     assert err < 1e-6, f"max rate error {err:.2e} rad/s"
     # the solution really tumbles: the intermediate-axis rate swings through both signs
@@ -117,19 +114,21 @@ def test_torque_free_top_matches_jacobi_elliptic_solution(model, inertia, a, c):
 def test_paper_model_without_gyroscopic_term_keeps_rates_constant():
     """The paper's omission: with gain 0 (its default) free-flight rates never change."""
     w0 = np.array([15.0, 3.0, 20.0])
-    t, xs = _free_run("paper", np.concatenate([[0, 0, 0], w0, np.zeros(6)]), 0.5, 1e-3, _theta(PAPER_I))
-    assert np.max(np.abs(xs[:, 3:6] - w0)) < 1e-12
+    lay = get_model("paper").layout
+    t, xs = _free_run("paper", lay.state(attitude=[0, 0, 0], rates=w0), 0.5, 1e-3, _theta(PAPER_I))
+    assert np.max(np.abs(lay.rates_of(xs) - w0)) < 1e-12
     # roll, pitch, yaw advance linearly at the body rates (the paper's kinematics)
-    assert np.allclose(xs[-1, 0:3], w0 * t[-1], rtol=1e-12, atol=0)
+    assert np.allclose(lay.attitude_of(xs[-1]), w0 * t[-1], rtol=1e-12, atol=0)
 
 
 # ------------------------------------------------------------------ conservation in free flight
 
 
 def _energy_momentum(xs: np.ndarray, inertia) -> tuple[np.ndarray, np.ndarray]:
-    w = xs[:, 4:7]
+    lay = get_model("rigid").layout
+    w = lay.rates_of(xs)
     energy = 0.5 * np.sum(inertia * w * w, axis=1)
-    l_world = np.einsum("nij,nj->ni", quat_to_matrix(xs[:, 0:4]), inertia * w)
+    l_world = np.einsum("nij,nj->ni", quat_to_matrix(lay.attitude_of(xs)), inertia * w)
     return energy, l_world
 
 
@@ -170,7 +169,7 @@ def test_energy_and_world_momentum_conserved_in_free_flight(flick):
     assert e_drift < 1e-9, f"energy drift {e_drift:.2e}"
     assert l_drift < 1e-9, f"momentum drift {l_drift:.2e}"
     # the body rates themselves do change (the gyroscopic term is at work), so this is not trivial
-    w = xs[flight][:, 4:7]
+    w = m.layout.rates_of(xs[flight])
     assert np.max(np.abs(w - w[0])) > 0.01 * np.max(np.abs(w[0]))
 
 
@@ -200,11 +199,12 @@ def test_rk4_error_falls_16x_per_halving_on_the_torque_free_top():
     rounding (~1e-13), so the ratio is not polluted by it."""
     inertia, a, c, t_end = PAPER_I, 15.0, 20.0, 0.5
     w0 = jacobi_rates(inertia, a, c, np.array([0.0]))[0]
-    x0 = np.concatenate([[1.0, 0, 0, 0], w0, np.zeros(6)])
+    lay = get_model("rigid").layout
+    x0 = lay.state(attitude=[1.0, 0, 0, 0], rates=w0)
     errs = []
     for h in (4e-3, 2e-3, 1e-3, 5e-4):
         t, xs = _free_run("rigid", x0, t_end, h, _theta(inertia))
-        errs.append(np.max(np.abs(xs[:, 4:7] - jacobi_rates(inertia, a, c, t))))
+        errs.append(np.max(np.abs(lay.rates_of(xs) - jacobi_rates(inertia, a, c, t))))
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 13) & (ratios < 19)), f"errors {errs}, ratios {ratios}"
 
@@ -227,13 +227,10 @@ def test_constant_roll_torque_matches_closed_form(model):
     xs = integrate(m, m.initial_state(0, 0, 0), grid, np.zeros((3, grid.steps)), theta)
     t = grid.t_s
     alpha = amp / PAPER_I[0]
-    rates = xs[:, 4:7] if model == "rigid" else xs[:, 3:6]
+    rates = m.layout.rates_of(xs)
     assert np.max(np.abs(rates[:, 0] - alpha * t)) < 1e-9
     assert np.max(np.abs(rates[:, 1:])) < 1e-12
-    if model == "rigid":
-        euler = quat_to_euler_unwrapped_deg(xs[:, 0:4])
-    else:
-        euler = np.degrees(xs[:, 0:3])
+    euler = m.attitude_to_euler_deg(xs)
     assert abs(euler[-1, 0]) > 90  # a large rotation, through the +-90 deg region
     assert np.max(np.abs(euler[:, 0] - np.degrees(0.5 * alpha * t**2))) < 1e-4
     assert np.max(np.abs(euler[:, 1:])) < 1e-9
@@ -256,9 +253,9 @@ def test_rebound_torque_switching_on_at_the_flick_end_matches_closed_form(model)
     k = amp * decay / PAPER_I[0]
     p_exact = k * (1 - np.exp(-s / decay))
     roll_exact = k * (s - decay * (1 - np.exp(-s / decay)))
-    rates = xs[:, 4:7] if model == "rigid" else xs[:, 3:6]
+    rates = m.layout.rates_of(xs)
     assert np.max(np.abs(rates[:, 0] - p_exact)) < 1e-6
-    euler = quat_to_euler_unwrapped_deg(xs[:, 0:4]) if model == "rigid" else np.degrees(xs[:, 0:3])
+    euler = m.attitude_to_euler_deg(xs)
     assert np.max(np.abs(euler[:, 0] - np.degrees(roll_exact))) < 1e-5
     assert np.degrees(roll_exact[-1]) < -15  # a sizeable rotation (-22 deg)
 
@@ -290,10 +287,10 @@ def test_constant_yaw_torque_during_pulse_matches_closed_form(model):
     on = np.clip(t - start, 0.0, dur)
     rate_exact = alpha * on
     yaw_exact = 0.5 * alpha * on**2 + alpha * dur * np.clip(t - start - dur, 0.0, None)
-    rates = xs[:, 4:7] if model == "rigid" else xs[:, 3:6]
+    rates = m.layout.rates_of(xs)
     assert np.max(np.abs(rates[:, 2] - rate_exact)) < 1e-9
     assert np.max(np.abs(rates[:, :2])) < 1e-12
-    euler = quat_to_euler_unwrapped_deg(xs[:, 0:4]) if model == "rigid" else np.degrees(xs[:, 0:3])
+    euler = m.attitude_to_euler_deg(xs)
     assert np.max(np.abs(euler[:, 2] - np.degrees(yaw_exact))) < 1e-4
     assert np.max(np.abs(euler[:, :2])) < 1e-9
 
@@ -512,7 +509,7 @@ def test_batch_integration_equals_single_flips(model, compiled, neutral):
     for k in range(b):
         xs = integrate(m, x0[k], grid, forces * fscale[k], thetas[k])
         assert np.max(np.abs(out[k] - xs[list(select)])) < 1e-10
-    assert np.ptp(out[:, -1, 4 if model == "rigid" else 3]) > 0.1  # the flips really differ
+    assert np.ptp(out[:, -1, m.layout.rates.start]) > 0.1  # the flips really differ
 
 
 @pytest.mark.parametrize("n_pulses", [2, 6])

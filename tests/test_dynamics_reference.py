@@ -221,7 +221,7 @@ def _final_error(model: str, grid: Grid, case: dict) -> float:
         m, m.initial_state(0, 0, 0), grid, step_forces(pulse, grid), theta_for(exp, (), None, model)
     )
     _, rates_ref = reference(case, model, grid.t_s[[0, -1]])
-    rates = xs[-1, 4:7] if m.name == "rigid" else xs[-1, 3:6]
+    rates = m.layout.rates_of(xs[-1])
     return float(np.max(np.abs(np.degrees(rates) - rates_ref[-1])))
 
 

@@ -312,7 +312,7 @@ def truth_from_model(
     t_contact_end = grid.t_s[on[0]] if len(on) else np.inf
     a_com = np.where((times < t_contact_end)[:, None], 0.0, a_com)
     quat = np.asarray(m.quat.map(n)(xs.T)).T
-    omega = xs[:, 4:7] if m.name == "rigid" else xs[:, 3:6]
+    omega = m.layout.rates_of(xs)
     gyro = np.asarray(m.gyro.map(n)(xs.T, theta)).T
     return TruthTrajectory(times, quat, omega, wdot, a_com, f_out, gyro)
 

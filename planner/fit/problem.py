@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import casadi as ca
@@ -45,8 +46,8 @@ import numpy as np
 from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT, effect_param_names, parse_effects, typical_values
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
+from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
-from kickflip.dynamics.rotations import quat_from_rotvec, quat_multiply
 from kickflip.dynamics.simulate import initial_state, theta_for
 from kickflip.planner.fit.covariance import gauss_newton_covariance
 from kickflip.planner.fit.data import FitData, prepare
@@ -79,15 +80,51 @@ IPOPT_OPTIONS = {
 }
 
 
-class Run(NamedTuple):
-    """One IPOPT solve: the solution, its weighted SSR (single shooting), status, bounds."""
+@dataclass(frozen=True)
+class Run:
+    """One fit from one start: the solution's ``nodes`` (the rotational state at the fit's sample
+    times, column-major) and parameter vector ``z`` (`FitSession.z_layout`, scaled), its weighted
+    SSR (single shooting), IPOPT status and iterations, and the bounds of ``z``."""
 
-    w: np.ndarray
+    nodes: np.ndarray
+    z: np.ndarray
     cost: float
     status: str
     iterations: int
     lo: np.ndarray
     hi: np.ndarray
+
+
+class Box(NamedTuple):
+    """A start of the parameter vector ``z`` and its bounds (scaled, `FitSession.z_layout`)."""
+
+    start: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Solve:
+    """What one IPOPT call returned: nodes and ``z`` of its solution, its cost (the NLP's
+    objective, unscaled), status, iterations and time (s)."""
+
+    nodes: np.ndarray
+    z: np.ndarray
+    cost: float
+    status: str
+    iterations: int
+    time_s: float
+
+
+@dataclass(frozen=True)
+class _FitNlp:
+    """The NLP with a given number of free parameters, and the layouts of its vectors:
+    ``variables`` = (``nodes``, ``free``), ``params`` = (``objective_scale``, ``z_fixed``,
+    ``select``), with ``z = z_fixed + select @ free``."""
+
+    solver: ca.Function
+    variables: VariableLayout
+    params: VariableLayout
 
 
 def _best(runs: Sequence[Run]) -> Run:
@@ -140,7 +177,12 @@ class FitSession:
         self.theta0 = theta_for(exp, (), None, self.model.name)
         self.x0 = np.asarray(initial_state(exp, self.model.name), float)
         self.nu_names = self.data.force.names
-        self.nu_index = {n: i for i, n in enumerate(self.nu_names)}
+        #: the fit's parameter vector ``z``: the effect parameters (LAYOUT after the base ones) and
+        #: the force nuisances, each divided by its scale
+        self.z_layout = VariableLayout.of(("effects", LAYOUT.names[N_BASE:]), ("nuisances", self.nu_names))
+        self._z_scale = self.z_layout.pack(
+            effects=LAYOUT.scale[N_BASE:], nuisances=[n.scale for n in self.data.force.nuisances]
+        )
         self._max_step = max_step_s
         #: times are bounded by the recording: the board leaves the table between the flick start
         #: and the end of the fit window (outside it the switch has no effect on the data)
@@ -149,7 +191,7 @@ class FitSession:
         }
         self._build()
         self._base: FitResult | None = None
-        self._base_w: np.ndarray | None = None
+        self._base_run: Run | None = None
 
     # ------------------------------------------------------------------ building
     def _build(self) -> None:
@@ -165,10 +207,9 @@ class FitSession:
         t0 = knots[:, :-1].ravel()
         h = np.diff(knots, axis=1).ravel()
         self._nsub, self._n_int = nsub, n_int
-        self._nu_scale = np.array([n.scale for n in d.force.nuisances])
-        self._n_eff = nth - N_BASE
+        self._nu_scale = self.z_layout.unpack(self._z_scale)["nuisances"]
 
-        zth = ca.MX.sym("ztheta", nth - N_BASE)
+        zth = ca.MX.sym("ztheta", self.z_layout.shape("effects")[0])
         znu = ca.MX.sym("znu", nnu)
         theta_used, forces, t0_row, h_row = self._symbolic_inputs(zth, znu, t0, h, nsub)
 
@@ -183,11 +224,11 @@ class FitSession:
         self._shoot_all = shoot.map("intervals", "serial", n_int, [6], [])
         # the model inputs as one Function of (z_theta, z_nu): reused by every NLP
         self._inputs = ca.Function("fit_inputs", [zth, znu], [theta_used, forces, t0_row, h_row])
-        self._solvers: dict[int, ca.Function] = {}
-        # nodes hold the rotational state only (rigid: q, omega; paper: angles, omega): the
-        # rotation never depends on the position and velocity (the last 6 states), so they are
-        # carried as zeros and never enter the fit (fewer variables and Jacobian columns)
-        self._n_rot = nx - 6
+        self._solvers: dict[int, _FitNlp] = {}
+        # nodes hold the rotational state only (attitude and rates, `StateLayout.rotational`): the
+        # rotation never depends on the position and velocity, so they are carried as zeros and
+        # never enter the fit (fewer variables and Jacobian columns)
+        self._n_rot = m.layout.n_rotational
         self._n_x = self._n_rot * n_int
         k = d.n_samples
         gyro = m.gyro.map(k)
@@ -228,7 +269,12 @@ class FitSession:
             )
             self._interval_jac_all = self._interval_jac.map("intervals", "serial", n_int, [2, 4], [])
 
-    def _solver_for(self, n_free: int) -> ca.Function:
+    def _split(self, z):
+        """``(z_effects, z_nuisances)`` of a parameter vector ``z`` (numpy or CasADi)."""
+        zv = self.z_layout.unpack(z)
+        return zv["effects"], zv["nuisances"]
+
+    def _solver_for(self, n_free: int) -> _FitNlp:
         """The NLP with ``n_free`` free parameters (built once per size, then cached).
 
         Decision variables: the nodes and the free parameters ``zf``; the parameter vector
@@ -238,16 +284,18 @@ class FitSession:
         if n_free in self._solvers:
             return self._solvers[n_free]
         d, m = self.data, self.model
-        nr, n_int, nz = self._n_rot, self._n_int, self._n_eff + len(self.nu_names)
+        nr, n_int, nz = self._n_rot, self._n_int, self.z_layout.size
+        variables = VariableLayout.of(("nodes", self._n_x), ("free", n_free))
+        params = VariableLayout.of(("objective_scale", ()), ("z_fixed", nz), ("select", (nz, n_free)))
         xn = ca.MX.sym("X", nr, n_int)
         zf = ca.MX.sym("zf", n_free)
         z_fixed = ca.MX.sym("z_fixed", nz)
         select = ca.MX.sym("select", nz, n_free)
         scale = ca.MX.sym("objective_scale")
         z = z_fixed + select @ zf
-        theta_used, forces, t0_row, h_row = self._inputs(z[: self._n_eff], z[self._n_eff :])
+        theta_used, forces, t0_row, h_row = self._inputs(*self._split(z))
         x_rot = ca.horzcat(ca.DM(self.x0[:nr]), xn)
-        x_all = ca.vertcat(x_rot, ca.DM.zeros(6, n_int + 1))
+        x_all = ca.vertcat(x_rot, ca.DM.zeros(m.nx - nr, n_int + 1))
         x_next = self._shoot_all(
             x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used
         )
@@ -255,8 +303,8 @@ class FitSession:
         k = d.n_samples
         rates = m.gyro.map(k)(x_all[:, self._sel], ca.repmat(theta_used, 1, k))
         resid = ca.vec((rates - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
-        w = ca.vertcat(ca.vec(xn), zf)
-        p = ca.vertcat(scale, z_fixed, ca.vec(select))
+        w = variables.join(nodes=ca.vec(xn), free=zf)
+        p = params.join(objective_scale=scale, z_fixed=z_fixed, select=select)
         # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
         # infeasibility test is relative: fits far from the noise still terminate cleanly
         objective = scale * 0.5 * ca.sumsqr(resid)
@@ -280,8 +328,8 @@ class FitSession:
         if self._hessian == "gauss-newton":
             opts["hess_lag"] = hess
         solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
-        self._solvers[n_free] = solver
-        return solver
+        self._solvers[n_free] = _FitNlp(solver, variables, params)
+        return self._solvers[n_free]
 
     def _constraint_jacobian(self, xn, zf, z, select, w, p, x_all) -> ca.Function:
         """``(w, p) -> (gaps, d gaps / d w)`` from the compiled interval Jacobian
@@ -289,7 +337,7 @@ class FitSession:
         k - 1 (``-A_k``, the first node is the fixed rest state) and on the free parameters
         (``-(d x_end / d z) S``); the blocks are assembled with sparse concatenations."""
         nr, n_int = self._n_rot, self._n_int
-        u_all, theta_used, ju_t, jth_t = self._interval_inputs(z[: self._n_eff], z[self._n_eff :])
+        u_all, theta_used, ju_t, jth_t = self._interval_inputs(*self._split(z))
         x_end, a_all, gz_t = self._interval_jac_all(x_all[:, :-1], u_all, theta_used, ju_t, jth_t)
         gaps = ca.vec(xn - x_end)
         n = nr * n_int
@@ -330,8 +378,8 @@ class FitSession:
         return theta_used, forces, t0_row, h_row
 
     # ------------------------------------------------------------------ helpers
-    def _z_bounds(self, free: set[str], values: dict[str, float]) -> tuple[np.ndarray, ...]:
-        """Start, lower and upper bounds of (z_theta, z_nu) for the given free names and fixed values."""
+    def _z_bounds(self, free: set[str], values: dict[str, float]) -> Box:
+        """Start, lower and upper bounds of ``z`` (`z_layout`) for the given free names and fixed values."""
         th = LAYOUT.vector({k: v for k, v in values.items() if k in LAYOUT.index}, base=self.theta0)
         nu = np.array([values.get(n.name, n.start) for n in self.data.force.nuisances], float)
         lo_t, hi_t = th.copy(), th.copy()
@@ -344,37 +392,28 @@ class FitSession:
         for i, n in enumerate(self.data.force.nuisances):
             if n.name in free:
                 lo_n[i], hi_n[i] = n.lower, n.upper
-        sc = LAYOUT.scale[N_BASE:]
-        start = np.concatenate([th[N_BASE:] / sc, nu / self._nu_scale])
-        lo = np.concatenate([lo_t[N_BASE:] / sc, lo_n / self._nu_scale])
-        hi = np.concatenate([hi_t[N_BASE:] / sc, hi_n / self._nu_scale])
-        return np.clip(start, lo, hi), lo, hi
+        sc = self._z_scale
+        start = self.z_layout.pack(effects=th[N_BASE:], nuisances=nu) / sc
+        lo = self.z_layout.pack(effects=lo_t[N_BASE:], nuisances=lo_n) / sc
+        hi = self.z_layout.pack(effects=hi_t[N_BASE:], nuisances=hi_n) / sc
+        return Box(np.clip(start, lo, hi), lo, hi)
 
     def _initial_nodes(self, z: np.ndarray) -> np.ndarray:
-        """Nodes from the measured rates and the attitude integrated from them (rigid: quaternion,
-        paper: Euler angles as integrated body rates); position and velocity from single shooting."""
-        d = self.data
-        _, states = self._simulate(z[: self._n_eff], z[self._n_eff :])
+        """Nodes from the measured rates and the attitude integrated from them as the model's
+        kinematics do (`AttitudeForm.integrate_rates`); position and velocity from single shooting."""
+        d, lay = self.data, self.model.layout
+        _, states = self._simulate(*self._split(z))
         states = np.asarray(states).copy()
         w_meas = d.node_rates_rps
         mid = 0.5 * (w_meas[1:] + w_meas[:-1])
         dt = np.diff(d.node_time_s)
-        if self.model.name == "rigid":
-            q = self.x0[0:4].copy()
-            qs = []
-            for k in range(len(dt)):  # a few hundred samples: numpy quaternion chain, not a hot path
-                q = quat_multiply(q, quat_from_rotvec(mid[k] * dt[k]))
-                qs.append(q)
-            states[0:4, :] = np.asarray(qs).T
-            states[4:7, :] = w_meas[1:].T
-        else:
-            states[0:3, :] = self.x0[0:3][:, None] + np.cumsum(mid * dt[:, None], axis=0).T
-            states[3:6, :] = w_meas[1:].T
+        states[lay.attitude, :] = lay.form.integrate_rates(self.x0[lay.attitude], mid, dt).T
+        states[lay.rates, :] = w_meas[1:].T
         return states[: self._n_rot].reshape(self._n_rot * self._n_int, order="F")
 
     def _base_start(self, z: np.ndarray) -> np.ndarray:
-        if self._base_w is not None:
-            return self._base_w[: self._n_x].copy()
+        if self._base_run is not None:
+            return self._base_run.nodes.copy()
         return self._initial_nodes(z)
 
     def _effect_starts(self, effects: Sequence[str], starts: int, fixed: Mapping[str, float]):
@@ -407,42 +446,45 @@ class FitSession:
         lo, hi = self._window_bounds["table_contact.release_s"]
         t_end = self.data.force.record_end_s
         grid = np.linspace(max(lo, t_end - 0.01), min(hi, t_end + 0.06), SCAN_POINTS)
-        z0, _, _ = self._z_bounds(set(), {**values, **fixed})
-        if self._base_w is not None:
-            z0[self._n_eff :] = self._base_w[self._n_x + self._n_eff :]
+        z0 = self._z_bounds(set(), {**values, **fixed}).start
+        nu = self.z_layout["nuisances"]
+        if self._base_run is not None:
+            z0[nu] = self._base_run.z[nu]
         zs = np.tile(z0[:, None], (1, SCAN_POINTS))
-        i = LAYOUT.index["table_contact.release_s"] - N_BASE
-        zs[i, :] = grid / LAYOUT.scale[N_BASE + i]
-        cost = np.asarray(self._cost_batch(zs[: self._n_eff], zs[self._n_eff :])).ravel()
+        i = self.z_layout.index("table_contact.release_s")
+        zs[i, :] = grid / self._z_scale[i]
+        cost = np.asarray(self._cost_batch(*self._split(zs))).ravel()
         return float(grid[int(np.nanargmin(cost))])
 
     # ------------------------------------------------------------------ solving
-    def _solve(self, w0: np.ndarray, lo: np.ndarray, hi: np.ndarray, cost_ref: float):
-        """IPOPT from ``w0 = (nodes, z)``; free parameters are those with ``hi > lo``."""
-        z0 = w0[self._n_x :]
+    def _solve(
+        self, nodes0: np.ndarray, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, cost_ref: float
+    ) -> _Solve:
+        """IPOPT from ``nodes0`` and ``z0``; free parameters are those with ``hi > lo``."""
         free = np.flatnonzero(hi > lo)
-        solver = self._solver_for(len(free))
+        nlp = self._solver_for(len(free))
         select = np.zeros((len(z0), len(free)))
         select[free, np.arange(len(free))] = 1.0
         z_fixed = z0.copy()
         z_fixed[free] = 0.0
         scale = 1.0 / max(cost_ref, self.data.n_samples * 3.0)
-        p = np.concatenate([[scale], z_fixed, select.ravel(order="F")])
-        lbx = np.concatenate([np.full(self._n_x, -np.inf), lo[free]])
-        ubx = np.concatenate([np.full(self._n_x, np.inf), hi[free]])
-        x0 = np.concatenate([w0[: self._n_x], np.clip(z0[free], lo[free], hi[free])])
+        p = nlp.params.pack(objective_scale=scale, z_fixed=z_fixed, select=select)
+        lbx = nlp.variables.pack(nodes=np.full(self._n_x, -np.inf), free=lo[free])
+        ubx = nlp.variables.pack(nodes=np.full(self._n_x, np.inf), free=hi[free])
+        x0 = nlp.variables.pack(nodes=nodes0, free=np.clip(z0[free], lo[free], hi[free]))
         t = time.perf_counter()
-        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-        stats = solver.stats()
-        x = np.asarray(sol["x"]).ravel()
+        sol = nlp.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        stats = nlp.solver.stats()
+        x = nlp.variables.unpack(np.asarray(sol["x"]).ravel())
         z = z_fixed.copy()
-        z[free] = x[self._n_x :]
-        return (
-            np.concatenate([x[: self._n_x], z]),
-            2.0 * float(sol["f"]) / scale,
-            str(stats.get("return_status", "unknown")),
-            int(stats.get("iter_count", -1)),
-            time.perf_counter() - t,
+        z[free] = x["free"]
+        return _Solve(
+            nodes=x["nodes"],
+            z=z,
+            cost=2.0 * float(sol["f"]) / scale,
+            status=str(stats.get("return_status", "unknown")),
+            iterations=int(stats.get("iter_count", -1)),
+            time_s=time.perf_counter() - t,
         )
 
     def fit(
@@ -464,7 +506,7 @@ class FitSession:
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         fixed = dict(fixed or {})
         for k in fixed:
-            if k not in LAYOUT.index and k not in self.nu_index:
+            if k not in LAYOUT.index and k not in self.nu_names:
                 raise InputError(f"unknown parameter {k!r} to hold fixed")
         if self._base is None and (effects or fixed):
             self.base(strict)
@@ -494,10 +536,12 @@ class FitSession:
             runs.append(self._run(free, {**neutral, **fixed}, fixed))
             best = _best(runs)
         notes: list[str] = []
-        if effects and best.cost > base_cost * (1 + 1e-9) and not fixed and self._base_w is not None:
+        if effects and best.cost > base_cost * (1 + 1e-9) and not fixed and self._base_run is not None:
             # no start improved on the base model: report the base solution (effects at neutral)
             _, lo, hi = self._z_bounds(free, {})
-            best = Run(self._base_w.copy(), base_cost, best.status, best.iterations, lo, hi)
+            best = replace(
+                self._base_run, cost=base_cost, status=best.status, iterations=best.iterations, lo=lo, hi=hi
+            )
             notes.append(f"no start improved on the base model; {', '.join(effects)} left at neutral values")
         if best.status not in _OK_STATUS:
             if strict or not np.isfinite(best.cost):
@@ -507,35 +551,36 @@ class FitSession:
                     "(--starts 5), fewer effects, or check the recording's fit window and force column"
                 )
             notes.append(f"IPOPT stopped with {best.status}: the fit is not proven optimal (try more starts)")
-        w, status, iters, lo, hi = best.w, best.status, best.iterations, best.lo, best.hi
         elapsed = time.perf_counter() - t_all
-        result = self._result(effects, w, lo, hi, status, iters, elapsed, fixed, len(runs), notes)
+        result = self._result(effects, best, solve_time_s=elapsed, fixed=fixed, starts=len(runs), notes=notes)
         if not effects and not fixed and self._base is None:
-            self._base, self._base_w = result, w
+            self._base, self._base_run = result, best
         return result
 
-    def _run(self, free: set[str], values: dict[str, float], fixed: Mapping[str, float]):
+    def _run(self, free: set[str], values: dict[str, float], fixed: Mapping[str, float]) -> Run:
         """One IPOPT solve from the given parameter values, warm-started from the base fit."""
         z0, lo, hi = self._z_bounds(free, values)
-        if self._base_w is not None:
+        if self._base_run is not None:
             # warm start: the base fit's nodes and nuisances, effect parameters at their start values
-            zb = self._base_w[self._n_x :]
-            nu_part = slice(self._n_eff, None)
+            zb = self._base_run.z
+            nu_part = self.z_layout["nuisances"]
             z0[nu_part] = np.clip(zb[nu_part], lo[nu_part], hi[nu_part])
             for n in fixed:
-                if n in self.nu_index:
-                    z0[self._n_eff + self.nu_index[n]] = fixed[n] / self._nu_scale[self.nu_index[n]]
-        w0 = np.concatenate([self._base_start(z0), z0])
+                if n in self.nu_names:
+                    i = self.z_layout.index(n)
+                    z0[i] = fixed[n] / self._z_scale[i]
+        nodes0 = self._base_start(z0)
         if self._base is not None:
             cost_ref = self._base.cost
         else:
-            resid = np.asarray(self._residual(z0[: self._n_eff], z0[self._n_eff :])).ravel()
+            resid = np.asarray(self._residual(*self._split(z0))).ravel()
             cost_ref = float(resid @ resid)
-        w, _, status, iters, _ = self._solve(w0, lo, hi, cost_ref)
-        z = w[self._n_x :]
-        resid = np.asarray(self._residual(z[: self._n_eff], z[self._n_eff :])).ravel()
+        sol = self._solve(nodes0, z0, lo, hi, cost_ref)
+        resid = np.asarray(self._residual(*self._split(sol.z))).ravel()
         cost = float(resid @ resid)
-        return Run(w, cost if np.isfinite(cost) else np.inf, status, iters, lo, hi)
+        return Run(
+            sol.nodes, sol.z, cost if np.isfinite(cost) else np.inf, sol.status, sol.iterations, lo, hi
+        )
 
     def base(self, strict: bool = True) -> FitResult:
         """The base model with its nuisances only (fitted once per session)."""
@@ -545,17 +590,27 @@ class FitSession:
         return self._base
 
     # ------------------------------------------------------------------ results
-    def _result(self, effects, w, lo, hi, status, iters, solve_time, fixed, n_starts, notes) -> FitResult:
+    def _result(
+        self,
+        effects: Sequence[str],
+        run: Run,
+        *,
+        solve_time_s: float,
+        fixed: Mapping[str, float],
+        starts: int,
+        notes: Sequence[str],
+    ) -> FitResult:
+        """The `FitResult` of the best run ``run`` of a fit of ``effects`` (``starts`` runs in
+        ``solve_time_s`` seconds, ``fixed`` parameters held, ``notes`` for its warnings)."""
         d = self.data
-        z = w[self._n_x :]
-        zth, znu = z[: self._n_eff], z[self._n_eff :]
-        rates, _ = self._simulate(zth, znu)
+        z, lo, hi = run.z, run.lo, run.hi
+        rates, _ = self._simulate(*self._split(z))
         fitted = np.degrees(np.asarray(rates).T)
-        jac, resid = self._jacobian(zth, znu)
+        jac, resid = self._jacobian(*self._split(z))
         jac, resid = np.asarray(jac), np.asarray(resid).ravel()
         ssr = float(resid @ resid)
-        all_names = list(LAYOUT.names[N_BASE:]) + list(self.nu_names)
-        scales = np.concatenate([LAYOUT.scale[N_BASE:], self._nu_scale])
+        all_names = list(self.z_layout.labels())
+        scales = self._z_scale
         free_idx = [i for i in range(len(z)) if hi[i] > lo[i]]
         free_names = tuple(all_names[i] for i in free_idx)
         # the flick end, when held, is only known within its sample interval (uniform: the
@@ -586,8 +641,9 @@ class FitSession:
         base = self._base
         base_dps = fitted if base is None else base.fitted_dps
         base_rms = float(np.sqrt(np.mean((base_dps - meas) ** 2)))
-        theta = np.concatenate([self.theta0[:N_BASE], values[: self._n_eff]])
-        nu_values = dict(zip(self.nu_names, (float(v) for v in values[self._n_eff :]), strict=True))
+        named = self.z_layout.unpack(values)
+        theta = np.concatenate([self.theta0[:N_BASE], named["effects"]])
+        nu_values = dict(zip(self.nu_names, (float(v) for v in named["nuisances"]), strict=True))
         theta[_FLICK_END] = self.data.force.flick_end(nu_values, float(theta[LAG_INDEX]))
         n_res = len(resid)
         return FitResult(
@@ -609,9 +665,9 @@ class FitSession:
             n_params=len(free_names),
             cost=ssr,
             chi2=ssr / max(n_res - len(free_names), 1),
-            status=status,
-            iterations=iters,
-            solve_time_s=solve_time,
+            status=run.status,
+            iterations=run.iterations,
+            solve_time_s=solve_time_s,
             time_s=d.time_s.copy(),
             measured_dps=meas,
             fitted_dps=fitted,
@@ -619,7 +675,7 @@ class FitSession:
             sigma_dps=np.degrees(d.sigma_rps),
             fixed=tuple(n for n in report if n not in free_names),
             stderr_scale=cov.stderr_scale,
-            starts=n_starts,
+            starts=starts,
             source=str(getattr(self.rec, "source", "")),
             theta=theta,
         )

@@ -59,7 +59,7 @@ def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
     ``theta[THETA_COLUMNS]`` to the NLP's parameter vector ``z``."""
     m = get_model(model_name)
     nx, nth = m.nx, LAYOUT.size
-    nr = nx - 6
+    rot = m.layout.rotational
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("U", 5, nsub)
     th = ca.SX.sym("theta", nth)
@@ -68,13 +68,13 @@ def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
     xe = x
     for s in range(nsub):  # nsub (<= 4) substeps of one sample interval: a small graph
         xe = m.step(xe, u[0, s], u[1, s], u[2, s], u[3, s], u[4, s], th)
-    xr = xe[:nr]
+    xr = xe[rot]
     d_th = ca.jacobian(xr, ca.vertcat(*[th[i] for i in THETA_COLUMNS]))
     gz_t = -(ju_t @ ca.jacobian(xr, ca.vec(u)).T + jth_t @ d_th.T)
     return ca.Function(
         f"fit_interval_jac_{model_name}_{nsub}",
         [x, u, th, ju_t, jth_t],
-        [xr, ca.jacobian(xr, x[:nr]), gz_t],
+        [xr, ca.jacobian(xr, x[rot]), gz_t],
         ["x", "U", "theta", "JuT", "JthT"],
         ["x_end", "A", "GzT"],
     )
