@@ -48,6 +48,7 @@ from kickflip.planner.plan.problem import PlanProblem
 from kickflip.planner.plan.robust import ExecutionNoise, Success, monte_carlo
 from kickflip.planner.plan.screening import evaluate_batch
 from kickflip.planner.plan.solve import flick_summary, paper_plan_vectors, solve_plan
+from kickflip.planner.plan.variables import PLAN
 
 TITLE = "Planning: multi-start SQP / IPOPT vs differential evolution"
 DE_FEASIBLE_DEG = 0.01
@@ -133,7 +134,9 @@ def _de(problem: PlanProblem, maxiter: int, seed: int, vectorized: bool, popsize
 
     def f(w: np.ndarray) -> np.ndarray:
         z = problem.full(w) if vectorized else problem.full(w)[:, None]
-        over = np.maximum(0.0, np.hypot(z[3], z[4]) / problem.tan_cone - 1.0)
+        over = np.maximum(
+            0.0, np.hypot(z[PLAN.index("tilt_x")], z[PLAN.index("tilt_y")]) / problem.tan_cone - 1.0
+        )
         if vectorized:  # the whole population in one batched call
             ev = evaluate_batch(problem, z)
         else:  # one flight per candidate, the usual way to run DE
@@ -170,12 +173,14 @@ def _repair(problem: PlanProblem, z: np.ndarray) -> tuple[float, float]:
     z = z.copy()
     err0 = problem.evaluate(z)["roll_target_deg"] - problem.target_deg
 
+    k = PLAN.index("force_N")
+
     def miss(force: float) -> float:
-        z[0] = force
+        z[k] = force
         return problem.evaluate(z)["roll_target_deg"] - problem.target_deg
 
-    f0 = float(z[0])
-    z[0] = brentq(miss, 0.98 * f0, min(1.02 * f0, problem.experiment.plan.force_max_N), xtol=1e-10)
+    f0 = float(z[k])
+    z[k] = brentq(miss, 0.98 * f0, min(1.02 * f0, problem.experiment.plan.force_max_N), xtol=1e-10)
     return problem.evaluate(z)["max_abs_pitch_deg"], err0
 
 
@@ -188,6 +193,7 @@ def run(quick: bool) -> str:
     solve_plan(PlanProblem(default_experiment(), "rigid"), solver="ipopt")  # its own NLP library
     t_ip, t_ip_screen, t_ip_local, res_ip = _plan_times(5 if quick else 9, solver="ipopt")
     obj = res.objective_deg
+    v = res.values
     lines = [
         "Paper experiment, rigid model, all of force, point, direction free, objective peak |pitch| "
         "(flick start to target time).",
@@ -205,8 +211,8 @@ def run(quick: bool) -> str:
         f"| thorough multi-start (--starts {THOROUGH[0]} --local {THOROUGH[1]}), steady state | "
         f"{t_thorough * 1e3:.1f} ms, objective {res_thorough.objective_deg:.4f} deg "
         f"({res_thorough.objective_deg - obj:+.1e} deg from the default's) |",
-        f"| plan: F, point, direction | {res.z[0]:.3f} N, [{res.z[1] * 1e3:.1f}, {res.z[2] * 1e3:.1f}] mm, "
-        f"tilt ({res.z[3]:.3f}, {res.z[4]:.3f}) |",
+        f"| plan: F, point, direction | {v['force_N']:.3f} N, [{v['point_x_m'] * 1e3:.1f}, "
+        f"{v['point_y_m'] * 1e3:.1f}] mm, tilt ({v['tilt_x']:.3f}, {v['tilt_y']:.3f}) |",
     ]
 
     # one-off costs in fresh processes

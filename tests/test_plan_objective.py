@@ -10,6 +10,7 @@ from kickflip.dynamics.experiment import default_experiment
 from kickflip.planner.plan.problem import PlanProblem
 from kickflip.planner.plan.solve import solve_plan
 from kickflip.planner.plan.sweep import sweep
+from kickflip.planner.plan.variables import PLAN, with_values
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -42,18 +43,19 @@ def test_no_feasible_neighbour_has_less_peak_pitch():
     worse = 0
     for _ in range(12):
         z = best.z.copy()
-        z[1:3] = np.clip(z[1:3] + rng.normal(0, 0.004, 2), lo[1:3], hi[1:3])
-        t = z[3:5] + rng.normal(0, 0.05, 2)
-        z[3:5] = t * min(1.0, pr.tan_cone / np.hypot(*t))
+        point = [PLAN.index("point_x_m"), PLAN.index("point_y_m")]
+        tilts = [PLAN.index("tilt_x"), PLAN.index("tilt_y")]
+        z[point] = np.clip(z[point] + rng.normal(0, 0.004, 2), lo[point], hi[point])
+        t = z[tilts] + rng.normal(0, 0.05, 2)
+        z[tilts] = t * min(1.0, pr.tan_cone / np.hypot(*t))
 
         def miss(force, z=z):
-            zz = z.copy()
-            zz[0] = force
+            zz = with_values(z, {"force_N": force})
             return pr.evaluate(zz)["roll_target_deg"] - pr.target_deg
 
         if miss(1.0) * miss(10.0) > 0:
             continue
-        z[0] = brentq(miss, 1.0, 10.0, xtol=1e-6)
+        z = with_values(z, {"force_N": brentq(miss, 1.0, 10.0, xtol=1e-6)})
         # 1e-3 deg: the optimiser's own tolerance is far tighter; this only absorbs round-off
         assert pr.evaluate(z)["max_abs_pitch_deg"] >= best.objective_deg - 1e-3
         worse += 1

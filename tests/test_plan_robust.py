@@ -12,6 +12,7 @@ from kickflip.planner.plan.problem import PlanProblem, direction_from_tilt
 from kickflip.planner.plan.robust import ExecutionNoise, Success, draws, monte_carlo, optimise_robust, perturb
 from kickflip.planner.plan.screening import evaluate_batch
 from kickflip.planner.plan.solve import solve_plan
+from kickflip.planner.plan.variables import PLAN, plan_values, with_values
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -52,17 +53,16 @@ def test_batched_flips_equal_one_by_one_flights(planned):
 def test_execution_noise_has_the_stated_spread():
     # away from the deck edge, so clipping to the deck does not shrink the spread
     pr = PlanProblem(default_experiment(), "rigid")
-    z = pr.nominal()
-    z[2] = 0.03
-    z[3:5] = [0.2, -0.1]
+    z = with_values(pr.nominal(), {"point_y_m": 0.03, "tilt_x": 0.2, "tilt_y": -0.1})
     n = 20_000  # relative standard error of a std estimate: 1/sqrt(2n) = 0.5 %; allow 3 %
     noise = ExecutionNoise(0.10, 0.005, 5.0)
     zs = perturb(pr, z, noise, draws(n, 3))
-    assert np.std(zs[0] / z[0]) == pytest.approx(0.10, rel=0.03)
-    assert np.std(zs[1]) == pytest.approx(0.005, rel=0.03)
-    assert np.std(zs[2]) == pytest.approx(0.005, rel=0.03)
-    u = direction_from_tilt(z[3], z[4])
-    v = np.array([direction_from_tilt(a, b) for a, b in zs[3:5].T])
+    v0, vs = plan_values(z), PLAN.unpack(zs)
+    assert np.std(vs["force_N"] / v0["force_N"]) == pytest.approx(0.10, rel=0.03)
+    assert np.std(vs["point_x_m"]) == pytest.approx(0.005, rel=0.03)
+    assert np.std(vs["point_y_m"]) == pytest.approx(0.005, rel=0.03)
+    u = direction_from_tilt(v0["tilt_x"], v0["tilt_y"])
+    v = np.array([direction_from_tilt(a, b) for a, b in zip(vs["tilt_x"], vs["tilt_y"], strict=True)])
     angle = np.arccos(np.clip(v @ u, -1, 1))
     # two independent perpendicular tilts of std sigma: E[angle^2] = 2 sigma^2
     assert math.sqrt(np.mean(angle**2) / 2) == pytest.approx(math.radians(5.0), rel=0.03)

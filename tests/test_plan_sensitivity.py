@@ -11,16 +11,17 @@ from kickflip.dynamics.experiment import default_experiment
 from kickflip.planner.plan import functions as plan_functions
 from kickflip.planner.plan.nlp import PlanNLP
 from kickflip.planner.plan.problem import PlanProblem
+from kickflip.planner.plan.variables import PLAN, with_values
 
 
 @pytest.mark.parametrize(
     ("model", "effects", "dirs"),
     [
-        ("rigid", (), (0, 1, 2, 3, 4, 5)),
-        ("paper", (), (0, 1, 2, 3, 4, 5)),
+        ("rigid", (), PLAN.names),
+        ("paper", (), PLAN.names),
         # some directions only (the NLP's free variables), and effects that act before the flick
         # ends (the pre-flick steps then keep their sensitivities)
-        ("rigid", ("rebound", "table_contact", "air_drag"), (0, 3, 4, 5)),
+        ("rigid", ("rebound", "table_contact", "air_drag"), ("force_N", "tilt_x", "tilt_y", "duration_s")),
     ],
 )
 def test_sensitivities_are_the_derivatives_of_the_flight(model, effects, dirs):
@@ -33,14 +34,12 @@ def test_sensitivities_are_the_derivatives_of_the_flight(model, effects, dirs):
     pr = PlanProblem(exp, model, vary=("force", "point", "direction", "duration"), values=values)
     st = pr.structure
     assert st.neutral == (not effects)
-    z = pr.nominal()
-    z[[0, 3, 4, 5]] = [5.3, 0.25, -0.3, 0.031]
+    z = with_values(pr.nominal(), {"force_N": 5.3, "tilt_x": 0.25, "tilt_y": -0.3, "duration_s": 0.031})
     roll, measure, droll, dmeasure = plan_functions.sensitivity_function(st, dirs)(z, pr.flight_p)
-    zs = ca.MX.sym("z", 6)
+    zs = PLAN.symbol("z")
     r, m, _ = plan_functions.flight_function(st)(zs, pr.flight_p)
-    ref_fn = ca.Function(
-        "ref", [zs], [r, m, ca.jacobian(r, zs)[:, list(dirs)], ca.jacobian(m, zs)[:, list(dirs)]]
-    )
+    cols = [PLAN.index(n) for n in dirs]
+    ref_fn = ca.Function("ref", [zs], [r, m, ca.jacobian(r, zs)[:, cols], ca.jacobian(m, zs)[:, cols]])
     ref = ref_fn(z)
     mine = (roll, measure, droll.T, dmeasure.T)
     for a, b in zip(mine, ref, strict=True):
@@ -60,7 +59,7 @@ def test_constraint_jacobian_from_sensitivities_matches_casadis(objective):
         ref = ca.Function("ref", [x, p], [nlp_dict["g"], ca.jacobian(nlp_dict["g"], x)])
         mine = plan_functions._jac_g_function(ns, ref.sparsity_out(1))
         free = pr.free_index
-        xv = np.append(z[free] / plan_functions.VAR_SCALE[free], 0.4)
+        xv = ns.variables.pack(free=z[free] / plan_functions.VAR_SCALE[free], zeta=0.4)
         pitch = np.abs(pr.evaluate(z)["pitch_deg"][pr.flight_start_knot :])
         pv = nlp._params(nlp._select(pitch) if ns.n_active else None)
         for a, b in zip(mine(xv, pv), ref(xv, pv), strict=True):

@@ -43,7 +43,7 @@ def test_every_local_solve_ends_converged_on_the_target_roll(objective):
     pr = PlanProblem(default_experiment(), "rigid", objective=objective)
     nlp = PlanNLP(pr)
     for seed in (0, 1):
-        starts, _ = screen(pr, 32, 4, seed)
+        starts = screen(pr, 32, 4, seed).starts
         for j in range(starts.shape[1]):
             sol = nlp.solve(starts[pr.free_index, j])
             assert sol.success, (seed, j, sol.solver, sol.status)

@@ -1,5 +1,6 @@
 """Planning the flick: the NLP over force, point and direction for the perfect flip with the least pitch.
 
+``variables``  `PLAN`: the plan vector's decision variables by name, their scales
 ``problem``    `PlanProblem`: decision variables, bounds, the planning grid, one flight
 ``functions``  the CasADi functions of a problem structure (flight, batch summary, sensitivities,
                the NLP and its solvers), compiled and cached

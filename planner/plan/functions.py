@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, cached_property, lru_cache
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -36,10 +37,10 @@ import numpy as np
 from kickflip.dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
 from kickflip.dynamics.effects import LAYOUT
 from kickflip.dynamics.integrators import neutral_step, trajectory_function
+from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
+from kickflip.planner.plan.variables import PLAN, TILTS, VAR_SCALE
 
-#: typical sizes of the decision variables (N, m, m, 1, 1, s), for scaling inside IPOPT
-VAR_SCALE = np.array([5.0, 0.05, 0.05, 0.3, 0.3, 0.02])
 #: roll constraint tolerance handed to IPOPT, rad (1e-6 rad = 6e-5 deg)
 ROLL_TOL_RAD = 1e-6
 #: IPOPT settings shared by the compiled and the interpreted solver
@@ -64,6 +65,11 @@ IPOPT_OPTIONS = {
 WARM_OPTIONS = {"ipopt.mu_init": 1e-6, "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8}
 
 
+@cache
+def _flight_layout(nx: int) -> VariableLayout:
+    return VariableLayout.of(("theta", LAYOUT.size), ("x0", nx), ("start_s", ()), ("target_s", ()))
+
+
 @dataclass(frozen=True)
 class Structure:
     """What a planning function depends on besides its parameters."""
@@ -77,33 +83,42 @@ class Structure:
         return sum(self.steps)
 
     @property
+    def params(self) -> VariableLayout:
+        """The flight's parameters: nominal ``theta``, initial state ``x0``, flick start and target
+        time (s)."""
+        return _flight_layout(get_model(self.model).nx)
+
+    @property
     def n_params(self) -> int:
-        return LAYOUT.size + get_model(self.model).nx + 2
+        return self.params.size
 
 
-def flight_params(theta_base: np.ndarray, x0: np.ndarray, start_s: float, target_s: float) -> np.ndarray:
-    """The flight's parameter vector: nominal theta, initial state, flick start (s), target time (s)."""
-    return np.concatenate([np.asarray(theta_base, float), np.asarray(x0, float), [start_s, target_s]])
+def flight_params(
+    st: Structure, theta_base: np.ndarray, x0: np.ndarray, start_s: float, target_s: float
+) -> np.ndarray:
+    """The flight's parameter vector (`Structure.params`) of a problem."""
+    return st.params.pack(theta=theta_base, x0=x0, start_s=start_s, target_s=target_s)
 
 
 @lru_cache(maxsize=32)
 def flight_function(st: Structure) -> ca.Function:
-    """``flight(z (6), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
+    """``flight(z (PLAN), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
     Knots: ``n_pre`` equal steps from 0 to the flick start, ``n_flick`` over
-    the flick (their size is the duration ``z[5]``), ``n_post`` from the flick
-    end to the target time.  ``pitch_sin`` is sin(pitch) for the rigid model
-    and the pitch itself for the paper model (see `planner.plan.problem` for
-    the smooth unwrapped roll).  MX: symbolic-callable inside the NLP.
+    the flick (their size is the duration ``duration_s``), ``n_post`` from the flick
+    end to the target time.  ``pitch_sin`` is the attitude's pitch measure
+    (`dynamics.state.AttitudeForm`: sin(pitch) for a quaternion, the pitch itself
+    for Euler angles; see `planner.plan.problem` for the smooth unwrapped roll).
+    MX: symbolic-callable inside the NLP.
     """
-    model = get_model(st.model)
-    nx = model.nx
-    z = ca.MX.sym("z", 6)
-    p = ca.MX.sym("p", st.n_params)
-    th, x0 = p[: LAYOUT.size], p[LAYOUT.size : LAYOUT.size + nx]
-    start, target = p[st.n_params - 2], p[st.n_params - 1]
-    force, dur = z[0], z[5]
-    theta = _theta_of(z, th, start)
+    layout = get_model(st.model).layout
+    form = layout.form
+    z = PLAN.symbol("z")
+    p = st.params.symbol("p")
+    pv, zv = st.params.unpack(p), PLAN.unpack(z)
+    x0, start, target = pv["x0"], pv["start_s"], pv["target_s"]
+    force, dur = zv["force_N"], zv["duration_s"]
+    theta = _theta_of(zv, pv["theta"], start)
     n_pre, n_flick, n_post = st.steps
     end = start + dur
     t0_parts, h_parts = [], []
@@ -119,19 +134,10 @@ def flight_function(st: Structure) -> ca.Function:
     pattern[:, n_pre : n_pre + n_flick] = 1.0
     traj = trajectory_function(st.model, st.n_steps, neutral_effects=st.neutral)
     xs = ca.horzcat(x0, traj(x0, ca.DM(pattern), t0, h, theta, force))
-    if st.model == "paper":
-        roll, measure = xs[0, :], xs[1, :]
-        pitch = measure
-    else:
-        w, qx, qy, qz = xs[0, :], xs[1, :], xs[2, :], xs[3, :]
-        s = 2 * (w * qx + qy * qz)
-        c = 1 - 2 * (qx**2 + qy**2)
-        s0, c0, s1, c1 = s[:, :-1], c[:, :-1], s[:, 1:], c[:, 1:]
-        ds = ca.atan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
-        roll0 = ca.atan2(s[0, 0], c[0, 0])
-        roll = ca.horzcat(roll0, roll0 + ca.cumsum(ds, 1))
-        measure = ca.fmin(1.0, ca.fmax(-1.0, 2 * (w * qy - qx * qz)))
-        pitch = ca.asin(measure)
+    att = xs[layout.attitude, :]
+    roll = form.unwrap_roll(*form.roll_parts(att))
+    measure = form.clip_measure(form.pitch_measure(att))
+    pitch = form.measure_to_pitch(measure)
     return ca.Function(
         "plan_flight", [z, p], [roll, measure, pitch], ["z", "p"], ["roll", "pitch_sin", "pitch"]
     )
@@ -140,8 +146,8 @@ def flight_function(st: Structure) -> ca.Function:
 @lru_cache(maxsize=32)
 def _summary_function_cached(st: Structure) -> ca.Function:
     """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
-    z = ca.MX.sym("z", 6)
-    p = ca.MX.sym("p", st.n_params)
+    z = PLAN.symbol("z")
+    p = st.params.symbol("p")
     roll, measure, _ = flight_function(st)(z, p)
     k0 = st.steps[0]
     out = ca.vertcat(roll[0, -1], ca.mmax(ca.fabs(measure[0, k0:])), measure[0, -1])
@@ -159,7 +165,7 @@ def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca
 
 @lru_cache(maxsize=64)
 def batch_summary(st: Structure, batch: int, compiled: bool) -> ca.Function:
-    """``f(Z (6 x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
+    """``f(Z (PLAN.size x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
     summary = simulation_functions(st, compiled)[1]
     return summary.map(batch, "thread", 2)
 
@@ -172,11 +178,12 @@ def use_compiled(requested: bool = True) -> bool:
 # ---------------------------------------------------------------------------------------------- NLP
 @dataclass(frozen=True)
 class NlpStructure:
-    """``n_active`` > 0: the peak epigraph on that many selected knots (a 0/1 selection matrix in
-    the parameters) instead of every knot; see `planner.plan.nlp`."""
+    """The NLP of a `Structure` with the free plan variables ``free`` (`PLAN` names, in `PLAN`
+    order).  ``n_active`` > 0: the peak epigraph on that many selected knots (a 0/1 selection
+    matrix in the parameters) instead of every knot; see `planner.plan.nlp`."""
 
     structure: Structure
-    free: tuple[int, ...]
+    free: tuple[str, ...]
     objective: str
     cone: bool
     n_active: int = 0
@@ -193,62 +200,121 @@ class NlpStructure:
             return 1
         return self.n_active if self.n_active else self.n_knots
 
+    @property
+    def n_selected(self) -> int:
+        """Rows of the knot selection (0: none, every knot)."""
+        return self.n_active if self.objective == "peak-pitch" else 0
+
+    @cached_property
+    def free_index(self) -> tuple[int, ...]:
+        """Positions of the free variables in the plan vector."""
+        return tuple(PLAN.index(n) for n in self.free)
+
+    @cached_property
+    def variables(self) -> VariableLayout:
+        """The decision variables: ``free`` (the free plan values divided by `VAR_SCALE`, one element
+        per free name) and the epigraph variable ``zeta``."""
+        return VariableLayout.of(("free", self.free), ("zeta", ()))
+
+    @cached_property
+    def params(self) -> VariableLayout:
+        """The parameters: the ``flight``'s (`Structure.params`), the ``nominal`` plan (the fixed
+        values), ``target_roll_rad``, ``cone_c`` (1 / tan^2 of the cone) and, with ``n_active``, the
+        0/1 knot ``select``ion (n_active x n_knots)."""
+        fields = [
+            ("flight", self.structure.n_params),
+            ("nominal", PLAN.size),
+            ("target_roll_rad", ()),
+            ("cone_c", ()),
+        ]
+        if self.n_selected:
+            fields.append(("select", (self.n_selected, self.n_knots)))
+        return VariableLayout.of(*fields)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """`VAR_SCALE` of the free variables."""
+        return VAR_SCALE[list(self.free_index)]
+
 
 def nlp_params(
+    ns: NlpStructure,
     flight_p: np.ndarray,
     nominal: np.ndarray,
     target_roll_deg: float,
     tan_cone: float,
     select: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The NLP's parameter vector: flight parameters, fixed decision values, target roll (rad), cone,
-    and for an ``n_active`` structure the 0/1 knot selection (n_active x n_knots)."""
+    """The NLP's parameter vector (`NlpStructure.params`): flight parameters, fixed decision values,
+    target roll (deg), cone, and for an ``n_active`` structure the 0/1 knot selection."""
     cone_c = 1.0 / tan_cone**2 if tan_cone > 0 else 1.0
-    parts = [flight_p, nominal, [math.radians(target_roll_deg), cone_c]]
-    if select is not None:
-        parts.append(np.asarray(select, float).ravel(order="F"))
-    return np.concatenate(parts)
+    values = {
+        "flight": flight_p,
+        "nominal": nominal,
+        "target_roll_rad": math.radians(target_roll_deg),
+        "cone_c": cone_c,
+    }
+    if "select" in ns.params:
+        values["select"] = select
+    return ns.params.pack(**values)
 
 
-def _nlp_symbols(ns: NlpStructure) -> tuple[ca.MX, ...]:
-    """The NLP's symbols, shared by `_nlp` and `_jac_g_function`: ``x = (w, zeta)`` (the scaled
-    free values and the epigraph variable), its ``zeta``, the parameter vector ``p`` (`nlp_params`)
-    and its flight part, target roll (rad) and cone coefficient, the full plan ``z`` (6) and, for an
-    ``n_active`` peak structure, the 0/1 knot selection (n_active x n_knots; else None)."""
-    st = ns.structure
-    nf = len(ns.free)
-    scale = VAR_SCALE[list(ns.free)]
-    x = ca.MX.sym("x", nf + 1)
-    ws, zeta = x[:nf], x[nf]
-    npf = st.n_params
-    active = ns.n_active if ns.objective == "peak-pitch" else 0
-    p = ca.MX.sym("p", npf + 6 + 2 + active * ns.n_knots)
-    pf, nominal, target, cone_c = p[:npf], p[npf : npf + 6], p[npf + 6], p[npf + 7]
-    parts = [nominal[k] for k in range(6)]
-    for j, k in enumerate(ns.free):
-        parts[k] = ws[j] * float(scale[j])
-    select = ca.reshape(p[npf + 8 :], active, ns.n_knots) if active else None
-    return x, zeta, p, pf, target, cone_c, ca.vertcat(*parts), select
+@dataclass(frozen=True)
+class NlpSymbols:
+    """The NLP's symbols, shared by `_nlp` and `_jac_g_function`: the decision variables ``x``
+    (`NlpStructure.variables`) and their ``zeta``, the parameters ``p`` (`NlpStructure.params`) and
+    their parts, and the full plan ``z`` (`PLAN`) and its named entries."""
+
+    x: ca.MX
+    zeta: ca.MX
+    p: ca.MX
+    flight_p: ca.MX
+    target_roll: ca.MX
+    cone_c: ca.MX
+    select: ca.MX | None
+    z: ca.MX
+    named: dict[str, ca.MX]
+
+
+def _nlp_symbols(ns: NlpStructure) -> NlpSymbols:
+    x = ns.variables.symbol("x")
+    p = ns.params.symbol("p")
+    xv, pv = ns.variables.unpack(x), ns.params.unpack(p)
+    ws = xv["free"]
+    named = PLAN.unpack(pv["nominal"])
+    for j, name in enumerate(ns.free):
+        named[name] = ws[j] * float(ns.scale[j])
+    z = ca.vertcat(*(named[n] for n in PLAN.names))
+    return NlpSymbols(
+        x, xv["zeta"], p, pv["flight"], pv["target_roll_rad"], pv["cone_c"], pv.get("select"), z, named
+    )
+
+
+def _cone(sym: NlpSymbols) -> ca.MX:
+    """The cone constraint's function: ``(tilt_x^2 + tilt_y^2) / tan^2(cone) <= 1``."""
+    tx, ty = (sym.named[n] for n in TILTS)
+    return (tx**2 + ty**2) * sym.cone_c
 
 
 def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
     """Variables ``(w scaled free values, zeta)``, objective ``zeta``, constraints: roll at the
     target equals the target; ``-zeta <= m_k <= zeta`` (epigraph of the peak measure); the cone."""
     st = ns.structure
-    x, zeta, p, pf, target, cone_c, z, select = _nlp_symbols(ns)
-    roll, measure, _ = flight_function(st)(z, pf)
+    sym = _nlp_symbols(ns)
+    zeta = sym.zeta
+    roll, measure, _ = flight_function(st)(sym.z, sym.flight_p)
     m = measure[0, -1] if ns.objective == "pitch-at-target" else measure[0, st.steps[0] :]
-    if select is not None:  # the selected knots only
-        m = ca.mtimes(select, m.T).T
-    g = [roll[0, -1] - target, (m + zeta).T, (zeta - m).T]
+    if sym.select is not None:  # the selected knots only
+        m = ca.mtimes(sym.select, m.T).T
+    g = [roll[0, -1] - sym.target_roll, (m + zeta).T, (zeta - m).T]
     mm = ns.n_measure
     lbg = [np.zeros(1), np.zeros(mm), np.zeros(mm)]
     ubg = [np.zeros(1), np.full(mm, np.inf), np.full(mm, np.inf)]
     if ns.cone:
-        g.append((z[3] ** 2 + z[4] ** 2) * cone_c)
+        g.append(_cone(sym))
         lbg.append(np.array([-np.inf]))
         ubg.append(np.ones(1))
-    nlp = {"x": x, "p": p, "f": zeta, "g": ca.vertcat(*g)}
+    nlp = {"x": sym.x, "p": sym.p, "f": zeta, "g": ca.vertcat(*g)}
     return nlp, np.concatenate(lbg), np.concatenate(ubg)
 
 
@@ -262,10 +328,26 @@ def _ipopt_options(max_iter: int, warm: bool = False) -> dict:
     }
 
 
+class NlpParts(NamedTuple):
+    """The interpreted IPOPT ``solver``, the ``functions`` to compile (oracle, objective gradient,
+    constraint Jacobian) and the constraint bounds ``lbg``, ``ubg``."""
+
+    solver: ca.Function
+    functions: list[ca.Function]
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+
+class BoundedSolver(NamedTuple):
+    """A solver of the planning NLP and its constraint bounds."""
+
+    solver: ca.Function
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+
 @lru_cache(maxsize=32)
-def _nlp_parts(
-    ns: NlpStructure, max_iter: int
-) -> tuple[ca.Function, list[ca.Function], np.ndarray, np.ndarray]:
+def _nlp_parts(ns: NlpStructure, max_iter: int) -> NlpParts:
     """The interpreted solver, the functions to compile (oracle, gradient, Jacobian), ``lbg``, ``ubg``."""
     nlp, lbg, ubg = _nlp(ns)
     opts = _ipopt_options(max_iter)
@@ -273,7 +355,7 @@ def _nlp_parts(
     jac_g = _jac_g_function(ns, plain.get_function("nlp_jac_g").sparsity_out(1))
     solver = ca.nlpsol("plan", "ipopt", nlp, {**opts, "jac_g": jac_g})
     oracle = ca.Function("plan_nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
-    return solver, [oracle, plain.get_function("nlp_grad_f"), jac_g], lbg, ubg
+    return NlpParts(solver, [oracle, plain.get_function("nlp_grad_f"), jac_g], lbg, ubg)
 
 
 def _nlp_prefix(ns: NlpStructure) -> str:
@@ -293,22 +375,20 @@ def prepare(st: Structure, ns: NlpStructure | None = None, max_iter: int = 80) -
     groups = [[flight_function(st), _summary_function_cached(st)]]
     prefixes = [f"kickflip_sim_{st.model}"]
     if ns is not None:
-        groups.append(_nlp_parts(ns, max_iter)[1])
+        groups.append(_nlp_parts(ns, max_iter).functions)
         prefixes.append(_nlp_prefix(ns))
     cached_compile_groups(groups, prefixes=prefixes)
 
 
 @lru_cache(maxsize=32)
-def nlp_solver(
-    ns: NlpStructure, compiled: bool, max_iter: int = 80, warm: bool = False
-) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+def nlp_solver(ns: NlpStructure, compiled: bool, max_iter: int = 80, warm: bool = False) -> BoundedSolver:
     """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``; ``warm``: with `WARM_OPTIONS`."""
     solver, fns, lbg, ubg = _nlp_parts(ns, max_iter)
     if not compiled:
         if warm:
             opts = {**_ipopt_options(max_iter, True), "jac_g": fns[2]}
             solver = ca.nlpsol("plan", "ipopt", _nlp(ns)[0], opts)
-        return solver, lbg, ubg
+        return BoundedSolver(solver, lbg, ubg)
     out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
     if out[0] is fns[0]:  # no compiler: the interpreted solver
         return nlp_solver(ns, False, max_iter, warm)
@@ -324,7 +404,7 @@ def nlp_solver(
         "calc_g": False,
     }
     copts.pop("oracle_options")
-    return ca.nlpsol("plan", "ipopt", out[0], copts), lbg, ubg
+    return BoundedSolver(ca.nlpsol("plan", "ipopt", out[0], copts), lbg, ubg)
 
 
 #: the QP solver of the active-set SQP (CasADi ``sqpmethod``): DAQP, part of CasADi (0.02 ms per QP
@@ -342,10 +422,10 @@ SQP_TOL = 1e-7
 SQP_STRETCH = 4.0
 
 
-def sqp_stretch(n_free: int) -> np.ndarray:
+def sqp_stretch(ns: NlpStructure) -> np.ndarray:
     """The SQP's variables are the NLP's (`VAR_SCALE`d) decision variables divided by `SQP_STRETCH`
-    (the epigraph variable as it is): ``x = sqp_stretch(n_free) * u``."""
-    return np.append(np.full(n_free, SQP_STRETCH), 1.0)
+    (the epigraph variable as it is): ``x = sqp_stretch(ns) * u``."""
+    return ns.variables.pack(free=np.full(len(ns.free), SQP_STRETCH), zeta=1.0)
 
 
 def sqp_available() -> bool:
@@ -354,13 +434,11 @@ def sqp_available() -> bool:
 
 
 @lru_cache(maxsize=32)
-def sqp_solver(
-    ns: NlpStructure, compiled: bool, max_iter: int = 80
-) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+def sqp_solver(ns: NlpStructure, compiled: bool, max_iter: int = 80) -> BoundedSolver:
     """CasADi's SQP (``sqpmethod``: quasi-Newton BFGS Hessian, line search on an l1 merit) on
     the structure's NLP, with the same oracle and sensitivity Jacobian as `nlp_solver` (compiled
     through the same disk cache), its ``lbg`` and ``ubg``.  Its variables are ``u = x /
-    sqp_stretch(n_free)`` (start, bounds and solution divided and multiplied by the caller).
+    sqp_stretch(ns)`` (start, bounds and solution divided and multiplied by the caller).
 
     Why an active-set SQP by default (`planner.plan.nlp`): the planning NLP is tiny (six variables),
     so the solver's own work per iteration dominates.  IPOPT spends 0.26 ms per iteration on a
@@ -374,18 +452,18 @@ def sqp_solver(
         out = cached_compile_all(fns, prefix=_nlp_prefix(ns))
         if out[0] is not fns[0]:
             oracle, jac_g = out[0], out[2]
-    nx = len(ns.free) + 1
-    u = ca.MX.sym("u", nx)  # the SQP's variables: x = SQP_STRETCH * u (decision variables), zeta
-    p = ca.MX.sym("p", oracle.sparsity_in(1).size1())
-    k = ca.DM(sqp_stretch(len(ns.free)))
+    u = ns.variables.symbol("u")  # the SQP's variables: x = SQP_STRETCH * u (decision variables), zeta
+    p = ns.params.symbol("p")
+    k = ca.DM(sqp_stretch(ns))
     x = k * u
     g, jg = jac_g(x, p)
-    grad = np.zeros(nx)
-    grad[-1] = 1.0  # the objective is the epigraph variable
+    zeta = ns.variables["zeta"]
+    grad = np.zeros(ns.variables.size)
+    grad[zeta] = 1.0  # the objective is the epigraph variable
     jac_fg = ca.Function(
         "nlp_jac_fg",
         [u, p],
-        [x[nx - 1], ca.MX(ca.DM(grad)), g, ca.mtimes(jg, ca.diag(k))],
+        [x[zeta], ca.MX(ca.DM(grad)), g, ca.mtimes(jg, ca.diag(k))],
         ["x", "p"],
         ["f", "grad_f", "g", "jac_g"],
     )
@@ -413,22 +491,46 @@ def sqp_solver(
         "calc_f": False,
         "calc_g": False,
     }
-    return ca.nlpsol("plan_sqp", "sqpmethod", oracle, opts), lbg, ubg
+    return BoundedSolver(ca.nlpsol("plan_sqp", "sqpmethod", oracle, opts), lbg, ubg)
 
 
 # ------------------------------------------------------------------------------- sensitivities
-def _theta_of(z, th, start):
-    """The model parameters of plan ``z`` (6) on the nominal ``th`` (SX or MX)."""
-    force, px, py, tx, ty, dur = (z[i] for i in range(6))
+#: the times a planning step's start and size are linear in (s)
+TIME_BASIS = ("start_s", "duration_s", "target_s")
+#: per step of the planning grid: the force pattern (0/1) and the coefficients of its start time
+#: ``t0`` and size ``h`` in `TIME_BASIS`
+STEP_COEFFICIENTS = VariableLayout.of(
+    ("force_on", ()), ("t0", tuple(f"t0.{n}" for n in TIME_BASIS)), ("h", tuple(f"h.{n}" for n in TIME_BASIS))
+)
+
+
+@cache
+def _augmented_state(nx: int, nd: int) -> VariableLayout:
+    """A state ``x`` and its Jacobian ``dx_dz`` (nx x nd) to ``nd`` plan values, column-major."""
+    return VariableLayout.of(("x", nx), ("dx_dz", (nx, nd)))
+
+
+@cache
+def _knot_values(nd: int) -> VariableLayout:
+    """What a sensitivity step reports at its end: the pitch measure, the attitude's two roll parts
+    (`dynamics.state.AttitudeForm.roll_parts`) and their gradients (``nd`` each)."""
+    return VariableLayout.of(
+        ("measure", ()), ("roll_a", ()), ("roll_b", ()), ("d_measure", nd), ("d_roll_a", nd), ("d_roll_b", nd)
+    )
+
+
+def _theta_of(z: dict, th, start):
+    """The model parameters of the plan's named values ``z`` (`PLAN`) on the nominal ``th`` (SX or MX)."""
+    tx, ty = z["tilt_x"], z["tilt_y"]
     nrm = ca.sqrt(tx**2 + ty**2 + 1)
     parts = [th[k] for k in range(LAYOUT.size)]
     updates = {
-        "point_x_m": px,
-        "point_y_m": py,
+        "point_x_m": z["point_x_m"],
+        "point_y_m": z["point_y_m"],
         "dir_x": tx / nrm,
         "dir_y": ty / nrm,
         "dir_z": -1 / nrm,
-        "flick_end_s": start + dur,
+        "flick_end_s": start + z["duration_s"],
     }
     for name, expr in updates.items():
         parts[LAYOUT.index[name]] = expr
@@ -437,47 +539,54 @@ def _theta_of(z, th, start):
 
 @lru_cache(maxsize=64)
 def _sens_step(
-    model_name: str, neutral: bool, forced: bool, dirs: tuple[int, ...] = tuple(range(6))
+    model_name: str, neutral: bool, forced: bool, dirs: tuple[str, ...] = PLAN.names
 ) -> ca.Function:
-    """One RK4 step with its forward sensitivities to the plan values ``z[dirs]``, in SX:
-    ``(xa (nx (1 + d)), z (6), th, start, target, c (7)) -> (xa_next, knot (3 (1 + d)))``, ``d = len(dirs)``.
+    """One RK4 step with its forward sensitivities to the plan values ``dirs`` (`PLAN` names), in SX:
+    ``(xa (nx (1 + d)), z (PLAN), th, start, target, c (STEP_COEFFICIENTS)) -> (xa_next, knot)``,
+    ``d = len(dirs)``.
 
-    ``xa`` is the state and its Jacobian ``dx/dz[dirs]`` (column-major); ``c`` the step's force
-    pattern (0/1) and the coefficients of its start time and size in (flick start, duration, target
-    time): ``t0 = c[1:4] . (start, dur, target)``, ``h = c[4:7] . (start, dur, target)``.
-    ``forced=False`` is the force-free step (zero flick force: its terms fold away).  ``knot`` at the
-    step's end: the pitch measure ``m`` and, rigid model, the roll's ``s = 2(w x + y z)``,
-    ``c = 1 - 2(x^2 + y^2)`` (paper model: the roll state and 0), then the gradients of these three
-    (``d`` each).  ``dirs=()``: the plain step and its knot values."""
+    ``xa`` is the state and its Jacobian to ``dirs`` (`_augmented_state`); ``c`` the step's force
+    pattern (0/1) and the coefficients of its start time and size in `TIME_BASIS`.
+    ``forced=False`` is the force-free step (zero flick force: its terms fold away).  ``knot``
+    (`_knot_values`) at the step's end: the pitch measure and the attitude's roll parts (quaternion:
+    ``s = 2(w x + y z)``, ``c = 1 - 2(x^2 + y^2)``; Euler angles: the roll and 0), then the gradients
+    of these three.  ``dirs=()``: the plain step and its knot values."""
     model = get_model(model_name)
+    layout, form = model.layout, model.layout.form
     step = neutral_step(model_name) if neutral else model.step
     nx, nd = model.nx, len(dirs)
-    xa = ca.SX.sym("xa", nx * (1 + nd))
-    z = ca.SX.sym("z", 6)
+    aug, knots = _augmented_state(nx, nd), _knot_values(nd)
+    xa = aug.symbol("xa", ca.SX)
+    z = PLAN.symbol("z", ca.SX)
     th = ca.SX.sym("th", LAYOUT.size)
     start, target = ca.SX.sym("start"), ca.SX.sym("target")
-    c = ca.SX.sym("c", 7)
-    x = xa[:nx]
-    v = ca.vertcat(start, z[5], target)
-    t0, h = ca.dot(c[1:4], v), ca.dot(c[4:7], v)
-    force = z[0] * c[0] if forced else 0.0
-    xn = step(x, force, force, force, t0, h, _theta_of(z, th, start))
+    c = STEP_COEFFICIENTS.symbol("c", ca.SX)
+    zv, cv = PLAN.unpack(z), STEP_COEFFICIENTS.unpack(c)
+    x = aug.unpack(xa)["x"]
+    v = ca.vertcat(start, zv["duration_s"], target)
+    t0, h = ca.dot(cv["t0"], v), ca.dot(cv["h"], v)
+    force = zv["force_N"] * cv["force_on"] if forced else 0.0
+    xn = step(x, force, force, force, t0, h, _theta_of(zv, th, start))
     xs = ca.SX.sym("x", nx)
-    if model_name == "paper":
-        outs = ca.vertcat(xs[1], xs[0], 0)
-    else:
-        w, qx, qy, qz = xs[0], xs[1], xs[2], xs[3]
-        outs = ca.vertcat(2 * (w * qy - qx * qz), 2 * (w * qx + qy * qz), 1 - 2 * (qx**2 + qy**2))
+    att = xs[layout.attitude]
+    outs = ca.vertcat(form.pitch_measure(att), *form.roll_parts(att))
     out_fn = ca.Function("knot", [xs], [outs, ca.jacobian(outs, xs)])
     val, jac = out_fn(xn)
     xan, knot = xn, val
     if nd:
-        s = ca.reshape(xa[nx:], nx, nd)
-        seed = ca.SX(ca.DM(np.eye(6)[:, list(dirs)]))
+        s = aug.unpack(xa)["dx_dz"]
+        seed = ca.SX(ca.DM(np.eye(PLAN.size)[:, [PLAN.index(n) for n in dirs]]))
         sn = ca.jtimes(xn, ca.vertcat(x, z), ca.vertcat(s, seed))
         grads = ca.mtimes(jac, sn)  # (3, d)
-        knot = ca.vertcat(val, grads[0, :].T, grads[1, :].T, grads[2, :].T)
-        xan = ca.vertcat(xn, ca.reshape(sn, -1, 1))
+        knot = knots.join(
+            measure=val[0],
+            roll_a=val[1],
+            roll_b=val[2],
+            d_measure=grads[0, :].T,
+            d_roll_a=grads[1, :].T,
+            d_roll_b=grads[2, :].T,
+        )
+        xan = aug.join(x=xn, dx_dz=sn)
     names = ["xa", "z", "th", "start", "target", "c"]
     args = [xa, z, th, start, target, c]
     try:
@@ -489,49 +598,58 @@ def _sens_step(
 @lru_cache(maxsize=8)
 def _free_step_depends_on_plan(model_name: str, neutral: bool) -> bool:
     """Whether a step before the flick depends on the plan ``z`` at all (structurally, in SX): the
-    force-free step on the grid before the flick, whose times do not involve the duration (the
-    coefficients ``c[2]``, ``c[5]`` of `_step_coefficients` are zero there).  Neutral effects: it
-    does not (no force, no torque), so before the flick the sensitivities stay zero."""
+    force-free step on the grid before the flick, whose times do not involve the duration (its
+    duration coefficients in `STEP_COEFFICIENTS` are zero there).  Neutral effects: it does not (no
+    force, no torque), so before the flick the sensitivities stay zero."""
     fn = _sens_step(model_name, neutral, False, ())
     args = fn.sx_in()
     c = args[5]
-    args[5] = ca.vertcat(c[0], c[1], 0, c[3], c[4], 0, c[6])
+    parts = [c[i] for i in range(STEP_COEFFICIENTS.size)]
+    for name in ("t0.duration_s", "h.duration_s"):
+        parts[STEP_COEFFICIENTS.index(name)] = 0
+    args[5] = ca.vertcat(*parts)
     x_next = fn(*args)[0]
     return bool(ca.depends_on(x_next, args[1]))
 
 
 def _step_coefficients(st: Structure) -> np.ndarray:
-    """(7, N): per step the force pattern and the coefficients of t0 and h in (start, dur, target),
-    the grid of `flight_function`."""
+    """(STEP_COEFFICIENTS.size, N): per step the force pattern and the coefficients of t0 and h in
+    `TIME_BASIS` (start, duration, target), the grid of `flight_function`."""
     n_pre, n_flick, n_post = st.steps
-    cols = [[0, k / n_pre, 0, 0, 1 / n_pre, 0, 0] for k in range(n_pre)]
-    cols += [[1, 1, k / n_flick, 0, 0, 1 / n_flick, 0] for k in range(n_flick)]
+
+    def col(force_on: float, t0: list[float], h: list[float]) -> np.ndarray:
+        return STEP_COEFFICIENTS.pack(force_on=force_on, t0=t0, h=h)
+
+    cols = [col(0, [k / n_pre, 0, 0], [1 / n_pre, 0, 0]) for k in range(n_pre)]
+    cols += [col(1, [1, k / n_flick, 0], [0, 1 / n_flick, 0]) for k in range(n_flick)]
     for k in range(n_post):  # t0 = end + (target - end) k / n_post with end = start + dur
         a = k / n_post
-        cols.append([0, 1 - a, 1 - a, a, -1 / n_post, -1 / n_post, 1 / n_post])
+        cols.append(col(0, [1 - a, 1 - a, a], [-1 / n_post, -1 / n_post, 1 / n_post]))
     return np.array(cols, float).T
 
 
 @lru_cache(maxsize=32)
-def sensitivity_function(st: Structure, dirs: tuple[int, ...] = tuple(range(6))) -> ca.Function:
-    """``sens(z (6), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
+def sensitivity_function(st: Structure, dirs: tuple[str, ...] = PLAN.names) -> ca.Function:
+    """``sens(z (PLAN), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
 
     The flight of `flight_function` (same grid and step, same numbers) with its forward
-    sensitivities to the plan values ``z[dirs]`` (``d = len(dirs)``; the NLP's free variables)
-    carried along, step by step (the RK4 step's variational equations in SX: the directions share
-    the nominal work, one sweep in all), the steps without flick force specialised to the
-    force-free step, and before the flick no sensitivities at all where that step does not depend
-    on the plan.  ``droll`` and ``dmeasure`` are the gradients of the unwrapped roll (rad) and of
-    the pitch measure at every knot (zero at knot 0: the initial state does not depend on the
+    sensitivities to the plan values ``dirs`` (`PLAN` names, ``d = len(dirs)``; the NLP's free
+    variables) carried along, step by step (the RK4 step's variational equations in SX: the
+    directions share the nominal work, one sweep in all), the steps without flick force specialised
+    to the force-free step, and before the flick no sensitivities at all where that step does not
+    depend on the plan.  ``droll`` and ``dmeasure`` are the gradients of the unwrapped roll (rad) and
+    of the pitch measure at every knot (zero at knot 0: the initial state does not depend on the
     plan)."""
     model = get_model(st.model)
+    layout, form = model.layout, model.layout.form
     nx, nd = model.nx, len(dirs)
-    z = ca.MX.sym("z", 6)
-    p = ca.MX.sym("p", st.n_params)
-    th, x0 = p[: LAYOUT.size], p[LAYOUT.size : LAYOUT.size + nx]
-    start, target = p[st.n_params - 2], p[st.n_params - 1]
+    aug, kv = _augmented_state(nx, nd), _knot_values(nd)
+    z = PLAN.symbol("z")
+    p = st.params.symbol("p")
+    pv = st.params.unpack(p)
+    th, x0, start, target = pv["theta"], pv["x0"], pv["start_s"], pv["target_s"]
     coef = _step_coefficients(st)
-    xa = ca.vertcat(x0, ca.MX.zeros(nx * nd))
+    xa = aug.join(x=x0, dx_dz=ca.MX.zeros(nx, nd))
     knots, k0 = [], 0
     for seg, (forced, n) in enumerate(((False, st.steps[0]), (True, st.steps[1]), (False, st.steps[2]))):
         if n == 0:
@@ -539,34 +657,22 @@ def sensitivity_function(st: Structure, dirs: tuple[int, ...] = tuple(range(6)))
         plain = seg == 0 and not _free_step_depends_on_plan(st.model, st.neutral)
         acc = _sens_step(st.model, st.neutral, forced, () if plain else dirs).mapaccum("acc", n)
         rep = [ca.repmat(a, 1, n) for a in (z, th, start, target)]
-        xas, kn = acc(xa[:nx] if plain else xa, *rep, ca.DM(coef[:, k0 : k0 + n]))
+        xas, kn = acc(aug.unpack(xa)["x"] if plain else xa, *rep, ca.DM(coef[:, k0 : k0 + n]))
         if plain:  # the state before the flick does not depend on the plan: zero sensitivities
-            xas = ca.vertcat(xas, ca.MX.zeros(nx * nd, n))
-            kn = ca.vertcat(kn, ca.MX.zeros(3 * nd, n))
+            xas = ca.vertcat(xas, ca.MX.zeros(aug.size - nx, n))
+            kn = ca.vertcat(kn, ca.MX.zeros(kv.size - _knot_values(0).size, n))
         xa = xas[:, -1]
         knots.append(kn)
         k0 += n
     kn = ca.horzcat(*knots)  # knots 1..N
-    m1, s1, c1 = kn[0, :], kn[1, :], kn[2, :]
-    dm1, ds1, dc1 = kn[3 : 3 + nd, :], kn[3 + nd : 3 + 2 * nd, :], kn[3 + 2 * nd : 3 + 3 * nd, :]
+    m1, s1, c1 = (kn[kv[name], :] for name in ("measure", "roll_a", "roll_b"))
+    dm1, ds1, dc1 = (kn[kv[name], :] for name in ("d_measure", "d_roll_a", "d_roll_b"))
     zero = ca.MX.zeros(nd, 1)
-    if st.model == "paper":
-        roll = ca.horzcat(x0[0], s1)
-        droll = ca.horzcat(zero, ds1)
-        measure = ca.horzcat(x0[1], m1)
-    else:
-        w, qx, qy, qz = x0[0], x0[1], x0[2], x0[3]
-        sa = ca.horzcat(2 * (w * qx + qy * qz), s1)
-        ca_ = ca.horzcat(1 - 2 * (qx**2 + qy**2), c1)
-        s0, c0, s1_, c1_ = sa[:, :-1], ca_[:, :-1], sa[:, 1:], ca_[:, 1:]
-        ds = ca.atan2(s1_ * c0 - c1_ * s0, c1_ * c0 + s1_ * s0)
-        roll0 = ca.atan2(sa[0, 0], ca_[0, 0])
-        roll = ca.horzcat(roll0, roll0 + ca.cumsum(ds, 1))
-        r2 = s1**2 + c1**2
-        cd, sd, rd = (ca.repmat(a, nd, 1) for a in (c1, s1, r2))
-        droll = ca.horzcat(zero, (ds1 * cd - dc1 * sd) / rd)
-        raw = ca.horzcat(2 * (w * qy - qx * qz), m1)
-        measure = ca.fmin(1.0, ca.fmax(-1.0, raw))
+    att0 = x0[layout.attitude]
+    a0, b0 = form.roll_parts(att0)
+    roll = form.unwrap_roll(ca.horzcat(a0, s1), ca.horzcat(b0, c1))
+    droll = ca.horzcat(zero, form.roll_gradient(s1, c1, ds1, dc1))
+    measure = form.clip_measure(ca.horzcat(form.pitch_measure(att0), m1))
     dmeasure = ca.horzcat(zero, dm1)
     return ca.Function(
         "plan_sens",
@@ -583,25 +689,32 @@ def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
     directional derivatives of the whole flight (one sweep per direction), projected onto the
     Jacobian's structural sparsity ``sparsity``."""
     st = ns.structure
-    x, zeta, p, pf, target, cone_c, z, select = _nlp_symbols(ns)
-    scale = VAR_SCALE[list(ns.free)]
+    sym = _nlp_symbols(ns)
+    zeta = sym.zeta
     # sensitivities to the free variables only, in their order: dz[free] / dws = diag(scale)
-    roll, measure, droll, dmeasure = sensitivity_function(st, tuple(ns.free))(z, pf)
-    dz = ca.DM(np.diag(scale))
+    roll, measure, droll, dmeasure = sensitivity_function(st, ns.free)(sym.z, sym.flight_p)
+    dz = ca.DM(np.diag(ns.scale))
     k0 = st.steps[0]
     if ns.objective == "pitch-at-target":
         m, jm = measure[0, -1], ca.mtimes(dmeasure[:, -1].T, dz)
     else:
         m, jm = measure[0, k0:].T, ca.mtimes(dmeasure[:, k0:].T, dz)
-        if select is not None:
-            m, jm = ca.mtimes(select, m), ca.mtimes(select, jm)
+        if sym.select is not None:
+            m, jm = ca.mtimes(sym.select, m), ca.mtimes(sym.select, jm)
     mm = ns.n_measure
     ones = ca.DM.ones(mm, 1)
-    g = [roll[0, -1] - target, m + zeta, zeta - m]
-    rows = [ca.horzcat(ca.mtimes(droll[:, -1].T, dz), 0), ca.horzcat(jm, ones), ca.horzcat(-jm, ones)]
+
+    def row(d_free, d_zeta):
+        """A block of Jacobian rows, its columns in the order of `NlpStructure.variables`."""
+        parts = {"free": d_free, "zeta": d_zeta}
+        return ca.horzcat(*(parts[n] for n in ns.variables.names))
+
+    g = [roll[0, -1] - sym.target_roll, m + zeta, zeta - m]
+    rows = [row(ca.mtimes(droll[:, -1].T, dz), 0), row(jm, ones), row(-jm, ones)]
     if ns.cone:
-        g.append((z[3] ** 2 + z[4] ** 2) * cone_c)
-        dcone = ca.horzcat(0, 0, 0, 2 * z[3] * cone_c, 2 * z[4] * cone_c, 0)[:, list(ns.free)]
-        rows.append(ca.horzcat(ca.mtimes(dcone, dz), 0))
+        g.append(_cone(sym))
+        grad = {n: 2 * sym.named[n] * sym.cone_c for n in TILTS}
+        dcone = ca.horzcat(*(grad.get(n, 0) for n in ns.free))
+        rows.append(row(ca.mtimes(dcone, dz), 0))
     jac = ca.project(ca.vertcat(*rows), sparsity)
-    return ca.Function("nlp_jac_g", [x, p], [ca.vertcat(*g), jac], ["x", "p"], ["g", "jac_g_x"])
+    return ca.Function("nlp_jac_g", [sym.x, sym.p], [ca.vertcat(*g), jac], ["x", "p"], ["g", "jac_g_x"])

@@ -47,13 +47,14 @@ cached on disk.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
 from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.layout import VariableLayout
 from kickflip.planner.plan.functions import (  # noqa: F401  (VAR_SCALE, ROLL_TOL_RAD re-exported)
     ROLL_TOL_RAD,
     VAR_SCALE,
@@ -68,6 +69,7 @@ from kickflip.planner.plan.functions import (  # noqa: F401  (VAR_SCALE, ROLL_TO
 )
 from kickflip.planner.plan.problem import PlanProblem
 from kickflip.planner.plan.screening import objective_deg as screened_objective_deg
+from kickflip.planner.plan.variables import plan_values
 
 #: the local solvers of ``kickflip plan --solver``, the default first
 SOLVERS = ("sqp", "ipopt")
@@ -88,7 +90,8 @@ ACTIVE_TOL = 1e-7
 
 @dataclass(frozen=True)
 class LocalSolution:
-    """One local solve: the full plan ``z`` (6,), its objective (deg), roll error (deg), status, time (s)."""
+    """One local solve: the full plan ``z`` (`PLAN`), its objective (deg), roll error (deg), status,
+    time (s)."""
 
     z: np.ndarray
     objective_deg: float
@@ -99,6 +102,20 @@ class LocalSolution:
     solve_s: float
     #: "sqp", "ipopt", or "sqp, then ipopt" (the SQP did not converge and IPOPT took over)
     solver: str = "ipopt"
+
+    @property
+    def values(self) -> dict[str, float]:
+        """The plan by name (`planner.plan.variables.PLAN`)."""
+        return plan_values(self.z)
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One solver call: its variables ``x`` (`NlpStructure.variables`), statistics and time (s)."""
+
+    x: np.ndarray
+    stats: dict
+    time_s: float
 
 
 class PlanNLP:
@@ -118,12 +135,24 @@ class PlanNLP:
 
     def _structure(self, n_active: int) -> NlpStructure:
         pr = self.problem
-        free = tuple(int(k) for k in pr.free_index)
-        return NlpStructure(pr.structure, free, pr.objective, pr.has_cone, n_active)
+        return NlpStructure(pr.structure, pr.free, pr.objective, pr.has_cone, n_active)
 
     def _params(self, select: np.ndarray | None = None) -> np.ndarray:
         pr = self.problem
-        return nlp_params(pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone, select)
+        ns = self._structure(self.n_active if select is not None else 0)
+        return nlp_params(ns, pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone, select)
+
+    @cached_property
+    def variables(self) -> VariableLayout:
+        """The NLP's variables (`NlpStructure.variables`: the same for every active-knot count)."""
+        return self._structure(0).variables
+
+    def _variables(self, free: np.ndarray, zeta: float) -> np.ndarray:
+        """The NLP's variables of scaled free values and the epigraph variable."""
+        return self.variables.pack(free=free, zeta=zeta)
+
+    def _unpack(self, x: np.ndarray) -> dict:
+        return self.variables.unpack(x)
 
     def prepare(self) -> None:
         """Build (and compile, see `planner.plan.functions.prepare`) what `solve` needs first."""
@@ -157,15 +186,13 @@ class PlanNLP:
         sel[np.arange(k), chosen] = 1.0
         return sel
 
-    def _run(
-        self, n_active: int, x0: np.ndarray, p: np.ndarray, warm: bool = False
-    ) -> tuple[np.ndarray, dict, float]:
-        solver, lbg, ubg = nlp_solver(self._structure(n_active), use_compiled(), self.max_iter, warm)
+    def _run(self, n_active: int, x0: np.ndarray, p: np.ndarray, warm: bool = False) -> _Run:
+        nlp = nlp_solver(self._structure(n_active), use_compiled(), self.max_iter, warm)
         lbx, ubx = self._box()
         t = time.perf_counter()
-        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        sol = nlp.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
         dt = time.perf_counter() - t
-        return np.asarray(sol["x"]).ravel(), dict(solver.stats()), dt
+        return _Run(np.asarray(sol["x"]).ravel(), dict(nlp.solver.stats()), dt)
 
     def _box(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the scaled NLP variables ``(w / scale, zeta)``: the free variables' box, zeta >= 0."""
@@ -173,7 +200,7 @@ class PlanNLP:
         free = pr.free_index
         lo, hi = pr.bounds()
         scale = VAR_SCALE[free]
-        return np.append(lo[free] / scale, 0.0), np.append(hi[free] / scale, np.inf)
+        return self._variables(lo[free] / scale, 0.0), self._variables(hi[free] / scale, np.inf)
 
     def _start(self, w0: np.ndarray, objective_deg: float | None = None) -> tuple[np.ndarray, dict | None]:
         """The scaled start ``(w / scale, zeta)`` from the free values ``w0`` (clipped into the box,
@@ -187,16 +214,16 @@ class PlanNLP:
         if objective_deg is None:
             ev = pr.evaluate(pr.full(w0))
             objective_deg = screened_objective_deg(pr, ev)
-        zeta0 = float(objective_deg)
-        zeta0 = math.sin(math.radians(min(zeta0, 89.0))) if pr.model == "rigid" else math.radians(zeta0)
-        return np.append(w0 / VAR_SCALE[free], zeta0 * 1.01), ev
+        form = pr.attitude
+        zeta0 = form.deg_to_measure(min(float(objective_deg), form.measure_limit_deg))
+        return self._variables(w0 / VAR_SCALE[free], zeta0 * 1.01), ev
 
     def _plan_of(self, x: np.ndarray) -> tuple[np.ndarray, dict]:
         """The full plan ``z`` of the scaled variables ``x`` and its flight."""
         pr = self.problem
         free = pr.free_index
         lo, hi = pr.bounds()
-        z = pr.full(np.clip(x[: len(free)] * VAR_SCALE[free], lo[free], hi[free]))
+        z = pr.full(np.clip(self._unpack(x)["free"] * VAR_SCALE[free], lo[free], hi[free]))
         return z, pr.evaluate(z)
 
     def _solution(
@@ -245,20 +272,21 @@ class PlanNLP:
     def _solve_sqp(self, w0: np.ndarray, objective_deg: float | None = None) -> LocalSolution:
         """The SQP on the full epigraph (every knot) from ``w0``."""
         x0, _ = self._start(w0, objective_deg)
-        solver, lbg, ubg = sqp_solver(self._structure(0), use_compiled(), self.max_iter)
-        k = sqp_stretch(len(self.problem.free_index))
+        ns = self._structure(0)
+        sqp = sqp_solver(ns, use_compiled(), self.max_iter)
+        k = sqp_stretch(ns)
         lbx, ubx = self._box()
         t = time.perf_counter()
-        sol = solver(
+        sol = sqp.solver(
             x0=x0 / k,
             p=self._params(),
             lbx=lbx / k,
             ubx=ubx / k,
-            lbg=lbg,
-            ubg=ubg,
+            lbg=sqp.lbg,
+            ubg=sqp.ubg,
         )
         dt = time.perf_counter() - t
-        stats = dict(solver.stats())
+        stats = dict(sqp.solver.stats())
         z, ev = self._plan_of(k * np.asarray(sol["x"]).ravel())
         return self._solution(z, ev, stats, int(stats.get("iter_count", 0)), dt, "sqp")
 
@@ -277,7 +305,6 @@ class PlanNLP:
         are inactive).  After `MAX_ROUNDS` the full epigraph finishes the job.
         """
         pr = self.problem
-        nf = len(pr.free_index)
         k0 = pr.flight_start_knot
         x, ev = self._start(w0)
         iters, dt, stats = 0, 0.0, {}
@@ -285,19 +312,21 @@ class PlanNLP:
         done = False
         for k in range(rounds):  # a restart from a converged point is a warm one
             select = self._select(np.abs(ev["pitch_deg"][k0:]))
-            x, stats, t = self._run(self.n_active, x, self._params(select), warm=warm or k > 0)
+            run = self._run(self.n_active, x, self._params(select), warm=warm or k > 0)
+            x, stats = run.x, run.stats
             iters += int(stats.get("iter_count", 0))
-            dt += t
+            dt += run.time_s
             z, ev = self._plan_of(x)
-            m = np.abs(ev["pitch_deg"][k0:])
-            peak = np.max(np.sin(np.radians(m))) if pr.model == "rigid" else np.radians(np.max(m))
-            if peak <= x[-1] + ACTIVE_TOL:
+            peak = np.max(pr.attitude.deg_to_measure(np.abs(ev["pitch_deg"][k0:])))
+            xv = self._unpack(x)
+            if peak <= xv["zeta"] + ACTIVE_TOL:
                 done = True
                 break
-            x = np.append(x[:nf], peak * 1.001)  # restart feasible in the new knots
+            x = self._variables(xv["free"], peak * 1.001)  # restart feasible in the new knots
         if not done:
-            x, stats, t = self._run(0, x, self._params(), warm=warm or rounds > 0)
+            run = self._run(0, x, self._params(), warm=warm or rounds > 0)
+            x, stats = run.x, run.stats
             iters += int(stats.get("iter_count", 0))
-            dt += t
+            dt += run.time_s
             z, ev = self._plan_of(x)
         return self._solution(z, ev, stats, iters, dt, "ipopt")

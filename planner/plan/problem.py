@@ -1,6 +1,6 @@
 """The planning problem: decision variables, the flight grid and the flight function.
 
-A plan is the vector ``z`` of `VARIABLES`:
+A plan is the vector ``z`` laid out by `planner.plan.variables.PLAN` (names in `VARIABLES`):
 
 ``force_N``      flick force magnitude, N (0 .. ``force_max_N``)
 ``point_x_m``    application point, body x, m (within ``x_range_m``)
@@ -23,7 +23,7 @@ step turns the board by less than 180 deg (a 1 ms step at 3000 deg/s turns
 3 deg).  Their sum is exactly the unwrapped roll that `simulate` reports
 (numpy's unwrap of the same sequence), differentiable, with no extra state and
 no second model.  The paper model integrates Euler-angle rates, so its roll
-state is already unwrapped.
+state is already unwrapped (`dynamics.state.AttitudeForm` holds both).
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ from kickflip.dynamics.experiment import Experiment, Initial, default_experiment
 from kickflip.dynamics.integrators import effects_neutral
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
+from kickflip.dynamics.state import AttitudeForm
 from kickflip.planner.plan.functions import (
     Structure,
     flight_function,
@@ -49,9 +50,9 @@ from kickflip.planner.plan.functions import (
     simulation_functions,
     use_compiled,
 )
+from kickflip.planner.plan.variables import PLAN, plan_values
 
-VARIABLES: tuple[str, ...] = ("force_N", "point_x_m", "point_y_m", "tilt_x", "tilt_y", "duration_s")
-IDX = {n: i for i, n in enumerate(VARIABLES)}
+VARIABLES: tuple[str, ...] = PLAN.names
 #: ``--vary`` groups -> decision variables
 VARY_GROUPS: dict[str, tuple[str, ...]] = {
     "force": ("force_N",),
@@ -238,7 +239,13 @@ class PlanProblem:
 
     @property
     def free_index(self) -> np.ndarray:
-        return np.array([IDX[n] for n in self.free], int)
+        """Positions of the free variables in the plan vector."""
+        return np.array([PLAN.index(n) for n in self.free], int)
+
+    @property
+    def attitude(self) -> AttitudeForm:
+        """The model's attitude form (`dynamics.state.AttitudeForm`): what its pitch measure is."""
+        return get_model(self.model).layout.form
 
     @property
     def has_cone(self) -> bool:
@@ -258,15 +265,36 @@ class PlanProblem:
         pb = self.experiment.plan
         tc = self.tan_cone
         dlo, dhi = self.duration_bounds()
-        lo = np.array([0.0, pb.x_range_m[0], pb.y_range_m[0], -tc, -tc, dlo])
-        hi = np.array([pb.force_max_N, pb.x_range_m[1], pb.y_range_m[1], tc, tc, dhi])
+        lo = PLAN.pack(
+            force_N=0.0,
+            point_x_m=pb.x_range_m[0],
+            point_y_m=pb.y_range_m[0],
+            tilt_x=-tc,
+            tilt_y=-tc,
+            duration_s=dlo,
+        )
+        hi = PLAN.pack(
+            force_N=pb.force_max_N,
+            point_x_m=pb.x_range_m[1],
+            point_y_m=pb.y_range_m[1],
+            tilt_x=tc,
+            tilt_y=tc,
+            duration_s=dhi,
+        )
         return lo, hi
 
     def nominal(self) -> np.ndarray:
         """The experiment's own flick as a decision vector (the fixed values)."""
         f = self.experiment.flick
         tx, ty = tilt_from_direction(f.direction)
-        return np.array([f.force_N, f.point_m[0], f.point_m[1], tx, ty, f.duration_s])
+        return PLAN.pack(
+            force_N=f.force_N,
+            point_x_m=f.point_m[0],
+            point_y_m=f.point_m[1],
+            tilt_x=tx,
+            tilt_y=ty,
+            duration_s=f.duration_s,
+        )
 
     def full(self, w: np.ndarray) -> np.ndarray:
         """Free values ``w`` (n_free,) or (n_free, B) inserted into the nominal vector."""
@@ -277,16 +305,16 @@ class PlanProblem:
 
     def experiment_for(self, z: np.ndarray) -> Experiment:
         """The experiment with the plan ``z`` as its flick."""
-        z = np.asarray(z, float)
+        v = plan_values(z)
         f = self.experiment.flick
         return replace(
             self.experiment,
             flick=replace(
                 f,
-                force_N=float(z[0]),
-                point_m=(float(z[1]), float(z[2]), f.point_m[2]),
-                direction=tuple(float(v) for v in direction_from_tilt(z[3], z[4])),
-                duration_s=float(z[5]),
+                force_N=v["force_N"],
+                point_m=(v["point_x_m"], v["point_y_m"], f.point_m[2]),
+                direction=tuple(float(d) for d in direction_from_tilt(v["tilt_x"], v["tilt_y"])),
+                duration_s=v["duration_s"],
             ),
         )
 
@@ -349,28 +377,31 @@ class PlanProblem:
     @cached_property
     def flight_p(self) -> np.ndarray:
         """The parameter vector of the structure's flight function for this problem."""
-        return flight_params(self.theta_base, self.x0, self.experiment.flick.start_s, self.target_s)
+        return flight_params(
+            self.structure, self.theta_base, self.x0, self.experiment.flick.start_s, self.target_s
+        )
 
     @cached_property
     def flight(self) -> ca.Function:
-        """``flight(z (6)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
+        """``flight(z (PLAN)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
         ``pitch_sin`` is sin(pitch) for the rigid model (the epigraph measure:
         monotone in pitch, smooth) and the pitch itself for the paper model.
         MX (`planner.plan.functions.flight_function` with this problem's
         parameters), callable symbolically.
         """
-        z = ca.MX.sym("z", len(VARIABLES))
+        z = PLAN.symbol("z")
         out = flight_function(self.structure)(z, ca.DM(self.flight_p))
         return ca.Function("flight", [z], out, ["z"], ["roll", "pitch_sin", "pitch"])
 
     def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray]:
-        """Numeric flight of plan ``z`` (6,): roll and pitch (deg) at every knot, and summary numbers."""
+        """Numeric flight of plan ``z`` (PLAN.size,): roll and pitch (deg) at every knot, and summary
+        numbers."""
         flight = simulation_functions(self.structure, use_compiled())[0]
         roll, _, pitch = flight(np.asarray(z, float), self.flight_p)
         roll = np.degrees(np.asarray(roll).ravel())
         pitch = np.degrees(np.asarray(pitch).ravel())
-        t, _ = self.grid_numeric(float(z[5]))
+        t, _ = self.grid_numeric(float(z[PLAN.index("duration_s")]))
         k0 = self.flight_start_knot
         return {
             "time_s": t,

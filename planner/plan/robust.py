@@ -28,8 +28,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from kickflip.dynamics.errors import InputError
-from kickflip.planner.plan.problem import IDX, PlanProblem, direction_from_tilt
+from kickflip.dynamics.layout import VariableLayout
+from kickflip.planner.plan.problem import PlanProblem, direction_from_tilt
 from kickflip.planner.plan.screening import evaluate_batch
+from kickflip.planner.plan.variables import PLAN, VAR_SCALE, plan_values
+
+#: the standard-normal execution errors of one flip (the columns of `draws`): force, point x,
+#: point y, and the direction's tilts about two axes perpendicular to it
+ERRORS = VariableLayout.scalars("force", "point_x", "point_y", "direction_1", "direction_2")
 
 
 @dataclass(frozen=True)
@@ -75,33 +81,34 @@ class RobustReport:
 
 
 def draws(n: int, seed: int) -> np.ndarray:
-    """Standard normal draws (n, 5): force, point x, point y, two direction angles."""
-    return np.random.default_rng(seed).standard_normal((n, 5))
+    """Standard normal draws (n, ERRORS.size): the columns of `ERRORS`."""
+    return np.random.default_rng(seed).standard_normal((n, ERRORS.size))
 
 
 def perturb(problem: PlanProblem, z: np.ndarray, noise: ExecutionNoise, eps: np.ndarray) -> np.ndarray:
-    """Plans (6, n) of ``z`` executed with the standard-normal errors ``eps`` (n, 5)."""
-    z = np.asarray(z, float)
+    """Plans (PLAN.size, n) of ``z`` executed with the standard-normal errors ``eps`` (n, ERRORS.size)."""
+    v0 = plan_values(z)
+    e = ERRORS.unpack(np.asarray(eps, float).T)
     n = eps.shape[0]
-    zs = np.tile(z[:, None], (1, n))
-    zs[0] = np.maximum(0.0, z[0] * (1 + noise.force_rel * eps[:, 0]))
+    zs = np.tile(np.asarray(z, float)[:, None], (1, n))
+    zs[PLAN.index("force_N")] = np.maximum(0.0, v0["force_N"] * (1 + noise.force_rel * e["force"]))
     half_l = problem.experiment.board.length_m / 2
     half_w = problem.experiment.board.width_m / 2
-    zs[1] = np.clip(z[1] + noise.point_m * eps[:, 1], -half_l, half_l)
-    zs[2] = np.clip(z[2] + noise.point_m * eps[:, 2], -half_w, half_w)
-    u = direction_from_tilt(z[3], z[4])
+    zs[PLAN.index("point_x_m")] = np.clip(v0["point_x_m"] + noise.point_m * e["point_x"], -half_l, half_l)
+    zs[PLAN.index("point_y_m")] = np.clip(v0["point_y_m"] + noise.point_m * e["point_y"], -half_w, half_w)
+    u = direction_from_tilt(v0["tilt_x"], v0["tilt_y"])
     e1 = np.cross(u, [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(u, e1)
     a = math.radians(noise.direction_deg)
     v = (
         u[:, None]
-        + np.tan(a * eps[:, 3])[None, :] * e1[:, None]
-        + np.tan(a * eps[:, 4])[None, :] * e2[:, None]
+        + np.tan(a * e["direction_1"])[None, :] * e1[:, None]
+        + np.tan(a * e["direction_2"])[None, :] * e2[:, None]
     )
     v = np.where(v[2] < -1e-6, v, np.array([[0.0], [0.0], [-1.0]]))  # never flips to pushing up
-    zs[IDX["tilt_x"]] = v[0] / -v[2]
-    zs[IDX["tilt_y"]] = v[1] / -v[2]
+    zs[PLAN.index("tilt_x")] = v[0] / -v[2]
+    zs[PLAN.index("tilt_y")] = v[1] / -v[2]
     return zs
 
 
@@ -151,9 +158,10 @@ def _project(problem: PlanProblem, w: np.ndarray) -> np.ndarray:
     lo, hi = problem.bounds()
     free = problem.free_index
     z = problem.full(np.clip(w, lo[free], hi[free]))
-    t = math.hypot(z[3], z[4])
+    tilts = [PLAN.index("tilt_x"), PLAN.index("tilt_y")]
+    t = math.hypot(*z[tilts])
     if t > problem.tan_cone:
-        z[3:5] *= problem.tan_cone / t
+        z[tilts] *= problem.tan_cone / t
     return z[free]
 
 
@@ -168,10 +176,8 @@ def optimise_robust(
     seed: int = 2,
     progress: Callable[[str], None] | None = None,
 ) -> np.ndarray:
-    """The plan (6,) maximising the smoothed success probability, searched from ``z0``."""
+    """The plan (PLAN.size,) maximising the smoothed success probability, searched from ``z0``."""
     from scipy.optimize import minimize  # here, not with the module: 0.3 s of every ``kickflip plan``
-
-    from kickflip.planner.plan.nlp import VAR_SCALE
 
     free = problem.free_index
     scale = VAR_SCALE[free]

@@ -13,22 +13,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
 from kickflip.planner.plan.functions import batch_summary, use_compiled
-from kickflip.planner.plan.problem import IDX, PlanProblem
+from kickflip.planner.plan.problem import PlanProblem
+from kickflip.planner.plan.variables import PLAN, TILTS
 
 
 def measure_to_deg(problem: PlanProblem, m: np.ndarray) -> np.ndarray:
-    """Pitch measure (sin pitch or pitch rad) -> degrees."""
-    m = np.asarray(m, float)
-    return np.degrees(np.arcsin(np.clip(m, -1, 1)) if problem.model == "rigid" else m)
+    """Pitch measure (`dynamics.state.AttitudeForm`: sin pitch or pitch rad) -> degrees."""
+    return problem.attitude.measure_to_deg(m)
 
 
 def evaluate_batch(problem: PlanProblem, zs: np.ndarray, compiled: bool = True) -> dict[str, np.ndarray]:
-    """Roll at the target, peak |pitch| and pitch at the target (deg) of plans ``zs`` (6, B), in one
+    """Roll at the target, peak |pitch| and pitch at the target (deg) of plans ``zs`` (PLAN.size, B), in one
     call of the structure's summary mapped over the batch on two threads (compiled unless
     ``compiled=False`` or compiling is off)."""
     zs = np.asarray(zs, float)
@@ -68,7 +69,7 @@ def unit_points(d: int, n: int, seed: int) -> np.ndarray:
 
 
 def sample_plans(problem: PlanProblem, n: int, seed: int = 0) -> np.ndarray:
-    """``n`` plans (6, n) spread evenly over the free variables' box (`unit_points`); the direction
+    """``n`` plans (PLAN.size, n) spread evenly over the free variables' box (`unit_points`); the direction
     uniformly over the cone's disk of tilts; fixed variables at the experiment's values."""
     free = problem.free
     lo, hi = problem.bounds()
@@ -77,15 +78,15 @@ def sample_plans(problem: PlanProblem, n: int, seed: int = 0) -> np.ndarray:
     z = np.tile(problem.nominal()[:, None], (1, n))
     cols = {name: u[:, j] for j, name in enumerate(free)}
     for name in free:
-        if name in ("tilt_x", "tilt_y"):
+        if name in TILTS:
             continue
-        k = IDX[name]
+        k = PLAN.index(name)
         z[k] = lo[k] + (hi[k] - lo[k]) * cols[name]
     if "tilt_x" in free:  # both tilts are free together (the "direction" group)
         r = problem.tan_cone * np.sqrt(cols["tilt_x"])
         a = 2 * math.pi * cols["tilt_y"]
-        z[IDX["tilt_x"]] = r * np.cos(a)
-        z[IDX["tilt_y"]] = r * np.sin(a)
+        z[PLAN.index("tilt_x")] = r * np.cos(a)
+        z[PLAN.index("tilt_y")] = r * np.sin(a)
     return z
 
 
@@ -97,6 +98,21 @@ def objective_deg(problem: PlanProblem, ev: dict[str, np.ndarray]) -> np.ndarray
     return ev["max_abs_pitch_deg"]
 
 
+@dataclass(frozen=True)
+class Screen:
+    """The multi-start screen: the chosen ``starts`` (PLAN.size, keep), best first, and the screen's
+    ``evaluations`` (`evaluate_batch` of every screened plan, with their plans ``"z"``, their
+    ``"merit"`` and the starts' columns ``"chosen"``)."""
+
+    starts: np.ndarray
+    evaluations: dict[str, np.ndarray]
+
+    @property
+    def chosen(self) -> np.ndarray:
+        """The starts' columns in the evaluations."""
+        return self.evaluations["chosen"]
+
+
 def screen(
     problem: PlanProblem,
     n: int = 1024,
@@ -104,12 +120,12 @@ def screen(
     seed: int = 0,
     roll_weight: float = 0.1,
     progress: Callable[[str], None] | None = None,
-) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+) -> Screen:
     """Evaluate ``n`` sampled plans in one batched call and return the ``keep`` best
-    starting points (6, keep) by the merit
+    starting points (PLAN.size, keep) by the merit
     ``objective * |target roll| / |roll| + roll_weight * |roll error|`` (deg; a roll on the
-    wrong side counts as 1 deg), plus the screen's evaluations (``"chosen"``: the starts'
-    columns in them).  The experiment's own flick is always among the candidates.
+    wrong side counts as 1 deg), with the screen's evaluations, as a `Screen`.  The experiment's
+    own flick is always among the candidates.
 
     The merit judges a sampled plan by the pitch it would have on the target roll: the
     flick's torque drives roll and pitch alike, so scaling its force to bring the roll to
@@ -136,4 +152,4 @@ def screen(
             chosen.append(int(i))
         if len(chosen) == keep:
             break
-    return zs[:, chosen], {**ev, "z": zs, "merit": merit, "chosen": np.array(chosen, int)}
+    return Screen(zs[:, chosen], {**ev, "z": zs, "merit": merit, "chosen": np.array(chosen, int)})

@@ -21,22 +21,24 @@ from kickflip.planner.plan.nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution,
 from kickflip.planner.plan.problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, PlanProblem
 from kickflip.planner.plan.screening import objective_deg as screened_objective_deg
 from kickflip.planner.plan.screening import screen
+from kickflip.planner.plan.variables import plan_values, with_values
 
 #: output rate of the reported trajectories, Hz (peak pitch on a 0.5 ms grid)
 REPORT_FS_HZ = 2000.0
 #: extra local solves (from the next best screened starts) when none of the first ones converged on
 #: the target roll
 FALLBACK_LOCAL = 3
-#: the seed paper's two plans (section 4.3), as changes to the experiment's flick
-PAPER_PLANS: dict[str, dict] = {
+#: the seed paper's two plans (section 4.3), as changes to the experiment's flick (`PLAN` names)
+PAPER_PLANS: dict[str, dict[str, float]] = {
     "paper_force_7.1N": {"force_N": 7.1},
-    "paper_point_69.5_59.5mm": {"point_m": (0.0695, 0.0595)},
+    "paper_point_69.5_59.5mm": {"point_x_m": 0.0695, "point_y_m": 0.0595},
 }
 
 
 @dataclass(frozen=True)
 class PlanResult:
-    """The best plan ``z`` (6,), its objective (deg), every local solve and timings (s)."""
+    """The best plan ``z`` (`planner.plan.variables.PLAN`; by name: `values`), its objective (deg),
+    every local solve and timings (s)."""
 
     problem: PlanProblem
     z: np.ndarray
@@ -49,6 +51,12 @@ class PlanResult:
     n_screened: int
     #: the local solver asked for (`planner.plan.nlp.SOLVERS`)
     solver: str = SOLVERS[0]
+
+    @property
+    def values(self) -> dict[str, float]:
+        """The best plan by name: ``force_N``, ``point_x_m``, ``point_y_m``, ``tilt_x``, ``tilt_y``,
+        ``duration_s``."""
+        return plan_values(self.z)
 
 
 def solve_plan(
@@ -72,8 +80,9 @@ def solve_plan(
     if n_screen is None:
         n_screen = STARTS_BY_SOLVER[nlp.solver]  # IPOPT when this CasADi has no QP solver for the SQP
     nlp.prepare()  # a cold start compiles the screen's and the NLP's libraries side by side
-    starts, ev = screen(problem, n_screen, n_local + FALLBACK_LOCAL, seed, progress=progress)
-    start_objective = screened_objective_deg(problem, ev)[ev["chosen"]]
+    scr = screen(problem, n_screen, n_local + FALLBACK_LOCAL, seed, progress=progress)
+    starts = scr.starts
+    start_objective = screened_objective_deg(problem, scr.evaluations)[scr.chosen]
     t_screen = time.perf_counter() - t_all
     sols: list[LocalSolution] = []
     for j in range(starts.shape[1]):
@@ -143,15 +152,7 @@ def flick_summary(problem: PlanProblem, z: np.ndarray) -> dict:
 
 def paper_plan_vectors(problem: PlanProblem) -> dict[str, np.ndarray]:
     """The paper's 7.1 N and [69.5, 59.5] mm plans applied to this experiment's flick."""
-    out = {}
-    for name, change in PAPER_PLANS.items():
-        z = problem.nominal().copy()
-        if "force_N" in change:
-            z[0] = change["force_N"]
-        if "point_m" in change:
-            z[1], z[2] = change["point_m"]
-        out[name] = z
-    return out
+    return {name: with_values(problem.nominal(), change) for name, change in PAPER_PLANS.items()}
 
 
 def plan_report(result: PlanResult) -> dict:

@@ -15,31 +15,34 @@ from __future__ import annotations
 import numpy as np
 
 from kickflip.dynamics.errors import InputError
-from kickflip.planner.plan.problem import IDX, PlanProblem
+from kickflip.planner.plan.problem import PlanProblem
 from kickflip.planner.plan.screening import evaluate_batch
+from kickflip.planner.plan.variables import PLAN, TILTS, plan_values
 
 FACTORS = ("force", "point", "direction")
 
 
 def _series(problem: PlanProblem, factor: str, n: int) -> tuple[list[dict], str, float]:
     z0 = problem.nominal()
+    v0 = plan_values(z0)
     exp = problem.experiment
     if factor == "force":
         x = np.linspace(0.0, exp.plan.force_max_N, n)
         zs = np.tile(z0[:, None], (1, n))
-        zs[IDX["force_N"]] = x
-        return [{"label": "force magnitude", "x": x, "z": zs}], "force (N)", float(z0[0])
+        zs[PLAN.index("force_N")] = x
+        return [{"label": "force magnitude", "x": x, "z": zs}], "force (N)", v0["force_N"]
     if factor == "point":
         half_l, half_w = exp.board.length_m / 2, exp.board.width_m / 2
-        hi = min(half_l - z0[1], half_w - z0[2])
-        lo = max(-half_l - z0[1], -half_w - z0[2], -0.04)
+        px, py = v0["point_x_m"], v0["point_y_m"]
+        hi = min(half_l - px, half_w - py)
+        lo = max(-half_l - px, -half_w - py, -0.04)
         if not hi > lo:
             raise InputError("sweep point: the experiment's point leaves no room on the deck")
         d = np.linspace(lo, hi, n)
         out = []
         for name, label in (("point_x_m", "x changed"), ("point_y_m", "y changed")):
             zs = np.tile(z0[:, None], (1, n))
-            zs[IDX[name]] = z0[IDX[name]] + d
+            zs[PLAN.index(name)] = v0[name] + d
             out.append({"label": label, "x": d * 1e3, "z": zs})
         return out, "change of the point coordinate (mm)", 0.0
     if factor == "direction":
@@ -47,9 +50,9 @@ def _series(problem: PlanProblem, factor: str, n: int) -> tuple[list[dict], str,
         out = []
         for name, label in (("tilt_x", "vector (c, 0, -1)"), ("tilt_y", "vector (0, c, -1)")):
             zs = np.tile(z0[:, None], (1, n))
-            zs[IDX["tilt_x"]] = 0.0
-            zs[IDX["tilt_y"]] = 0.0
-            zs[IDX[name]] = c
+            for tilt in TILTS:
+                zs[PLAN.index(tilt)] = 0.0
+            zs[PLAN.index(name)] = c
             out.append({"label": label, "x": c, "z": zs})
         return out, "direction component c", 0.0
     raise InputError(f"sweep: unknown factor {factor!r}; choose from {', '.join(FACTORS)}")
