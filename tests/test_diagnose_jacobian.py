@@ -35,11 +35,11 @@ def _sessions(rec, exp, model: str):
 
 
 def _compare(fast: FitSession, ref: FitSession, free_names: list[str], seed: int) -> None:
-    names = [n for n in problem.LAYOUT.names[problem.N_BASE :]] + list(fast.nu_names)
-    free = [names.index(n) for n in free_names]
-    nz, n_free = len(names), len(free)
-    jac_fast = fast._solver_for(n_free).get_function("nlp_jac_g")
-    jac_ref = ref._solver_for(n_free).get_function("nlp_jac_g")
+    free = [fast.z_layout.index(n) for n in free_names]
+    nz, n_free = fast.z_layout.size, len(free)
+    nlp = fast._solver_for(n_free)
+    jac_fast = nlp.solver.get_function("nlp_jac_g")
+    jac_ref = ref._solver_for(n_free).solver.get_function("nlp_jac_g")
     rng = np.random.default_rng(seed)
     z0, lo, hi = fast._z_bounds(set(free_names), {})
     # a point away from the data: perturbed measured-rate nodes, parameters inside their bounds
@@ -49,8 +49,8 @@ def _compare(fast: FitSession, ref: FitSession, free_names: list[str], seed: int
     select[free, np.arange(n_free)] = 1.0
     z_fixed = z0.copy()
     z_fixed[free] = 0.0
-    w = np.concatenate([nodes, zf])
-    p = np.concatenate([[1.0], z_fixed, select.ravel(order="F")])
+    w = nlp.variables.pack(nodes=nodes, free=zf)
+    p = nlp.params.pack(objective_scale=1.0, z_fixed=z_fixed, select=select)
     g_f, j_f = (np.asarray(ca.densify(v)) for v in jac_fast(w, p))
     g_r, j_r = (np.asarray(ca.densify(v)) for v in jac_ref(w, p))
     assert np.all(np.isfinite(j_r)) and np.abs(j_r).max() > 0

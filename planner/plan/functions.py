@@ -66,8 +66,8 @@ WARM_OPTIONS = {"ipopt.mu_init": 1e-6, "ipopt.bound_push": 1e-8, "ipopt.bound_fr
 
 
 @cache
-def _flight_layout(nx: int) -> VariableLayout:
-    return VariableLayout.of(("theta", LAYOUT.size), ("x0", nx), ("start_s", ()), ("target_s", ()))
+def _flight_layout(n_theta: int, nx: int) -> VariableLayout:
+    return VariableLayout.of(("theta", n_theta), ("x0", nx), ("start_s", ()), ("target_s", ()))
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class Structure:
     def params(self) -> VariableLayout:
         """The flight's parameters: nominal ``theta``, initial state ``x0``, flick start and target
         time (s)."""
-        return _flight_layout(get_model(self.model).nx)
+        return _flight_layout(LAYOUT.size, get_model(self.model).nx)
 
     @property
     def n_params(self) -> int:

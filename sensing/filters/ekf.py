@@ -335,18 +335,17 @@ def ekf_attitude(
     base = (sig_g * np.maximum(dt, 1e-12)) ** 2
     q_scale = 1.0 + extra / base
 
-    u = np.zeros((n, ekf_kernel.NU))
-    u[1:, 0:3] = omega[:-1]
-    u[:, 3:6] = omega
-    u[0, 0:3] = omega[0]
-    u[:, 6] = dt
-    u[:, 7:10] = z
-    u[:, 10] = r_var
-    u[:, 11] = use
-    u[:, 12] = q_scale
+    col = ekf_kernel.INPUT  # the kernel's input columns by name
+    u = np.zeros((n, col.size))
+    u[1:, col["w0"]] = omega[:-1]
+    u[0, col["w0"]] = omega[0]
+    u[:, col["w1"]] = omega
+    u[:, col["dt_s"]] = dt
+    u[:, col["gravity"]] = z
+    u[:, col["r_var"]] = r_var
+    u[:, col["use"]] = use
+    u[:, col["q_scale"]] = q_scale
 
-    x0 = np.zeros(ekf_kernel.NX)
-    x0[0:4] = initial_quat(rest, yaw_rad) if q0 is None else q0
     tilt_var = np.radians(cfg.initial_tilt_sigma_deg) ** 2
     bias_sigma = (
         cfg.initial_bias_sigma_dps
@@ -354,23 +353,35 @@ def ekf_attitude(
         else max(float(np.max(rest.gyro_noise_dps)) / np.sqrt(max(rest.n, 1)), 0.01)
     )
     diag = [tilt_var, tilt_var, 1e-8, *([np.radians(bias_sigma) ** 2] * 3)]
-    for i, v in enumerate(diag):
-        x0[7 + ekf_kernel._IDX[(i, i)]] = v
-    noise = (float(sig_g), float(np.radians(cfg.bias_walk_dps_per_sqrt_s)), cfg.innovation_chi2, cfg.reset_s)
+    x0 = ekf_kernel.initial_state(initial_quat(rest, yaw_rad) if q0 is None else q0, diag)
+    noise = ekf_kernel.NOISE.pack(
+        gyro_sigma=float(sig_g),
+        bias_walk=float(np.radians(cfg.bias_walk_dps_per_sqrt_s)),
+        gate_chi2=cfg.innovation_chi2,
+        reset_s=cfg.reset_s,
+    )
     # the low-passed reference is for motion without free fall; in a flip recording (events
     # given) the flight's 0 g and the flick would leak into it, and rest/landing suffice
     if cfg.inertial_lowpass_s is not None and events is None:
         # gyro only: the frame the accelerometer is low-passed in
-        sd = ekf_kernel.run_strapdown(x0[0:4], np.hstack([u[:, 0:7], acc_c]), compiled=cfg.compiled)
-        a_low = inertial_lowpass(sd[:, 0:4], sd[:, 4:7], cfg.inertial_lowpass_s, rec.fs_hz)
+        s_in, s_out = ekf_kernel.STRAPDOWN_INPUT, ekf_kernel.STRAPDOWN_OUTPUT
+        strap = np.zeros((n, s_in.size))
+        for field in ("w0", "w1", "dt_s"):  # the gyro inputs as the filter's
+            strap[:, s_in[field]] = u[:, col[field]]
+        strap[:, s_in["acc"]] = acc_c
+        sd = ekf_kernel.run_strapdown(x0[ekf_kernel.STATE["q"]], strap, compiled=cfg.compiled)
+        a_low = inertial_lowpass(
+            sd[:, s_out["q"]], sd[:, s_out["acc_frame"]], cfg.inertial_lowpass_s, rec.fs_hz
+        )
         low_dev = np.abs(np.linalg.norm(a_low, axis=1) - 1.0)
         loose = ~use & (low_dev < cfg.gate_g) & ~rec.acc_saturated.any(axis=1)
-        u[loose, 7:10] = a_low[loose] / np.linalg.norm(a_low[loose], axis=1, keepdims=True)
-        u[loose, 10] = cfg.lowpass_sigma_g**2
-        u[loose, 11] = 1.0
+        u[loose, col["gravity"]] = a_low[loose] / np.linalg.norm(a_low[loose], axis=1, keepdims=True)
+        u[loose, col["r_var"]] = cfg.lowpass_sigma_g**2
+        u[loose, col["use"]] = 1.0
         use = use | loose
     run = ekf_kernel.run_smoothed if cfg.smoother else ekf_kernel.run
-    y = run(x0, u, noise, compiled=cfg.compiled)
-    bias = np.degrees(y[:, 4:7]) + rest.gyro_bias_dps
+    y = run(x0, u, tuple(noise), compiled=cfg.compiled)
+    out = ekf_kernel.OUTPUT
+    bias = np.degrees(y[:, out["bias"]]) + rest.gyro_bias_dps
     name = "ekf-rts" if cfg.smoother else "ekf"
-    return Attitude(t, y[:, 0:4], name, gyro_bias_dps=bias, accel_used=use.astype(bool))
+    return Attitude(t, y[:, out["q"]], name, gyro_bias_dps=bias, accel_used=use.astype(bool))

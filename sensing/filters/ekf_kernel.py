@@ -35,22 +35,62 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from kickflip.dynamics.layout import VariableLayout
+
+#: entries of the upper triangle of the 6 x 6 error covariance, row by row
 NP = 21
-#: q (4), b (3), P (21), seconds of consecutive rejected updates (1)
-NX = 4 + 3 + NP + 1
-NY = 7
-#: outputs per step with the smoother's data: q, b, phi (3, the propagation rotation vector), dt,
-#: the process noise added to the tilt and bias variances (2), the predicted covariance (NP)
-NY_SMOOTH = 7 + 3 + 3 + NP
+#: the filter's state: attitude quaternion ``q`` (w x y z), gyro bias ``bias`` (rad/s), the
+#: covariance's upper triangle ``p`` and the seconds of consecutive rejected updates
+STATE = VariableLayout.of(("q", 4), ("bias", 3), ("p", NP), ("rejected_s", ()))
+#: one step's inputs: the previous and current gyro samples ``w0``, ``w1`` (rad/s), the interval
+#: ``dt_s``, the measured gravity direction ``gravity`` (unit, body), its variance ``r_var``
+#: (rad^2), ``use`` (1: apply the accelerometer update) and ``q_scale`` (gyro process noise factor)
+INPUT = VariableLayout.of(
+    ("w0", 3), ("w1", 3), ("dt_s", ()), ("gravity", 3), ("r_var", ()), ("use", ()), ("q_scale", ())
+)
+#: the noise settings: gyro noise (rad/s per sample), bias random walk (rad/s/sqrt(s)), innovation
+#: gate (chi2) and the rejection time after which the tilt is re-levelled (s)
+NOISE = VariableLayout.scalars("gyro_sigma", "bias_walk", "gate_chi2", "reset_s")
+#: one step's output: the updated quaternion and bias
+OUTPUT = VariableLayout.of(("q", 4), ("bias", 3))
+#: the output with the smoother's data: the propagation rotation vector ``phi`` (3), ``dt_s``, the
+#: process noise added to the tilt and bias variances and the predicted covariance ``p_pred``
+SMOOTH_OUTPUT = VariableLayout.of(
+    *OUTPUT.fields, ("phi", 3), ("dt_s", ()), ("tilt_noise", ()), ("bias_noise", ()), ("p_pred", NP)
+)
+#: gyro-only propagation: inputs ``w0``, ``w1``, ``dt_s`` (as the filter's) and the accelerometer
+#: ``acc``; outputs the quaternion and the accelerometer turned into its frame
+STRAPDOWN_INPUT = VariableLayout.of(("w0", 3), ("w1", 3), ("dt_s", ()), ("acc", 3))
+STRAPDOWN_OUTPUT = VariableLayout.of(("q", 4), ("acc_frame", 3))
+NX, NU, NY, NY_SMOOTH = STATE.size, INPUT.size, OUTPUT.size, SMOOTH_OUTPUT.size
 #: steps per compiled chunk (the last chunk is padded with no-op steps)
 CHUNK = 8192
-#: inputs per step: w0 (3), w1 (3), dt, z (3), r_var, use, q_scale
-NU = 13
 
 _IDX = {}
 for _i in range(6):
     for _j in range(_i, 6):
         _IDX[(_i, _j)] = len(_IDX)
+
+
+def _scalars(v: ca.SX) -> list:
+    """The entries of an SX column as a list (the step is written in scalar expressions)."""
+    return [v[i] for i in range(v.numel())]
+
+
+def no_op_input() -> np.ndarray:
+    """The input of a step that changes nothing (padding): gravity along e_z, r_var 1, dt 0, unused."""
+    return INPUT.pack(
+        w0=np.zeros(3), w1=np.zeros(3), dt_s=0.0, gravity=[0.0, 0.0, 1.0], r_var=1.0, use=0.0, q_scale=0.0
+    )
+
+
+def initial_state(q0: np.ndarray, variances: list[float]) -> np.ndarray:
+    """The filter's state at quaternion ``q0``, zero bias and a diagonal covariance ``variances``
+    (tilt x, y, z, rad^2; bias x, y, z, rad^2/s^2)."""
+    p = np.zeros(NP)
+    for i, v in enumerate(variances):
+        p[_IDX[(i, i)]] = v
+    return STATE.pack(q=q0, bias=np.zeros(3), p=p, rejected_s=0.0)
 
 
 def _pget(p: list, i: int, j: int) -> ca.SX:
@@ -95,17 +135,18 @@ def step_function(smoother: bool = False) -> ca.Function:
     ``smoother`` (NY_SMOOTH) also what the backward pass needs of this step: the propagation
     rotation vector ``phi``, ``dt``, the process noise ``qg, qb`` and the predicted covariance.
 
-    ``noise = [gyro noise, rad/s per sample; bias random walk, rad/s/sqrt(s); innovation gate chi2;
-    reset_s]``.
+    ``noise``: `NOISE` (gyro noise, rad/s per sample; bias random walk, rad/s/sqrt(s); innovation
+    gate chi2; reset_s).  The vectors' entries are named by `STATE`, `INPUT`, `OUTPUT` and
+    `SMOOTH_OUTPUT`.
     """
-    xs = ca.SX.sym("x", NX)
-    us = ca.SX.sym("u", NU)
-    ns = ca.SX.sym("noise", 4)
-    x = [xs[i] for i in range(NX)]
-    u = [us[i] for i in range(NU)]
-    q, b, p, rejected_s = x[0:4], x[4:7], x[7 : 7 + NP], x[7 + NP]
-    w0, w1, dt, z, r_var, use, q_scale = u[0:3], u[3:6], u[6], u[7:10], u[10], u[11], u[12]
-    sig_g, sig_b, chi2, reset_s = ns[0], ns[1], ns[2], ns[3]
+    xs = STATE.symbol("x", ca.SX)
+    us = INPUT.symbol("u", ca.SX)
+    ns = NOISE.symbol("noise", ca.SX)
+    x, u, nv = STATE.unpack(xs), INPUT.unpack(us), NOISE.unpack(ns)
+    q, b, p, rejected_s = _scalars(x["q"]), _scalars(x["bias"]), _scalars(x["p"]), x["rejected_s"]
+    w0, w1, dt, z = _scalars(u["w0"]), _scalars(u["w1"]), u["dt_s"], _scalars(u["gravity"])
+    r_var, use, q_scale = u["r_var"], u["use"], u["q_scale"]
+    sig_g, sig_b, chi2, reset_s = nv["gyro_sigma"], nv["bias_walk"], nv["gate_chi2"], nv["reset_s"]
 
     # --- propagation
     a0 = [w0[i] - b[i] for i in range(3)]
@@ -166,10 +207,13 @@ def step_function(smoother: bool = False) -> ca.Function:
     b = [b[i] + dx[3 + i] for i in range(3)]
     for i in range(3):
         p[_IDX[(i, i)]] = p[_IDX[(i, i)]] + ca.if_else(reset, 1.0, 0.0)
-    xn = ca.vertcat(*q, *b, *p, rejected_s)
-    y = ca.vertcat(*q, *b)
+    xn = STATE.join(q=ca.vertcat(*q), bias=ca.vertcat(*b), p=ca.vertcat(*p), rejected_s=rejected_s)
+    out = {"q": ca.vertcat(*q), "bias": ca.vertcat(*b)}
+    y = OUTPUT.join(**out)
     if smoother:
-        y = ca.vertcat(y, *phi, dt, qg, qb, *p_pred)
+        y = SMOOTH_OUTPUT.join(
+            **out, phi=ca.vertcat(*phi), dt_s=dt, tilt_noise=qg, bias_noise=qb, p_pred=ca.vertcat(*p_pred)
+        )
     return ca.Function("ekf_step", [xs, us, ns], [xn, y], ["x", "u", "noise"], ["xn", "y"])
 
 
@@ -182,7 +226,7 @@ def chunk_function(steps: int = CHUNK, compiled: bool = True, smoother: bool = F
     acc = step.mapaccum("ekf_chunk", steps, [0], [0])
     x0 = ca.MX.sym("x0", NX)
     U = ca.MX.sym("U", NU, steps)
-    noise = ca.MX.sym("noise", 4)
+    noise = ca.MX.sym("noise", NOISE.size)
     X, Y = acc(x0, U, ca.repmat(noise, 1, steps))
     fn = ca.Function(
         "ekf_run_s" if smoother else "ekf_run",
@@ -226,21 +270,22 @@ def _cholesky_solve(p: list, v: list) -> list:
 def smoother_step() -> ca.Function:
     """One backward Rauch-Tung-Striebel step of the error-state filter.
 
-    ``step(s (7) = smoothed [q, b] at k+1, u (NY_SMOOTH) = [filtered q, b at k; phi, dt, qg, qb and
-    the predicted covariance P_pred of the step k -> k+1]) -> (s_k, y = s_k)``.
+    ``step(s (OUTPUT) = smoothed [q, b] at k+1, u (SMOOTH_OUTPUT) = [filtered q, b at k; phi, dt,
+    qg, qb and the predicted covariance P_pred of the step k -> k+1]) -> (s_k, y = s_k)``.
 
     The predicted nominal state at k+1 is ``q_k (x) exp(phi)``, ``b_k``; the smoothed error
     relative to it, ``e = (log(q_pred^-1 q_s), b_s - b_k)``, maps back through the gain
     ``G = P_k Phi^T P_pred^-1``.  As ``P_pred = Phi P_k Phi^T + Q`` (``Q`` diagonal),
     ``G e = Phi^-1 (e - Q P_pred^-1 e)`` with ``Phi^-1 = [[R, dt R], [0, I]]`` (``R`` the rotation
     of ``phi``): one Cholesky solve, no stored gain matrix."""
-    ss = ca.SX.sym("s", 7)
-    us = ca.SX.sym("u", NY_SMOOTH)
-    qs, bs = [ss[i] for i in range(4)], [ss[4 + i] for i in range(3)]
-    qf, bf = [us[i] for i in range(4)], [us[4 + i] for i in range(3)]
-    phi = [us[7 + i] for i in range(3)]
-    dt, qg, qb = us[10], us[11], us[12]
-    p_pred = [us[13 + i] for i in range(NP)]
+    ss = OUTPUT.symbol("s", ca.SX)
+    us = SMOOTH_OUTPUT.symbol("u", ca.SX)
+    sv, uv = OUTPUT.unpack(ss), SMOOTH_OUTPUT.unpack(us)
+    qs, bs = _scalars(sv["q"]), _scalars(sv["bias"])
+    qf, bf = _scalars(uv["q"]), _scalars(uv["bias"])
+    phi = _scalars(uv["phi"])
+    dt, qg, qb = uv["dt_s"], uv["tilt_noise"], uv["bias_noise"]
+    p_pred = _scalars(uv["p_pred"])
     dq = _qexp(phi)
     q_pred = _normalise(_qmul(qf, dq))
     err = _qlog_err(q_pred, qs) + [bs[i] - bf[i] for i in range(3)]
@@ -251,13 +296,13 @@ def smoother_step() -> ca.Function:
     dx = [sum(r[i][k] * w[k] for k in range(3)) for i in range(3)] + v[3:6]
     q = _normalise(_qmul(qf, _qexp(dx[0:3])))
     b = [bf[i] + dx[3 + i] for i in range(3)]
-    sn = ca.vertcat(*q, *b)
+    sn = OUTPUT.join(q=ca.vertcat(*q), bias=ca.vertcat(*b))
     return ca.Function("ekf_smooth_step", [ss, us], [sn, sn])
 
 
 @lru_cache(maxsize=4)
 def smoother_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
-    """``chunk(s (7), F (NY_SMOOTH x (steps + 1))) -> (Y (7 x steps), s_first (7))``.
+    """``chunk(s (NY), F (NY_SMOOTH x (steps + 1))) -> (Y (NY x steps), s_first (NY))``.
 
     ``F`` holds ``steps + 1`` consecutive rows of the forward pass's output in time order; the
     chunk runs the backward step from its last row to its first (step ``j`` combines the filtered
@@ -266,8 +311,9 @@ def smoother_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
     from kickflip.dynamics.integrators import _maybe_compile
 
     acc = smoother_step().mapaccum("ekf_smooth_chunk", steps, [0], [0])
-    s0 = ca.MX.sym("s0", 7)
+    s0 = ca.MX.sym("s0", NY)
     F = ca.MX.sym("F", NY_SMOOTH, steps + 1)
+    # the filtered state (the OUTPUT rows, first) of row j with the propagation data of row j + 1
     U = ca.vertcat(F[0:NY, 0:steps], F[NY:, 1 : steps + 1])
     rev = list(range(steps - 1, -1, -1))
     S, Y = acc(s0, U[:, rev])
@@ -277,29 +323,31 @@ def smoother_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
 
 @lru_cache(maxsize=1)
 def strapdown_step() -> ca.Function:
-    """``step(q (4), u (10) = [w0, w1, dt, a]) -> (q_next, y (7) = [q_next, R(q_next) a])``:
-    gyro-only propagation (as in the filter) and the accelerometer turned into that frame."""
+    """``step(q (4), u (STRAPDOWN_INPUT) = [w0, w1, dt, a]) -> (q_next, y (STRAPDOWN_OUTPUT) =
+    [q_next, R(q_next) a])``: gyro-only propagation (as in the filter) and the accelerometer turned
+    into that frame."""
     qs = ca.SX.sym("q", 4)
-    us = ca.SX.sym("u", 10)
-    q = [qs[i] for i in range(4)]
-    u = [us[i] for i in range(10)]
-    w0, w1, dt, a = u[0:3], u[3:6], u[6], u[7:10]
+    us = STRAPDOWN_INPUT.symbol("u", ca.SX)
+    q = _scalars(qs)
+    u = STRAPDOWN_INPUT.unpack(us)
+    w0, w1, dt, a = _scalars(u["w0"]), _scalars(u["w1"]), u["dt_s"], _scalars(u["acc"])
     cr = [w0[1] * w1[2] - w0[2] * w1[1], w0[2] * w1[0] - w0[0] * w1[2], w0[0] * w1[1] - w0[1] * w1[0]]
     phi = [0.5 * (w0[i] + w1[i]) * dt + cr[i] * dt * dt / 12 for i in range(3)]
     q = _normalise(_qmul(q, _qexp(phi)))
     r = _rot(q)
     af = [sum(r[i][k] * a[k] for k in range(3)) for i in range(3)]
-    return ca.Function("strapdown_step", [qs, us], [ca.vertcat(*q), ca.vertcat(*q, *af)])
+    y = STRAPDOWN_OUTPUT.join(q=ca.vertcat(*q), acc_frame=ca.vertcat(*af))
+    return ca.Function("strapdown_step", [qs, us], [ca.vertcat(*q), y])
 
 
 @lru_cache(maxsize=4)
 def strapdown_chunk(steps: int = CHUNK, compiled: bool = True) -> ca.Function:
-    """``chunk(q0 (4), U (10 x steps)) -> (Y (7 x steps), q_last (4))``."""
+    """``chunk(q0 (4), U (STRAPDOWN_INPUT x steps)) -> (Y (STRAPDOWN_OUTPUT x steps), q_last (4))``."""
     from kickflip.dynamics.integrators import _maybe_compile
 
     acc = strapdown_step().mapaccum("strapdown_chunk", steps, [0], [0])
     q0 = ca.MX.sym("q0", 4)
-    U = ca.MX.sym("U", 10, steps)
+    U = ca.MX.sym("U", STRAPDOWN_INPUT.size, steps)
     Q, Y = acc(q0, U)
     return _maybe_compile(ca.Function("strapdown_run", [q0, U], [Y, Q[:, steps - 1]]), compiled)
 
@@ -341,11 +389,10 @@ def _run_chunks(
 def run(
     x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float, float], compiled: bool = True
 ) -> np.ndarray:
-    """Run the filter from state ``x0`` over ``inputs`` (N, NU); returns ``[q, b]`` after each step (N, 7)."""
-    pad = np.zeros(NU)
-    pad[9] = 1.0  # z = e_z, r_var = 1, dt = 0, use = 0: a no-op step
-    pad[10] = 1.0
+    """Run the filter from state ``x0`` (`STATE`) over ``inputs`` (N, NU; columns `INPUT`); returns
+    the `OUTPUT` ``[q, b]`` after each step (N, NY)."""
     noise_v = np.array(noise, float)
+    pad = no_op_input()
     return _run_chunks(chunk_function(CHUNK, compiled), x0, np.asarray(inputs, float), [noise_v], NY, pad)
 
 
@@ -353,17 +400,14 @@ def run_smoothed(
     x0: np.ndarray, inputs: np.ndarray, noise: tuple[float, float, float, float], compiled: bool = True
 ) -> np.ndarray:
     """The filter forward, then the Rauch-Tung-Striebel pass backward: the smoothed ``[q, b]`` at every
-    step (N, 7), each using the whole recording (offline analysis)."""
-    pad = np.zeros(NU)
-    pad[9] = 1.0
-    pad[10] = 1.0
+    step (N, NY), each using the whole recording (offline analysis)."""
     fwd = _run_chunks(
         chunk_function(CHUNK, compiled, True),
         x0,
         np.asarray(inputs, float),
         [np.array(noise, float)],
         NY_SMOOTH,
-        pad,
+        no_op_input(),
     )
     n = len(fwd)
     out = np.empty((n, NY))
@@ -378,10 +422,18 @@ def run_smoothed(
     buf.set_res(1, memoryview(s_first))
     # the padded block of the earliest, partial chunk: identity quaternions and P_pred = I ahead of
     # the real rows (processed last, their output dropped)
-    pad = np.zeros(NY_SMOOTH)
-    pad[0] = 1.0
+    p_eye = np.zeros(NP)
     for i in range(6):
-        pad[13 + _IDX[(i, i)]] = 1.0
+        p_eye[_IDX[(i, i)]] = 1.0
+    pad = SMOOTH_OUTPUT.pack(
+        q=[1.0, 0.0, 0.0, 0.0],
+        bias=np.zeros(3),
+        phi=np.zeros(3),
+        dt_s=0.0,
+        tilt_noise=0.0,
+        bias_noise=0.0,
+        p_pred=p_eye,
+    )
     end = n - 1  # backward steps k = end - 1 ... 0 remain
     while end > 0:
         start = max(0, end - CHUNK)
@@ -403,6 +455,9 @@ def run_smoothed(
 
 
 def run_strapdown(q0: np.ndarray, inputs: np.ndarray, compiled: bool = True) -> np.ndarray:
-    """Gyro-only quaternions and the accelerometer in their frame: inputs (N, 10) = [w0, w1, dt, a],
-    returns (N, 7) = [q, R(q) a]."""
-    return _run_chunks(strapdown_chunk(CHUNK, compiled), q0, np.asarray(inputs, float), [], 7, np.zeros(10))
+    """Gyro-only quaternions and the accelerometer in their frame: inputs (N, STRAPDOWN_INPUT) =
+    [w0, w1, dt, a], returns (N, STRAPDOWN_OUTPUT) = [q, R(q) a]."""
+    pad = np.zeros(STRAPDOWN_INPUT.size)
+    return _run_chunks(
+        strapdown_chunk(CHUNK, compiled), q0, np.asarray(inputs, float), [], STRAPDOWN_OUTPUT.size, pad
+    )
