@@ -230,6 +230,7 @@ class StateLayout:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vector", VariableLayout.of(("attitude", self.form.names), *_TAIL))
+        assert self.attitude.start == 0 and self.rates.start == self.attitude.stop  # `rotational`
 
     @property
     def nx(self) -> int:
