@@ -4,7 +4,9 @@ Modules:
     board        board geometry, mass, inertia and presets
     experiment   the experiment file (TOML) as frozen dataclasses
     rotations    quaternion / Euler-angle helpers (numpy)
-    effects      the library of candidate effects (spec section 5)
+    effect       what an effect is: its parameters and its terms (the Effect base class)
+    effect_library  the library of candidate effects (spec section 5), one class each
+    effects      the registry of effects and the layout of the shared parameter vector
     layout       named slices of flat vectors (decision variables, parameters, kernel inputs)
     state        a model's state layout and its attitude form (quaternion or Euler angles)
     model        the symbolic CasADi models "rigid" and "paper"

@@ -28,14 +28,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cache, cached_property, lru_cache
+from functools import cache, cached_property
 from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from kickflip.dynamics.compiled import cache_dir, cached_compile_all, cached_compile_groups, compiling_enabled
-from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.integrators import neutral_step, trajectory_function
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
@@ -100,7 +100,7 @@ def flight_params(
     return st.params.pack(theta=theta_base, x0=x0, start_s=start_s, target_s=target_s)
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def flight_function(st: Structure) -> ca.Function:
     """``flight(z (PLAN), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
@@ -143,7 +143,7 @@ def flight_function(st: Structure) -> ca.Function:
     )
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _summary_function_cached(st: Structure) -> ca.Function:
     """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
     z = PLAN.symbol("z")
@@ -154,7 +154,7 @@ def _summary_function_cached(st: Structure) -> ca.Function:
     return ca.Function("plan_summary", [z, p], [out], ["z", "p"], ["s"])
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca.Function]:
     """(flight, summary) of `flight_function` / the summary, compiled through the disk cache or not."""
     fns = [flight_function(st), _summary_function_cached(st)]
@@ -163,7 +163,7 @@ def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca
     return fns[0], fns[1]
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def batch_summary(st: Structure, batch: int, compiled: bool) -> ca.Function:
     """``f(Z (PLAN.size x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
     summary = simulation_functions(st, compiled)[1]
@@ -346,7 +346,7 @@ class BoundedSolver(NamedTuple):
     ubg: np.ndarray
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def _nlp_parts(ns: NlpStructure, max_iter: int) -> NlpParts:
     """The interpreted solver, the functions to compile (oracle, gradient, Jacobian), ``lbg``, ``ubg``."""
     nlp, lbg, ubg = _nlp(ns)
@@ -380,7 +380,7 @@ def prepare(st: Structure, ns: NlpStructure | None = None, max_iter: int = 80) -
     cached_compile_groups(groups, prefixes=prefixes)
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def nlp_solver(ns: NlpStructure, compiled: bool, max_iter: int = 80, warm: bool = False) -> BoundedSolver:
     """IPOPT on the structure's NLP, its ``lbg`` and ``ubg``; ``warm``: with `WARM_OPTIONS`."""
     solver, fns, lbg, ubg = _nlp_parts(ns, max_iter)
@@ -433,7 +433,7 @@ def sqp_available() -> bool:
     return bool(ca.has_conic(SQP_QPSOLVER))
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def sqp_solver(ns: NlpStructure, compiled: bool, max_iter: int = 80) -> BoundedSolver:
     """CasADi's SQP (``sqpmethod``: quasi-Newton BFGS Hessian, line search on an l1 merit) on
     the structure's NLP, with the same oracle and sensitivity Jacobian as `nlp_solver` (compiled
@@ -537,7 +537,7 @@ def _theta_of(z: dict, th, start):
     return ca.vertcat(*parts)
 
 
-@lru_cache(maxsize=64)
+@registry_cache(maxsize=64)
 def _sens_step(
     model_name: str, neutral: bool, forced: bool, dirs: tuple[str, ...] = PLAN.names
 ) -> ca.Function:
@@ -595,7 +595,7 @@ def _sens_step(
         return ca.Function("plan_sens_step", args, [xan, knot], names, ["xa_next", "knot"])
 
 
-@lru_cache(maxsize=8)
+@registry_cache(maxsize=8)
 def _free_step_depends_on_plan(model_name: str, neutral: bool) -> bool:
     """Whether a step before the flick depends on the plan ``z`` at all (structurally, in SX): the
     force-free step on the grid before the flick, whose times do not involve the duration (its
@@ -628,7 +628,7 @@ def _step_coefficients(st: Structure) -> np.ndarray:
     return np.array(cols, float).T
 
 
-@lru_cache(maxsize=32)
+@registry_cache(maxsize=32)
 def sensitivity_function(st: Structure, dirs: tuple[str, ...] = PLAN.names) -> ca.Function:
     """``sens(z (PLAN), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
 
