@@ -53,6 +53,7 @@ class VariableLayout:
     element_names: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     _slots: dict[str, int | slice] = field(init=False, repr=False, compare=False)
     _elements: dict[str, int] = field(init=False, repr=False, compare=False)
+    _scalar_only: bool = field(init=False, repr=False, compare=False)
     size: int = field(init=False)
 
     @classmethod
@@ -90,6 +91,7 @@ class VariableLayout:
         object.__setattr__(self, "_slots", slots)
         object.__setattr__(self, "_elements", elements)
         object.__setattr__(self, "size", k)
+        object.__setattr__(self, "_scalar_only", all(shape == () for _, shape in self.fields))
 
     # ------------------------------------------------------------------ positions
     @property
@@ -127,10 +129,13 @@ class VariableLayout:
     def pack(self, **values: Any) -> np.ndarray:
         """The flat vector (size,) of every field's value, or (size, B) when values carry a batch axis
         after their own shape (scalars broadcast); matrices are stored column-major."""
-        missing = [n for n in self.names if n not in values]
-        unknown = [n for n in values if n not in self._slots]
-        if missing or unknown:
+        if values.keys() != self._slots.keys():
+            missing = [n for n in self.names if n not in values]
+            unknown = [n for n in values if n not in self._slots]
             raise KeyError(f"pack: missing fields {missing}, unknown fields {unknown}")
+        flat = self._pack_flat(values)
+        if flat is not None:
+            return flat
         parts, batch = [], ()
         k = 0
         for name, shape in self.fields:
@@ -152,6 +157,20 @@ class VariableLayout:
             v = v.reshape(v.shape[0], *([1] * (len(batch) + 1 - v.ndim)), *v.shape[1:])
             out[sl] = np.broadcast_to(v, (sl.stop - sl.start, *batch))
         return out
+
+    def _pack_flat(self, values: Mapping[str, Any]) -> np.ndarray | None:
+        """`pack` without a batch axis (every value of its field's own shape), or None (the cheap
+        path of the solvers' per-call vectors)."""
+        if self._scalar_only:
+            out = np.array([values[n] for n in self._slots], float)
+            return out if out.shape == (self.size,) else None
+        parts = []
+        for name, shape in self.fields:
+            v = np.asarray(values[name], float)
+            if v.shape != shape:
+                return None
+            parts.append(v.ravel(order="F"))
+        return np.concatenate(parts) if parts else np.zeros(0)
 
     def unpack(self, v: Any) -> dict[str, Any]:
         """Every field of the vector ``v`` (numpy: first axis; CasADi: a column), matrices reshaped."""

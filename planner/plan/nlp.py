@@ -132,10 +132,16 @@ class PlanNLP:
         self.max_iter = max_iter
         self.n_active = n_active
         self.solver = "ipopt" if solver == "sqp" and not sqp_available() else solver
+        self._structures: dict[int, NlpStructure] = {}
 
     def _structure(self, n_active: int) -> NlpStructure:
-        pr = self.problem
-        return NlpStructure(pr.structure, pr.free, pr.objective, pr.has_cone, n_active)
+        """The NLP's structure with ``n_active`` knots (one object per count: its layouts are built once)."""
+        if n_active not in self._structures:
+            pr = self.problem
+            self._structures[n_active] = NlpStructure(
+                pr.structure, pr.free, pr.objective, pr.has_cone, n_active
+            )
+        return self._structures[n_active]
 
     def _params(self, select: np.ndarray | None = None) -> np.ndarray:
         pr = self.problem
@@ -195,12 +201,20 @@ class PlanNLP:
         return _Run(np.asarray(sol["x"]).ravel(), dict(nlp.solver.stats()), dt)
 
     def _box(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the scaled NLP variables ``(w / scale, zeta)``: the free variables' box, zeta >= 0."""
+        """Bounds of the scaled NLP variables ``(w / scale, zeta)``: the free variables' box, zeta >= 0
+        (read-only: built once per NLP)."""
+        return self._box_arrays
+
+    @cached_property
+    def _box_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         pr = self.problem
         free = pr.free_index
         lo, hi = pr.bounds()
         scale = VAR_SCALE[free]
-        return self._variables(lo[free] / scale, 0.0), self._variables(hi[free] / scale, np.inf)
+        box = self._variables(lo[free] / scale, 0.0), self._variables(hi[free] / scale, np.inf)
+        for v in box:
+            v.setflags(write=False)
+        return box
 
     def _start(self, w0: np.ndarray, objective_deg: float | None = None) -> tuple[np.ndarray, dict | None]:
         """The scaled start ``(w / scale, zeta)`` from the free values ``w0`` (clipped into the box,
