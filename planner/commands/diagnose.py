@@ -6,7 +6,11 @@ import argparse
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import experiment_for, require_file, require_one_flip
+from kickflip.planner.commands.common import (
+    experiment_for,
+    load_recording_for,
+    require_file,
+)
 from kickflip.planner.output import save_figure, write_json
 
 
@@ -39,12 +43,12 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         help="worker processes for the candidate fits (default: one per available CPU, at most one "
         "per candidate; 1 fits in this process)",
     )
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.diagnosis import diagnose
-    from kickflip.sensing.recording import load_recording
+    from kickflip.planner.plots.diagnose import percent
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -52,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     exp = experiment_for(args.meta, args.recording)
-    rec = load_recording(args.recording, exp.sensor, rest=False)
-    require_one_flip(rec, exp, "diagnose")
+    rec = load_recording_for(args.recording, exp, one_flip="diagnose")
     d = diagnose(rec, exp, args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     if d.causes:
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         causes = f"none: no candidate in the library explains the misfit ({times:.0f} times the noise)"
     progress(
         f"diagnose: causes: {causes}; rms {d.baseline_rms_dps:.3f} -> {d.extended_rms_dps:.3f} deg/s "
-        f"(gain {100 * d.gain:.1f} %), noise at rest {d.noise_dps:.3f} deg/s; "
+        f"(gain {percent(d.gain)} %), noise at rest {d.noise_dps:.3f} deg/s; "
         f"{d.n_fits} fits in {d.elapsed_s:.1f} s"
     )
     for c in d.not_identifiable:

@@ -18,12 +18,13 @@ import numpy as np
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.commands.common import require_file
-from kickflip.planner.output import save_figure
+from kickflip.planner.output import check_output_path, save_figure
 
 #: keys that identify each kind of result (spec section 6), checked in this order
 KIND_KEYS: dict[str, tuple[str, ...]] = {
     "diagnose": ("causes", "candidates", "baseline_rms_dps", "extended_rms_dps", "gain"),
     "fit": ("effects", "params", "stderr", "rms_dps", "baseline_rms_dps"),
+    "sweep": ("factor", "models", "series", "target_roll_deg", "x_label"),
     "plan": (
         "force_N",
         "point_m",
@@ -39,10 +40,10 @@ KIND_KEYS: dict[str, tuple[str, ...]] = {
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p = sub.add_parser(
         name,
-        help="draw the figure of a saved fit, diagnose or plan JSON",
+        help="draw the figure of a saved fit, diagnose, plan or sweep JSON",
         description=(
-            "Render the figure of a saved 'kickflip fit', 'diagnose' or 'plan' result (the kind is told "
-            "from the JSON keys), re-simulated from the saved numbers."
+            "Render the figure of a saved 'kickflip fit', 'diagnose', 'plan' or 'sweep' result (the kind "
+            "is told from the JSON keys), re-simulated from the saved numbers (a sweep: redrawn from them)."
         ),
     )
     p.add_argument("result", metavar="RESULT.json", help="a FIT.json, DIAG.json or PLAN.json")
@@ -96,8 +97,12 @@ def output_path(result: str | Path, out: str | None) -> Path:
     if out is None:
         return Path(result).with_suffix(".png")
     o = Path(out)
-    if o.is_dir() or out.endswith(("/", "\\")):
-        if not o.is_dir():
+    try:
+        is_dir = o.is_dir()
+    except OSError:  # e.g. a name too long: check_output_path says so
+        is_dir = False
+    if is_dir or out.endswith(("/", "\\")):
+        if not is_dir:
             raise InputError(f"{out}: output folder does not exist")
         return o / f"{stem}.png"
     if o.suffix.lower() not in (".png", ".pdf", ".svg"):
@@ -176,17 +181,35 @@ def plan_trajectories(problem, data: dict, source: str, t_end_s: float | None = 
 
 
 def render_plan(data: dict, source: str, meta: str | None = None):
+    from kickflip.planner.commands.plan import success_share
+    from kickflip.planner.plan.solve import trajectory_of
     from kickflip.planner.plots.plan import plan_figure
 
     problem = plan_problem_of(data, source, meta)
     title = f"{Path(source).name}: model {problem.model}, objective {problem.objective}"
-    return plan_figure(plan_trajectories(problem, data, source), problem, title=title)
+    if data.get("at_bound"):
+        title += "\n" + "; ".join(str(b) for b in data["at_bound"])
+    trajs = plan_trajectories(problem, data, source)
+    robust = data.get("robust")
+    if isinstance(robust, dict) and isinstance(robust.get("robust_plan"), dict):
+        r = robust["robust_plan"]
+        nominal = robust.get("nominal_plan_same_draws") or robust.get("nominal_plan") or {}
+        named = {}
+        try:
+            for key, traj in trajs.items():
+                named[f"plan, lands {success_share(nominal)}" if key == "plan" and nominal else key] = traj
+                if key == "plan":
+                    rname = f"robust plan, lands {success_share(r)}"
+                    named[rname] = trajectory_of(problem, plan_vector(r, source))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{source}: malformed 'robust' entry ({type(exc).__name__}: {exc})") from None
+        trajs = named
+    return plan_figure(trajs, problem, title=title)
 
 
 def _recording_of(data: dict, source: str, meta: str | None):
     """The recording a fit or diagnosis was made on (its ``source``) and its experiment."""
-    from kickflip.planner.commands.common import experiment_for
-    from kickflip.sensing.recording import load_recording
+    from kickflip.planner.commands.common import experiment_for, load_recording_for
 
     rec_path = data.get("source")
     if not isinstance(rec_path, str) or not rec_path:
@@ -194,7 +217,7 @@ def _recording_of(data: dict, source: str, meta: str | None):
     if not Path(rec_path).is_file():
         raise InputError(f"{source}: its recording {rec_path} is not there any more")
     exp = experiment_for(meta, rec_path)
-    return load_recording(rec_path, exp.sensor), exp
+    return load_recording_for(rec_path, exp), exp
 
 
 def _params(data: dict, key: str, source: str) -> dict[str, float]:
@@ -311,7 +334,30 @@ def render_diagnose(data: dict, source: str, meta: str | None = None):
     return diagnosis_figure(SimpleNamespace(**values, gain=_num(data["gain"])))
 
 
-RENDERERS = {"plan": render_plan, "fit": render_fit, "diagnose": render_diagnose}
+def render_sweep(data: dict, source: str, meta: str | None = None):
+    """The sweep figure from the saved series (nothing is recomputed)."""
+    from kickflip.planner.plots.plan import sweep_figure
+
+    models, series = data["models"], data["series"]
+    ok = isinstance(models, list) and all(isinstance(m, str) for m in models) and isinstance(series, list)
+    for s in series if ok else ():
+        rolls = s.get("roll_deg") if isinstance(s, dict) else None
+        ok = (
+            ok
+            and isinstance(s.get("x"), list)
+            and isinstance(rolls, dict)
+            and all(m in rolls for m in models)
+        )
+    if not ok:
+        raise InputError(f"{source}: 'models' and 'series' must hold model names and sweeps with x, roll_deg")
+    title = data["title"] if isinstance(data.get("title"), str) else f"{Path(source).name}: sweep"
+    try:
+        return sweep_figure(data, title)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise InputError(f"{source}: malformed sweep ({' '.join(str(exc).split())})") from None
+
+
+RENDERERS = {"plan": render_plan, "fit": render_fit, "diagnose": render_diagnose, "sweep": render_sweep}
 
 
 def render(kind: str, data: dict, source: str, meta: str | None = None):
@@ -326,6 +372,7 @@ def run(args: argparse.Namespace) -> int:
     if args.meta is not None:
         require_file(args.meta, "experiment")
     target = output_path(args.result, args.out)
+    check_output_path(target, [p for p in (args.result, args.meta) if p], "figure")
     progress(f"report: {args.result} is a {kind} result; drawing {target}")
     fig = render(kind, data, args.result, args.meta)
     inputs = [p for p in (args.result, args.meta) if p]
