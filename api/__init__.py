@@ -16,6 +16,7 @@ The Python API (the ``kickflip`` command is a thin layer over it)::
 ``fit``        calibrate effects -> `Calibration` (``load_calibration`` reads a saved one)
 ``diagnose``   name the causes of the misfit -> ``Diagnosis``
 ``plan``       the perfect flip -> `Plan`
+``find_tricks`` every trick of a riding session -> ``TrickReport``
 
 Wrong arguments raise `InputError` (one clear message); numerical failures `SolverError`.
 The steps of the pipeline are in ``kickflip.pipeline``, their results in ``kickflip.results``.
@@ -26,6 +27,7 @@ from kickflip.dynamics.experiment import Experiment
 from kickflip.pipeline import (
     diagnose,
     estimate,
+    find_tricks,
     fit,
     lab_names,
     lab_recording,
@@ -51,7 +53,6 @@ def __getattr__(name: str) -> str:
     raise AttributeError(f"module 'kickflip' has no attribute {name!r}")
 
 
-# the pipeline's steps, in the order a session runs them (a trick finder joins them here)
 __all__ = [
     "Calibration",
     "Experiment",
@@ -64,6 +65,7 @@ __all__ = [
     "__version__",
     "diagnose",
     "estimate",
+    "find_tricks",
     "fit",
     "lab_names",
     "lab_recording",

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from kickflip.planner.diagnosis import Diagnosis
     from kickflip.planner.plan.problem import PlanProblem
     from kickflip.sensing.filters import Attitude
+    from kickflip.sensing.sessions.report import TrickReport
 
 PathLike = str | Path
 Progress = Callable[[str], None]
@@ -88,6 +89,7 @@ def load_recording(path: PathLike, meta: PathLike | Experiment | None = None) ->
         A missing or malformed file (the message names file, row and column), or no
         experiment file beside the recording when ``meta`` is not given.
     """
+    from kickflip.sensing.plausibility import check_against_experiment
     from kickflip.sensing.recording import load_recording as read_samples
 
     p = _path(path, "path")
@@ -102,7 +104,35 @@ def load_recording(path: PathLike, meta: PathLike | Experiment | None = None) ->
         exp = _load_experiment(beside)
     else:
         exp = _load_experiment(_path(meta, "meta"))
-    return RecordedFlip(read_samples(p, exp.sensor), exp, p.stem)
+    # no rest window is required here: a riding session has none; the lab steps that need one
+    # (`RecordedFlip.rest`) say so when asked
+    samples = read_samples(p, exp.sensor, rest=False)
+    check_against_experiment(samples, exp)
+    return RecordedFlip(samples, exp, p.stem)
+
+
+def find_tricks(recording: RecordedFlip | PathLike) -> TrickReport:
+    """Every trick of a recording of any length (a riding session), in time order.
+
+    Parameters
+    ----------
+    recording : RecordedFlip, str or Path
+        From `load_recording` (a path is loaded with the experiment file beside it). The
+        experiment's ``[sensor] axes``, full scales and ``position_m`` (estimated from the
+        flights when absent) and ``[rider] stance`` are used.
+
+    Returns
+    -------
+    TrickReport
+        ``tricks``: per trick ``kind``, ``pop_s``, ``takeoff_s``, ``landing_s``, ``airtime_s``,
+        ``roll_deg``, ``yaw_deg``, peak rates, saturated samples, ``landed``, warnings; and what
+        was found about the recording (sample rate, held repeats, gaps and dropouts, mounting,
+        where the gyro bias came from). ``to_json()`` is the JSON of ``kickflip tricks``.
+    """
+    from kickflip.sensing.sessions.detector import find_tricks as detect
+
+    flip = _recording(recording)
+    return detect(flip.samples, flip.experiment)
 
 
 def lab_names() -> list[str]:
@@ -290,6 +320,7 @@ def fit(
     from kickflip.planner.fit.problem import MAX_STARTS
 
     flip = _recording(recording)
+    _require_one_flip(flip, "fit")
     get_model(model)
     names = parse_effects(effects, model)
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
@@ -341,6 +372,7 @@ def diagnose(
     from kickflip.planner.diagnosis import diagnose as search
 
     flip = _recording(recording)
+    _require_one_flip(flip, "diagnose")
     get_model(baseline)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"workers must be a whole number of at least 1, got {workers!r}")
@@ -575,6 +607,19 @@ def _experiment(value: Experiment | PathLike | None) -> Experiment:
     if isinstance(value, str | Path):
         return _load_experiment(value)
     raise InputError(f"experiment must be an Experiment or a TOML path, got {type(value).__name__}")
+
+
+def _require_one_flip(flip: RecordedFlip, step: str) -> None:
+    """Refuse a recording that is not one lab flip (a riding session, or motion without a
+    flight): the lab model starts from rest with one flick."""
+    from kickflip.sensing.sessions.filter_inputs import not_one_flip
+
+    why = not_one_flip(flip.samples, flip.experiment)
+    if why is not None:
+        raise InputError(
+            f"{flip.source}: not one lab flip ({why}); {step} models one flick from rest: "
+            "kickflip.find_tricks lists the tricks of a session"
+        )
 
 
 def _recording(value: RecordedFlip | PathLike) -> RecordedFlip:

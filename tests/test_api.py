@@ -322,3 +322,18 @@ def test_example_diagnose_folder_names_the_cause_and_reports_a_bad_file(tmp_path
     lines = {line.split("|")[1].strip(): line for line in r.stdout.splitlines() if line.startswith("| ")}
     assert "toe_friction" in lines["flip-scuff.csv"]
     assert "missing column" in lines["broken.csv"]
+
+
+def test_find_tricks_reads_a_session_with_no_rest_and_finds_its_tricks():
+    """A riding session (no rest at the start) loads through the API, and `find_tricks` gives
+    the tricks the independent simulator's truth lists, in time order, with their kinds."""
+    street = Path(__file__).parent / "data" / "street"
+    truth = json.loads((street / "truth.json").read_text())["session-3"]["tricks"]
+    rec = kickflip.load_recording(street / "session-3.csv")
+    report = kickflip.find_tricks(rec)
+    assert [t.kind for t in report.tricks] == [t["kind"] for t in truth]
+    period = 1.0 / json.loads((street / "truth.json").read_text())["session-3"]["sample_rate_hz"]
+    for found, true in zip(report.tricks, truth, strict=True):
+        assert abs(found.landing_s - true["landing_s"]) <= 2.5 * period
+    with pytest.raises(kickflip.InputError):
+        kickflip.fit(rec, effects=["rebound"])  # a lab fit needs a rest window and one flick

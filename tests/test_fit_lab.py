@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -76,7 +77,7 @@ def test_the_fallback_to_the_base_solution_is_reported(session, monkeypatch):
 
     def worse(self, free, values, fixed):  # every extended start ends above the base cost
         run = real_run(self, free, values, fixed)
-        return run._replace(cost=base.cost * 1.5)
+        return dataclasses.replace(run, cost=base.cost * 1.5)
 
     monkeypatch.setattr(problem.FitSession, "_run", worse)
     r = session.fit(("force_lag",), strict=False)
