@@ -7,6 +7,8 @@ Modules:
     effect       what an effect is: its parameters and its terms (the Effect base class)
     effect_library  the library of candidate effects (spec section 5), one class each
     effects      the registry of effects and the layout of the shared parameter vector
+    layout       named slices of flat vectors (decision variables, parameters, kernel inputs)
+    state        a model's state layout and its attitude form (quaternion or Euler angles)
     model        the symbolic CasADi models "rigid" and "paper"
     integrators  fixed-step RK4 on a split grid, mapaccum / map batching
     simulate     simulate an experiment to a trajectory

@@ -102,8 +102,7 @@ def test_the_term_enters_eulers_equations(damping, model):
     nx, roll_rate = m.nx, m.state_names.index("p")
     rng = np.random.default_rng(3)
     x = rng.normal(size=nx)
-    if model == "rigid":
-        x[:4] /= np.linalg.norm(x[:4])
+    x[m.layout.attitude] = m.layout.form.from_euler(*rng.uniform(-1.0, 1.0, 3))
     wx = 12.0
     x[roll_rate] = wx
     theta0 = LAYOUT.vector()

@@ -42,7 +42,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip.planner.fit import fit_recording
+    from kickflip import RecordedFlip, fit
     from kickflip.planner.fit.problem import MAX_STARTS
 
     require_file(args.recording, "recording")
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
             check_output_path(out, inputs)
     exp = experiment_for(args.meta, args.recording)
     rec = load_recording_for(args.recording, exp, one_flip="fit")
-    r = fit_recording(rec, exp, effects, model=args.model, starts=args.starts, progress=progress)
+    r = fit(RecordedFlip(rec, exp), effects, model=args.model, starts=args.starts, progress=progress).fit
     progress(
         f"fit: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s "
         f"({100 * r.rms_relative_to_peak:.2f} % of the peak roll rate {r.peak_roll_dps:.0f} deg/s), "

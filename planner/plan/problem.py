@@ -1,6 +1,6 @@
 """The planning problem: decision variables, the flight grid and the flight function.
 
-A plan is the vector ``z`` of `VARIABLES`:
+A plan is the vector ``z`` laid out by `planner.plan.variables.PLAN` (names in `VARIABLES`):
 
 ``force_N``      flick force magnitude, N (0 .. ``force_max_N``)
 ``point_x_m``    application point, body x, m (within ``x_range_m``)
@@ -23,7 +23,7 @@ step turns the board by less than 180 deg (a 1 ms step at 3000 deg/s turns
 3 deg).  Their sum is exactly the unwrapped roll that `simulate` reports
 (numpy's unwrap of the same sequence), differentiable, with no extra state and
 no second model.  The paper model integrates Euler-angle rates, so its roll
-state is already unwrapped.
+state is already unwrapped (`dynamics.state.AttitudeForm` holds both).
 """
 
 from __future__ import annotations
@@ -36,12 +36,14 @@ from functools import cached_property, lru_cache
 import casadi as ca
 import numpy as np
 
-from kickflip.dynamics.effects import EFFECTS, LAYOUT
+from kickflip.dynamics.effects import LAYOUT
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.experiment import Experiment, Initial, default_experiment
 from kickflip.dynamics.integrators import effects_neutral
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
+from kickflip.dynamics.state import AttitudeForm
+from kickflip.planner.calibration import PLAN_OWNED
 from kickflip.planner.plan.functions import (
     Structure,
     flight_function,
@@ -49,9 +51,9 @@ from kickflip.planner.plan.functions import (
     simulation_functions,
     use_compiled,
 )
+from kickflip.planner.plan.variables import PLAN, plan_values
 
-VARIABLES: tuple[str, ...] = ("force_N", "point_x_m", "point_y_m", "tilt_x", "tilt_y", "duration_s")
-IDX = {n: i for i, n in enumerate(VARIABLES)}
+VARIABLES: tuple[str, ...] = PLAN.names
 #: ``--vary`` groups -> decision variables
 VARY_GROUPS: dict[str, tuple[str, ...]] = {
     "force": ("force_N",),
@@ -108,69 +110,6 @@ def tilt_from_direction(direction: Sequence[float]) -> tuple[float, float]:
     return float(d[0] / -d[2]), float(d[1] / -d[2])
 
 
-#: base parameters the planner sets itself; a calibration does not override them
-PLAN_OWNED = ("point_x_m", "point_y_m", "dir_x", "dir_y", "dir_z", "flick_end_s")
-
-
-def load_calibration(path: str, model: str = "rigid", flick_start_s: float | None = None) -> dict[str, float]:
-    """Model parameters from a ``kickflip fit`` JSON: ``params`` keyed by LAYOUT names.
-
-    Nuisance keys of the fit that are not model parameters (force scale, ...)
-    and the flick parameters the planner chooses itself (`PLAN_OWNED`) are
-    ignored; an effect that does not apply to ``model``, a value outside its
-    LAYOUT bounds or a malformed file is an InputError.
-
-    Fitted times are on the recording's clock: with ``flick_start_s`` (the plan's
-    flick start, s) the table release ``table_contact.release_s`` keeps its delay
-    after the flick start, taken from the file's ``flick_start_s`` (written by
-    ``kickflip fit``); without either it stays as fitted.
-    """
-    import json
-    from pathlib import Path
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{path}: no such calibration file")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a JSON file ({exc})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
-        raise InputError(f"{path}: expected a 'kickflip fit' JSON with a 'params' object")
-    effects = data.get("effects", [])
-    if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
-        raise InputError(f"{path}: 'effects' must be a list of effect names")
-    for e in effects:
-        if e not in EFFECTS:
-            raise InputError(f"{path}: unknown effect {e!r} in 'effects'")
-    out: dict[str, float] = {}
-    for name, value in data["params"].items():
-        if name not in LAYOUT.index or name in PLAN_OWNED:
-            continue  # nuisance parameter of the fit, or a flick parameter the plan decides
-        owner = name.split(".")[0]
-        if "." in name and owner in EFFECTS and model not in EFFECTS[owner].models:
-            raise InputError(
-                f"{path}: parameter {name!r} belongs to effect {owner!r}, not in model {model!r}"
-            )
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise InputError(f"{path}: params[{name!r}] must be a finite number, got {value!r}")
-        k = LAYOUT.index[name]
-        if not LAYOUT.lower[k] <= value <= LAYOUT.upper[k]:
-            raise InputError(
-                f"{path}: params[{name!r}] = {value} is outside [{LAYOUT.lower[k]}, {LAYOUT.upper[k]}]"
-            )
-        out[name] = float(value)
-    if effects and not out:
-        raise InputError(f"{path}: 'params' holds none of the fitted effects' parameters")
-    fitted_start = data.get("flick_start_s")
-    release = out.get("table_contact.release_s")
-    if flick_start_s is not None and fitted_start is not None and release is not None and release >= 0:
-        if isinstance(fitted_start, bool) or not isinstance(fitted_start, int | float):
-            raise InputError(f"{path}: 'flick_start_s' must be a number, got {fitted_start!r}")
-        out["table_contact.release_s"] = max(0.0, release - float(fitted_start) + flick_start_s)
-    return out
-
-
 @lru_cache(maxsize=64)
 def _initial_state(model: str, roll_deg: float, pitch_deg: float, yaw_deg: float) -> np.ndarray:
     """`dynamics.simulate.initial_state` for an attitude (it builds a CasADi function, ~1 ms: once)."""
@@ -218,6 +157,16 @@ class PlanProblem:
         for name in self.values:
             if name in PLAN_OWNED:
                 raise InputError(f"parameter {name!r} is set by the planner, not by the calibration")
+            if name not in LAYOUT.index:
+                nuisance = name.split(".")[0] in ("force", "pulse")
+                raise InputError(
+                    f"unknown model parameter {name!r} in the plan's values"
+                    + (
+                        " (a nuisance of the fit's recording; a Calibration's plan_values() leaves them out)"
+                        if nuisance
+                        else ""
+                    )
+                )
         tilt_from_direction(self.experiment.flick.direction)
 
     # ------------------------------------------------------------------ targets, bounds
@@ -238,7 +187,13 @@ class PlanProblem:
 
     @property
     def free_index(self) -> np.ndarray:
-        return np.array([IDX[n] for n in self.free], int)
+        """Positions of the free variables in the plan vector."""
+        return np.array([PLAN.index(n) for n in self.free], int)
+
+    @property
+    def attitude(self) -> AttitudeForm:
+        """The model's attitude form (`dynamics.state.AttitudeForm`): what its pitch measure is."""
+        return get_model(self.model).layout.form
 
     @property
     def has_cone(self) -> bool:
@@ -258,15 +213,36 @@ class PlanProblem:
         pb = self.experiment.plan
         tc = self.tan_cone
         dlo, dhi = self.duration_bounds()
-        lo = np.array([0.0, pb.x_range_m[0], pb.y_range_m[0], -tc, -tc, dlo])
-        hi = np.array([pb.force_max_N, pb.x_range_m[1], pb.y_range_m[1], tc, tc, dhi])
+        lo = PLAN.pack(
+            force_N=0.0,
+            point_x_m=pb.x_range_m[0],
+            point_y_m=pb.y_range_m[0],
+            tilt_x=-tc,
+            tilt_y=-tc,
+            duration_s=dlo,
+        )
+        hi = PLAN.pack(
+            force_N=pb.force_max_N,
+            point_x_m=pb.x_range_m[1],
+            point_y_m=pb.y_range_m[1],
+            tilt_x=tc,
+            tilt_y=tc,
+            duration_s=dhi,
+        )
         return lo, hi
 
     def nominal(self) -> np.ndarray:
         """The experiment's own flick as a decision vector (the fixed values)."""
         f = self.experiment.flick
         tx, ty = tilt_from_direction(f.direction)
-        return np.array([f.force_N, f.point_m[0], f.point_m[1], tx, ty, f.duration_s])
+        return PLAN.pack(
+            force_N=f.force_N,
+            point_x_m=f.point_m[0],
+            point_y_m=f.point_m[1],
+            tilt_x=tx,
+            tilt_y=ty,
+            duration_s=f.duration_s,
+        )
 
     def full(self, w: np.ndarray) -> np.ndarray:
         """Free values ``w`` (n_free,) or (n_free, B) inserted into the nominal vector."""
@@ -277,16 +253,16 @@ class PlanProblem:
 
     def experiment_for(self, z: np.ndarray) -> Experiment:
         """The experiment with the plan ``z`` as its flick."""
-        z = np.asarray(z, float)
+        v = plan_values(z)
         f = self.experiment.flick
         return replace(
             self.experiment,
             flick=replace(
                 f,
-                force_N=float(z[0]),
-                point_m=(float(z[1]), float(z[2]), f.point_m[2]),
-                direction=tuple(float(v) for v in direction_from_tilt(z[3], z[4])),
-                duration_s=float(z[5]),
+                force_N=v["force_N"],
+                point_m=(v["point_x_m"], v["point_y_m"], f.point_m[2]),
+                direction=tuple(float(d) for d in direction_from_tilt(v["tilt_x"], v["tilt_y"])),
+                duration_s=v["duration_s"],
             ),
         )
 
@@ -349,28 +325,31 @@ class PlanProblem:
     @cached_property
     def flight_p(self) -> np.ndarray:
         """The parameter vector of the structure's flight function for this problem."""
-        return flight_params(self.theta_base, self.x0, self.experiment.flick.start_s, self.target_s)
+        return flight_params(
+            self.structure, self.theta_base, self.x0, self.experiment.flick.start_s, self.target_s
+        )
 
     @cached_property
     def flight(self) -> ca.Function:
-        """``flight(z (6)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
+        """``flight(z (PLAN)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
 
         ``pitch_sin`` is sin(pitch) for the rigid model (the epigraph measure:
         monotone in pitch, smooth) and the pitch itself for the paper model.
         MX (`planner.plan.functions.flight_function` with this problem's
         parameters), callable symbolically.
         """
-        z = ca.MX.sym("z", len(VARIABLES))
+        z = PLAN.symbol("z")
         out = flight_function(self.structure)(z, ca.DM(self.flight_p))
         return ca.Function("flight", [z], out, ["z"], ["roll", "pitch_sin", "pitch"])
 
     def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray]:
-        """Numeric flight of plan ``z`` (6,): roll and pitch (deg) at every knot, and summary numbers."""
+        """Numeric flight of plan ``z`` (PLAN.size,): roll and pitch (deg) at every knot, and summary
+        numbers."""
         flight = simulation_functions(self.structure, use_compiled())[0]
         roll, _, pitch = flight(np.asarray(z, float), self.flight_p)
         roll = np.degrees(np.asarray(roll).ravel())
         pitch = np.degrees(np.asarray(pitch).ravel())
-        t, _ = self.grid_numeric(float(z[5]))
+        t, _ = self.grid_numeric(float(z[PLAN.index("duration_s")]))
         k0 = self.flight_start_knot
         return {
             "time_s": t,
