@@ -84,10 +84,11 @@ def free_fall_force(
     if len(time_s) < 2:
         return out
     for wd in one_sided_accelerations(time_s, omega_rps):
-        fc = centre_of_mass_force(acc_g, lever_matrices(omega_rps, wd), r_m)
+        lever_g = (lever_matrices(omega_rps, wd) @ np.asarray(r_m, float)) / GRAVITY_MPS2
+        fc = acc_g - lever_g
         if saturated is not None:
             fc = clipped_residual(fc, acc_g, saturated)
-        size = np.linalg.norm(lever_matrices(omega_rps, wd) @ np.asarray(r_m, float), axis=1) / GRAVITY_MPS2
+        size = np.linalg.norm(lever_g, axis=1)
         out = np.minimum(out, np.linalg.norm(fc, axis=1) / (1.0 + LEVER_ERROR * size))
     return out
 
