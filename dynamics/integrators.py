@@ -24,9 +24,9 @@ from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.model import ONE_SIDED_EPS, Model, get_model
 
 #: default largest integration step, s.  Chosen for an integration error well below the MPU6050's
-#: 0.05 deg/s gyro noise up to the +-2000 deg/s range with any effect on: at 1 ms the largest
-#: rate error is ~3e-3 deg/s (table_contact's 1.5 ms switch the worst case; 1e-4 deg/s without
-#: effects); at 2 ms that case reaches ~0.06 deg/s (benchmarks/simulation.py, step study).
+#: 0.05 deg/s gyro noise up to the +-2000 deg/s range with any effect on (table_contact's 1.5 ms
+#: switch the worst case): the rate and angle errors by step are measured by `benchmarks.simulation`
+#: and recorded in benchmarks/RESULTS.md, section "The library's integration step".
 DEFAULT_MAX_STEP_S = 1.0e-3
 
 ForceFn = Callable[[np.ndarray], np.ndarray]
@@ -233,8 +233,9 @@ def integrate(
 
 
 #: flips integrated side by side in one compiled step function: independent instruction streams
-#: keep the core busy while one flip's RK4 stages wait on each other (same numbers; measured in
-#: one process, 10,000 flips: 1, 2, 4, 8 side by side gave 70k, 73k, 89k, 98k flips/s)
+#: keep the core busy while one flip's RK4 stages wait on each other (same numbers).  The width was
+#: chosen from the batch throughput at widths 1, 2, 4 and 8; that comparison is not in
+#: benchmarks/RESULTS.md (`benchmarks.simulation` times the chosen width only)
 BATCH_WIDTH = 8
 
 
@@ -244,9 +245,10 @@ def _wide_step(model_name: str, width: int, neutral_effects: bool, force_free: b
     ``(x (nx x W), F0, Fm, F1 (1 x W), t0, h, theta (ntheta x W)) -> xn (nx x W)``.
 
     ``force_free=True`` specialises the step to a zero flick force (its inputs are ignored):
-    the rotation of the force into the body frame, its torque and its acceleration fold away,
-    about 45 % of the operations of the neutral step.  Valid for any theta on a step where the
-    force pattern is exactly zero at the start, middle and end (every effect still acts)."""
+    the rotation of the force into the body frame, its torque and its acceleration fold away
+    (the share of operations saved: benchmarks/RESULTS.md, "Throughput at matched accuracy").
+    Valid for any theta on a step where the force pattern is exactly zero at the start, middle
+    and end (every effect still acts)."""
     step = neutral_step(model_name) if neutral_effects else get_model(model_name).step
     nx = step.size1_in(0)
     x = ca.SX.sym("x", nx, width)
@@ -428,7 +430,7 @@ def _call_buffered(fn: ca.Function, args: Sequence[np.ndarray]) -> np.ndarray | 
     data = [np.ascontiguousarray(np.asarray(a, float).T).ravel() for a in args]
     out = np.empty((fn.size2_out(0), fn.size1_out(0)))
     # touch the fresh pages here, in one thread: first writes from the worker threads fault them
-    # in concurrently, contending in the kernel (batch times varied up to 3x)
+    # in concurrently, contending in the kernel (batch times then varied widely from call to call)
     out.fill(0.0)
     with lock:  # one buffer per Function: calls from several Python threads take turns
         try:

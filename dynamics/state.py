@@ -109,7 +109,7 @@ class Quaternion(AttitudeForm):
     measure_limit_deg = 89.0
 
     def from_euler(self, roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[float]:
-        # the formula of `dynamics.model.euler_to_quat_sx`, in numpy (a CasADi Function per call costs ~1 ms)
+        # the formula of `dynamics.model.euler_to_quat_sx`, in numpy (a CasADi Function per call is slow)
         return [float(v) for v in euler_to_quat(roll_rad, pitch_rad, yaw_rad)]
 
     def euler_deg(self, attitude: np.ndarray, quat: np.ndarray) -> np.ndarray:

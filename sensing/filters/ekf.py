@@ -71,7 +71,8 @@ class EkfConfig:
     frame, m; ``gyro_range_dps``: full scale; ``inertia_kgm2``: principal inertia
     of the board (repairs saturated samples in free flight; None: spline only);
     ``smoother``: after the forward pass, a backward Rauch-Tung-Striebel pass so that
-    every sample uses the whole recording (offline; 1.5-2 times the cost; the default
+    every sample uses the whole recording (offline; its cost against the forward pass alone is
+    measured in benchmarks/RESULTS.md, "Attitude estimation", throughput; the default
     estimator ``ekf-rts`` sets it: it matters when an error accumulated without
     accelerometer help, e.g. a saturated gyro or a scale error through a flight, is
     revealed by the tilt after the landing).

@@ -22,7 +22,7 @@ component), ``use`` (1 to apply the accelerometer update, 0 to skip it) and
   is inflated so that gravity re-levels the estimate (recovery from a gross
   error, e.g. after a flight the gyro could not follow).
 
-The step is written as scalar expressions (about 600 operations).  A chunk of
+The step is written as scalar expressions (no matrix products).  A chunk of
 `CHUNK` steps is one Function (``mapaccum``), compiled to C when a compiler
 works (the generated code is a loop around one small step), and evaluated
 through CasADi's buffer interface on numpy memory without copies.
