@@ -1,4 +1,4 @@
-"""Diagnosis (issue 5, ``kickflip diagnose``): what the base model gets wrong on a recording,
+"""Diagnosis (``kickflip diagnose``): what the base model gets wrong on a recording,
 which effects of the library cause it, and how much adding them gains.
 
 `diagnose` runs the forward selection of `planner.diagnosis.search`, scored by

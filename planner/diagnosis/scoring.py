@@ -47,22 +47,27 @@ class SelectionRule:
     #: a candidate must improve the score by more than this (Kass-Raftery "very strong": 10)
     decisive_score: float = 10.0
     #: stop when the current model's reduced chi-square is at or below this (noise floor).  Null
-    #: recordings give 0.9-1.15 (timing noise is in the weights); after the right cause(s) the
-    #: seeded cases give 1.17-1.25, up to 2.3 where the truth's shape differs most from the
-    #: candidate's (a ringing rebound); an effect of 3x the noise adds about 9 to it
+    #: recordings sit near 1 (timing noise is in the weights); after the right cause(s) the seeded
+    #: cases sit a little above, highest where the truth's shape differs most from the candidate's
+    #: (a ringing rebound); an effect of 3x the noise adds about 9 (3^2) to it.  The reduced
+    #: chi-squares of the null and seeded cases of `benchmarks.diagnosis` are not recorded in
+    #: benchmarks/RESULTS.md (its "Diagnosis" section has the causes found with this value)
     floor_chi2: float = 2.0
     #: ... and must explain at least this share of the current model's excess misfit (cost minus
     #: its noise expectation N - k).  A true effect of 3-10x the noise explains nearly all of the
-    #: excess it leaves (97-99 % in the seeded cases of `benchmarks.diagnosis`); a candidate that
-    #: soaks up part of another cause's shape mismatch explains a small share (< 15 % there)
+    #: excess it leaves; a candidate that soaks up part of another cause's shape mismatch explains a
+    #: small share (both shares: the seeded cases of `benchmarks.diagnosis`, not recorded in
+    #: benchmarks/RESULTS.md)
     min_excess_fraction: float = 0.3
     #: far above the noise floor (current reduced chi-square above this) the residual is model error,
-    #: smooth in time: N (1 - rho)/(1 + rho) leaves a handful of independent residuals (about 6 on a
-    #: lab flip against the paper model), and even a cause that removes most of the misfit cannot
-    #: reach ``decisive_score`` (the paper model's missing gyroscopic term after table_contact: the
-    #: cost falls 65 %, score 5).  There, a candidate with a positive score that explains at least
-    #: ``far_min_excess_fraction`` of the excess misfit is accepted.  The seeded cases are at
-    #: reduced chi-square 1-2.3 once their causes are in, so this never decides them at the floor
+    #: smooth in time: N (1 - rho)/(1 + rho) leaves a handful of independent residuals (on a lab
+    #: flip against the paper model), and even a cause that removes most of the misfit cannot reach
+    #: ``decisive_score`` (the paper model's missing gyroscopic term after table_contact: most of the
+    #: cost goes, yet the score stays below it; the selection rounds' costs and scores are in the
+    #: ``kickflip diagnose`` report of that flip, not in benchmarks/RESULTS.md).  There, a candidate
+    #: with a positive score that explains at least ``far_min_excess_fraction`` of the excess misfit
+    #: is accepted.  The seeded cases are far below this once their causes are in (see
+    #: ``floor_chi2``), so this never decides them at the floor
     far_chi2: float = 20.0
     far_min_excess_fraction: float = 0.5
     #: two candidates whose scores differ by less than this explain the data equally well

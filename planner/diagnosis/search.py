@@ -234,10 +234,12 @@ def _max_corr(result, a: str, b: str) -> float:
     return float(np.max(np.abs(c))) if c.size else 1.0
 
 
-#: IPOPT iteration cap of the candidate fits.  Converged candidate fits take 7-20 Gauss-Newton
-#: iterations; a candidate still iterating after 60 is far from its optimum, and its cost there
-#: (consistent: its parameters integrated in one piece) only under-states its gain, which errs on
-#: the side of naming no cause.  The calibration default (200) made one stuck candidate cost 30 s.
+#: IPOPT iteration cap of the candidate fits.  Converged candidate fits take far fewer Gauss-Newton
+#: iterations (their counts: the ``iterations`` of each fit, not recorded in benchmarks/RESULTS.md);
+#: a candidate still iterating after 60 is far from its optimum, and its cost there (consistent: its
+#: parameters integrated in one piece) only under-states its gain, which errs on the side of naming
+#: no cause.  The calibration default (200) let one stuck candidate dominate a diagnosis's time
+#: (the time per recording: benchmarks/RESULTS.md, "Diagnosis").
 #: (Set through ``FitSession(ipopt=...)``, for this session only.)
 CANDIDATE_MAX_ITER = 60
 

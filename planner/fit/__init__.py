@@ -1,4 +1,4 @@
-"""Calibration: fit the effect library to a recording (issue 4, ``kickflip fit``).
+"""Calibration: fit the effect library to a recording (``kickflip fit``).
 
 `fit_recording` fits one set of effects; `FitSession` builds the NLP of one
 recording once and fits many effect sets cheaply (warm starts, same NLP).

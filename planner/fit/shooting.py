@@ -4,7 +4,7 @@ The NLP of `planner.fit.problem` has one continuity constraint per sample
 interval, ``gap_k = x_{k+1} - shoot(x_k, u_k(z), theta(z))``, ``shoot`` being
 ``nsub`` RK4 steps of the shared model.  CasADi's automatic Jacobian of the
 mapped ``shoot`` (a forward sweep per colour of the sparsity pattern, in the
-MX virtual machine) was 90 % of the time of every fit.  Here the Jacobian of
+MX virtual machine) took most of the time of every fit.  Here the Jacobian of
 one interval is written out instead:
 
 * ``A_k = d x_end / d x_k`` (rotational states only: the rotation never depends
@@ -23,7 +23,9 @@ that sample rate; ``map`` over the intervals stays a loop in C.
 
 The derivatives are the same as CasADi's (to rounding: checked in
 ``tests/test_diagnose_jacobian.py``), so the fits are unchanged (same costs and
-iteration counts), the constraint Jacobian about 11x and a fit about 4x faster.
+iteration counts), and faster.  The time of one fit is measured by `benchmarks.calibration`
+(benchmarks/RESULTS.md, "Calibration", "Time"); the speed-up of the Jacobian and of a fit against
+CasADi's own Jacobian is not recorded there.
 """
 
 from __future__ import annotations
@@ -52,8 +54,9 @@ def z_size() -> int:
     return LAYOUT.size - len(BASE_PARAMS) + MAX_NUISANCES
 
 
-#: the generated C is large (an unrolled interval and its derivatives, ~2 MB); -O2 takes 4x as long
-#: to compile as -O1 and runs no faster (measured: 4.9 ms per 100 intervals either way)
+#: the generated C is large (an unrolled interval and its derivatives); -O2 compiled it much more
+#: slowly than -O1 and ran no faster (compile and run times by flag are not in benchmarks/RESULTS.md;
+#: its "Work of a fit against the substeps" table has the compile cost by substeps at -O1)
 COMPILE_OPTIONS = CompileOptions(flags=("-O1", "-march=native", "-fPIC", "-shared"))
 
 
