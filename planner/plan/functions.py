@@ -13,15 +13,16 @@ compiled library on disk (`dynamics.compiled`) in a new process.
 Compiled (default, when a C compiler works; ``KICKFLIP_COMPILE=0`` turns it
 off): the flight and the batch summary, and the NLP's objective/constraints,
 objective gradient and constraint Jacobian handed to the SQP and IPOPT (IPOPT: L-BFGS Hessian;
-the exact one's C is ~1.5 MB and takes ~20 s to compile, and with it IPOPT took
-fewer iterations but longer, 1.5-3x, each Hessian costing 1.8 ms: measured).  The constraint
+the exact one's C is large and slow to compile, and with it IPOPT took fewer iterations but
+longer: measured by hand, not recorded in benchmarks/RESULTS.md).  The constraint
 Jacobian comes from `sensitivity_function`: the flight with its forward
 sensitivities to the free plan values carried step by step (the RK4 step's
 variational equations in SX, force-free on the steps without flick force), one
-sweep that shares the nominal work among the directions: 0.1 ms per Jacobian
-against 0.46 ms for CasADi's directional derivatives of the flight (one sweep
-per direction).  The trajectory is a ``mapaccum`` of the one model's step, so
-the C is a loop the size of one step and its derivative.
+sweep that shares the nominal work among the directions, cheaper per Jacobian
+than CasADi's directional derivatives of the flight (one sweep per direction;
+the two times are not recorded in benchmarks/RESULTS.md).  The trajectory is a
+``mapaccum`` of the one model's step, so the C is a loop the size of one step and
+its derivative.
 """
 
 from __future__ import annotations
@@ -56,7 +57,8 @@ IPOPT_OPTIONS = {
     "ipopt.fast_step_computation": "yes",
     "ipopt.limited_memory_max_history": 3,
     # L-BFGS initial Hessian 0.03 I on the scaled variables instead of the secant scalar: longer
-    # first steps; 20 % fewer iterations from the screened starts, same optima (measured)
+    # first steps; fewer iterations from the screened starts, same optima (measured by hand; the
+    # IPOPT plan's iterations: benchmarks/RESULTS.md, "Planning")
     "ipopt.limited_memory_initialization": "constant",
     "ipopt.limited_memory_init_val": 0.03,
 }
@@ -423,18 +425,21 @@ def _compiled_nlp_solver(
     return BoundedSolver(ca.nlpsol("plan", "ipopt", out[0], copts), lbg, ubg)
 
 
-#: the QP solver of the active-set SQP (CasADi ``sqpmethod``): DAQP, part of CasADi (0.02 ms per QP
-#: here, qpOASES 0.1 ms, measured; qpOASES also prints a licence banner on stdout when it loads, where
-#: ``kickflip plan`` writes its JSON).  Without it the planner uses IPOPT
+#: the QP solver of the active-set SQP (CasADi ``sqpmethod``): DAQP, part of CasADi (faster per QP
+#: here than qpOASES: measured by hand, not recorded in benchmarks/RESULTS.md; qpOASES also prints a
+#: licence banner on stdout when it loads, where ``kickflip plan`` writes its JSON).  Without it the
+#: planner uses IPOPT
 SQP_QPSOLVER = "daqp"
 #: SQP stopping tolerance, primal (roll in rad, epigraph in sin pitch: 1e-7 ~ 6e-6 deg) and dual (the
-#: Lagrangian's gradient in the scaled variables); the optima agree with 1e-9's to 1e-7 deg, with
-#: fewer SQP failures (IPOPT fallbacks) on the double kickflip (measured over 16 seeds)
+#: Lagrangian's gradient in the scaled variables); the optima agree with a 1e-9 tolerance's, with
+#: fewer SQP failures (IPOPT fallbacks) on the double kickflip (compared by hand over 16 seeds; not
+#: recorded in benchmarks/RESULTS.md)
 SQP_TOL = 1e-7
 #: the SQP works on the scaled decision variables divided by this: its BFGS Hessian starts as the
 #: identity, and in these variables that is about the curvature the iterations find (longer first
-#: steps).  Median SQP iterations over 16 seeds, paper experiment / double kickflip at 0.45 s:
-#: 13 / 20.5 at 1, 10.5 / 18.5 at 2, 8 / 13 at 4, 9 / 14-15.5 at 6-8 (measured; same optima)
+#: steps).  Of 1, 2, 4 and 6-8, 4 gave the fewest median SQP iterations over 16 seeds on the paper
+#: experiment and on the double kickflip at 0.45 s, with the same optima (compared by hand; the
+#: default plan's iterations: benchmarks/RESULTS.md, "Planning")
 SQP_STRETCH = 4.0
 
 
@@ -456,9 +461,10 @@ def sqp_solver(ns: NlpStructure, compiled: bool, max_iter: int = 80) -> BoundedS
     sqp_stretch(ns)`` (start, bounds and solution divided and multiplied by the caller).
 
     Why an active-set SQP by default (`planner.plan.nlp`): the planning NLP is tiny (six variables),
-    so the solver's own work per iteration dominates.  IPOPT spends 0.26 ms per iteration on a
-    problem of this size whatever the functions cost (malloc, MUMPS: measured on a trivial NLP of
-    the same dimensions), the SQP 0.02 ms; and at the optimum most constraints are active (roll,
+    so the solver's own work per iteration dominates: IPOPT's on a problem of this size, whatever
+    the functions cost (malloc, MUMPS: measured on a trivial NLP of the same dimensions), is many
+    times the SQP's (the plan times and iterations of both: benchmarks/RESULTS.md, "Planning");
+    and at the optimum most constraints are active (roll,
     point bounds, cone, a pitch knot), which an active-set method identifies without a barrier
     path."""
     fns = _nlp_parts(ns, max_iter)[1]

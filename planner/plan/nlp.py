@@ -18,13 +18,13 @@ Solvers (``--solver``):
 ``sqp`` (default)  CasADi's active-set SQP (``sqpmethod`` with the DAQP QP solver,
                    BFGS Hessian) on the full epigraph, every knot.  The NLP has
                    six variables, so the solver's own work per iteration is what
-                   counts: IPOPT's is 0.26 ms on a problem of this size, the SQP's
-                   0.02 ms; and at the optimum five constraints hold with equality (the
+                   counts, and IPOPT's is many times the SQP's on a problem of this
+                   size; and at the optimum five constraints hold with equality (the
                    roll, the point on two bounds, the direction on the cone, one pitch
                    knot), which an active-set method identifies without following a
                    barrier path to them.  On the paper's experiment: the
-                   same optimum as IPOPT (to 1e-8 deg) in 8 iterations and 1.7 ms against
-                   17-21 iterations and 11 ms (benchmarks/RESULTS.md).  When the SQP does
+                   same optimum as IPOPT in fewer iterations and less time (both
+                   measured in benchmarks/RESULTS.md, "Planning").  When the SQP does
                    not converge, IPOPT runs (`PlanNLP.solve`).
 ``ipopt``          IPOPT (L-BFGS Hessian) on the active knots (below).
 
@@ -35,8 +35,9 @@ grows with their number.  The IPOPT path therefore imposes the epigraph on
 passed as a parameter, so one compiled NLP serves every selection), checks
 the whole flight after each solve, and re-selects and restarts while a knot
 outside the selection is above the epigraph variable; the full epigraph is the
-fallback.  Same optimum (to 1e-6 deg on the paper's experiment) in about a third of
-the IPOPT time (measured from 12 screened starts: 16 vs 45 ms per local solve).  A
+fallback.  The same optimum on the paper's experiment in less IPOPT time than the
+full epigraph (compared by hand from screened starts; not recorded in
+benchmarks/RESULTS.md).  A
 re-selection restarts warm (`planner.plan.functions.WARM_OPTIONS`: small barrier
 parameter), a few iterations instead of a fresh barrier path.
 

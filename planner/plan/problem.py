@@ -63,18 +63,21 @@ VARY_GROUPS: dict[str, tuple[str, ...]] = {
 }
 DEFAULT_VARY = ("force", "point", "direction")
 OBJECTIVES = ("peak-pitch", "pitch-at-target")
-#: planning integration step, s: RK4 at 2.5 ms is within 1e-4 deg of roll and pitch of DOP853 at
-#: rtol 1e-10 on the paper's flick (measured), and twice as fast as the 1 ms of ``simulate``
+#: planning integration step, s: coarser than the 1 ms of ``simulate`` (fewer steps per solve); its
+#: roll and pitch error against DOP853 at rtol 1e-10 on the paper's flick was measured by hand, far
+#: below the planner's precision, and is not recorded in benchmarks/RESULTS.md (whose "The library's
+#: integration step" table has `simulate`'s errors by step)
 PLAN_MAX_STEP_S = 2.5e-3
 #: the multi-start of ``kickflip plan`` and `planner.plan.solve.solve_plan`: plans screened in one
 #: batched call (by local solver), and local solves from the best of them (by objective).  Peak
-#: pitch: 32 + 1 with the SQP and 64 + 1 with IPOPT found the optimum of 1024 starts + 6 runs for 16
-#: seeds each of 7 problems (paper experiment; -720 deg at 0.45 s; targets 0.25 s and 0.45 s; paper
-#: model; rebound + table_contact; free duration), and 32 + 1 (SQP) for 96 seeds each of the free
-#: duration and the double kickflip; IPOPT with 32 + 1 missed it for 2 of the 112 (with the
-#: previous screen merit).  Pitch at the target is multimodal (the pitch oscillates): one IPOPT run
-#: ended in the 18.5 deg local minimum for 4 of 40 seeds, two runs found the zero for all 40, and
-#: two runs after 32 (SQP) or 64 (IPOPT) starts for 16 of 16 (measured)
+#: pitch: 32 + 1 with the SQP and 64 + 1 with IPOPT found the optimum of a far larger multi-start
+#: (1024 starts + 6 runs) on seeded runs of 7 problems (paper experiment; -720 deg at 0.45 s;
+#: targets 0.25 s and 0.45 s; paper model; rebound + table_contact; free duration) and of the double
+#: kickflip, where IPOPT with 32 + 1 (and the previous screen merit) sometimes missed it.  Pitch
+#: at the target is multimodal (the pitch oscillates): one IPOPT run sometimes ends in a local
+#: minimum, two runs (after 32 SQP or 64 IPOPT starts) found the zero on every seed tried.  These
+#: seed studies were run by hand and are not in benchmarks/RESULTS.md (its "Planning" section has
+#: the defaults' multi-start reliability on the paper experiment)
 DEFAULT_STARTS = 32
 STARTS_BY_SOLVER = {"sqp": DEFAULT_STARTS, "ipopt": 64}
 DEFAULT_LOCAL = {"peak-pitch": 1, "pitch-at-target": 2}
@@ -112,7 +115,7 @@ def tilt_from_direction(direction: Sequence[float]) -> tuple[float, float]:
 
 @lru_cache(maxsize=64)
 def _initial_state(model: str, roll_deg: float, pitch_deg: float, yaw_deg: float) -> np.ndarray:
-    """`dynamics.simulate.initial_state` for an attitude (it builds a CasADi function, ~1 ms: once)."""
+    """`dynamics.simulate.initial_state` for an attitude (it builds a CasADi function: once)."""
     exp = replace(default_experiment(), initial=Initial(roll_deg, pitch_deg, yaw_deg))
     return np.asarray(initial_state(exp, model), float)
 

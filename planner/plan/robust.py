@@ -177,7 +177,7 @@ def optimise_robust(
     progress: Callable[[str], None] | None = None,
 ) -> np.ndarray:
     """The plan (PLAN.size,) maximising the smoothed success probability, searched from ``z0``."""
-    from scipy.optimize import minimize  # here, not with the module: 0.3 s of every ``kickflip plan``
+    from scipy.optimize import minimize  # here, not with the module: its import slows every ``kickflip plan``
 
     free = problem.free_index
     scale = VAR_SCALE[free]

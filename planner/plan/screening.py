@@ -5,8 +5,9 @@
 step) over a batch of plans in ONE call on two threads: per plan the unwrapped
 roll at the target, the peak |pitch| over the flight and the pitch at the
 target.  Compiled (default; the library is cached on disk, see
-`dynamics.compiled`) it runs ~20,000 flips/s on two loaded cores; in CasADi's
-virtual machine (``compiled=False`` or ``KICKFLIP_COMPILE=0``) ~2,000 flips/s.
+`dynamics.compiled`) or in CasADi's virtual machine (``compiled=False`` or
+``KICKFLIP_COMPILE=0``: the same numbers, slower).  Its throughput is not recorded in
+benchmarks/RESULTS.md; its "Planning" section has the screen's share of a plan's time.
 """
 
 from __future__ import annotations
@@ -52,10 +53,11 @@ def unit_points(d: int, n: int, seed: int) -> np.ndarray:
     ``u_k = frac(s + k alpha)``, ``alpha_j = phi^-(j+1)`` with ``phi`` the positive root of
     ``x^(d+1) = x + 1`` (the golden ratio for d = 1), shifted by ``s`` drawn from ``seed``
     (Cranley-Patterson rotation: each seed another equally even design).  It replaced scipy's
-    scrambled Sobol sampler, whose import (``scipy.stats``, with ``scipy.optimize``'s share) took
-    0.6 s of every ``kickflip plan``; the default multi-start found the reference optimum with
-    either for all 96 seeds of each of 7 problems at 16 and 32 starts, and of pitch at the target
-    (measured)."""
+    scrambled Sobol sampler, whose import (``scipy.stats``, with ``scipy.optimize``'s share) was a
+    large part of every ``kickflip plan``'s start-up (the fresh-process times: benchmarks/RESULTS.md,
+    "Planning"); the default multi-start found the reference optimum with either on the seeds of
+    7 problems at 16 and 32 starts, and of pitch at the target (compared by hand, not recorded
+    there)."""
     if d == 0:
         return np.zeros((n, 0))
     phi = 2.0
@@ -131,8 +133,9 @@ def screen(
     flick's torque drives roll and pitch alike, so scaling its force to bring the roll to
     the target scales the pitch about as much, and the roll error, which the local solve
     removes, counts little.  Against ``objective +
-    |roll error|`` it left the local solve in a poor basin for 0 of 480 seeded plans
-    instead of 4 (free duration and double kickflip at 32-64 starts, measured)."""
+    |roll error|`` it left the local solve in a poor basin less often (free duration and
+    double kickflip at 32-64 starts, compared by hand over seeded plans; not recorded in
+    benchmarks/RESULTS.md)."""
     zs = np.hstack([problem.nominal()[:, None], sample_plans(problem, n, seed)])
     if progress:
         progress(f"plan: screening {zs.shape[1]} starts in one batched evaluation")

@@ -3,7 +3,7 @@
 The report of a plan comes from `dynamics.simulate.simulate` (the same code and
 1 ms step as ``kickflip simulate``) sampled at `REPORT_FS_HZ`, so a user
 re-simulating the planned flick gets the reported numbers (the plan itself is
-optimised on a 2.5 ms grid, within 1e-4 deg of it).
+optimised on the coarser `planner.plan.problem.PLAN_MAX_STEP_S` grid, see there).
 """
 
 from __future__ import annotations
