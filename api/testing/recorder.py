@@ -248,7 +248,7 @@ def error_matrix(scale: Sequence[float], cross: Sequence[float]) -> np.ndarray:
 
 
 def datasheet_config(rng: np.random.Generator, **changes: object) -> RecorderConfig:
-    """A config with sensor errors drawn from the MPU6050 spreads of the issue: bias up to
+    """A config with sensor errors drawn from the MPU6050 datasheet spreads: bias up to
     +-20 deg/s, scale +-3 %, cross-axis +-2 % (uniform); ``changes`` override fields."""
     from dataclasses import replace
 
