@@ -398,7 +398,8 @@ def integrate_batch(
 
 
 #: one FunctionBuffer per batch Function, made on first use: creating one checks out fresh
-#: CasADi memory (tens of ms for a threaded batch, as long as integrating 5,000 flips)
+#: CasADi memory (slow for a threaded batch, as slow as integrating thousands of flips: measured by
+#: hand, not recorded in benchmarks/RESULTS.md)
 _BUFFERS: dict[int, tuple[ca.Function, object, Callable[[], None], threading.Lock]] = {}
 
 
