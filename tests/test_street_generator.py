@@ -116,6 +116,8 @@ def test_every_kind_is_reachable_with_its_turns(kind, board):
         assert abs(truth["yaw_deg"]) < 45.0
     if kind != "tre_flip":
         assert abs(truth["roll_deg"] - 360.0 * flips) < 75.0
+    else:
+        assert -560.0 < truth["roll_deg"] < -320.0
     assert 0.25 < truth["airtime_s"] < 0.65
     assert truth["pop_s"] < truth["takeoff_s"] < truth["feet_off_s"] < truth["landing_s"]
 

@@ -486,6 +486,12 @@ def _check_branch(flight: Flight, heading_pop_rad: float) -> None:
     roll = float(np.trapezoid(omega[:, 0], t))
     if p.kind != "tre_flip" and abs(roll - p.roll_target_rad) > math.radians(60.0):
         raise TrickRejected(f"{p.kind}: body-x rate integral {math.degrees(roll):.0f} deg")
+    # a tre flip's precession moves its integral off 360, but the flip is still about the long
+    # axis: a deck that turned over by tumbling end over end is another trick
+    if p.kind == "tre_flip" and not (
+        roll * p.roll_target_rad > 0 and math.radians(320.0) < abs(roll) < math.radians(560.0)
+    ):
+        raise TrickRejected(f"{p.kind}: body-x rate integral {math.degrees(roll):.0f} deg")
     peak = np.max(np.abs(omega), axis=0)
     if np.any(peak > np.radians([4500.0, 2500.0, 3000.0])):
         raise TrickRejected(f"{p.kind}: implausible rates {np.degrees(peak).round()} deg/s")
