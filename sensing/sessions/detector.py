@@ -43,8 +43,11 @@ MIN_FREE_FALL_S = 0.05
 #: free-fall runs closer than this, with nothing above `IMPACT_G` between, are one flight, s
 MERGE_S = 0.03
 IMPACT_G = 1.5
-#: with the gyro clipped: free flight if the specific force changes by less than this per sample, g
-SMOOTH_G = 0.1
+#: ... or closer than this with the specific force smooth throughout, s
+BRIDGE_S = 0.3
+#: with the gyro clipped: free flight if the specific force strays from a line through its
+#: neighbours by less than this share of 1 + |f| (`flight.smooth_force`)
+SMOOTH_G = 0.02
 #: the free fall starts at most this long after the takeoff (the feet leave the board), s
 SCOOP_MAX_S = 0.3
 #: around each candidate flight this much is not riding (bias and tilt), s
@@ -61,10 +64,17 @@ def session_experiment() -> Experiment:
     return Experiment(board=STREET_BOARD, source="<street defaults>")
 
 
-def _merged_runs(mask: np.ndarray, time_s: np.ndarray, big: np.ndarray) -> list[tuple[int, int]]:
+def _merged_runs(
+    mask: np.ndarray, time_s: np.ndarray, big: np.ndarray, smooth: np.ndarray
+) -> list[tuple[int, int]]:
+    """Free-fall runs, joined across short breaks without an impact, and across longer breaks
+    (up to `BRIDGE_S`) where the specific force stays smooth (a fast tumble, sparsely sampled,
+    spoils the lever-arm terms but not the smoothness; an impact spoils both)."""
     out: list[tuple[int, int]] = []
     for a, b in runs(mask):
-        if out and time_s[a] - time_s[out[-1][1] - 1] <= MERGE_S and not big[out[-1][1] : a].any():
+        gap = time_s[a] - time_s[out[-1][1] - 1] if out else np.inf
+        between = slice(out[-1][1], a) if out else slice(0, 0)
+        if (gap <= MERGE_S and not big[between].any()) or (gap <= BRIDGE_S and smooth[between].all()):
             out[-1] = (out[-1][0], b)
         else:
             out.append((a, b))
@@ -147,13 +157,20 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     score = flight.free_fall_score(t, acc, lever)
     cand = [
         (a, b)
-        for a, b in runs((score < flight_candidate_limit()) & ~asat.any(axis=1))
+        for a, b in runs(
+            np.where(gsat.any(axis=1), flight.smooth_force(t, acc) < SMOOTH_G, score < CANDIDATE_G)
+            & ~asat.any(axis=1)
+        )
         if t[b - 1] - t[a] >= MIN_FREE_FALL_S
     ]
     riding = np.ones(n, bool)
     for a, b in cand:
         riding[_span(t, t[a] - TRICK_MARGIN_S, t[b - 1] + TRICK_MARGIN_S)] = False
     riding &= ~still
+    if riding.sum() < 10:  # a short recording: all but the candidate flights themselves
+        riding = ~still
+        for a, b in cand:
+            riding[a:b] = False
     bias = gyro_bias(t, gyro, still, riding)
     if bias.source == "riding":
         warnings.append(
@@ -199,15 +216,16 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     # a clipped gyro spoils the lever-arm terms: there, torque-free flight shows as a specific
     # force that changes slowly (no ground contact, no impact)
     clipped = gsat.any(axis=1)
+    smooth = flight.smooth_force(t, acc)
     free = np.where(
         clipped,
-        flight.smooth_force(acc) < SMOOTH_G,
+        smooth < SMOOTH_G,
         flight.free_fall_force(t, w, acc, r) < FREE_FALL_G,
     )
     free &= ~asat.any(axis=1)
     flights = [
         (a, b)
-        for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped)
+        for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped, smooth < SMOOTH_G)
         if t[b - 1] - t[a] >= MIN_FREE_FALL_S
     ]
     normal = fc @ tilt[2]  # deck-normal component, board frame
@@ -229,7 +247,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         if tricks and pop_s < tricks[-1].landing_s:
             continue
         trick = _measure(
-            t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff, a, b, quality, keep, recording
+            t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff, a, b, quality, keep, recording, r
         )
         tricks.append(trick)
     return replace(
@@ -241,10 +259,6 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         sensor_position_from=r_from,
         warnings=tuple(warnings),
     )
-
-
-def flight_candidate_limit() -> float:
-    return CANDIDATE_G
 
 
 def _close_roll(
@@ -283,7 +297,7 @@ def _close_roll(
 
 
 def _measure(
-    t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording
+    t, w, gsat, acc, tilt, exp, full_scale, inertia, pop_s, takeoff_s, a, b, quality, keep, recording, r
 ) -> Trick:
     """Roll, heading, kind and the rest of one trick (pop at ``pop_s``, free fall ``[a, b)``)."""
     landing_s = events.midpoint(t, b - 1)
