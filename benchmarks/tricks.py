@@ -34,7 +34,9 @@ import numpy as np
 from kickflip.testing.street import CSV_HEADER, KINDS, generate_session
 
 TITLE = "Street sessions: kickflip tricks on generated sessions (recall, false tricks, kinds, errors, speed)"
-FIRST_SEED = 10_000
+#: seeds 10000-10049, 200-340 and below 1000 were looked at while the detector was developed: the
+#: study uses a range no one tuned on
+FIRST_SEED = 50_000
 N_FULL = 50
 N_QUICK = 8
 CLI = [
@@ -163,12 +165,19 @@ def run_cli(csv: Path, toml: Path, out_json: Path) -> tuple[list[dict], float, i
 
 
 def study(seeds: list[int], folder: Path, progress: bool = True) -> tuple[Score, dict]:
-    """Generate, write and run ``kickflip tricks`` on each seed; the scores and per-seed details."""
+    """Generate, write and run ``kickflip tricks`` on each seed; the scores and per-seed details.
+    A seed whose session the generator cannot make (a trick it could not land) is listed in
+    ``details["skipped"]`` and not scored."""
     score = Score()
-    details: dict = {"exit_codes": Counter(), "walls": [], "gen_s": [], "sessions": {}}
+    details: dict = {"exit_codes": Counter(), "walls": [], "gen_s": [], "sessions": {}, "skipped": []}
     for k, seed in enumerate(seeds):
         t0 = time.perf_counter()
-        session = generate_session(seed, **_study_options(seed))
+        try:
+            session = generate_session(seed, **_study_options(seed))
+        except RuntimeError as exc:  # the generator's own failure, not the tool's
+            details["skipped"].append(seed)
+            print(f"[tricks] {k + 1}/{len(seeds)} seed {seed}: generator failed ({exc})", file=sys.stderr)
+            continue
         details["gen_s"].append(time.perf_counter() - t0)
         csv, toml = session.write(folder, f"s{seed}")
         found, wall, code = run_cli(csv, toml, folder / f"s{seed}.json")
@@ -236,9 +245,11 @@ def report(score: Score, details: dict, n_sessions: int, speed_row: tuple[float,
     roll = _stats(score.roll_deg)
     yaw = _stats(score.yaw_deg)
     land = _stats(score.landing_ms)
+    skipped = details.get("skipped", [])
     lines = [
-        f"{n_sessions} generated sessions (seeds {FIRST_SEED}-{FIRST_SEED + n_sessions - 1}, "
-        f"{score.trick_free_sessions} trick-free, {score.riding_s / 60:.1f} min of riding, "
+        f"{n_sessions - len(skipped)} generated sessions (seeds {FIRST_SEED}-{FIRST_SEED + n_sessions - 1}"
+        + (f" but {', '.join(map(str, skipped))}, which the generator could not make" if skipped else "")
+        + f", {score.trick_free_sessions} trick-free, {score.riding_s / 60:.1f} min of riding, "
         f"{score.n_true} true tricks), each through `kickflip tricks REC.csv --meta EXP.toml --json J`; "
         f"exit codes {dict(details['exit_codes'])}.",
         "",
@@ -270,12 +281,13 @@ def report(score: Score, details: dict, n_sessions: int, speed_row: tuple[float,
 
 def run(quick: bool) -> str:
     n = N_QUICK if quick else N_FULL
-    seeds = list(range(FIRST_SEED, FIRST_SEED + n))
+    # a few more seeds than sessions: the generator cannot make every seed's session
+    seeds = list(range(FIRST_SEED, FIRST_SEED + n + n // 10))
     with tempfile.TemporaryDirectory(prefix="kickflip-tricks-") as tmp:
         folder = Path(tmp)
         score, details = study(seeds, folder)
         speed_row = speed(folder, repeats=1 if quick else 3)
-    return report(score, details, n, speed_row)
+    return report(score, details, len(seeds), speed_row)
 
 
 if __name__ == "__main__":

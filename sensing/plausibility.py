@@ -56,6 +56,8 @@ RADS_FLOOR_DPS = 2.0
 IMPACT_G = 3.0
 #: ... and no axis integrates to more than this, deg
 RADS_TURN_DEG = 20.0
+#: ... in a recording no longer than this, s (one flip; a longer one may be a trick-free ride)
+RADS_MAX_SPAN_S = 15.0
 DEG_PER_RAD = 180.0 / np.pi
 
 
@@ -195,15 +197,28 @@ def check_gyro_units(
             "or give the raw log's header t_ms,ax,ay,az,gx,gy,gz"
         )
     t = np.asarray(time_s, float)
+    why = rads_suspicion(t, acc_g, g)
+    # a flip's recording is short; over a riding session a trick-free stretch with a curb drop looks
+    # the same in deg/s, so there the session detector warns (`rads_suspicion`) instead
+    if why is not None and t[-1] - t[0] <= RADS_MAX_SPAN_S:
+        raise InputError(f"{source}: {why}")
+
+
+def rads_suspicion(time_s: np.ndarray, acc_g: np.ndarray, gyro_dps: np.ndarray) -> str | None:
+    """Why the gyro may hold rad/s under a deg/s header (it never turns fast while the
+    accelerometer shows impacts), or None."""
+    t = np.asarray(time_s, float)
+    g = np.asarray(gyro_dps, float)
     rates = g - np.median(g, axis=0)
     top = float(np.max(np.linalg.norm(rates, axis=1)))
     impact = float(np.max(np.linalg.norm(np.asarray(acc_g, float), axis=1)))
     turn = np.abs(np.cumsum(0.5 * (rates[1:] + rates[:-1]) * np.diff(t)[:, None], axis=0)).max(axis=0)
     if RADS_FLOOR_DPS < top < RADS_PEAK_DPS and impact > IMPACT_G and float(turn.max()) < RADS_TURN_DEG:
-        raise InputError(
-            f"{source}: the gyro peaks at {top:.3g} deg/s and turns at most {turn.max():.3g} deg while the "
+        return (
+            f"the gyro peaks at {top:.3g} deg/s and turns at most {turn.max():.3g} deg while the "
             f"accelerometer shows a {impact:.3g} g impact: rad/s? multiply by {DEG_PER_RAD:.4f}"
         )
+    return None
 
 
 def check_samples(

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import main
 from kickflip.sensing import plausibility
 from kickflip.sensing.data import lab_paths
@@ -197,3 +198,35 @@ def test_free_fall_with_no_still_stretch_is_not_a_unit_error():
     acc = np.full((len(t), 3), 0.01)
     gyro = np.tile([-700.0, 5.0, 3.0], (len(t), 1))
     plausibility.check_samples("flight", "time_s", t, acc, gyro, 2000.0)
+
+
+def _slow_ride_with_a_curb(duration_s: float, seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A gentle ride in deg/s (carving under 40 deg/s, one 6 g curb impact): or a flip in rad/s."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration_s, 0.005)
+    gyro = rng.normal(0.0, 0.3, (t.size, 3))
+    gyro[:, 2] += 12.0 * np.sin(2 * np.pi * t / 4.0)  # carving: +-12 deg/s of yaw, turns of ~8 deg
+    acc = np.tile([0.0, 0.0, 1.0], (t.size, 1)) + rng.normal(0.0, 0.05, (t.size, 3))
+    acc[t.size // 2, 2] = 6.0
+    return t, acc, gyro
+
+
+def test_a_short_recording_that_never_turns_fast_is_refused_as_rad_per_s():
+    t, acc, gyro = _slow_ride_with_a_curb(3.0)
+    with pytest.raises(InputError, match="rad/s"):
+        plausibility.check_gyro_units("rec.csv", t, acc, gyro, 2000.0)
+
+
+def test_a_long_trick_free_ride_is_not_refused_but_the_doubt_is_stated():
+    """Over a whole session a trick-free ride with a curb drop looks like a flip in rad/s: it
+    is not an error (no trick is a valid answer), and the trick report says what it cannot tell."""
+    t, acc, gyro = _slow_ride_with_a_curb(40.0)
+    plausibility.check_gyro_units("ride.csv", t, acc, gyro, 2000.0)  # no error
+    assert "rad/s" in plausibility.rads_suspicion(t, acc, gyro)
+    from kickflip.sensing.recording import Recording
+    from kickflip.sensing.sessions.detector import find_tricks
+
+    rec = Recording(time_s=t, acc_g=acc, gyro_dps=gyro, force_N=None, source="ride.csv")
+    report = find_tricks(rec)
+    assert report.tricks == ()
+    assert any("rad/s" in w for w in report.warnings)

@@ -27,6 +27,7 @@ from kickflip.dynamics.model import GRAVITY_MPS2
 from kickflip.dynamics.rotations import euler_to_quat, gravity_tilt, quat_to_euler_unwrapped_deg
 from kickflip.sensing.filters.ekf import repair_saturation
 from kickflip.sensing.filters.gyro import integrate_gyro
+from kickflip.sensing.plausibility import rads_suspicion
 from kickflip.sensing.recording import Recording, acc_full_scale_g, gyro_full_scale_dps
 from kickflip.sensing.sessions import events, flight
 from kickflip.sensing.sessions.kinds import classify, turns
@@ -136,6 +137,9 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     gsat = (recording.gyro_saturated[keep].astype(float) @ np.abs(perm).T) > 0
     asat = (recording.acc_saturated[keep].astype(float) @ np.abs(perm).T) > 0
     n = len(t)
+    units = rads_suspicion(t, acc, gyro) if n > 1 else None
+    if units is not None:
+        warnings.append(units)
     empty = TrickReport(
         tricks=(),
         source=recording.source,
