@@ -203,8 +203,10 @@ def run_demo(out: Path, names: tuple[str, ...] = (), **options) -> tuple[Report,
     report = Report(
         title="kickflip demo",
         lead=(
-            f"Produced by `{command}` in {total:.0f} s on the lab recordings embedded in the package: "
-            "attitude, diagnosis, calibration and a plan for the calibrated board."
+            f"Produced by `{command}` in {total:.0f} s on the lab recordings embedded in the package "
+            "(simulated recordings of the seed paper's set-up, made by an independent simulator with "
+            "effects the tool has to find; no recording of the paper's board is public): attitude, "
+            "diagnosis, calibration and a plan for the calibrated board."
         ),
         summary=text,
         stages=tuple(demo.stages),

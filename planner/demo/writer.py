@@ -107,9 +107,10 @@ def section_lab(flips: tuple[LabFlip, ...]) -> Section:
         rows,
     )
     return Section(
-        "The embedded lab recordings",
+        "The embedded lab recordings (simulated)",
         (
-            "Each recording starts at rest (gyro bias, noise and initial tilt are measured there), then "
+            "Simulated by an independent simulator, not this project's code. Each recording starts at "
+            "rest (gyro bias, noise and initial tilt are measured there), then "
             "the flick (found from the force column), the free flight, and the landing impact, "
             "which is excluded from fitting.",
         ),
