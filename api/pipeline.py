@@ -612,14 +612,11 @@ def _experiment(value: Experiment | PathLike | None) -> Experiment:
 def _require_one_flip(flip: RecordedFlip, step: str) -> None:
     """Refuse a recording that is not one lab flip (a riding session, or motion without a
     flight): the lab model starts from rest with one flick."""
-    from kickflip.sensing.sessions.filter_inputs import not_one_flip
+    from kickflip.sensing.sessions.filter_inputs import require_one_flip
 
-    why = not_one_flip(flip.samples, flip.experiment)
-    if why is not None:
-        raise InputError(
-            f"{flip.source}: not one lab flip ({why}); {step} models one flick from rest: "
-            "kickflip.find_tricks lists the tricks of a session"
-        )
+    require_one_flip(
+        flip.samples, flip.experiment, step, "kickflip.find_tricks lists the tricks of a session"
+    )
 
 
 def _recording(value: RecordedFlip | PathLike) -> RecordedFlip:

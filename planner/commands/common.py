@@ -94,14 +94,15 @@ def experiment_name(exp: Experiment) -> str:
 def require_one_flip(rec, exp: Experiment, command: str) -> None:
     """Refuse (`InputError`, exit 2) a recording that is not one lab flip: a session, or motion
     without a flight.  The message names ``--trick N``, the way to pick one trick of a session."""
-    from kickflip.sensing.sessions.filter_inputs import not_one_flip
+    from kickflip.sensing.sessions.filter_inputs import require_one_flip as refuse
 
-    why = not_one_flip(rec, exp)
-    if why is not None:
-        raise InputError(
-            f"{rec.source}: not one lab flip ({why}); {command} models one flick from rest: pick one trick "
-            f"of a session with --trick N (not available in this version yet; `kickflip tricks` lists them)"
-        )
+    refuse(
+        rec,
+        exp,
+        command,
+        "pick one trick of a session with --trick N (not available in this version yet; "
+        "`kickflip tricks` lists them)",
+    )
 
 
 def require_file(path: str, what: str = "input") -> Path:

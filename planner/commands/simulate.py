@@ -8,7 +8,7 @@ import math
 from kickflip.dynamics.effects import EFFECTS, LAYOUT, parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.simulate import PAPER_FLIGHT_AFTER_START_S
-from kickflip.pipeline import simulate
+from kickflip.pipeline import MAX_T_END_S, simulate
 from kickflip.planner.commands.common import (
     add_model_arg,
     effects_epilog,
@@ -20,8 +20,6 @@ from kickflip.planner.commands.common import (
 )
 from kickflip.planner.output import check_output_path, save_figure, write_csv
 
-#: longest simulated time, s (a flip lasts under a second; this bounds the work and the file)
-MAX_T_END_S = 60.0
 #: most rows of the trajectory CSV (a second at 100 kHz; bounds the work and the file)
 MAX_ROWS = 1e6
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg", "rate_x_dps", "rate_y_dps", "rate_z_dps")

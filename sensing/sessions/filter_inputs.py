@@ -183,3 +183,13 @@ def _tricks_text(report: TrickReport) -> str:
         return "no trick found"
     listed = ", ".join(f"{t.kind} at {t.pop_s:.2f} s" for t in report.tricks[:4])
     return f"a session with {n} trick{'s' if n > 1 else ''} ({listed}{', ...' if n > 4 else ''})"
+
+
+def require_one_flip(rec: Recording, exp: Experiment, step: str, pick: str) -> None:
+    """Refuse (`InputError`) a recording that is not one lab flip (`not_one_flip`): ``step`` (what
+    models one flick from rest) cannot run on it; ``pick`` says how to choose one trick of a session."""
+    from kickflip.dynamics.errors import InputError
+
+    why = not_one_flip(rec, exp)
+    if why is not None:
+        raise InputError(f"{rec.source}: not one lab flip ({why}); {step} models one flick from rest: {pick}")
