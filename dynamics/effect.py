@@ -172,6 +172,11 @@ class Effect:
     separated_from : Mapping[str, str]
         The measurement that separates it from a specific look-alike (effect name -> text);
         a pair is given by one of its two effects only.
+    forms : Mapping[str, tuple of str]
+        Alternative forms of the effect (form name -> the parameters held at their neutral
+        values in that form), simplest first; empty for an effect of one form.  A fit of the
+        effect tries its forms and keeps the one the data support (`planner.fit.forms`); the
+        effect keeps its one name whichever form is fitted.
     """
 
     name: ClassVar[str]
@@ -185,6 +190,7 @@ class Effect:
     isolated_by: ClassVar[str | None] = None
     isolation_rank: ClassVar[int] = 10
     separated_from: ClassVar[Mapping[str, str]] = {}
+    forms: ClassVar[Mapping[str, tuple[str, ...]]] = {}
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
@@ -208,6 +214,27 @@ class Effect:
             Every parameter's `Param.typical` (its neutral value when None).
         """
         return {p.name: float(p.default if p.typical is None else p.typical) for p in self.params}
+
+    def form_of(self, values: Mapping[str, float]) -> str:
+        """The form (`forms`) of fitted ``values`` (name -> value): the first form whose held
+        parameters all sit at their neutral values; ``""`` for an effect of one form."""
+        neutral = {p.name: p.default for p in self.params}
+        for form, held in self.forms.items():
+            if all(abs(float(values.get(n, neutral[n])) - neutral[n]) <= 1e-12 for n in held):
+                return form
+        return ""
+
+    def describe_form(self, values: Mapping[str, float]) -> str:
+        """The form of fitted ``values`` in words with its sizes (e.g. ``"ringing, 38 Hz, decay
+        12 1/s"``); ``""`` for an effect of one form."""
+        return self.form_of(values)
+
+    def form_starts(self, form: str, values: Mapping[str, float], residual: Any) -> list[dict[str, float]]:
+        """Starting values of a fit in ``form`` (one of `forms`, not the simplest) from the fit of
+        the simplest form: its fitted ``values`` and ``residual`` (`planner.fit.forms.OnsetResidual`,
+        what that fit leaves on the effect's axis after its onset); empty when the residual gives
+        no reason to try the form.  The default: no starts (a form is tried only when asked)."""
+        return []
 
     # -------------------------------------------------------------- the channel hooks
     def inertia_kgm2(self, ctx: DynamicsContext, inertia_kgm2: ca.SX) -> ca.SX:

@@ -9,6 +9,7 @@ an effect defined elsewhere is registered with
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from kickflip.dynamics.effect import DynamicsContext, Effect, Param, ThetaView
 
@@ -32,20 +33,26 @@ def rotvec_to_rotmat(v: ca.SX) -> ca.SX:
 
 
 class Rebound(Effect):
-    """The deck springing back after the flick: a decaying roll torque."""
+    """The deck springing back after the flick: a decaying roll torque, or a ringing deck mode."""
 
     name = "rebound"
     channel = "torque"
-    summary = "elastic roll torque after the flick ends (the deck springs back)"
+    summary = "elastic roll torque after the flick ends (the deck springs back, or rings)"
     description = (
-        "elastic torque about the roll axis after the flick ends (the deck springs back): "
-        "tau_x = torque_Nm * exp(-(t - t_end)/decay_s) for t > t_end"
+        "elastic torque about the roll axis after the flick ends (the deck springs back), the free "
+        "response of a second-order deck mode: tau_x = exp(-(t - t_end)/decay_s) (torque_Nm "
+        "cos(2 pi freq_hz (t - t_end)) + sine_Nm sin(2 pi freq_hz (t - t_end))) for t > t_end; "
+        "form 'decaying' (freq_hz = sine_Nm = 0: a plain decaying torque) or 'ringing' (a damped "
+        "oscillation of the deck)"
     )
     params = (
         Param("rebound.torque_Nm", "N m", 0.0, -0.5, 0.5, 0.01, "initial rebound torque", typical=-0.008),
         Param("rebound.decay_s", "s", 0.05, 0.002, 1.0, 0.05, "decay time", typical=0.06),
+        Param("rebound.freq_hz", "Hz", 0.0, 0.0, 80.0, 10.0, "ringing frequency of the deck mode"),
+        Param("rebound.sine_Nm", "N m", 0.0, -0.5, 0.5, 0.01, "ringing: torque of the sine part"),
     )
     onset_at_flick_end = True
+    forms = {"decaying": ("rebound.freq_hz", "rebound.sine_Nm"), "ringing": ()}
     separated_from = {
         "air_drag": (
             "a second flick of a clearly different strength (drag grows with the rate squared, the "
@@ -55,10 +62,44 @@ class Rebound(Effect):
         "gyro_scale": "a rate-table rotation of the IMU at a known rate, or a second flick strength",
     }
 
+    def describe_form(self, values) -> str:
+        form = self.form_of(values)
+        decay = float(values.get("rebound.decay_s", self.params[1].default))
+        if form == "ringing":
+            return f"ringing, {float(values['rebound.freq_hz']):.3g} Hz, decay {1.0 / decay:.3g} 1/s"
+        return f"{form}, decay {1e3 * decay:.3g} ms"
+
+    def form_starts(self, form, values, residual) -> list[dict[str, float]]:
+        """The ringing form starts from the damped sine of the roll-rate residual after the flick
+        end (``residual.ring``, rad/s): the torque that makes the rate ring so is ``-I_x`` times its
+        derivative (``residual.inertia_x_kgm2``), added to the decaying torque or alone."""
+        ring = residual.ring
+        if form != "ringing" or ring.freq_hz <= 0:
+            return []
+        dc, ds = ring.derivative()
+        a_missing, b_missing = -residual.inertia_x_kgm2 * dc, -residual.inertia_x_kgm2 * ds
+        lo, hi = self.params[0].lower, self.params[0].upper
+        common = {
+            "rebound.freq_hz": ring.freq_hz,
+            "rebound.decay_s": float(np.clip(ring.decay_s, 0.003, 0.9)),
+        }
+        plain = float(values.get("rebound.torque_Nm", 0.0))
+        return [
+            {
+                **common,
+                "rebound.torque_Nm": float(np.clip(plain + a_missing, lo, hi)),
+                "rebound.sine_Nm": b_missing,
+            },
+            {**common, "rebound.torque_Nm": float(np.clip(a_missing, lo, hi)), "rebound.sine_Nm": b_missing},
+        ]
+
     def torque_Nm(self, ctx: DynamicsContext) -> ca.SX:
         th = ctx.theta
-        t_end, amp, decay = th["flick_end_s"], th["rebound.torque_Nm"], th["rebound.decay_s"]
-        tau_x = ca.if_else(ctx.t_s >= t_end, amp * ca.exp(-(ctx.t_s - t_end) / decay), 0)
+        t_end, decay = th["flick_end_s"], th["rebound.decay_s"]
+        s = ctx.t_s - t_end
+        phase = 2 * ca.pi * th["rebound.freq_hz"] * s
+        ring = th["rebound.torque_Nm"] * ca.cos(phase) + th["rebound.sine_Nm"] * ca.sin(phase)
+        tau_x = ca.if_else(ctx.t_s >= t_end, ca.exp(-s / decay) * ring, 0)
         return ca.vertcat(tau_x, 0, 0)
 
 

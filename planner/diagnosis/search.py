@@ -140,6 +140,15 @@ class Diagnosis:
     base_dps: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
     extended_dps: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
     phases_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the fitted form of each cause with several forms (`Effect.forms`), e.g. ``{"rebound":
+    #: "ringing, 38 Hz, decay 12 1/s"}``
+    forms: dict[str, str] = field(default_factory=dict)
+    #: what the extended model leaves unexplained (`planner.diagnosis.unexplained`); None: not analysed
+    unexplained: object = None
+
+    def named_causes(self) -> list[str]:
+        """The causes, each with its form when it has several (``"rebound (ringing, 38 Hz, ...)"``)."""
+        return [f"{c} ({self.forms[c]})" if self.forms.get(c) else c for c in self.causes]
 
     @property
     def gain(self) -> float:
@@ -211,6 +220,8 @@ class Diagnosis:
             },
             "n_fits": self.n_fits,
             "elapsed_s": self.elapsed_s,
+            "forms": dict(self.forms),
+            **({} if self.unexplained is None else {"unexplained": self.unexplained.to_json()}),
         }
 
 
@@ -693,4 +704,5 @@ def _diagnosis(search: DiagnosisSearch, rec, baseline: str, listed, ext, elapsed
         base_dps=np.asarray(base.fitted_dps),
         extended_dps=np.asarray(ext.fitted_dps),
         phases_s=(float(ev.flick_start_s), float(ev.flick_end_s), flight_s),
+        forms={c: f for c, f in getattr(ext, "forms", {}).items() if c in final and f},
     )

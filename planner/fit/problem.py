@@ -539,6 +539,9 @@ class FitSession:
         starts: int = 1,
         fixed: Mapping[str, float] | None = None,
         strict: bool = True,
+        *,
+        choose_forms: bool = True,
+        start: Mapping[str, float] | None = None,
     ) -> FitResult:
         """Fit the base model's nuisances plus the parameters of ``effects``.
 
@@ -548,12 +551,20 @@ class FitSession:
         converge raises `SolverError` when ``strict``, else it is returned with
         its IPOPT status and a warning (its rates and cost are those of its
         parameters, integrated in one piece, so they are consistent).
+        An effect with several forms (`Effect.forms`) is fitted in the form the data
+        support (`planner.fit.forms`; ``choose_forms=False``: every parameter free);
+        ``start`` overrides the first start's values of named effect parameters.
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         fixed = dict(fixed or {})
         for k in fixed:
             if k not in LAYOUT.index and k not in self.nu_names:
                 raise InputError(f"unknown parameter {k!r} to hold fixed")
+        if choose_forms:
+            from kickflip.planner.fit.forms import fit_forms, forms_of
+
+            if forms_of(effects, fixed):
+                return fit_forms(self, effects, starts, fixed, strict)
         if self._base is None and (effects or fixed):
             self.base(strict)
         check_fit_work(str(getattr(self.rec, "source", "")), self._n_int, self._nsub, starts)
@@ -568,6 +579,10 @@ class FitSession:
         ]
         free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
+        starts_list[0] = {
+            **starts_list[0],
+            **{k: float(v) for k, v in (start or {}).items() if k not in fixed},
+        }
         runs = []
         for i, v in enumerate(starts_list):
             runs.append(self._run(free, {**v, **fixed}, fixed))
