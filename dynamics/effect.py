@@ -236,6 +236,12 @@ class Effect:
         no reason to try the form.  The default: no starts (a form is tried only when asked)."""
         return []
 
+    def form_admissible(self, form: str, values: Mapping[str, float], span_s: float) -> bool:
+        """Whether fitted ``values`` are the richer ``form`` in earnest over a recording whose effect
+        acts for ``span_s`` seconds (a fit of a ringing form that ends without an oscillation is
+        another shape, not that form).  The default: always."""
+        return True
+
     # -------------------------------------------------------------- the channel hooks
     def inertia_kgm2(self, ctx: DynamicsContext, inertia_kgm2: ca.SX) -> ca.SX:
         """Torque channel: the effective principal inertia (3) given the inertia so far."""

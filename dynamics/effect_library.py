@@ -16,6 +16,10 @@ from kickflip.dynamics.effect import DynamicsContext, Effect, Param, ThetaView
 #: Width of the smooth table-contact release switch, s.
 CONTACT_SWITCH_WIDTH_S = 1.5e-3
 
+#: a ringing rebound advances its phase by at least this per decay time, rad (at 0.75 the envelope
+#: still holds 12 % where a cosine torque first changes sign)
+RING_MIN_PHASE_PER_DECAY = 0.75
+
 _IMU_ALONE = (
     "a rotation of the IMU alone at a known rate and axis (rate table or turntable), which "
     "measures the sensor error without any board dynamics"
@@ -92,6 +96,15 @@ class Rebound(Effect):
             },
             {**common, "rebound.torque_Nm": float(np.clip(a_missing, lo, hi)), "rebound.sine_Nm": b_missing},
         ]
+
+    def form_admissible(self, form, values, span_s) -> bool:
+        """A ringing rebound swings back: at least half a cycle within the recording after the flick
+        end, and a phase of at least `RING_MIN_PHASE_PER_DECAY` rad per decay time (the envelope
+        still holds a visible share when the torque changes sign)."""
+        if form != "ringing":
+            return True
+        f, decay = float(values["rebound.freq_hz"]), float(values["rebound.decay_s"])
+        return f * span_s >= 0.5 and 2 * np.pi * f * decay >= RING_MIN_PHASE_PER_DECAY
 
     def torque_Nm(self, ctx: DynamicsContext) -> ca.SX:
         th = ctx.theta

@@ -125,6 +125,24 @@ def _linear(s: np.ndarray, y: np.ndarray, w: np.ndarray, f: float, tau: float):
     return coef, float(res @ res)
 
 
+def _grid_best(s: np.ndarray, y: np.ndarray, w: np.ndarray, freqs: np.ndarray) -> tuple[float, float]:
+    """``(freq, decay)`` of the grid point (``freqs`` x `DECAY_GRID_S`) whose linear fit (offset,
+    cosine and sine amplitudes; at 0 Hz the sine's limit) leaves the least weighted SSR: the
+    normal equations of every grid point solved at once."""
+    ph = 2 * np.pi * freqs[:, None, None] * s[None, None, :]
+    env = np.exp(-s[None, None, :] / DECAY_GRID_S[None, :, None])
+    sine = np.where(freqs[:, None, None] > 0, np.sin(ph), s[None, None, :])
+    cols = np.stack(np.broadcast_arrays(np.ones_like(ph * env), env * np.cos(ph), env * sine), axis=-1)
+    a = cols * w[None, None, :, None]
+    yw = y * w
+    gram = np.einsum("ftni,ftnj->ftij", a, a) + 1e-12 * np.eye(3)
+    rhs = np.einsum("ftni,n->fti", a, yw)
+    coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
+    cost = float(yw @ yw) - np.einsum("fti,fti->ft", rhs, coef)
+    i, j = np.unravel_index(int(np.nanargmin(cost)), cost.shape)
+    return float(freqs[i]), float(DECAY_GRID_S[j])
+
+
 def damped_sine_fit(
     time_s: np.ndarray, y: np.ndarray, weight: np.ndarray | None = None, max_hz: float | None = None
 ) -> DampedSine:
@@ -142,13 +160,7 @@ def damped_sine_fit(
     top = 0.4 / float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     top = min(top, max_hz) if max_hz else top
     freqs = np.concatenate([[0.0], np.arange(0.5 / span, top, FREQ_STEP_FRACTION / span)])
-    best = (np.inf, 0.0, DECAY_GRID_S[0])
-    for f in freqs:
-        for tau in DECAY_GRID_S:
-            _, c = _linear(s, y, w, float(f), float(tau))
-            if c < best[0]:
-                best = (c, float(f), float(tau))
-    _, f0, tau0 = best
+    f0, tau0 = _grid_best(s, y, w, freqs)
     coef, _ = _linear(s, y, w, f0, tau0)
     if f0 == 0.0:
         # the 0 Hz column pair (exp, s exp) starts the refinement near a slow oscillation

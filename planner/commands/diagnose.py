@@ -59,8 +59,12 @@ def run(args: argparse.Namespace) -> int:
     rec = load_recording_for(args.recording, exp, one_flip="diagnose")
     d = diagnose(RecordedFlip(rec, exp), args.baseline, workers=args.workers, progress=progress)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
+    left = d.unexplained if d.unexplained is not None and d.unexplained.above_noise else None
     if d.causes:
-        causes = ", ".join(d.causes)
+        causes = ", ".join(d.named_causes())
+        if left is not None:
+            lacks = "which no candidate in the library explains"
+            causes += f"; {left.times_noise:.1f} times the noise remains, {lacks}"
     elif d.base_chi2 <= d.rule.floor_chi2:
         causes = "none (the base model fits to within the noise)"
     else:
@@ -76,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
             f"diagnose: not identifiable from this recording: {c.effects[0]} or {c.effects[1]}; "
             f"to separate them, collect {c.collect}"
         )
+    if left is not None:
+        progress(f"diagnose: what remains: {left.remains()}")
     ph, ax, xn = d.base_misfit.worst()
     if ph:
         progress(

@@ -705,4 +705,33 @@ def _diagnosis(search: DiagnosisSearch, rec, baseline: str, listed, ext, elapsed
         extended_dps=np.asarray(ext.fitted_dps),
         phases_s=(float(ev.flick_start_s), float(ev.flick_end_s), flight_s),
         forms={c: f for c, f in getattr(ext, "forms", {}).items() if c in final and f},
+        unexplained=_unexplained(
+            rec, ext, noise, (float(ev.flick_start_s), float(ev.flick_end_s), flight_s), search
+        ),
+    )
+
+
+def _unexplained(rec, ext, noise: np.ndarray, phases_s: tuple[float, float, float], search: DiagnosisSearch):
+    """What the extended fit ``ext`` leaves unexplained (`planner.diagnosis.unexplained`)."""
+    from kickflip.dynamics.effects import LAYOUT
+    from kickflip.planner.diagnosis.unexplained import describe_unexplained
+
+    theta = np.asarray(ext.theta, float)
+    inertia = {
+        a: float(theta[LAYOUT.index[f"inertia_{a}_kgm2"]]) * float(ext.params.get(f"inertia.scale_{a}", 1.0))
+        for a in ("x", "y", "z")
+    }
+    force = getattr(rec, "force_N", None)
+    force_at = None if force is None else np.interp(ext.time_s, np.asarray(rec.time_s), np.asarray(force))
+    return describe_unexplained(
+        ext.time_s,
+        ext.fitted_dps - ext.measured_dps,
+        ext.sigma_dps,
+        ext.measured_dps,
+        noise,
+        phases_s,
+        search.rule.floor_chi2,
+        inertia,
+        force_at,
+        int(ext.n_params),
     )

@@ -104,7 +104,10 @@ def fit_forms(session, effects: Sequence[str], starts: int, fixed: Mapping[str, 
                     )
                 except Exception:  # a richer form that does not converge leaves the simpler one
                     continue
-            tries = [r for r in tries if np.isfinite(r.cost)]
+            span = float(best.time_s[-1]) - float(best.theta[LAYOUT.index["flick_end_s"]])
+            tries = [
+                r for r in tries if np.isfinite(r.cost) and EFFECTS[e].form_admissible(form, r.params, span)
+            ]
             if not tries:
                 continue
             rich = min(tries, key=lambda r: r.cost)

@@ -54,7 +54,8 @@ def diagnosis_figure(d) -> Figure:
     gs = fig.add_gridspec(6, 2, width_ratios=(2.2, 1), height_ratios=(3, 1.2) * 3, hspace=0.15, wspace=0.28)
     t = d.time_s
     t0, t1, tf = d.phases_s
-    ext_label = "extended (" + (", ".join(d.causes) if d.causes else "= base") + ")"
+    named = list(d.named_causes()) if hasattr(d, "named_causes") else list(d.causes)
+    ext_label = "extended (" + (", ".join(named) if named else "= base") + ")"
     ax0 = None
     for k in range(3):
         ax = fig.add_subplot(gs[2 * k, 0], sharex=ax0)
@@ -141,11 +142,23 @@ def diagnosis_figure(d) -> Figure:
     )
     axb.grid(alpha=0.3, axis="x")
     title = (
-        f"{Path(d.source).name} ({d.baseline} baseline): causes {', '.join(d.causes) or 'none'}; "
+        f"{Path(d.source).name} ({d.baseline} baseline): causes {', '.join(named) or 'none'}; "
         f"rms {d.baseline_rms_dps:.2f} -> {d.extended_rms_dps:.2f} deg/s (gain {percent(d.gain)} %), "
         f"noise {d.noise_dps:.2f} deg/s"
     )
     if d.not_identifiable:
         title += "\nnot identifiable: " + "; ".join(" / ".join(c.effects) for c in d.not_identifiable)
+    left = getattr(d, "unexplained", None)
+    if left is not None and left.above_noise:
+        # what the library lacks, under the residual panels: the structure of each axis
+        fig.text(
+            0.06,
+            0.005,
+            textwrap.fill(f"Unexplained: {left.summary()}", 190),
+            fontsize=7.5,
+            color="tab:purple",
+            va="bottom",
+        )
+        fig.subplots_adjust(bottom=0.08 + 0.012 * textwrap.fill(left.summary(), 190).count("\n"))
     fig.suptitle(title, fontsize=10)
     return fig
