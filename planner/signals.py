@@ -149,7 +149,7 @@ def damped_sine_fit(
     """Least-squares damped sine with an offset (`DampedSine`) of ``y`` at ``time_s``, weighted by
     ``weight`` (1/sigma; default 1): a grid over frequency (0 to ``max_hz``, default 0.4 times the
     sample rate) and decay (`DECAY_GRID_S`), the amplitudes and offset linear at each grid point,
-    then a local refinement of all five."""
+    then a local refinement of frequency and decay (the linear part solved at each step)."""
     t = np.asarray(time_s, float)
     y = np.asarray(y, float)
     w = np.ones_like(y) if weight is None else np.asarray(weight, float)
@@ -161,21 +161,20 @@ def damped_sine_fit(
     top = min(top, max_hz) if max_hz else top
     freqs = np.concatenate([[0.0], np.arange(0.5 / span, top, FREQ_STEP_FRACTION / span)])
     f0, tau0 = _grid_best(s, y, w, freqs)
-    coef, _ = _linear(s, y, w, f0, tau0)
     if f0 == 0.0:
-        # the 0 Hz column pair (exp, s exp) starts the refinement near a slow oscillation
-        f0 = 0.25 / span
-        coef, _ = _linear(s, y, w, f0, tau0)
+        f0 = 0.25 / span  # the refinement starts near a slow oscillation (0 Hz has no sine column)
 
     def resid(p):
-        c, a, b, f, lt = p
+        # variable projection: offset and amplitudes linear at each (frequency, log decay)
+        f, lt = p
+        coef, _ = _linear(s, y, w, max(float(f), 1e-9), float(np.exp(lt)))
         ph = 2 * np.pi * f * s
-        return w * (c + np.exp(-s / np.exp(lt)) * (a * np.cos(ph) + b * np.sin(ph)) - y)
+        return w * (coef[0] + np.exp(-s / np.exp(lt)) * (coef[1] * np.cos(ph) + coef[2] * np.sin(ph)) - y)
 
-    p0 = np.array([coef[0], coef[1], coef[2], f0, np.log(tau0)])
-    lo = [-np.inf, -np.inf, -np.inf, 0.0, np.log(1e-3)]
-    hi = [np.inf, np.inf, np.inf, max(top, 1e-3), np.log(10.0)]
-    sol = least_squares(resid, np.clip(p0, lo, hi), bounds=(lo, hi), x_scale="jac")
-    c, a, b, f, lt = sol.x
-    cost = float(np.sum(sol.fun**2))
+    lo, hi = [0.0, np.log(1e-3)], [max(top, 1e-3), np.log(10.0)]
+    p0 = np.clip([f0, np.log(tau0)], lo, hi)
+    step = FREQ_STEP_FRACTION / span
+    sol = least_squares(resid, p0, bounds=(lo, hi), x_scale=[step, 0.2], max_nfev=100)
+    f, lt = sol.x
+    (c, a, b), cost = _linear(s, y, w, max(float(f), 1e-9), float(np.exp(lt)))
     return DampedSine(float(f), float(np.exp(lt)), float(a), float(b), float(c), cost, cost_off, len(t))

@@ -576,6 +576,26 @@ class DiagnosisSearch:
             # what the stand-in could not explain: with the winner in, it is checked again
             self.backward_check()
 
+    def drop_far_only_causes(self) -> bool:
+        """A cause accepted only because the misfit was far above the noise floor (not decisive)
+        is not named when the final model is still far above it (``rule.far_chi2``): it explained
+        a share of a misfit that stays unexplained.  True when one was dropped (refit the model)."""
+        final = tuple(self.causes)
+        if final not in self.stats or self.stats[final].chi2 <= self.rule.far_chi2:
+            return False
+        far = [r.chosen for r in self.rounds if r.chosen and r.decision.startswith("accepted far above")]
+        drop = [c for c in self.causes if c in far]
+        for c in drop:
+            self.causes.remove(c)
+            self.current = tuple(x for x in self.current if x != c)
+            decision = (
+                f"removed {c}: accepted only far above the noise floor, and the final model stays far "
+                f"above it (reduced chi-square {self.stats[final].chi2:.0f} > {self.rule.far_chi2:g})"
+            )
+            self.rounds.append(Round(final, {}, None, decision))
+            self.say(f"diagnose:   {decision}")
+        return bool(drop)
+
     def final_fit(self):
         """The extended model (every cause); a failed fit of it raises `SolverError`."""
         final = tuple(self.causes)
@@ -655,6 +675,8 @@ def diagnose(
         search.backward_check()
         search.rejudge_confounded()
         ext = search.final_fit()
+        if search.drop_far_only_causes():
+            ext = search.final_fit()
     finally:
         fits.close()
     return _diagnosis(search, rec, baseline, listed, ext, time.perf_counter() - t_start)

@@ -196,44 +196,23 @@ def torque_forms(
     def integrated(tau_shape: np.ndarray) -> np.ndarray:
         return -_cumtrapz(t, tau_shape) / inertia_kgm2
 
-    # a power law of the rate: tau = -c sign(w) |w|^p
-    best = None
-    for p in POWER_GRID:
-        col = integrated(-np.sign(rate_rps) * np.abs(rate_rps) ** p)
-        coef, cost = _linear_fit([col, one], y, w)
-        if best is None or cost < best[0]:
-            best = (cost, float(p), float(coef[0]))
-    if best is not None:
-        cost, p, c = best
-        out.append(
-            TorqueForm(
-                "power_law",
-                "tau = -c sign(w) |w|^p",
-                {"c_Nm_per_radps_p": c, "p": p},
-                cost,
-                cost + 3 * np.log(n),
-            )
-        )
+    def one_shape(grid: np.ndarray, shape) -> tuple[float, float, float]:
+        """``(cost, grid value, amplitude)`` of the best torque ``amplitude * shape(value)``."""
+        fits = []
+        for g in grid:
+            coef, cost = _linear_fit([integrated(shape(float(g))), one], y, w)
+            fits.append((cost, float(g), float(coef[0])))
+        return min(fits)
+
     after = t >= onset_s
     s = np.where(after, t - onset_s, 0.0)
-    # an exponential after the flick end: tau = A exp(-s/tau_s)
-    best = None
-    for tau in DECAY_GRID_S:
-        col = integrated(np.where(after, np.exp(-s / tau), 0.0))
-        coef, cost = _linear_fit([col, one], y, w)
-        if best is None or cost < best[0]:
-            best = (cost, float(tau), float(coef[0]))
-    if best is not None:
-        cost, tau, a = best
-        out.append(
-            TorqueForm(
-                "exponential",
-                "tau = A exp(-(t - t_end)/T) after the flick end",
-                {"A_Nm": a, "T_s": tau},
-                cost,
-                cost + 3 * np.log(n),
-            )
-        )
+    # a power law of the rate, tau = -c sign(w) |w|^p; an exponential after the flick end
+    cost, p, c = one_shape(POWER_GRID, lambda p: -np.sign(rate_rps) * np.abs(rate_rps) ** p)
+    law = "tau = -c sign(w) |w|^p"
+    out.append(TorqueForm("power_law", law, {"c_Nm_per_radps_p": c, "p": p}, cost, cost + 3 * np.log(n)))
+    cost, tau, a = one_shape(DECAY_GRID_S, lambda tau: np.where(after, np.exp(-s / tau), 0.0))
+    law = "tau = A exp(-(t - t_end)/T) after the flick end"
+    out.append(TorqueForm("exponential", law, {"A_Nm": a, "T_s": tau}, cost, cost + 3 * np.log(n)))
     # a damped sine after the flick end: from the damped sine of the residual itself
     if int(after.sum()) >= 12:
         ring = damped_sine_fit(t[after], y[after], w[after])
