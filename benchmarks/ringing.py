@@ -66,6 +66,8 @@ def collect(n: int) -> list[dict]:
 
 
 def summarize(rows: list[dict]) -> str:
+    """The markdown body (rows of several runs: one per seed, in seed order)."""
+    rows = sorted({r["seed"]: r for r in rows}.values(), key=lambda r: r["seed"])
     n = len(rows)
     right = sum(r["right"] for r in rows)
     ringing = [r for r in rows if r["right"] and r["form"].startswith("ringing")]

@@ -64,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         f"base model {r.baseline_rms_dps:.3f} deg/s, noise {max(r.noise_dps):.3f} deg/s; "
         f"{r.status}, {r.iterations} iterations, {r.solve_time_s:.2f} s"
     )
+    for effect, form in r.forms.items():
+        progress(f"fit:   {effect}: {form}")
     for name, value in r.params.items():
         se = r.stderr[name]
         progress(f"fit:   {name} = {value:.6g} +- {se:.2g}")

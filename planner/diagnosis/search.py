@@ -26,7 +26,10 @@ After the forward rounds a backward check drops a cause that later ones made
 redundant; a confounded pair is judged again on the final model (a stand-in
 that loses to its rival there is swapped, and the backward check runs again).
 The extended model (all causes) is fitted last; ``gain = 1 - extended/baseline``
-from the RMS residuals.
+from the RMS residuals.  A cause accepted only far above the noise floor (step 3's
+``rule.far_chi2`` branch, not decisive) is not named when the extended model stays far
+above the floor; what the extended model leaves is described by
+`planner.diagnosis.unexplained` (the Diagnosis's ``unexplained``).
 
 `DiagnosisSearch` holds the state of one diagnosis (the fits by effect set, the
 rounds, the causes) with one method per step; the fits are made in this process

@@ -96,6 +96,22 @@ class AxisStructure:
             text += f"; best missing torque: {self.torque_form.describe()}"
         return text
 
+    def short(self) -> str:
+        """The same in one short line (figures)."""
+        osc = f"{self.freq_hz:.3g} Hz" if self.freq_hz > 0 else "trend"
+        rates = ", ".join(f"{a} {v:+.2f}" for a, v in self.corr_rates.items())
+        text = (
+            f"axis {self.axis}: {self.x_noise:.1f}x noise, {self.phase.replace('_', ' ')} "
+            f"({100 * self.phase_share:.0f} %), {osc}, decay {1.0 / self.decay_s:.3g} 1/s; "
+            f"corr. rates {rates}"
+        )
+        if self.corr_force is not None:
+            text += f", force {self.corr_force:+.2f}"
+        if self.torque_form is not None:
+            vals = ", ".join(f"{k} {v:.3g}" for k, v in self.torque_form.params.items())
+            text += f"; torque: {self.torque_form.name.replace('_', ' ')} ({vals})"
+        return text
+
     def to_json(self) -> dict:
         w = self.whiteness
         return {
@@ -153,6 +169,16 @@ class Unexplained:
             "axes": [a.to_json() for a in self.axes],
             "summary": self.summary(),
         }
+
+
+#: a damped sine is reported as an oscillation when a whole cycle fits in the samples it describes
+#: and its phase advances by at least this per decay time, rad (else: a trend)
+OSCILLATION_MIN_PHASE_PER_DECAY = 0.75
+
+
+def _oscillates(ring, span_s: float) -> bool:
+    f = ring.freq_hz
+    return f * span_s >= 1.0 and 2 * np.pi * f * ring.decay_s >= OSCILLATION_MIN_PHASE_PER_DECAY
 
 
 def _corr(a: np.ndarray, b: np.ndarray) -> float:
@@ -299,7 +325,7 @@ def describe_unexplained(
                 whiteness=whiteness[a],
                 phase=phase,
                 phase_share=share,
-                freq_hz=ring.freq_hz if ring.freq_hz * (t[sel][-1] - t[sel][0]) >= 0.5 else 0.0,
+                freq_hz=ring.freq_hz if _oscillates(ring, float(t[sel][-1] - t[sel][0])) else 0.0,
                 decay_s=ring.decay_s,
                 corr_rates={b: _corr(res[:, k], meas[:, j]) for j, b in enumerate(AXES)},
                 corr_force=corr_force,

@@ -613,7 +613,11 @@ class FitSession:
             runs.append(self._run(free, {**neutral, **fixed}, fixed))
             best = _best(runs)
         notes: list[str] = []
-        if effects and best.cost > base_cost * (1 + 1e-9) and not fixed and self._base_run is not None:
+        # values held at their neutral values (a simpler form of an effect) keep the base solution valid
+        held_off = [
+            k for k, v in fixed.items() if k not in LAYOUT.index or v != LAYOUT.default[LAYOUT.index[k]]
+        ]
+        if effects and best.cost > base_cost * (1 + 1e-9) and not held_off and self._base_run is not None:
             # no start improved on the base model: report the base solution (effects at neutral)
             _, lo, hi = self._z_bounds(free, {})
             best = replace(

@@ -150,15 +150,17 @@ def diagnosis_figure(d) -> Figure:
         title += "\nnot identifiable: " + "; ".join(" / ".join(c.effects) for c in d.not_identifiable)
     left = getattr(d, "unexplained", None)
     if left is not None and left.above_noise:
-        # what the library lacks, under the residual panels: the structure of each axis
-        fig.text(
-            0.06,
-            0.005,
-            textwrap.fill(f"Unexplained: {left.summary()}", 190),
-            fontsize=7.5,
-            color="tab:purple",
-            va="bottom",
-        )
-        fig.subplots_adjust(bottom=0.08 + 0.012 * textwrap.fill(left.summary(), 190).count("\n"))
+        # what the library lacks, under the residual panels: one line per axis with structure
+        lines = [
+            f"Unexplained: no candidate in the library explains the misfit ({left.times_noise:.1f} times the "
+            "noise)" + ("" if left.axes else f"; {left.remains()}")
+        ]
+        lines += [textwrap.fill(a.short(), 200, subsequent_indent="    ") for a in left.axes]
+        text = "\n".join(lines)
+        extra_in = 0.16 * (text.count("\n") + 1)
+        height = fig.get_figheight()
+        fig.set_figheight(height + extra_in)
+        fig.subplots_adjust(bottom=(0.11 * height + extra_in) / (height + extra_in))
+        fig.text(0.06, 0.01, text, fontsize=7.5, color="tab:purple", va="bottom", family="monospace")
     fig.suptitle(title, fontsize=10)
     return fig
