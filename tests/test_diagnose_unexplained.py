@@ -58,9 +58,9 @@ def test_a_null_recording_fits_to_within_the_noise() -> None:
     assert all(w.white for w in d.unexplained.whiteness.values())
 
 
-@pytest.mark.parametrize("seed", [5, 6])
-def test_a_power_law_drag_left_in_a_residual_comes_out_with_its_exponent(seed: int) -> None:
-    # a rate residual made by a missing torque -c sign(w)|w|^1.85 on a spinning axis, with noise
+def _drag_left(seed: int):
+    """`describe_unexplained` of a rate residual made by a missing torque -c sign(w)|w|^1.85 on a
+    spinning roll axis, with noise (flick, rates, sample rate and size drawn at random)."""
     rng = np.random.default_rng(seed)
     fs = float(rng.choice([200.0, 400.0]))
     t = np.arange(0.0, 0.45, 1 / fs)
@@ -77,10 +77,49 @@ def test_a_power_law_drag_left_in_a_residual_comes_out_with_its_exponent(seed: i
     meas = np.zeros_like(z)
     meas[:, 0] = np.degrees(w)
     sig = np.full_like(z, np.degrees(noise))
+    inertias = {"x": inertia, "y": 1.0, "z": 1.0}
     left = describe_unexplained(
-        t, z, sig, meas, np.full(3, np.degrees(noise)), (0.0, end, end), 2.0, {"x": inertia, "y": 1, "z": 1}
+        t, z, sig, meas, np.full(3, np.degrees(noise)), (0.0, end, end), 2.0, inertias
     )
+    return left, t, z, meas
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_a_power_law_drag_left_in_a_residual_comes_out_with_its_exponent(seed: int) -> None:
+    left, *_ = _drag_left(seed)
     assert left.above_noise and [a.axis for a in left.axes] == ["x"]
     form = left.axes[0].torque_form
     assert form.name == "power_law"
     assert form.params["p"] == pytest.approx(1.85, abs=0.1)
+
+
+def test_the_diagnosis_figure_says_what_remains_unexplained() -> None:
+    from types import SimpleNamespace
+
+    from kickflip.planner.diagnosis.scoring import SelectionRule
+    from kickflip.planner.plots.diagnose import diagnosis_figure
+
+    left, t, z, meas = _drag_left(5)
+    d = SimpleNamespace(
+        source="<drag>",
+        baseline="rigid",
+        causes=(),
+        baseline_rms_dps=1.0,
+        extended_rms_dps=1.0,
+        gain=0.0,
+        noise_dps=0.2,
+        noise_per_axis_dps=(0.2, 0.2, 0.2),
+        candidates=(SimpleNamespace(effect="rebound", rms_dps=1.0, score=-3.0, round_scores=(-3.0,)),),
+        not_identifiable=(),
+        rounds=[],
+        rule=SelectionRule(),
+        time_s=t,
+        measured_dps=meas,
+        base_dps=meas + z,
+        extended_dps=meas + z,
+        phases_s=(0.0, 0.03, 0.03),
+        unexplained=left,
+    )
+    texts = " ".join(x.get_text() for x in diagnosis_figure(d).texts)
+    assert "no candidate in the library explains the misfit" in texts
+    assert "axis x:" in texts and "power law" in texts
