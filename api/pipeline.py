@@ -398,10 +398,12 @@ def plan_problem(
     effects: Sequence[str] | str = (),
     target_time_s: float | None = None,
     target_roll_deg: float | None = None,
+    kind: str | None = None,
 ) -> PlanProblem:
     """The planning problem `plan` solves (arguments as there); ``kickflip sweep`` uses it too."""
     from kickflip.dynamics.effects import parse_effects, typical_values
-    from kickflip.planner.plan.problem import PlanProblem, parse_vary
+    from kickflip.dynamics.trick_kinds import parse_kind, trick_target
+    from kickflip.planner.plan.problem import SCOOP_VARY, PlanProblem, parse_vary
 
     if calibration is not None and not isinstance(calibration, Calibration):
         raise InputError(
@@ -421,14 +423,25 @@ def plan_problem(
     for name, t in (("target time", target_time_s), ("target roll", target_roll_deg)):
         if t is not None and not _finite(t):
             raise InputError(f"the {name} must be a finite number, got {t!r}")
+    if kind is not None:
+        if not isinstance(kind, str):
+            raise InputError(f"kind must be a trick kind (text), got {type(kind).__name__}")
+        parse_kind(kind)
+        if target_roll_deg is not None:
+            raise InputError(f"the trick kind {kind!r} and a target roll both set the target roll: give one")
+    aim = kind if kind is not None else (exp.plan.kind if target_roll_deg is None else None)
+    groups = parse_vary(vary)
+    if vary is None and aim is not None and trick_target(aim, exp.rider.stance).has_shove:
+        groups = parse_vary([*groups, *SCOOP_VARY])  # a shove: the scoop's force is free too
     return PlanProblem(
         exp,
         model,
-        parse_vary(vary),
+        groups,
         objective,
         values,
         target_time_s=target_time_s,
         target_roll_deg=target_roll_deg,
+        kind=kind,
     )
 
 
@@ -443,6 +456,7 @@ def plan(
     effects: Sequence[str] | str = (),
     target_time_s: float | None = None,
     target_roll_deg: float | None = None,
+    kind: str | None = None,
     solver: str = "sqp",
     starts: int | None = None,
     local: int | None = None,
@@ -469,7 +483,8 @@ def plan(
         A fitted board (`fit`, or `load_calibration` of a saved fit): its
         model values are planned with, the fitted table release moved to the plan's clock.
     vary : sequence of str or str, optional
-        Factors to free: ``force``, ``point``, ``direction``, ``duration`` (default: the first three).
+        Factors to free: ``force``, ``point``, ``direction``, ``duration``, ``scoop``,
+        ``scoop_direction`` (default: the first three, and both scoop groups for a kind with a shove).
     objective : {"peak-pitch", "pitch-at-target"}
         Least peak |pitch| over the flight (default), or the seed paper's pitch at the target.
     robust : {None, "evaluate", "optimise"} or bool
@@ -481,6 +496,13 @@ def plan(
         Effects switched on at typical sizes (a calibration's values take precedence).
     target_time_s, target_roll_deg : float, optional
         Override the experiment's ``[plan]`` targets (s, deg).
+    kind : str, optional
+        The trick to land (default: the experiment's ``[plan] kind``): ``kickflip``, ``heelflip``,
+        ``double_kickflip``, ``double_heelflip``, ``shove_it``, ``varial_kickflip``,
+        ``varial_heelflip`` or ``tre_flip``, for the experiment's ``[rider] stance`` (goofy mirrors
+        the signs). Its roll, and for a kind with a shove the heading (ZYX yaw), at the target
+        time are the targets; a shove frees the back foot's scoop (the second force, the ``scoop``
+        and ``scoop_direction`` groups of ``vary``). Not together with ``target_roll_deg``.
     solver : {"sqp", "ipopt"}
         The local NLP solver.
     starts, local : int, optional
@@ -511,7 +533,7 @@ def plan(
         No plan reaches the target roll.
     """
     from kickflip.planner.plan.nlp import SOLVERS
-    from kickflip.planner.plan.problem import DEFAULT_LOCAL
+    from kickflip.planner.plan.problem import default_local
     from kickflip.planner.plan.robust import ExecutionNoise, Success, monte_carlo, optimise_robust
     from kickflip.planner.plan.solve import flick_summary, plan_report, solve_plan
 
@@ -536,8 +558,9 @@ def plan(
         effects=effects,
         target_time_s=target_time_s,
         target_roll_deg=target_roll_deg,
+        kind=kind,
     )
-    n_local = DEFAULT_LOCAL[problem.objective] if local is None else local
+    n_local = default_local(problem) if local is None else local
     if starts is not None:  # no more local solves than screened starts (the flick's own included)
         n_local = min(n_local, starts + 1)
     say = progress or (lambda _m: None)

@@ -172,6 +172,9 @@ class Effect:
     separated_from : Mapping[str, str]
         The measurement that separates it from a specific look-alike (effect name -> text);
         a pair is given by one of its two effects only.
+    candidate : bool
+        A cause the diagnosis looks for (default); False for a rider's input that the planner
+        chooses (the scoop), which is simulated and can be fitted but is never a candidate cause.
     """
 
     name: ClassVar[str]
@@ -185,6 +188,7 @@ class Effect:
     isolated_by: ClassVar[str | None] = None
     isolation_rank: ClassVar[int] = 10
     separated_from: ClassVar[Mapping[str, str]] = {}
+    candidate: ClassVar[bool] = True
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"

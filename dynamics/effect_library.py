@@ -251,6 +251,52 @@ class GyroscopicCoupling(Effect):
         return -(ctx.theta["gyroscopic_coupling.gain"] * ca.cross(omega, ctx.inertia_kgm2 * omega))
 
 
+def smooth_pulse(t: ca.SX, start: ca.SX, duration: ca.SX) -> ca.SX:
+    """A raised-cosine pulse of unit peak, ``sin^2(pi (t - start) / duration)`` inside
+    ``[start, start + duration]`` and 0 outside: continuous with its first derivative (in ``t``,
+    ``start`` and ``duration``), so its edges need not be knots of an integration grid."""
+    s = (t - start) / duration
+    return ca.if_else(ca.logic_and(s > 0, s < 1), ca.sin(ca.pi * s) ** 2, 0)
+
+
+class Scoop(Effect):
+    """The back foot's scoop: a second force, at the tail, that turns the board's heading."""
+
+    name = "scoop"
+    channel = "torque"
+    summary = "the back foot's scoop: a force at the tail (a rider's input, set by the planner)"
+    description = (
+        "the back foot's scoop: a force of peak force_N along the world-frame unit vector dir at the "
+        "body point (point_x_m, point_y_m, 0), a raised-cosine pulse from start_s for duration_s: "
+        "tau = r x (R^T F(t) dir); a shove-it, varial or tre flip turns the nose's heading with it"
+    )
+    params = (
+        Param("scoop.force_N", "N", 0.0, -1e3, 1e3, 10.0, "peak scoop force", typical=1.0),
+        Param("scoop.point_x_m", "m", -0.1, -0.8, 0.8, 0.1, "scoop point, body x (the tail)"),
+        Param("scoop.point_y_m", "m", 0.0, -0.2, 0.2, 0.05, "scoop point, body y"),
+        Param("scoop.dir_x", "1", 0.0, -1.0, 1.0, 1.0, "scoop direction, world x (unit vector)"),
+        Param("scoop.dir_y", "1", 1.0, -1.0, 1.0, 1.0, "scoop direction, world y"),
+        Param("scoop.dir_z", "1", 0.0, -1.0, 1.0, 1.0, "scoop direction, world z"),
+        Param("scoop.start_s", "s", 0.0, -10.0, 1e3, 0.01, "scoop start", typical=0.0),
+        Param("scoop.duration_s", "s", 0.04, 1e-3, 1.0, 0.01, "scoop duration"),
+    )
+    #: a rider's input that the planner chooses, not a cause that the diagnosis looks for
+    candidate = False
+
+    def typical_values(self, flick_end_s: float) -> dict[str, float]:
+        """A light scoop across the tail, ending with the flick."""
+        out = super().typical_values(flick_end_s)
+        out["scoop.start_s"] = max(0.0, float(flick_end_s) - out["scoop.duration_s"])
+        return out
+
+    def torque_Nm(self, ctx: DynamicsContext) -> ca.SX:
+        th = ctx.theta
+        pulse = smooth_pulse(ctx.t_s, th["scoop.start_s"], th["scoop.duration_s"])
+        force_world = th["scoop.force_N"] * pulse * th.vector("scoop.dir_x", "scoop.dir_y", "scoop.dir_z")
+        r = ca.vertcat(th["scoop.point_x_m"], th["scoop.point_y_m"], 0)
+        return ca.cross(r, ctx.rotation.T @ force_world)
+
+
 #: the library, in ``theta`` order
 BUILTIN_EFFECTS: tuple[Effect, ...] = (
     Rebound(),
@@ -262,4 +308,5 @@ BUILTIN_EFFECTS: tuple[Effect, ...] = (
     GyroMisalignment(),
     ForceLag(),
     GyroscopicCoupling(),
+    Scoop(),
 )

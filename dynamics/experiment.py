@@ -15,6 +15,7 @@ from typing import Any
 
 from kickflip.dynamics.board import PRESETS, Board, check_real_board
 from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.trick_kinds import PLAN_KINDS, STANCES
 
 DEFAULT_FORCE_N = 5.0
 DEFAULT_START_S = 0.029
@@ -71,7 +72,6 @@ class Sensor:
 
 #: the signed sensor axes ``[sensor] axes`` may name
 AXIS_NAMES = ("x", "y", "z", "-x", "-y", "-z", "+x", "+y", "+z")
-STANCES = ("regular", "goofy")
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,13 @@ class Initial:
 
 @dataclass(frozen=True)
 class PlanBounds:
-    """Bounds and target of ``kickflip plan``."""
+    """Bounds and target of ``kickflip plan``.
+
+    ``kind`` (None: the roll target alone) names the trick the plan aims for
+    (`dynamics.trick_kinds`); the ``scoop_*`` bounds are those of the back foot's scoop, the second
+    force of a shove-it, varial or tre flip: its peak force, its point on the tail (body x), the
+    cone of its direction about the world's lateral axis, and the ranges of its start and duration.
+    """
 
     force_max_N: float = 10.0
     x_range_m: tuple[float, float] = (0.06, 0.13)
@@ -101,6 +107,34 @@ class PlanBounds:
     cone_deg: float = 30.0
     target_time_s: float = 0.329
     target_roll_deg: float = -360.0
+    kind: str | None = None
+    scoop_force_max_N: float = 10.0
+    scoop_x_range_m: tuple[float, float] = (-0.13, -0.06)
+    scoop_cone_deg: float = 30.0
+    scoop_start_range_s: tuple[float, float] = (0.0, 0.06)
+    scoop_duration_range_s: tuple[float, float] = (0.01, 0.06)
+
+
+#: the ``[plan]`` defaults of a ``[board] preset`` (others: `PlanBounds`' own, the seed paper's lab).
+#: The street board (0.80 m x 0.21 m, 2.4 kg): the toe anywhere across the front half of the deck
+#: between the front truck and the nose's kick (both edges: a kickflip's heel side and a
+#: heelflip's toe side), up to a foot's push; the scoop on the tail behind the back truck; the
+#: target where a street trick lands, 0.35 s after the flick starts
+PLAN_PRESETS: dict[str, PlanBounds] = {
+    "street": PlanBounds(
+        force_max_N=400.0,
+        x_range_m=(0.10, 0.33),
+        y_range_m=(-0.105, 0.105),
+        cone_deg=30.0,
+        target_time_s=0.379,
+        target_roll_deg=-360.0,
+        scoop_force_max_N=400.0,
+        scoop_x_range_m=(-0.38, -0.19),
+        scoop_cone_deg=30.0,
+        scoop_start_range_s=(0.0, 0.08),
+        scoop_duration_range_s=(0.02, 0.08),
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -182,7 +216,20 @@ _KNOWN = {
     "sensor": {"position_m", "gyro_range_dps", "accel_range_g", "delay_ms", "axes"},
     "rider": {"stance"},
     "initial": {"roll_deg", "pitch_deg", "yaw_deg"},
-    "plan": {"force_max_N", "x_range_m", "y_range_m", "cone_deg", "target_time_s", "target_roll_deg"},
+    "plan": {
+        "force_max_N",
+        "x_range_m",
+        "y_range_m",
+        "cone_deg",
+        "target_time_s",
+        "target_roll_deg",
+        "kind",
+        "scoop_force_max_N",
+        "scoop_x_range_m",
+        "scoop_cone_deg",
+        "scoop_start_range_s",
+        "scoop_duration_range_s",
+    },
 }
 
 
@@ -305,7 +352,14 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
         raise InputError(f"{_where(source, 'initial', 'pitch_deg')} must be within (-90, 90) deg")
 
     p = _section(data, "plan", source, required=False)
-    pd = PlanBounds()
+    pd = PLAN_PRESETS.get(b.get("preset"), PlanBounds())
+    kind = p.get("kind")
+    if kind is not None and not isinstance(kind, str):
+        raise InputError(f"{_where(source, 'plan', 'kind')} must be a trick kind (text), got {kind!r}")
+    if kind is not None and "target_roll_deg" in p:
+        raise InputError(
+            f"{source}: [plan] kind and target_roll_deg both set the target roll: give one of them"
+        )
     plan = PlanBounds(
         force_max_N=_number(p, "plan", "force_max_N", source, pd.force_max_N),
         x_range_m=_vector(p, "plan", "x_range_m", source, 2, pd.x_range_m),
@@ -313,12 +367,36 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
         cone_deg=_number(p, "plan", "cone_deg", source, pd.cone_deg),
         target_time_s=_number(p, "plan", "target_time_s", source, pd.target_time_s),
         target_roll_deg=_number(p, "plan", "target_roll_deg", source, pd.target_roll_deg),
+        kind=kind,
+        scoop_force_max_N=_number(p, "plan", "scoop_force_max_N", source, pd.scoop_force_max_N),
+        scoop_x_range_m=_vector(p, "plan", "scoop_x_range_m", source, 2, pd.scoop_x_range_m),
+        scoop_cone_deg=_number(p, "plan", "scoop_cone_deg", source, pd.scoop_cone_deg),
+        scoop_start_range_s=_vector(p, "plan", "scoop_start_range_s", source, 2, pd.scoop_start_range_s),
+        scoop_duration_range_s=_vector(
+            p, "plan", "scoop_duration_range_s", source, 2, pd.scoop_duration_range_s
+        ),
     )
+    if kind is not None:
+        if kind not in PLAN_KINDS:
+            where = _where(source, "plan", "kind")
+            raise InputError(f"{where} {kind!r}: choose from {', '.join(PLAN_KINDS)}")
     if not plan.force_max_N > 0:
         raise InputError(f"{_where(source, 'plan', 'force_max_N')} must be positive")
+    if not plan.scoop_force_max_N > 0:
+        raise InputError(f"{_where(source, 'plan', 'scoop_force_max_N')} must be positive")
+    for key, (lo, hi) in (
+        ("scoop_start_range_s", plan.scoop_start_range_s),
+        ("scoop_duration_range_s", plan.scoop_duration_range_s),
+    ):
+        if not 0.0 <= lo < hi or (key == "scoop_duration_range_s" and not lo > 0):
+            raise InputError(
+                f"{_where(source, 'plan', key)} must be [low, high] with 0 <= low < high "
+                f"(a duration above 0), got {[lo, hi]}"
+            )
     for key, (lo, hi), half in (
         ("x_range_m", plan.x_range_m, board.length_m / 2),
         ("y_range_m", plan.y_range_m, board.width_m / 2),
+        ("scoop_x_range_m", plan.scoop_x_range_m, board.length_m / 2),
     ):
         if not lo < hi:
             raise InputError(
@@ -328,8 +406,9 @@ def parse_experiment(data: dict, source: str = "<experiment>") -> Experiment:
             raise InputError(
                 f"{_where(source, 'plan', key)} {[lo, hi]} reaches off the deck (|.| <= {half:.4f} m)"
             )
-    if not 0.0 <= plan.cone_deg <= 90.0:
-        raise InputError(f"{_where(source, 'plan', 'cone_deg')} must be within [0, 90] deg")
+    for key in ("cone_deg", "scoop_cone_deg"):
+        if not 0.0 <= getattr(plan, key) <= 90.0:
+            raise InputError(f"{_where(source, 'plan', key)} must be within [0, 90] deg")
     if not plan.target_time_s > flick.start_s:
         raise InputError(
             f"{_where(source, 'plan', 'target_time_s')} must be after the flick start ({flick.start_s} s)"

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from kickflip.dynamics.compiled import compile_if
-from kickflip.dynamics.effects import LAYOUT, registry_cache
+from kickflip.dynamics.effects import EFFECTS, LAYOUT, registry_cache
 from kickflip.dynamics.model import ONE_SIDED_EPS, Model, get_model
 
 #: default largest integration step, s.  Chosen for an integration error well below the MPU6050's
@@ -114,9 +114,10 @@ def effects_neutral(thetas: np.ndarray) -> bool:
     return bool(np.array_equal(th[:, idx], np.broadcast_to(LAYOUT.default[idx], (len(th), len(idx)))))
 
 
-@registry_cache(maxsize=4)
-def neutral_step(model_name: str) -> ca.Function:
-    """The model's RK4 ``step`` with every effect parameter fixed at its neutral value.
+@registry_cache(maxsize=8)
+def neutral_step(model_name: str, keep: tuple[str, ...] = ()) -> ca.Function:
+    """The model's RK4 ``step`` with every effect parameter fixed at its neutral value (but those of
+    the effects named in ``keep``, which stay inputs: the planner's scoop).
 
     The same symbolic model, specialised: CasADi folds the constants, so the effect terms
     (rebound, contact gate, drag, friction, inertia scales, ...) disappear from the code and
@@ -128,10 +129,12 @@ def neutral_step(model_name: str) -> ca.Function:
     args = step.sx_in()
     theta = args[6]
     fixed = ca.SX(theta)
+    kept = {LAYOUT.index[n] for e in keep for n in EFFECTS[e].param_names}
     for k in LAYOUT.effect_index:
-        fixed[int(k)] = float(LAYOUT.default[k])
+        if int(k) not in kept:
+            fixed[int(k)] = float(LAYOUT.default[k])
     out = step(*args[:6], fixed)
-    name = step.name() + "_neutral"
+    name = step.name() + "_neutral" + "".join(f"_but_{e}" for e in keep)
     try:  # common-subexpression elimination: identical expressions computed once (same values)
         return ca.Function(name, args, [out], step.name_in(), step.name_out(), {"cse": True})
     except RuntimeError:  # older CasADi without the option
@@ -144,6 +147,7 @@ def trajectory_function(
     compiled: bool = False,
     select: tuple[int, ...] | None = None,
     neutral_effects: bool = False,
+    keep: tuple[str, ...] = (),
 ) -> ca.Function:
     """``traj(x0, F (3xN), t0 (1xN), h (1xN), theta, fscale) -> X``.
 
@@ -151,19 +155,23 @@ def trajectory_function(
     the scalar ``fscale``.  ``X`` is the state after every step (nx x N), or
     at the knots listed in ``select`` (knot 0 is the initial state).
     ``neutral_effects=True`` uses `neutral_step` (faster; only valid when every
-    effect parameter is neutral).  ``compiled``: through the disk cache
-    (`dynamics.compiled.compile_if`).
+    effect parameter is neutral, but those of the effects named in ``keep``).  ``compiled``: through
+    the disk cache (`dynamics.compiled.compile_if`).
     """
-    return compile_if(_trajectory(model_name, steps, select, neutral_effects), compiled)
+    return compile_if(_trajectory(model_name, steps, select, neutral_effects, keep), compiled)
 
 
 @registry_cache(maxsize=64)
 def _trajectory(
-    model_name: str, steps: int, select: tuple[int, ...] | None, neutral_effects: bool
+    model_name: str,
+    steps: int,
+    select: tuple[int, ...] | None,
+    neutral_effects: bool,
+    keep: tuple[str, ...] = (),
 ) -> ca.Function:
     """The symbolic `trajectory_function`."""
     model = get_model(model_name)
-    step = neutral_step(model_name) if neutral_effects else model.step
+    step = neutral_step(model_name, keep) if neutral_effects else model.step
     acc = step.mapaccum("acc", steps)
     x0 = ca.MX.sym("x0", model.nx)
     forces = ca.MX.sym("F", 3, steps)

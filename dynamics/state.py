@@ -87,8 +87,14 @@ class AttitudeForm(ABC):
         """Two smooth functions of the attitude that give its roll (CasADi): see `unwrap_roll`."""
 
     @abstractmethod
+    def heading_parts(self, attitude: Any) -> tuple[Any, Any]:
+        """Two smooth functions of the attitude that give its heading (the ZYX yaw: where the nose
+        points) as `roll_parts` give the roll; `unwrap_roll` and `roll_gradient` take either pair."""
+
+    @abstractmethod
     def unwrap_roll(self, a: Any, b: Any) -> Any:
-        """The unwrapped roll (1 x K, rad) along a trajectory from its `roll_parts` rows ``a``, ``b``."""
+        """The unwrapped roll (1 x K, rad) along a trajectory from its `roll_parts` rows ``a``, ``b``
+        (or the unwrapped heading from its `heading_parts`)."""
 
     @abstractmethod
     def roll_gradient(self, a: Any, b: Any, da: Any, db: Any) -> Any:
@@ -150,6 +156,10 @@ class Quaternion(AttitudeForm):
         w, qx, qy, qz = (attitude[i, :] for i in range(4))
         return 2 * (w * qx + qy * qz), 1 - 2 * (qx**2 + qy**2)
 
+    def heading_parts(self, attitude: Any) -> tuple[Any, Any]:
+        w, qx, qy, qz = (attitude[i, :] for i in range(4))
+        return 2 * (w * qz + qx * qy), 1 - 2 * (qy**2 + qz**2)
+
     def unwrap_roll(self, a: Any, b: Any) -> Any:
         s0, c0, s1, c1 = a[:, :-1], b[:, :-1], a[:, 1:], b[:, 1:]
         ds = ca.atan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
@@ -195,6 +205,9 @@ class EulerAngles(AttitudeForm):
 
     def roll_parts(self, attitude: Any) -> tuple[Any, Any]:
         return attitude[0, :], 0
+
+    def heading_parts(self, attitude: Any) -> tuple[Any, Any]:
+        return attitude[2, :], 0
 
     def unwrap_roll(self, a: Any, b: Any) -> Any:
         return a

@@ -30,8 +30,18 @@ if TYPE_CHECKING:
     from kickflip.dynamics.experiment import Experiment
     from kickflip.planner.fit.result import FitResult
 
-#: base parameters a plan chooses itself (the flick); a calibration never sets them
-PLAN_OWNED = ("point_x_m", "point_y_m", "dir_x", "dir_y", "dir_z", "flick_end_s")
+#: parameters a plan chooses itself (the flick, and the scoop: a rider's input); a calibration never
+#: sets them
+PLAN_OWNED = (
+    "point_x_m",
+    "point_y_m",
+    "dir_x",
+    "dir_y",
+    "dir_z",
+    "flick_end_s",
+    *(f"scoop.{n}" for n in ("force_N", "point_x_m", "point_y_m", "dir_x", "dir_y", "dir_z")),
+    *(f"scoop.{n}" for n in ("start_s", "duration_s")),
+)
 #: fitted times on the recording's clock, moved to a plan's clock (same delay after the flick start)
 CLOCK_TIMES = ("table_contact.release_s",)
 

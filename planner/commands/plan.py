@@ -8,6 +8,7 @@ from pathlib import Path
 
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.trick_kinds import PLAN_KINDS
 from kickflip.planner.calibration import load_calibration
 from kickflip.planner.commands.common import (
     add_model_arg,
@@ -23,6 +24,8 @@ from kickflip.planner.plan.nlp import SOLVERS
 from kickflip.planner.plan.problem import (
     DEFAULT_LOCAL,
     OBJECTIVES,
+    SCOOP_LOCAL,
+    SCOOP_STARTS,
     STARTS_BY_SOLVER,
     parse_vary,
 )
@@ -49,7 +52,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument(
         "--vary",
         default=None,
-        help="factors to free: force,point,direction[,duration] (default: all but duration)",
+        help="factors to free: force,point,direction[,duration][,scoop,scoop_direction] (default: the first "
+        "three, and the scoop's two for a kind with a shove)",
     )
     p.add_argument(
         "--objective",
@@ -63,6 +67,16 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument(
         "--target-roll", type=float, default=None, help="target roll, deg (default: [plan]; -360 kickflip)"
     )
+    # --- trick kinds (street-plan): the trick to land, its roll and heading targets ------------
+    p.add_argument(
+        "--kind",
+        choices=PLAN_KINDS,
+        default=None,
+        help="the trick to land (default: [plan] kind, else the target roll alone): its roll and, with a "
+        "shove, its heading at the target time, for [rider] stance (goofy mirrors); a shove frees the "
+        "back foot's scoop, the second force",
+    )
+    # --- end of trick kinds ---------------------------------------------------------------------
     p.add_argument(
         "--effects", default=None, help="effects switched on at typical sizes, e.g. rebound,table_contact"
     )
@@ -78,7 +92,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         default=None,
         help="plans screened in the batched multi-start (default "
         + ", ".join(f"{n} for {s}" for s, n in STARTS_BY_SOLVER.items())
-        + ")",
+        + f"; at least {SCOOP_STARTS} with the scoop)",
     )
     p.add_argument(
         "--local",
@@ -86,7 +100,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         default=None,
         help="local solves from the best screened starts (default "
         + ", ".join(f"{n} for {o}" for o, n in DEFAULT_LOCAL.items())
-        + ")",
+        + f"; at least {SCOOP_LOCAL} with the scoop)",
     )
     p.add_argument(
         "--solver",
@@ -132,12 +146,21 @@ def success_share(mc: dict) -> str:
 
 
 def flick_line(plan: dict) -> str:
-    """One line of a plan's flick and its result (the summary line of ``kickflip plan``)."""
-    return (
+    """One line of a plan's flick and its result (the summary line of ``kickflip plan``); with a
+    scoop, the scoop and the heading too."""
+    line = (
         f"F {plan['force_N']:.3f} N at [{plan['point_m'][0] * 1e3:.1f}, {plan['point_m'][1] * 1e3:.1f}] mm"
         f" for {1e3 * plan['duration_s']:.1f} ms: roll {plan['roll_deg']:.2f} deg, peak |pitch| "
         f"{plan['max_abs_pitch_deg']:.2f} deg"
     )
+    scoop = plan.get("scoop")
+    if scoop:
+        line += (
+            f"; scoop {scoop['force_N']:.1f} N peak at x {scoop['point_m'][0] * 1e3:.0f} mm from "
+            f"{scoop['start_s']:.3f} s for {1e3 * scoop['duration_s']:.1f} ms: heading "
+            f"{plan['heading_deg']:.2f} deg"
+        )
+    return line
 
 
 def _plan_inputs(args: argparse.Namespace) -> tuple:
@@ -160,12 +183,13 @@ def _plan_inputs(args: argparse.Namespace) -> tuple:
 
 def _problem_options(args: argparse.Namespace) -> dict:
     return {
-        "vary": parse_vary(getattr(args, "vary", None)),
+        "vary": getattr(args, "vary", None),  # None: the default, with the scoop for a kind with a shove
         "objective": getattr(args, "objective", "peak-pitch"),
         "model": args.model,
         "effects": parse_effects(args.effects, args.model),
         "target_time_s": args.target_time,
         "target_roll_deg": args.target_roll,
+        "kind": getattr(args, "kind", None),
     }
 
 
@@ -233,11 +257,16 @@ def run(args: argparse.Namespace) -> int:
         if result.robust is not None and result.robust.optimised_z is not None:
             rname = f"robust plan, lands {success_share(robust['robust_plan'])}"
             trajs[rname] = trajectory_of(problem, result.robust.optimised_z)
-        for pname, z in paper_plan_vectors(problem).items():
-            trajs[pname] = trajectory_of(problem, z)
+        if problem.trick_kind is None:  # the seed paper's plans are kickflips of its lab board
+            for pname, z in paper_plan_vectors(problem).items():
+                trajs[pname] = trajectory_of(problem, z)
         title = f"{experiment_name(problem.experiment)}: model {problem.model}, {problem.objective}"
+        if problem.trick_kind is not None:
+            title += f", {problem.trick_kind.replace('_', ' ')} ({problem.experiment.rider.stance})"
         if report["at_bound"]:
-            title += "\n" + "; ".join(report["at_bound"])
+            import textwrap
+
+            title += "\n" + textwrap.fill("; ".join(report["at_bound"]), 120)
         fig = plan_figure(trajs, problem, title=title)
         save_figure(args.plot, fig, inputs=[p for p in (args.meta, args.calibration) if p])
     return 0

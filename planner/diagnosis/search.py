@@ -59,15 +59,20 @@ from kickflip.planner.diagnosis.workers import (
 
 #: the library's candidates against each baseline (spec section 5); the paper model also lacks the
 #: gyroscopic term
-RIGID_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "rigid" in e.models)
-PAPER_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "paper" in e.models)
+RIGID_CANDIDATES: tuple[str, ...] = tuple(
+    n for n, e in EFFECTS.items() if "rigid" in e.models and e.candidate
+)
+PAPER_CANDIDATES: tuple[str, ...] = tuple(
+    n for n, e in EFFECTS.items() if "paper" in e.models and e.candidate
+)
 
 
 def candidates_for(baseline: str) -> tuple[str, ...]:
-    """Every registered effect that applies to the baseline model, in registry order."""
+    """Every registered candidate effect (`Effect.candidate`) that applies to the baseline model, in
+    registry order."""
     if baseline not in ("rigid", "paper"):
         raise InputError(f"unknown baseline {baseline!r}; choose rigid or paper")
-    return tuple(e.name for e in registry().for_model(baseline))
+    return tuple(e.name for e in registry().for_model(baseline) if e.candidate)
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.integrators import neutral_step, trajectory_function
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
-from kickflip.planner.plan.variables import PLAN, TILTS, VAR_SCALE
+from kickflip.planner.plan.variables import PLAN, SCOOP_TILTS, TILTS, VAR_SCALE
 
 #: roll constraint tolerance handed to IPOPT, rad (1e-6 rad = 6e-5 deg)
 ROLL_TOL_RAD = 1e-6
@@ -79,6 +79,15 @@ class Structure:
     model: str
     steps: tuple[int, int, int]
     neutral: bool
+    #: the heading at the target is a constraint (a kind with a shove): the sensitivities carry it
+    heading: bool = False
+    #: the scoop (`dynamics.effect_library.Scoop`) acts: its terms stay in a neutral step
+    scoop: bool = False
+
+    @property
+    def keep(self) -> tuple[str, ...]:
+        """The effects a neutral step keeps (`dynamics.integrators.neutral_step`)."""
+        return ("scoop",) if self.scoop else ()
 
     @property
     def n_steps(self) -> int:
@@ -104,7 +113,8 @@ def flight_params(
 
 @registry_cache(maxsize=32)
 def flight_function(st: Structure) -> ca.Function:
-    """``flight(z (PLAN), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
+    """``flight(z (PLAN), p) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad[,
+    heading (1 x N+1) rad unwrapped])``, the heading for a structure with a heading target.
 
     Knots: ``n_pre`` equal steps from 0 to the flick start, ``n_flick`` over
     the flick (their size is the duration ``duration_s``), ``n_post`` from the flick
@@ -134,25 +144,30 @@ def flight_function(st: Structure) -> ca.Function:
     t0, h = ca.horzcat(*t0_parts), ca.horzcat(*h_parts)
     pattern = np.zeros((3, st.n_steps))
     pattern[:, n_pre : n_pre + n_flick] = 1.0
-    traj = trajectory_function(st.model, st.n_steps, neutral_effects=st.neutral)
+    traj = trajectory_function(st.model, st.n_steps, neutral_effects=st.neutral, keep=st.keep)
     xs = ca.horzcat(x0, traj(x0, ca.DM(pattern), t0, h, theta, force))
     att = xs[layout.attitude, :]
     roll = form.unwrap_roll(*form.roll_parts(att))
     measure = form.clip_measure(form.pitch_measure(att))
     pitch = form.measure_to_pitch(measure)
-    return ca.Function(
-        "plan_flight", [z, p], [roll, measure, pitch], ["z", "p"], ["roll", "pitch_sin", "pitch"]
-    )
+    outs, names = [roll, measure, pitch], ["roll", "pitch_sin", "pitch"]
+    if st.heading:
+        outs.append(form.unwrap_roll(*form.heading_parts(att)))
+        names.append("heading")
+    return ca.Function("plan_flight", [z, p], outs, ["z", "p"], names)
 
 
 @registry_cache(maxsize=32)
 def _summary_function_cached(st: Structure) -> ca.Function:
-    """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target)``."""
+    """``summary(z, p) -> (roll at target rad, peak |measure| from the flick start, measure at target[,
+    heading at target rad])``, the heading for a structure with a heading target."""
     z = PLAN.symbol("z")
     p = st.params.symbol("p")
-    roll, measure, _ = flight_function(st)(z, p)
+    roll, measure, *rest = flight_function(st)(z, p)
     k0 = st.steps[0]
     out = ca.vertcat(roll[0, -1], ca.mmax(ca.fabs(measure[0, k0:])), measure[0, -1])
+    if st.heading:
+        out = ca.vertcat(out, rest[1][0, -1])
     return ca.Function("plan_summary", [z, p], [out], ["z", "p"], ["s"])
 
 
@@ -165,7 +180,7 @@ def simulation_functions(st: Structure, compiled: bool) -> tuple[ca.Function, ca
 
 
 def batch_summary(st: Structure, batch: int, compiled: bool) -> ca.Function:
-    """``f(Z (PLAN.size x batch), P (n_p x batch)) -> S (3 x batch)`` on two threads."""
+    """``f(Z (PLAN.size x batch), P (n_p x batch)) -> S (3 or 4 x batch)`` on two threads."""
     return _thread_map(simulation_functions(st, compiled)[1], batch)
 
 
@@ -232,6 +247,8 @@ class NlpStructure:
             ("target_roll_rad", ()),
             ("cone_c", ()),
         ]
+        if self.structure.heading:
+            fields.append(("target_heading_rad", ()))
         if self.n_selected:
             fields.append(("select", (self.n_selected, self.n_knots)))
         return VariableLayout.of(*fields)
@@ -249,9 +266,11 @@ def nlp_params(
     target_roll_deg: float,
     tan_cone: float,
     select: np.ndarray | None = None,
+    target_heading_deg: float | None = None,
 ) -> np.ndarray:
     """The NLP's parameter vector (`NlpStructure.params`): flight parameters, fixed decision values,
-    target roll (deg), cone, and for an ``n_active`` structure the 0/1 knot selection."""
+    target roll (deg), cone, for an ``n_active`` structure the 0/1 knot selection, and for a
+    structure with a heading target that target (deg)."""
     cone_c = 1.0 / tan_cone**2 if tan_cone > 0 else 1.0
     values = {
         "flight": flight_p,
@@ -259,6 +278,8 @@ def nlp_params(
         "target_roll_rad": math.radians(target_roll_deg),
         "cone_c": cone_c,
     }
+    if "target_heading_rad" in ns.params:
+        values["target_heading_rad"] = math.radians(float(target_heading_deg))
     if "select" in ns.params:
         values["select"] = select
     return ns.params.pack(**values)
@@ -279,6 +300,7 @@ class NlpSymbols:
     select: ca.MX | None
     z: ca.MX
     named: dict[str, ca.MX]
+    target_heading: ca.MX | None = None
 
 
 def _nlp_symbols(ns: NlpStructure) -> NlpSymbols:
@@ -291,7 +313,16 @@ def _nlp_symbols(ns: NlpStructure) -> NlpSymbols:
         named[name] = ws[j] * float(ns.scale[j])
     z = ca.vertcat(*(named[n] for n in PLAN.names))
     return NlpSymbols(
-        x, xv["zeta"], p, pv["flight"], pv["target_roll_rad"], pv["cone_c"], pv.get("select"), z, named
+        x,
+        xv["zeta"],
+        p,
+        pv["flight"],
+        pv["target_roll_rad"],
+        pv["cone_c"],
+        pv.get("select"),
+        z,
+        named,
+        pv.get("target_heading_rad"),
     )
 
 
@@ -307,14 +338,18 @@ def _nlp(ns: NlpStructure) -> tuple[dict, np.ndarray, np.ndarray]:
     st = ns.structure
     sym = _nlp_symbols(ns)
     zeta = sym.zeta
-    roll, measure, _ = flight_function(st)(sym.z, sym.flight_p)
+    roll, measure, *rest = flight_function(st)(sym.z, sym.flight_p)
     m = measure[0, -1] if ns.objective == "pitch-at-target" else measure[0, st.steps[0] :]
     if sym.select is not None:  # the selected knots only
         m = ca.mtimes(sym.select, m.T).T
-    g = [roll[0, -1] - sym.target_roll, (m + zeta).T, (zeta - m).T]
+    g = [roll[0, -1] - sym.target_roll]
+    if st.heading:
+        g.append(rest[1][0, -1] - sym.target_heading)
+    g += [(m + zeta).T, (zeta - m).T]
     mm = ns.n_measure
-    lbg = [np.zeros(1), np.zeros(mm), np.zeros(mm)]
-    ubg = [np.zeros(1), np.full(mm, np.inf), np.full(mm, np.inf)]
+    n_eq = len(g) - 2
+    lbg = [np.zeros(n_eq), np.zeros(mm), np.zeros(mm)]
+    ubg = [np.zeros(n_eq), np.full(mm, np.inf), np.full(mm, np.inf)]
     if ns.cone:
         g.append(_cone(sym))
         lbg.append(np.array([-np.inf]))
@@ -535,18 +570,22 @@ def _augmented_state(nx: int, nd: int) -> VariableLayout:
 
 
 @cache
-def _knot_values(nd: int) -> VariableLayout:
+def _knot_values(nd: int, heading: bool = False) -> VariableLayout:
     """What a sensitivity step reports at its end: the pitch measure, the attitude's two roll parts
-    (`dynamics.state.AttitudeForm.roll_parts`) and their gradients (``nd`` each)."""
-    return VariableLayout.of(
-        ("measure", ()), ("roll_a", ()), ("roll_b", ()), ("d_measure", nd), ("d_roll_a", nd), ("d_roll_b", nd)
-    )
+    (`dynamics.state.AttitudeForm.roll_parts`), with ``heading`` its two heading parts, and their
+    gradients (``nd`` each)."""
+    names = ("measure", "roll_a", "roll_b", *(("heading_a", "heading_b") if heading else ()))
+    return VariableLayout.of(*((n, ()) for n in names), *((f"d_{n}", nd) for n in names))
 
 
 def _theta_of(z: dict, th, start):
-    """The model parameters of the plan's named values ``z`` (`PLAN`) on the nominal ``th`` (SX or MX)."""
+    """The model parameters of the plan's named values ``z`` (`PLAN`) on the nominal ``th`` (SX or MX):
+    the flick's and the scoop's (`dynamics.effect_library.Scoop`, direction ``(tilt_x, 1, tilt_z) /
+    norm``; a neutral step ignores them)."""
     tx, ty = z["tilt_x"], z["tilt_y"]
     nrm = ca.sqrt(tx**2 + ty**2 + 1)
+    sx, sz = (z[n] for n in SCOOP_TILTS)
+    snrm = ca.sqrt(sx**2 + sz**2 + 1)
     parts = [th[k] for k in range(LAYOUT.size)]
     updates = {
         "point_x_m": z["point_x_m"],
@@ -555,6 +594,14 @@ def _theta_of(z: dict, th, start):
         "dir_y": ty / nrm,
         "dir_z": -1 / nrm,
         "flick_end_s": start + z["duration_s"],
+        "scoop.force_N": z["scoop_N"],
+        "scoop.point_x_m": z["scoop_x_m"],
+        "scoop.point_y_m": 0.0,
+        "scoop.dir_x": sx / snrm,
+        "scoop.dir_y": 1 / snrm,
+        "scoop.dir_z": sz / snrm,
+        "scoop.start_s": z["scoop_start_s"],
+        "scoop.duration_s": z["scoop_duration_s"],
     }
     for name, expr in updates.items():
         parts[LAYOUT.index[name]] = expr
@@ -563,7 +610,12 @@ def _theta_of(z: dict, th, start):
 
 @registry_cache(maxsize=64)
 def _sens_step(
-    model_name: str, neutral: bool, forced: bool, dirs: tuple[str, ...] = PLAN.names
+    model_name: str,
+    neutral: bool,
+    forced: bool,
+    dirs: tuple[str, ...] = PLAN.names,
+    heading: bool = False,
+    keep: tuple[str, ...] = (),
 ) -> ca.Function:
     """One RK4 step with its forward sensitivities to the plan values ``dirs`` (`PLAN` names), in SX:
     ``(xa (nx (1 + d)), z (PLAN), th, start, target, c (STEP_COEFFICIENTS)) -> (xa_next, knot)``,
@@ -574,12 +626,13 @@ def _sens_step(
     ``forced=False`` is the force-free step (zero flick force: its terms fold away).  ``knot``
     (`_knot_values`) at the step's end: the pitch measure and the attitude's roll parts (quaternion:
     ``s = 2(w x + y z)``, ``c = 1 - 2(x^2 + y^2)``; Euler angles: the roll and 0), then the gradients
-    of these three.  ``dirs=()``: the plain step and its knot values."""
+    of these three (with ``heading`` also the two heading parts and their gradients).  ``dirs=()``:
+    the plain step and its knot values.  A ``neutral`` step keeps the effects ``keep``."""
     model = get_model(model_name)
     layout, form = model.layout, model.layout.form
-    step = neutral_step(model_name) if neutral else model.step
+    step = neutral_step(model_name, keep) if neutral else model.step
     nx, nd = model.nx, len(dirs)
-    aug, knots = _augmented_state(nx, nd), _knot_values(nd)
+    aug, knots = _augmented_state(nx, nd), _knot_values(nd, heading)
     xa = aug.symbol("xa", ca.SX)
     z = PLAN.symbol("z", ca.SX)
     th = ca.SX.sym("th", LAYOUT.size)
@@ -593,7 +646,9 @@ def _sens_step(
     xn = step(x, force, force, force, t0, h, _theta_of(zv, th, start))
     xs = ca.SX.sym("x", nx)
     att = xs[layout.attitude]
-    outs = ca.vertcat(form.pitch_measure(att), *form.roll_parts(att))
+    outs = ca.vertcat(
+        form.pitch_measure(att), *form.roll_parts(att), *(form.heading_parts(att) if heading else ())
+    )
     out_fn = ca.Function("knot", [xs], [outs, ca.jacobian(outs, xs)])
     val, jac = out_fn(xn)
     xan, knot = xn, val
@@ -601,14 +656,11 @@ def _sens_step(
         s = aug.unpack(xa)["dx_dz"]
         seed = ca.SX(ca.DM(np.eye(PLAN.size)[:, [PLAN.index(n) for n in dirs]]))
         sn = ca.jtimes(xn, ca.vertcat(x, z), ca.vertcat(s, seed))
-        grads = ca.mtimes(jac, sn)  # (3, d)
+        grads = ca.mtimes(jac, sn)  # (3 or 5, d)
+        names = [n for n in knots.names if not n.startswith("d_")]
         knot = knots.join(
-            measure=val[0],
-            roll_a=val[1],
-            roll_b=val[2],
-            d_measure=grads[0, :].T,
-            d_roll_a=grads[1, :].T,
-            d_roll_b=grads[2, :].T,
+            **{n: val[i] for i, n in enumerate(names)},
+            **{f"d_{n}": grads[i, :].T for i, n in enumerate(names)},
         )
         xan = aug.join(x=xn, dx_dz=sn)
     names = ["xa", "z", "th", "start", "target", "c"]
@@ -620,12 +672,12 @@ def _sens_step(
 
 
 @registry_cache(maxsize=8)
-def _free_step_depends_on_plan(model_name: str, neutral: bool) -> bool:
+def _free_step_depends_on_plan(model_name: str, neutral: bool, keep: tuple[str, ...] = ()) -> bool:
     """Whether a step before the flick depends on the plan ``z`` at all (structurally, in SX): the
     force-free step on the grid before the flick, whose times do not involve the duration (its
     duration coefficients in `STEP_COEFFICIENTS` are zero there).  Neutral effects: it does not (no
     force, no torque), so before the flick the sensitivities stay zero."""
-    fn = _sens_step(model_name, neutral, False, ())
+    fn = _sens_step(model_name, neutral, False, (), False, keep)
     args = fn.sx_in()
     c = args[5]
     parts = [c[i] for i in range(STEP_COEFFICIENTS.size)]
@@ -654,7 +706,8 @@ def _step_coefficients(st: Structure) -> np.ndarray:
 
 @registry_cache(maxsize=32)
 def sensitivity_function(st: Structure, dirs: tuple[str, ...] = PLAN.names) -> ca.Function:
-    """``sens(z (PLAN), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1))``.
+    """``sens(z (PLAN), p) -> (roll (1 x N+1), measure (1 x N+1), droll (d x N+1), dmeasure (d x N+1)[,
+    heading (1 x N+1), dheading (d x N+1)])``, the last two for a structure with a heading target.
 
     The flight of `flight_function` (same grid and step, same numbers) with its forward
     sensitivities to the plan values ``dirs`` (`PLAN` names, ``d = len(dirs)``; the NLP's free
@@ -667,7 +720,7 @@ def sensitivity_function(st: Structure, dirs: tuple[str, ...] = PLAN.names) -> c
     model = get_model(st.model)
     layout, form = model.layout, model.layout.form
     nx, nd = model.nx, len(dirs)
-    aug, kv = _augmented_state(nx, nd), _knot_values(nd)
+    aug, kv = _augmented_state(nx, nd), _knot_values(nd, st.heading)
     z = PLAN.symbol("z")
     p = st.params.symbol("p")
     pv = st.params.unpack(p)
@@ -678,13 +731,14 @@ def sensitivity_function(st: Structure, dirs: tuple[str, ...] = PLAN.names) -> c
     for seg, (forced, n) in enumerate(((False, st.steps[0]), (True, st.steps[1]), (False, st.steps[2]))):
         if n == 0:
             continue
-        plain = seg == 0 and not _free_step_depends_on_plan(st.model, st.neutral)
-        acc = _sens_step(st.model, st.neutral, forced, () if plain else dirs).mapaccum("acc", n)
+        plain = seg == 0 and not _free_step_depends_on_plan(st.model, st.neutral, st.keep)
+        step = _sens_step(st.model, st.neutral, forced, () if plain else dirs, st.heading, st.keep)
+        acc = step.mapaccum("acc", n)
         rep = [ca.repmat(a, 1, n) for a in (z, th, start, target)]
         xas, kn = acc(aug.unpack(xa)["x"] if plain else xa, *rep, ca.DM(coef[:, k0 : k0 + n]))
         if plain:  # the state before the flick does not depend on the plan: zero sensitivities
             xas = ca.vertcat(xas, ca.MX.zeros(aug.size - nx, n))
-            kn = ca.vertcat(kn, ca.MX.zeros(kv.size - _knot_values(0).size, n))
+            kn = ca.vertcat(kn, ca.MX.zeros(kv.size - _knot_values(0, st.heading).size, n))
         xa = xas[:, -1]
         knots.append(kn)
         k0 += n
@@ -698,13 +752,15 @@ def sensitivity_function(st: Structure, dirs: tuple[str, ...] = PLAN.names) -> c
     droll = ca.horzcat(zero, form.roll_gradient(s1, c1, ds1, dc1))
     measure = form.clip_measure(ca.horzcat(form.pitch_measure(att0), m1))
     dmeasure = ca.horzcat(zero, dm1)
-    return ca.Function(
-        "plan_sens",
-        [z, p],
-        [roll, measure, droll, dmeasure],
-        ["z", "p"],
-        ["roll", "measure", "droll", "dmeasure"],
-    )
+    outs, names = [roll, measure, droll, dmeasure], ["roll", "measure", "droll", "dmeasure"]
+    if st.heading:
+        h1, g1 = (kn[kv[name], :] for name in ("heading_a", "heading_b"))
+        dh1, dg1 = (kn[kv[name], :] for name in ("d_heading_a", "d_heading_b"))
+        ha0, hb0 = form.heading_parts(att0)
+        outs.append(form.unwrap_roll(ca.horzcat(ha0, h1), ca.horzcat(hb0, g1)))
+        outs.append(ca.horzcat(zero, form.roll_gradient(h1, g1, dh1, dg1)))
+        names += ["heading", "dheading"]
+    return ca.Function("plan_sens", [z, p], outs, ["z", "p"], names)
 
 
 def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
@@ -716,7 +772,8 @@ def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
     sym = _nlp_symbols(ns)
     zeta = sym.zeta
     # sensitivities to the free variables only, in their order: dz[free] / dws = diag(scale)
-    roll, measure, droll, dmeasure = sensitivity_function(st, ns.free)(sym.z, sym.flight_p)
+    sens = sensitivity_function(st, ns.free)(sym.z, sym.flight_p)
+    roll, measure, droll, dmeasure = sens[:4]
     dz = ca.DM(np.diag(ns.scale))
     k0 = st.steps[0]
     if ns.objective == "pitch-at-target":
@@ -733,8 +790,14 @@ def _jac_g_function(ns: NlpStructure, sparsity: ca.Sparsity) -> ca.Function:
         parts = {"free": d_free, "zeta": d_zeta}
         return ca.horzcat(*(parts[n] for n in ns.variables.names))
 
-    g = [roll[0, -1] - sym.target_roll, m + zeta, zeta - m]
-    rows = [row(ca.mtimes(droll[:, -1].T, dz), 0), row(jm, ones), row(-jm, ones)]
+    g = [roll[0, -1] - sym.target_roll]
+    rows = [row(ca.mtimes(droll[:, -1].T, dz), 0)]
+    if st.heading:
+        heading, dheading = sens[4:6]
+        g.append(heading[0, -1] - sym.target_heading)
+        rows.append(row(ca.mtimes(dheading[:, -1].T, dz), 0))
+    g += [m + zeta, zeta - m]
+    rows += [row(jm, ones), row(-jm, ones)]
     if ns.cone:
         g.append(_cone(sym))
         grad = {n: 2 * sym.named[n] * sym.cone_c for n in TILTS}

@@ -103,6 +103,13 @@ class LocalSolution:
     solve_s: float
     #: "sqp", "ipopt", or "sqp, then ipopt" (the SQP did not converge and IPOPT took over)
     solver: str = "ipopt"
+    #: heading error at the target, deg (0 without a heading target)
+    heading_error_deg: float = 0.0
+
+    @property
+    def on_target(self) -> bool:
+        """Roll (and heading) within `FEASIBLE_ROLL_DEG` of the target."""
+        return max(abs(self.roll_error_deg), abs(self.heading_error_deg)) <= FEASIBLE_ROLL_DEG
 
     @property
     def values(self) -> dict[str, float]:
@@ -147,7 +154,9 @@ class PlanNLP:
     def _params(self, select: np.ndarray | None = None) -> np.ndarray:
         pr = self.problem
         ns = self._structure(self.n_active if select is not None else 0)
-        return nlp_params(ns, pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone, select)
+        return nlp_params(
+            ns, pr.flight_p, pr.nominal(), pr.target_deg, pr.tan_cone, select, pr.target_heading_deg
+        )
 
     @cached_property
     def variables(self) -> VariableLayout:
@@ -245,6 +254,7 @@ class PlanNLP:
         self, z: np.ndarray, ev: dict, stats: dict, iters: int, dt: float, solver: str
     ) -> LocalSolution:
         pr = self.problem
+        heading = pr.target_heading_deg
         return LocalSolution(
             z=z,
             objective_deg=float(screened_objective_deg(pr, ev)),
@@ -254,6 +264,7 @@ class PlanNLP:
             iterations=iters,
             solve_s=dt,
             solver=solver,
+            heading_error_deg=0.0 if heading is None else float(ev["heading_target_deg"] - heading),
         )
 
     def solve(self, w0: np.ndarray, objective_deg: float | None = None) -> LocalSolution:
@@ -265,7 +276,7 @@ class PlanNLP:
         sqp = self._solve_sqp(w0, objective_deg)
         if sqp.success:
             return sqp
-        on_target = abs(sqp.roll_error_deg) <= FEASIBLE_ROLL_DEG
+        on_target = sqp.on_target
         if on_target and sqp.objective_deg <= ZERO_OBJECTIVE_DEG:
             # |pitch| >= 0: a plan on the target roll with a zero objective is a global optimum,
             # whatever the SQP's test said (at zero pitch at the target both epigraph sides are

@@ -9,6 +9,12 @@ A plan is the vector ``z`` laid out by `planner.plan.variables.PLAN` (names in `
 ``tilt_y``       (smooth, unique; the cone ``angle <= cone_deg`` is ``tilt_x^2 + tilt_y^2 <= tan^2 cone``)
 ``duration_s``   flick duration, s (the start is the experiment's)
 
+and the back foot's scoop (``scoop_*``, `planner.plan.variables`), free for a kind with a shove.
+
+Targets: the unwrapped roll at the target time (``[plan] target_roll_deg``), or a trick kind
+(``[plan] kind``, `dynamics.trick_kinds`): its roll and, for a shove-it, varial or tre flip, the
+unwrapped heading (ZYX yaw) as a second equality, both mirrored for a goofy rider.
+
 The flight function integrates the one model (`dynamics.model.get_model(name).step`,
 composed by `dynamics.integrators.trajectory_function`) on a grid whose step
 sizes are *functions of the duration*: ``n_pre`` steps before the flick,
@@ -36,13 +42,14 @@ from functools import cached_property, lru_cache
 import casadi as ca
 import numpy as np
 
-from kickflip.dynamics.effects import LAYOUT
+from kickflip.dynamics.effects import EFFECTS, LAYOUT
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.experiment import Experiment, Initial, default_experiment
 from kickflip.dynamics.integrators import effects_neutral
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
 from kickflip.dynamics.state import AttitudeForm
+from kickflip.dynamics.trick_kinds import TrickTarget, parse_kind, trick_target
 from kickflip.planner.calibration import PLAN_OWNED
 from kickflip.planner.plan.functions import (
     Structure,
@@ -51,7 +58,7 @@ from kickflip.planner.plan.functions import (
     simulation_functions,
     use_compiled,
 )
-from kickflip.planner.plan.variables import PLAN, plan_values
+from kickflip.planner.plan.variables import PLAN, SCOOP_VARIABLES, plan_values, scoop_direction
 
 VARIABLES: tuple[str, ...] = PLAN.names
 #: ``--vary`` groups -> decision variables
@@ -60,8 +67,12 @@ VARY_GROUPS: dict[str, tuple[str, ...]] = {
     "point": ("point_x_m", "point_y_m"),
     "direction": ("tilt_x", "tilt_y"),
     "duration": ("duration_s",),
+    "scoop": ("scoop_N", "scoop_x_m", "scoop_start_s", "scoop_duration_s"),
+    "scoop_direction": ("scoop_tilt_x", "scoop_tilt_z"),
 }
 DEFAULT_VARY = ("force", "point", "direction")
+#: the groups a kind with a shove adds to the default (the scoop, the second force)
+SCOOP_VARY = ("scoop", "scoop_direction")
 OBJECTIVES = ("peak-pitch", "pitch-at-target")
 #: planning integration step, s: coarser than the 1 ms of ``simulate`` (fewer steps per solve); its
 #: roll and pitch error against DOP853 at rtol 1e-10 on the paper's flick was measured by hand, far
@@ -81,6 +92,26 @@ PLAN_MAX_STEP_S = 2.5e-3
 DEFAULT_STARTS = 32
 STARTS_BY_SOLVER = {"sqp": DEFAULT_STARTS, "ipopt": 64}
 DEFAULT_LOCAL = {"peak-pitch": 1, "pitch-at-target": 2}
+#: with the scoop free (a shove: eleven free variables, two equalities) at least this many screened
+#: plans and local solves: on the street preset's tre flip 32 + 1 ended in a local optimum of twice
+#: the least peak pitch (regular stance; the goofy mirror found the least), 64 + 2 found it in both
+#: stances, as did 128 + 3 and 256 + 3 (compared by hand; not recorded in benchmarks/RESULTS.md)
+SCOOP_STARTS, SCOOP_LOCAL = 64, 2
+
+
+def default_starts(problem: PlanProblem, solver: str) -> int:
+    """Plans screened by default: `STARTS_BY_SOLVER`, at least `SCOOP_STARTS` with the scoop free."""
+    n = STARTS_BY_SOLVER[solver]
+    return max(n, SCOOP_STARTS) if problem.scoop else n
+
+
+def default_local(problem: PlanProblem) -> int:
+    """Local solves by default: `DEFAULT_LOCAL` of the objective, at least `SCOOP_LOCAL` with the
+    scoop free."""
+    n = DEFAULT_LOCAL[problem.objective]
+    return max(n, SCOOP_LOCAL) if problem.scoop else n
+
+
 #: bounds of a free flick duration, s (a toe flick lasts tens of milliseconds)
 DURATION_RANGE_S = (0.005, 0.080)
 
@@ -138,9 +169,18 @@ class PlanProblem:
     target_time_s: float | None = None
     target_roll_deg: float | None = None
     max_step_s: float = PLAN_MAX_STEP_S
+    #: the trick kind aimed for (`dynamics.trick_kinds`; default the experiment's ``[plan] kind``,
+    #: None: the roll target alone)
+    kind: str | None = None
 
     def __post_init__(self) -> None:
         get_model(self.model)
+        if self.kind is not None:
+            parse_kind(self.kind)
+            if self.target_roll_deg is not None:
+                raise InputError(
+                    f"the trick kind {self.kind!r} and a target roll both set the target roll: give one"
+                )
         if self.objective not in OBJECTIVES:
             raise InputError(f"--objective {self.objective!r}: choose from {', '.join(OBJECTIVES)}")
         for g in self.vary:
@@ -152,8 +192,14 @@ class PlanProblem:
             raise InputError(f"target time {t} s must be after the flick start ({start} s)")
         if not t <= 5.0:
             raise InputError(f"target time {t} s: at most 5 s")
-        if self.target_deg == 0.0:
+        if self.target_deg == 0.0 and self.target_heading_deg is None:
             raise InputError("target roll must be non-zero (e.g. -360 for a kickflip)")
+        if self.target_heading_deg is not None and not self.scoop:
+            raise InputError(
+                f"a {self.trick_kind} turns the heading: the scoop must be free (--vary ...,scoop)"
+            )
+        if self.scoop and self.model != "rigid":
+            raise InputError("the scoop (a shove) is planned in model rigid only")
         if "duration" not in self.vary and self.experiment.flick.end_s >= t:
             end = self.experiment.flick.end_s
             raise InputError(f"the flick (ends {end} s) must end before the target time {t} s")
@@ -178,9 +224,40 @@ class PlanProblem:
         return float(self.experiment.plan.target_time_s if self.target_time_s is None else self.target_time_s)
 
     @property
+    def trick_kind(self) -> str | None:
+        """The kind aimed for: this problem's, else the experiment's ``[plan] kind`` (None: a roll
+        target alone)."""
+        if self.kind is not None:
+            return self.kind
+        return None if self.target_roll_deg is not None else self.experiment.plan.kind
+
+    @property
+    def trick(self) -> TrickTarget | None:
+        """The kind's targets for the rider's stance (None without a kind)."""
+        kind = self.trick_kind
+        return None if kind is None else trick_target(kind, self.experiment.rider.stance)
+
+    @property
     def target_deg(self) -> float:
+        trick = self.trick
+        if trick is not None:
+            return float(trick.roll_deg)
         roll = self.experiment.plan.target_roll_deg if self.target_roll_deg is None else self.target_roll_deg
         return float(roll)
+
+    @property
+    def target_heading_deg(self) -> float | None:
+        """The heading (unwrapped ZYX yaw) at the target time, deg, from the initial heading; None:
+        not a target (a kind without a shove, or no kind)."""
+        trick = self.trick
+        if trick is None or trick.heading_deg is None:
+            return None
+        return float(self.experiment.initial.yaw_deg + trick.heading_deg)
+
+    @property
+    def scoop(self) -> bool:
+        """Whether the scoop's force is free (the plan has a second force)."""
+        return "scoop" in self.vary
 
     @property
     def free(self) -> tuple[str, ...]:
@@ -216,6 +293,9 @@ class PlanProblem:
         pb = self.experiment.plan
         tc = self.tan_cone
         dlo, dhi = self.duration_bounds()
+        ts = math.tan(math.radians(pb.scoop_cone_deg)) / math.sqrt(2.0)  # the box inside the cone
+        f_lo, f_hi = self.scoop_force_bounds()
+        s_lo, s_hi = self.scoop_start_bounds()
         lo = PLAN.pack(
             force_N=0.0,
             point_x_m=pb.x_range_m[0],
@@ -223,6 +303,12 @@ class PlanProblem:
             tilt_x=-tc,
             tilt_y=-tc,
             duration_s=dlo,
+            scoop_N=f_lo,
+            scoop_x_m=pb.scoop_x_range_m[0],
+            scoop_tilt_x=-ts,
+            scoop_tilt_z=-ts,
+            scoop_start_s=s_lo,
+            scoop_duration_s=pb.scoop_duration_range_s[0],
         )
         hi = PLAN.pack(
             force_N=pb.force_max_N,
@@ -231,13 +317,48 @@ class PlanProblem:
             tilt_x=tc,
             tilt_y=tc,
             duration_s=dhi,
+            scoop_N=f_hi,
+            scoop_x_m=pb.scoop_x_range_m[1],
+            scoop_tilt_x=ts,
+            scoop_tilt_z=ts,
+            scoop_start_s=s_hi,
+            scoop_duration_s=pb.scoop_duration_range_s[1],
         )
         return lo, hi
+
+    def scoop_force_bounds(self) -> tuple[float, float]:
+        """Bounds of the signed scoop force, N: towards the side that turns the heading to its target
+        (a tail behind the centre of mass pushed to +y turns the nose negative), either side
+        without a heading target."""
+        fmax = self.experiment.plan.scoop_force_max_N
+        heading = self.target_heading_deg
+        turn = 0.0 if heading is None else heading - self.experiment.initial.yaw_deg
+        if turn == 0.0:
+            return -fmax, fmax
+        return (0.0, fmax) if turn < 0 else (-fmax, 0.0)
+
+    def scoop_start_bounds(self) -> tuple[float, float]:
+        """Bounds of the scoop's start, s: ``[plan] scoop_start_range_s``, ending before the target."""
+        lo, hi = self.experiment.plan.scoop_start_range_s
+        last = self.target_s - self.experiment.plan.scoop_duration_range_s[1]
+        return lo, max(lo, min(hi, last))
 
     def nominal(self) -> np.ndarray:
         """The experiment's own flick as a decision vector (the fixed values)."""
         f = self.experiment.flick
         tx, ty = tilt_from_direction(f.direction)
+        if self.scoop:  # the middle of the scoop's box (the screen's first start)
+            lo, hi = self.bounds()
+            scoop = {n: 0.5 * (lo[PLAN.index(n)] + hi[PLAN.index(n)]) for n in SCOOP_VARIABLES}
+        else:  # no scoop: its force is zero (the effect is neutral), the rest at the effect's defaults
+            scoop = {
+                "scoop_N": 0.0,
+                "scoop_x_m": float(LAYOUT.default[LAYOUT.index["scoop.point_x_m"]]),
+                "scoop_tilt_x": 0.0,
+                "scoop_tilt_z": 0.0,
+                "scoop_start_s": float(LAYOUT.default[LAYOUT.index["scoop.start_s"]]),
+                "scoop_duration_s": float(LAYOUT.default[LAYOUT.index["scoop.duration_s"]]),
+            }
         return PLAN.pack(
             force_N=f.force_N,
             point_x_m=f.point_m[0],
@@ -245,6 +366,7 @@ class PlanProblem:
             tilt_x=tx,
             tilt_y=ty,
             duration_s=f.duration_s,
+            **scoop,
         )
 
     def full(self, w: np.ndarray) -> np.ndarray:
@@ -269,10 +391,28 @@ class PlanProblem:
             ),
         )
 
+    def scoop_values(self, z: np.ndarray) -> dict[str, float]:
+        """The scoop effect's parameters (`dynamics.effect_library.Scoop`) of plan ``z``; none when
+        the plan has no scoop (the effect stays neutral)."""
+        if not self.scoop:
+            return {}
+        v = plan_values(z)
+        d = scoop_direction(v["scoop_tilt_x"], v["scoop_tilt_z"])
+        return {
+            "scoop.force_N": v["scoop_N"],
+            "scoop.point_x_m": v["scoop_x_m"],
+            "scoop.point_y_m": 0.0,
+            "scoop.dir_x": float(d[0]),
+            "scoop.dir_y": float(d[1]),
+            "scoop.dir_z": float(d[2]),
+            "scoop.start_s": v["scoop_start_s"],
+            "scoop.duration_s": v["scoop_duration_s"],
+        }
+
     def theta(self, z: np.ndarray) -> np.ndarray:
-        """The model parameters of plan ``z`` (effects from ``values``)."""
+        """The model parameters of plan ``z`` (effects from ``values``, the scoop from ``z``)."""
         e = self.experiment_for(z)
-        return theta_for(e, (), dict(self.values), self.model)
+        return theta_for(e, (), {**self.values, **self.scoop_values(z)}, self.model)
 
     # ------------------------------------------------------------------ grid
     @cached_property
@@ -323,7 +463,12 @@ class PlanProblem:
     @cached_property
     def structure(self) -> Structure:
         """What the planning functions depend on besides numbers (`planner.plan.functions`)."""
-        return Structure(self.model, self.steps, effects_neutral(self.theta_base[None, :]))
+        # every effect neutral but the scoop (a neutral step keeps the scoop's terms when it acts)
+        scoop = [LAYOUT.index[n] for n in EFFECTS["scoop"].param_names]
+        theta = self.theta_base.copy()
+        theta[scoop] = LAYOUT.default[scoop]
+        neutral = effects_neutral(theta[None, :])
+        return Structure(self.model, self.steps, neutral, self.target_heading_deg is not None, self.scoop)
 
     @cached_property
     def flight_p(self) -> np.ndarray:
@@ -334,7 +479,8 @@ class PlanProblem:
 
     @cached_property
     def flight(self) -> ca.Function:
-        """``flight(z (PLAN)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad)``.
+        """``flight(z (PLAN)) -> (roll (1 x N+1) rad unwrapped, pitch_sin (1 x N+1), pitch (1 x N+1) rad[,
+        heading (1 x N+1) rad unwrapped])``, the heading when it is a target.
 
         ``pitch_sin`` is sin(pitch) for the rigid model (the epigraph measure:
         monotone in pitch, smooth) and the pitch itself for the paper model.
@@ -343,22 +489,27 @@ class PlanProblem:
         """
         z = PLAN.symbol("z")
         out = flight_function(self.structure)(z, ca.DM(self.flight_p))
-        return ca.Function("flight", [z], out, ["z"], ["roll", "pitch_sin", "pitch"])
+        names = ["roll", "pitch_sin", "pitch", "heading"][: len(out)]
+        return ca.Function("flight", [z], out, ["z"], names)
 
     def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray]:
         """Numeric flight of plan ``z`` (PLAN.size,): roll and pitch (deg) at every knot, and summary
         numbers."""
         flight = simulation_functions(self.structure, use_compiled())[0]
-        roll, _, pitch = flight(np.asarray(z, float), self.flight_p)
+        roll, _, pitch, *rest = flight(np.asarray(z, float), self.flight_p)
         roll = np.degrees(np.asarray(roll).ravel())
         pitch = np.degrees(np.asarray(pitch).ravel())
+        # the heading only where it is a target (else not computed: nan)
+        heading = np.degrees(np.asarray(rest[0]).ravel()) if rest else np.full_like(roll, np.nan)
         t, _ = self.grid_numeric(float(z[PLAN.index("duration_s")]))
         k0 = self.flight_start_knot
         return {
             "time_s": t,
             "roll_deg": roll,
             "pitch_deg": pitch,
+            "heading_deg": heading,
             "roll_target_deg": float(roll[-1]),
+            "heading_target_deg": float(heading[-1]),
             "pitch_target_deg": float(pitch[-1]),
             "max_abs_pitch_deg": float(np.max(np.abs(pitch[k0:]))),
         }

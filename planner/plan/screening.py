@@ -41,6 +41,8 @@ def evaluate_batch(problem: PlanProblem, zs: np.ndarray, compiled: bool = True) 
         "roll_target_deg": np.degrees(s[0]),
         "max_abs_pitch_deg": measure_to_deg(problem, s[1]),
         "pitch_target_deg": measure_to_deg(problem, s[2]),
+        # the heading only where it is a target (else not computed: nan)
+        "heading_target_deg": np.degrees(s[3]) if s.shape[0] > 3 else np.full(b, np.nan),
     }
 
 
@@ -145,6 +147,8 @@ def screen(
     toward = np.where(roll * problem.target_deg > 0, np.abs(roll), 0.0)
     on_target = objective_deg(problem, ev) * abs(problem.target_deg) / np.maximum(toward, 1.0)
     merit = on_target + roll_weight * np.abs(roll - problem.target_deg)
+    if problem.target_heading_deg is not None:  # a shove: its heading error counts as the roll's
+        merit = merit + roll_weight * np.abs(ev["heading_target_deg"] - problem.target_heading_deg)
     merit = np.where(np.isfinite(merit), merit, np.inf)
     order = np.argsort(merit)
     lo, hi = problem.bounds()

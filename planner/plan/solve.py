@@ -17,8 +17,8 @@ import numpy as np
 from kickflip.dynamics.errors import SolverError
 from kickflip.dynamics.integrators import DEFAULT_MAX_STEP_S
 from kickflip.dynamics.simulate import Trajectory, simulate
-from kickflip.planner.plan.nlp import FEASIBLE_ROLL_DEG, SOLVERS, LocalSolution, PlanNLP
-from kickflip.planner.plan.problem import DEFAULT_LOCAL, STARTS_BY_SOLVER, VARIABLES, PlanProblem
+from kickflip.planner.plan.nlp import SOLVERS, LocalSolution, PlanNLP
+from kickflip.planner.plan.problem import VARIABLES, PlanProblem, default_local, default_starts
 from kickflip.planner.plan.screening import objective_deg as screened_objective_deg
 from kickflip.planner.plan.screening import screen
 from kickflip.planner.plan.variables import plan_values, with_values
@@ -79,18 +79,17 @@ def solve_plan(
     progress: Callable[[str], None] | None = None,
     solver: str = SOLVERS[0],
 ) -> PlanResult:
-    """Multi-start: one batched screen of ``n_screen`` plans (default: `STARTS_BY_SOLVER`), a local
-    solve (``solver``, see `planner.plan.nlp`) from the ``n_local`` best (default: `DEFAULT_LOCAL` of
-    the objective).
+    """Multi-start: one batched screen of ``n_screen`` plans (default: `default_starts`), a local
+    solve (``solver``, see `planner.plan.nlp`) from the ``n_local`` best (default: `default_local`).
 
     When none of those runs ends at a converged plan on the target roll, the local solver also runs
     from the next best screened starts, up to `FALLBACK_LOCAL` more."""
     if n_local is None:
-        n_local = DEFAULT_LOCAL[problem.objective]
+        n_local = default_local(problem)
     t_all = time.perf_counter()
     nlp = PlanNLP(problem, solver=solver)
     if n_screen is None:
-        n_screen = STARTS_BY_SOLVER[nlp.solver]  # IPOPT when this CasADi has no QP solver for the SQP
+        n_screen = default_starts(problem, nlp.solver)  # IPOPT when this CasADi has no QP solver for the SQP
     nlp.prepare()  # a cold start compiles the screen's and the NLP's libraries side by side
     scr = screen(problem, n_screen, n_local + FALLBACK_LOCAL, seed, progress=progress)
     starts = scr.starts
@@ -98,22 +97,30 @@ def solve_plan(
     t_screen = time.perf_counter() - t_all
     sols: list[LocalSolution] = []
     for j in range(starts.shape[1]):
-        good = any(s.success and abs(s.roll_error_deg) <= FEASIBLE_ROLL_DEG for s in sols)
+        good = any(s.success and s.on_target for s in sols)
         if j >= n_local and good:
             break
         sol = nlp.solve(starts[problem.free_index, j], float(start_objective[j]))
         sols.append(sol)
         if progress:
+            heading = (
+                f", heading error {sol.heading_error_deg:+.2e} deg"
+                if problem.target_heading_deg is not None
+                else ""
+            )
             progress(
                 f"plan: {sol.solver} from start {j + 1}: objective {sol.objective_deg:.3f} deg, "
-                f"roll error {sol.roll_error_deg:+.2e} deg, {sol.status} in {sol.solve_s:.2f} s"
+                f"roll error {sol.roll_error_deg:+.2e} deg{heading}, {sol.status} in {sol.solve_s:.2f} s"
             )
     t_solve = time.perf_counter() - t_all - t_screen
-    feasible = [s for s in sols if abs(s.roll_error_deg) <= FEASIBLE_ROLL_DEG]
+    feasible = [s for s in sols if s.on_target]
     if not feasible:
-        best_err = min(abs(s.roll_error_deg) for s in sols)
+        best_err = min(max(abs(s.roll_error_deg), abs(s.heading_error_deg)) for s in sols)
+        target = f"the target roll {problem.target_deg} deg"
+        if problem.target_heading_deg is not None:
+            target += f" and heading {problem.target_heading_deg} deg"
         raise SolverError(
-            f"no plan reaches the target roll {problem.target_deg} deg at {problem.target_s} s "
+            f"no plan reaches {target} at {problem.target_s} s "
             f"(closest misses by {best_err:.1f} deg); try {_unreached_hint(problem, n_screen)}"
         )
     best = min(feasible, key=lambda s: s.objective_deg)
@@ -143,11 +150,34 @@ def trajectory_of(problem: PlanProblem, z: np.ndarray, t_end_s: float | None = N
     )
 
 
+def scoop_summary(problem: PlanProblem, z: np.ndarray) -> dict | None:
+    """The scoop of plan ``z`` (None without one): ``force_N`` (peak, >= 0), ``point_m`` (body),
+    ``direction`` (world unit vector), ``start_s``, ``duration_s``, ``impulse_Ns`` (the raised
+    cosine's: half the peak times the duration)."""
+    v = problem.scoop_values(z)
+    if not v:
+        return None
+    sign = 1.0 if v["scoop.force_N"] >= 0 else -1.0
+    return {
+        "force_N": abs(v["scoop.force_N"]),
+        "point_m": [v["scoop.point_x_m"], v["scoop.point_y_m"], 0.0],
+        "direction": [sign * v[f"scoop.dir_{a}"] + 0.0 for a in "xyz"],
+        "start_s": v["scoop.start_s"],
+        "duration_s": v["scoop.duration_s"],
+        "impulse_Ns": 0.5 * abs(v["scoop.force_N"]) * v["scoop.duration_s"],
+    }
+
+
 def flick_summary(problem: PlanProblem, z: np.ndarray) -> dict:
-    """Spec section 6 fields of plan ``z``: the flick, and roll/pitch at the target and peak pitch."""
+    """Spec section 6 fields of plan ``z``: the flick, and roll/pitch at the target and peak pitch;
+    also the heading (unwrapped yaw) at the target, the scoop (`scoop_summary`) and the kind the
+    flight lands as (``kickflip tricks``' classification of its roll and heading changes)."""
+    from kickflip.sensing.sessions.kinds import classify
+
     e = problem.experiment_for(z)
     tr = trajectory_of(problem, z)
     k = np.searchsorted(tr.time_s, e.flick.start_s - 1e-12)
+    roll, pitch, heading = (float(v) for v in tr.euler_deg[-1])
     return {
         "force_N": e.flick.force_N,
         "point_m": list(e.flick.point_m),
@@ -155,9 +185,12 @@ def flick_summary(problem: PlanProblem, z: np.ndarray) -> dict:
         "start_s": e.flick.start_s,
         "duration_s": e.flick.duration_s,
         "target_time_s": problem.target_s,
-        "roll_deg": float(tr.euler_deg[-1, 0]),
-        "pitch_deg": float(tr.euler_deg[-1, 1]),
+        "roll_deg": roll,
+        "pitch_deg": pitch,
         "max_abs_pitch_deg": float(np.max(np.abs(tr.euler_deg[k:, 1]))),
+        "heading_deg": heading,
+        "scoop": scoop_summary(problem, z),
+        "lands_as": classify(roll - e.initial.roll_deg, heading - e.initial.yaw_deg, e.rider.stance),
     }
 
 
@@ -194,6 +227,9 @@ def plan_report(result: PlanResult) -> dict:
             "objective_deg": abs(rep[obj_key]),
             "at_bound": bounds_reached(pr, result.z),
             "target_roll_deg": pr.target_deg,
+            "kind": pr.trick_kind,
+            "stance": pr.experiment.rider.stance,
+            "target_heading_deg": pr.target_heading_deg,
             "status": result.status,
             "solve_time_s": result.total_s,
             "screen_time_s": result.screen_s,
@@ -205,6 +241,7 @@ def plan_report(result: PlanResult) -> dict:
                 {
                     "objective_deg": s.objective_deg,
                     "roll_error_deg": s.roll_error_deg,
+                    "heading_error_deg": s.heading_error_deg,
                     "status": s.status,
                     "iterations": s.iterations,
                     "time_s": s.solve_s,
