@@ -235,9 +235,10 @@ def run(args: argparse.Namespace) -> int:
     robust = report.get("robust")
     if robust:
         success = result.robust.success
+        heading = " and |heading - target|" if problem.target_heading_deg is not None else ""
         p0 = robust["nominal_plan"]
         progress(
-            f"plan: the plan lands (|roll - target| <= {success.roll_tol_deg:g} deg, peak |pitch| < "
+            f"plan: the plan lands (|roll - target|{heading} <= {success.roll_tol_deg:g} deg, peak |pitch| < "
             f"{success.pitch_limit_deg:g} deg) in {success_share(p0)} of {p0['n']} flips under "
             "execution noise"
         )

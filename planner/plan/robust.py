@@ -7,8 +7,9 @@ and y (kept on the deck), the direction tilted by a random small rotation
 with ``N(0, direction_deg)`` about each of two axes perpendicular to it.
 
 A flip *succeeds* when its unwrapped roll at the target time is within
-``roll_tol_deg`` of the target and its peak |pitch| over the flight stays below
-``pitch_limit_deg``.  The success probability is estimated from ``n`` flips in
+``roll_tol_deg`` of the target (for a shove, its heading too) and its peak |pitch| over the
+flight stays below ``pitch_limit_deg``.  The errors are the toe's: a plan's scoop is executed as
+planned.  The success probability is estimated from ``n`` flips in
 batched evaluations of the compiled flight function (`planner.plan.screening`),
 with its binomial standard error.
 
@@ -115,8 +116,11 @@ def perturb(problem: PlanProblem, z: np.ndarray, noise: ExecutionNoise, eps: np.
 def success_score(
     problem: PlanProblem, ev: dict[str, np.ndarray], success: Success, smooth_deg: float = 0.0
 ) -> np.ndarray:
-    """Per flip: 1/0 success (``smooth_deg`` = 0) or its logistic smoothing."""
+    """Per flip: 1/0 success (``smooth_deg`` = 0) or its logistic smoothing.  With a heading target
+    (a shove) the heading must land within the roll tolerance too."""
     roll_err = np.abs(ev["roll_target_deg"] - problem.target_deg)
+    if problem.target_heading_deg is not None:
+        roll_err = np.maximum(roll_err, np.abs(ev["heading_target_deg"] - problem.target_heading_deg))
     pitch = ev["max_abs_pitch_deg"]
     if smooth_deg <= 0:
         return ((roll_err <= success.roll_tol_deg) & (pitch <= success.pitch_limit_deg)).astype(float)
