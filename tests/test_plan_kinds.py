@@ -136,8 +136,10 @@ def test_bad_kind_input_exits_2_with_one_line(tmp_path, capsys, meta, args, says
 def test_street_heelflip_is_reachable_and_lands_in_an_independent_integrator(tmp_path, monkeypatch):
     # the lab's [plan] bounds keep the toe on the heel side: on the street preset both edges are in reach
     monkeypatch.setenv("KICKFLIP_COMPILE", "0")  # CasADi's interpreter: no cold compile in the fast lane
-    plan = run_plan(tmp_path, STREET, "--kind", "heelflip")
+    film, fig = tmp_path / "film.png", tmp_path / "plan.png"
+    plan = run_plan(tmp_path, STREET, "--kind", "heelflip", "--filmstrip", str(film), "--plot", str(fig))
     check_trick(plan)
+    assert film.stat().st_size > 10_000 and fig.stat().st_size > 10_000
     assert plan["target_roll_deg"] == 360.0 and plan["point_m"][1] < 0 and plan["scoop"] is None
     # a goofy rider's kickflip is the same flip as a regular rider's heelflip
     goofy = run_plan(tmp_path, STREET + '[rider]\nstance = "goofy"\n', "--kind", "kickflip")

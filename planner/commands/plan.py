@@ -76,6 +76,13 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         "shove, its heading at the target time, for [rider] stance (goofy mirrors); a shove frees the "
         "back foot's scoop, the second force",
     )
+    p.add_argument(
+        "--filmstrip",
+        default=None,
+        metavar="FIG.png",
+        help="the planned trick as a filmstrip of the board in 3D (roll at quarters of the target; a "
+        "shove-it: its heading)",
+    )
     # --- end of trick kinds ---------------------------------------------------------------------
     p.add_argument(
         "--effects", default=None, help="effects switched on at typical sizes, e.g. rebound,table_contact"
@@ -137,7 +144,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     )
     p.add_argument("--json", default=None, help="write the plan JSON here (else printed)")
     p.add_argument("--plot", default=None, help="roll and pitch of the plan and the paper's plans (PNG)")
-    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
+    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure", "filmstrip": "figure"})
 
 
 def success_share(mc: dict) -> str:
@@ -248,6 +255,8 @@ def run(args: argparse.Namespace) -> int:
                 f"plan: robust plan: {flick_line(r)}: lands in {success_share(r)}, the plan in "
                 f"{success_share(robust['nominal_plan_same_draws'])} of the same flips"
             )
+    if getattr(args, "filmstrip", None):
+        _filmstrip(args, problem, result, report)
     if args.plot:
         from kickflip.planner.plots.plan import plan_figure
 
@@ -271,3 +280,30 @@ def run(args: argparse.Namespace) -> int:
         fig = plan_figure(trajs, problem, title=title)
         save_figure(args.plot, fig, inputs=[p for p in (args.meta, args.calibration) if p])
     return 0
+
+
+def _filmstrip(args: argparse.Namespace, problem, result, report: dict) -> None:
+    """``--filmstrip``: the planned trick drawn in 3D at quarters of its target roll (street-plan)."""
+    from kickflip.planner.plan.solve import trajectory_of
+    from kickflip.planner.plots.filmstrip import Flip, filmstrip_figure, trick_moments
+
+    heading = problem.target_heading_deg
+    roll = problem.target_deg
+    moments = trick_moments(roll, None if heading is None else heading - problem.experiment.initial.yaw_deg)
+    angle = "heading" if roll == 0.0 else "roll"
+    tr = trajectory_of(problem, result.solution.z, problem.target_s + 0.02)
+    kind = (problem.trick_kind or "plan").replace("_", " ")
+    label = f"{kind}\n(planned)"
+    extra = ""
+    if report.get("scoop"):
+        sc = report["scoop"]
+        extra = f"; scoop {sc['force_N']:.0f} N peak at x {1e3 * sc['point_m'][0]:.0f} mm"
+    title = (
+        f"{experiment_name(problem.experiment)}: {kind} ({problem.experiment.rider.stance}), flick "
+        f"{report['force_N']:.0f} N at "
+        f"[{1e3 * report['point_m'][0]:.0f}, {1e3 * report['point_m'][1]:.0f}] mm"
+        f"{extra}: the board when its {angle} passes " + ", ".join(f"{m:.0f}" for m in moments) + " deg"
+    )
+    flip = Flip(label, tr.time_s, tr.quat, tr.euler_deg[:, 0] if angle == "roll" else None)
+    fig = filmstrip_figure([flip], problem.experiment.board, moments, title=title, angle=angle)
+    save_figure(args.filmstrip, fig, inputs=[p for p in (args.meta, args.calibration) if p])

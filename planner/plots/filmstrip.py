@@ -36,6 +36,15 @@ from kickflip.dynamics.rotations import (
 #: the paper's Figure 6 moments: the roll passes these angles (deg)
 ROLL_MOMENTS_DEG: tuple[float, ...] = (-90.0, -180.0, -270.0, -360.0)
 
+
+def trick_moments(roll_deg: float, heading_deg: float | None = None) -> tuple[float, ...]:
+    """The moments of a trick's filmstrip: the roll at a quarter, half, three quarters and all of
+    its target (deg; a heelflip's are positive).  A shove-it (no roll) has none: its frames follow
+    the heading (`filmstrip_figure` with ``angle="heading"``) at the same fractions of its target."""
+    target = heading_deg if roll_deg == 0.0 and heading_deg is not None else roll_deg
+    return tuple(target * k / 4.0 for k in (1, 2, 3, 4))
+
+
 #: drawn deck thickness (m): a miniature 3D-printed deck is about a centimetre thick
 DECK_THICKNESS_M = 0.012
 
@@ -189,6 +198,7 @@ def filmstrip_figure(
     targets_deg: Sequence[float] = ROLL_MOMENTS_DEG,
     title: str = "",
     view: tuple[float, float] = (18.0, 30.0),
+    angle: str = "roll",
 ) -> Figure:
     """One row per flip, one 3D frame per target roll (the paper's Figure 6 view).
 
@@ -196,8 +206,11 @@ def filmstrip_figure(
     titled with the time and the ZYX pitch and yaw there; a flip that never
     reaches a target shows its closest approach, titled in red.  When any flip
     has an ``end_label`` a last column shows every flip's final sample.  ``view`` is the camera's
-    (elevation, azimuth) in degrees; the default looks obliquely at the nose.
+    (elevation, azimuth) in degrees; the default looks obliquely at the nose.  ``angle="heading"``:
+    the moments are those of the heading (the unwrapped ZYX yaw, a shove-it's turn) instead.
     """
+    if angle not in ("roll", "heading"):
+        raise ValueError(f"angle must be 'roll' or 'heading', got {angle!r}")
     if not flips:
         raise ValueError("filmstrip_figure needs at least one flip")
     with_end = any(f.end_label for f in flips)
@@ -205,7 +218,7 @@ def filmstrip_figure(
     fig = plt.figure(figsize=(2.7 * n_cols + 0.8, 2.9 * len(flips) + 0.7))
     half = 0.5 * board.length_m
     for i, flip in enumerate(flips):
-        roll = flip.roll()
+        roll = flip.roll() if angle == "roll" else quat_to_euler_unwrapped_deg(flip.quat)[:, 2]
         times = crossing_times(flip.time_s, roll, targets_deg)
         for j in range(n_cols):
             ax = fig.add_subplot(len(flips), n_cols, i * n_cols + j + 1, projection="3d")
@@ -220,7 +233,8 @@ def filmstrip_figure(
                 eul = _euler_near(flip, t)
                 _draw_deck(ax, board, flip.quat[-1], view)
                 ax.set_title(
-                    f"{flip.end_label or 'end'} at {t:.3f} s\nroll {_deg(roll[-1])}°, pitch {_deg(eul[1])}°",
+                    f"{flip.end_label or 'end'} at {t:.3f} s\n"
+                    f"{angle} {_deg(roll[-1])}°, pitch {_deg(eul[1])}°",
                     fontsize=9,
                     color="tab:blue",
                 )
@@ -230,7 +244,7 @@ def filmstrip_figure(
                 k = int(np.argmin(roll)) if target < 0 else int(np.argmax(roll))
                 _draw_deck(ax, board, flip.quat[k], view)
                 ax.set_title(
-                    f"roll {target:.0f}° not reached\nclosest {roll[k]:.0f}° at {flip.time_s[k]:.3f} s",
+                    f"{angle} {target:.0f}° not reached\nclosest {roll[k]:.0f}° at {flip.time_s[k]:.3f} s",
                     fontsize=9,
                     color="tab:red",
                 )
@@ -238,8 +252,9 @@ def filmstrip_figure(
                 q = attitude_at(flip.time_s, flip.quat, t)
                 eul = _euler_near(flip, t)
                 _draw_deck(ax, board, q, view)
+                other = f"yaw {_deg(eul[2])}°" if angle == "roll" else f"roll {_deg(eul[0])}°"
                 ax.set_title(
-                    f"roll {target:.0f}° at {t:.3f} s\npitch {_deg(eul[1])}°, yaw {_deg(eul[2])}°", fontsize=9
+                    f"{angle} {target:.0f}° at {t:.3f} s\npitch {_deg(eul[1])}°, {other}", fontsize=9
                 )
             if j == 0:
                 ax.text2D(
@@ -254,7 +269,7 @@ def filmstrip_figure(
                     fontweight="bold",
                 )
     fig.suptitle(
-        title or "the board when its roll passes " + ", ".join(f"{t:.0f}" for t in targets_deg) + " deg",
+        title or f"the board when its {angle} passes " + ", ".join(f"{t:.0f}" for t in targets_deg) + " deg",
         fontsize=11,
     )
     fig.text(
