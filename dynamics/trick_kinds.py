@@ -64,4 +64,4 @@ def trick_target(kind: str, stance: str = "regular") -> TrickTarget:
         raise InputError(f'stance must be "regular" or "goofy", got {stance!r}')
     sign = -1.0 if stance == "regular" else 1.0  # a kickflip: negative roll for a regular rider
     heading = -sign * 180.0 * half_turns if half_turns else None
-    return TrickTarget(kind, stance, sign * 360.0 * flips, heading)
+    return TrickTarget(kind, stance, sign * 360.0 * flips + 0.0, heading)  # + 0.0: no -0 roll
