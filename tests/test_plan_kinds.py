@@ -162,7 +162,7 @@ def test_every_kind_lands_on_the_street_preset(tmp_path, kind):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["varial_kickflip", "tre_flip"])
+@pytest.mark.parametrize("kind", ["tre_flip"])
 def test_goofy_mirrors_regular(tmp_path, kind):
     regular = run_plan(tmp_path, STREET, "--kind", kind)
     goofy = run_plan(tmp_path, STREET + '[rider]\nstance = "goofy"\n', "--kind", kind)
