@@ -197,6 +197,15 @@ class Plan:
         The model values the plan was made with (fitted or typical effect sizes).
     robust : Robustness or None
         The Monte Carlo under execution noise, when asked for.
+    kind : str or None
+        The trick kind planned (None: a roll target alone).
+    heading_deg : float or None
+        Heading (unwrapped ZYX yaw) at the target time, degrees.
+    target_heading_deg : float or None
+        The heading target of a kind with a shove (None: not a target).
+    scoop : Mapping or None
+        The back foot's scoop of a shove (``force_N``, ``point_m``, ``direction``, ``start_s``,
+        ``duration_s``, ``impulse_Ns``), None without one.
     problem, solution
         The planning problem and the solver's result (for figures and further study).
     """
@@ -215,6 +224,10 @@ class Plan:
     model: str
     values: Mapping[str, float]
     robust: Robustness | None = None
+    kind: str | None = None
+    heading_deg: float | None = None
+    target_heading_deg: float | None = None
+    scoop: Mapping[str, Any] | None = None
     problem: PlanProblem = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
     solution: PlanResult = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
     report: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
