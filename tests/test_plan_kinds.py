@@ -136,11 +136,19 @@ def test_bad_kind_input_exits_2_with_one_line(tmp_path, capsys, meta, args, says
 def test_street_heelflip_is_reachable_and_lands_in_an_independent_integrator(tmp_path, monkeypatch):
     # the lab's [plan] bounds keep the toe on the heel side: on the street preset both edges are in reach
     monkeypatch.setenv("KICKFLIP_COMPILE", "0")  # CasADi's interpreter: no cold compile in the fast lane
+    plan = run_plan(tmp_path, STREET, "--kind", "heelflip")
+    check_trick(plan)
+    assert plan["target_roll_deg"] == 360.0 and plan["point_m"][1] < 0 and plan["scoop"] is None
+
+
+@pytest.mark.slow
+def test_goofy_kickflip_is_the_regular_heelflip_and_its_figures(tmp_path):
     film, fig = tmp_path / "film.png", tmp_path / "plan.png"
     plan = run_plan(tmp_path, STREET, "--kind", "heelflip", "--filmstrip", str(film), "--plot", str(fig))
-    check_trick(plan)
     assert film.stat().st_size > 10_000 and fig.stat().st_size > 10_000
-    assert plan["target_roll_deg"] == 360.0 and plan["point_m"][1] < 0 and plan["scoop"] is None
+    redrawn = tmp_path / "redrawn.png"
+    assert main(["report", str(tmp_path / "plan.json"), "--out", str(redrawn)]) == 0
+    assert redrawn.stat().st_size > 10_000
     # a goofy rider's kickflip is the same flip as a regular rider's heelflip
     goofy = run_plan(tmp_path, STREET + '[rider]\nstance = "goofy"\n', "--kind", "kickflip")
     assert goofy["target_roll_deg"] == 360.0
@@ -159,6 +167,12 @@ def test_every_kind_lands_on_the_street_preset(tmp_path, kind):
         assert plan["scoop"]["point_m"][0] < 0
         assert np.sign(plan["scoop"]["direction"][1]) == -np.sign(plan["target_heading_deg"])
     assert res["max_abs_pitch_deg"] < 45.0
+    # 'kickflip report' rebuilds the same flight from the saved JSON (its experiment from 'meta')
+    from kickflip.planner.commands.report import plan_problem_of, plan_trajectories
+
+    tr = plan_trajectories(plan_problem_of(plan, "plan.json"), plan, "plan.json")["plan"]
+    assert tr.euler_deg[-1, 0] == pytest.approx(plan["roll_deg"], abs=1e-6)
+    assert tr.euler_deg[-1, 2] == pytest.approx(plan["heading_deg"], abs=1e-6)
 
 
 @pytest.mark.slow

@@ -230,6 +230,8 @@ def run(args: argparse.Namespace) -> int:
         progress=progress,
     )
     problem, report = result.problem, result.to_json()
+    if args.meta is not None:  # where the experiment came from: 'kickflip report' redraws it on that board
+        report["meta"] = str(args.meta)
     text = json.dumps(report, indent=2)
     if args.json:
         inputs = [p for p in (args.meta, args.calibration) if p]

@@ -132,15 +132,37 @@ def _vector3(data: dict, key: str, source: str, n: int = 3) -> tuple[float, ...]
     return tuple(float(x) for x in v) + (0.0,) * (3 - len(v))
 
 
-def plan_vector(flick: dict, source: str) -> np.ndarray:
-    """The decision vector ``z`` of a saved flick (force_N, point_m, direction, duration_s)."""
+def plan_vector(flick: dict, source: str, problem) -> np.ndarray:
+    """The decision vector ``z`` (`planner.plan.variables.PLAN`) of a saved flick (force_N, point_m,
+    direction, duration_s) and, when it has one, its ``scoop``; the rest from ``problem``'s (a
+    `PlanProblem`) nominal plan."""
     from kickflip.planner.plan.problem import tilt_from_direction
+    from kickflip.planner.plan.variables import with_values
 
     point = _vector3(flick, "point_m", source)
     tx, ty = tilt_from_direction(_vector3(flick, "direction", source))
-    return np.array(
-        [_number(flick, "force_N", source), point[0], point[1], tx, ty, _number(flick, "duration_s", source)]
-    )
+    values = {
+        "force_N": _number(flick, "force_N", source),
+        "point_x_m": point[0],
+        "point_y_m": point[1],
+        "tilt_x": tx,
+        "tilt_y": ty,
+        "duration_s": _number(flick, "duration_s", source),
+    }
+    scoop = flick.get("scoop")
+    if isinstance(scoop, dict):
+        d = _vector3(scoop, "direction", source)
+        if abs(d[1]) < 1e-9:
+            raise InputError(f"{source}: the scoop's direction {list(d)} has no lateral component")
+        values.update(
+            scoop_N=_number(scoop, "force_N", source) * (1.0 if d[1] > 0 else -1.0),
+            scoop_x_m=_vector3(scoop, "point_m", source)[0],
+            scoop_tilt_x=d[0] / d[1],
+            scoop_tilt_z=d[2] / d[1],
+            scoop_start_s=_number(scoop, "start_s", source),
+            scoop_duration_s=_number(scoop, "duration_s", source),
+        )
+    return with_values(problem.nominal(), values)
 
 
 def plan_problem_of(data: dict, source: str, meta: str | None = None):
@@ -154,6 +176,19 @@ def plan_problem_of(data: dict, source: str, meta: str | None = None):
     values = data.get("effects_params") or {}
     if not isinstance(values, dict):
         raise InputError(f"{source}: 'effects_params' must be an object of parameter values")
+    kind = data.get("kind")
+    roll = exp.plan.target_roll_deg
+    if kind is not None:  # a trick: its kind and the rider's stance set the targets
+        from dataclasses import replace
+
+        from kickflip.dynamics.experiment import Rider
+        from kickflip.dynamics.trick_kinds import STANCES, parse_kind
+
+        parse_kind(str(kind))
+        stance = data.get("stance", exp.rider.stance)
+        if stance not in STANCES:
+            raise InputError(f"{source}: 'stance' must be one of {', '.join(STANCES)}, got {stance!r}")
+        exp = replace(exp, rider=Rider(stance))
     return PlanProblem(
         exp,
         str(data.get("model", "rigid")),
@@ -161,7 +196,8 @@ def plan_problem_of(data: dict, source: str, meta: str | None = None):
         str(data.get("objective", "peak-pitch")),
         {str(k): float(v) for k, v in values.items()},
         target_time_s=_number(data, "target_time_s", source),
-        target_roll_deg=float(data.get("target_roll_deg", exp.plan.target_roll_deg)),
+        target_roll_deg=None if kind is not None else float(data.get("target_roll_deg", roll)),
+        kind=None if kind is None else str(kind),
     )
 
 
@@ -169,10 +205,12 @@ def plan_trajectories(problem, data: dict, source: str, t_end_s: float | None = 
     """The saved plan and the seed paper's plans (saved with it, else re-made) in the same physics."""
     from kickflip.planner.plan.solve import paper_plan_vectors, trajectory_of
 
-    trajs = {"plan": trajectory_of(problem, plan_vector(data, source), t_end_s)}
+    trajs = {"plan": trajectory_of(problem, plan_vector(data, source, problem), t_end_s)}
+    if problem.trick_kind is not None:  # the seed paper's plans are kickflips of its lab board
+        return trajs
     saved = data.get("paper_plans")
     if isinstance(saved, dict) and saved:
-        papers = {name: plan_vector(flick, source) for name, flick in saved.items()}
+        papers = {name: plan_vector(flick, source, problem) for name, flick in saved.items()}
     else:
         papers = paper_plan_vectors(problem)
     for name, z in papers.items():
@@ -200,7 +238,7 @@ def render_plan(data: dict, source: str, meta: str | None = None):
                 named[f"plan, lands {success_share(nominal)}" if key == "plan" and nominal else key] = traj
                 if key == "plan":
                     rname = f"robust plan, lands {success_share(r)}"
-                    named[rname] = trajectory_of(problem, plan_vector(r, source))
+                    named[rname] = trajectory_of(problem, plan_vector(r, source, problem))
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{source}: malformed 'robust' entry ({type(exc).__name__}: {exc})") from None
         trajs = named
