@@ -317,12 +317,13 @@ def fit(
     from kickflip.dynamics.effects import parse_effects
     from kickflip.dynamics.model import get_model
     from kickflip.planner.fit import FitSession
-    from kickflip.planner.fit.problem import MAX_STARTS
+    from kickflip.planner.fit.problem import MAX_STARTS, refuse_inputs
 
-    flip = _recording(recording)
-    _require_one_flip(flip, "fit")
     get_model(model)
     names = parse_effects(effects, model)
+    refuse_inputs(names)  # before any work on the recording
+    flip = _recording(recording)
+    _require_one_flip(flip, "fit")
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         raise InputError(f"starts must be a whole number from 1 to {MAX_STARTS}, got {starts!r}")
     session = flip._fit_sessions.get(model)

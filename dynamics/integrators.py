@@ -114,6 +114,21 @@ def effects_neutral(thetas: np.ndarray) -> bool:
     return bool(np.array_equal(th[:, idx], np.broadcast_to(LAYOUT.default[idx], (len(th), len(idx)))))
 
 
+def input_effects() -> tuple[str, ...]:
+    """The registered effects that are a rider's inputs, not candidate causes (`Effect.candidate`
+    False: the planner's scoop)."""
+    return tuple(e.name for e in EFFECTS.values() if not e.candidate)
+
+
+def fit_step(model_name: str) -> ca.Function:
+    """The model's RK4 ``step`` as a fit and a diagnosis use it: the rider's inputs the planner sets
+    (`input_effects`) fixed at their neutral values (folded away), every candidate effect an input."""
+    fold = set(input_effects())
+    if not fold:
+        return get_model(model_name).step
+    return neutral_step(model_name, tuple(n for n in EFFECTS if n not in fold))
+
+
 @registry_cache(maxsize=8)
 def neutral_step(model_name: str, keep: tuple[str, ...] = ()) -> ca.Function:
     """The model's RK4 ``step`` with every effect parameter fixed at its neutral value (but those of
@@ -134,7 +149,7 @@ def neutral_step(model_name: str, keep: tuple[str, ...] = ()) -> ca.Function:
         if int(k) not in kept:
             fixed[int(k)] = float(LAYOUT.default[k])
     out = step(*args[:6], fixed)
-    name = step.name() + "_neutral" + "".join(f"_but_{e}" for e in keep)
+    name = step.name() + "_neutral" + ("_but_" + "_".join(keep) if keep else "")
     try:  # common-subexpression elimination: identical expressions computed once (same values)
         return ca.Function(name, args, [out], step.name_in(), step.name_out(), {"cse": True})
     except RuntimeError:  # older CasADi without the option

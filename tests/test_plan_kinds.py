@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,6 +132,19 @@ def test_bad_kind_input_exits_2_with_one_line(tmp_path, capsys, meta, args, says
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("kickflip: error:") and says in err[-1], err
     assert not out.exists()
+
+
+def test_the_scoop_is_planned_never_fitted_nor_a_candidate(capsys):
+    # a rider's input: the diagnosis never tries it, a fit refuses it, and the fit's model folds it away
+    from kickflip.dynamics.integrators import fit_step
+    from kickflip.dynamics.model import get_model
+    from kickflip.planner.diagnosis import candidates_for
+
+    assert "scoop" not in candidates_for("rigid") and "scoop" not in candidates_for("paper")
+    assert fit_step("rigid").n_nodes() < get_model("rigid").step.n_nodes()
+    rec = str(Path(__file__).parents[1] / "sensing" / "data" / "lab" / "flip-5N.csv")
+    assert main(["fit", rec, "--effects", "scoop"]) == 2
+    assert "rider's input" in capsys.readouterr().err.strip().splitlines()[-1]
 
 
 def test_street_heelflip_is_reachable_and_lands_in_an_independent_integrator(tmp_path, monkeypatch):

@@ -43,7 +43,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kickflip import RecordedFlip, fit
-    from kickflip.planner.fit.problem import MAX_STARTS
+    from kickflip.planner.fit.problem import MAX_STARTS, refuse_inputs
 
     require_file(args.recording, "recording")
     if args.meta is not None:
@@ -51,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.starts < 1 or args.starts > MAX_STARTS:
         raise InputError(f"--starts {args.starts}: must be between 1 and {MAX_STARTS}")
     effects = parse_effects(args.effects, args.model)
+    refuse_inputs(effects)
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     for out in (args.json, args.plot):
         if out:

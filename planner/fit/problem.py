@@ -53,6 +53,7 @@ from kickflip.dynamics.effects import (
 )
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
+from kickflip.dynamics.integrators import fit_step, input_effects
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
@@ -147,6 +148,17 @@ def _best(runs: Sequence[Run]) -> Run:
     """The lowest-cost converged run, else the lowest-cost run."""
     ok = [r for r in runs if r.status in _OK_STATUS and np.isfinite(r.cost)]
     return min(ok or runs, key=lambda r: r.cost)
+
+
+def refuse_inputs(effects: tuple[str, ...]) -> None:
+    """`InputError` for an effect that is a rider's input the planner sets (`input_effects`: the
+    scoop): the fit's model has it folded away (`dynamics.integrators.fit_step`)."""
+    inputs = [e for e in effects if e in input_effects()]
+    if inputs:
+        raise InputError(
+            f"effect {inputs[0]!r} is a rider's input that the planner sets, not fitted; fit the effects "
+            "that a recording can show instead"
+        )
 
 
 class FitSession:
@@ -252,7 +264,7 @@ class FitSession:
         f0, fm, f1 = (ca.MX.sym(n, 1, nsub) for n in ("F0", "Fm", "F1"))
         ts, hs = ca.MX.sym("t0", 1, nsub), ca.MX.sym("h", 1, nsub)
         th = ca.MX.sym("theta", nth)
-        acc = m.step.mapaccum("substeps", nsub)
+        acc = fit_step(m.name).mapaccum("substeps", nsub)
         xend = acc(xs, f0, fm, f1, ts, hs, ca.repmat(th, 1, nsub))[:, -1]
         shoot = ca.Function("shoot", [xs, f0, fm, f1, ts, hs, th], [xend])
         self._shoot_all = shoot.map("intervals", "serial", n_int, [6], [])
@@ -270,7 +282,7 @@ class FitSession:
         self._sel = sel
 
         # single shooting on the same grid: rates at the samples, all node states, residual Jacobian
-        traj = m.step.mapaccum("trajectory", n_int * nsub)
+        traj = fit_step(m.name).mapaccum("trajectory", n_int * nsub)
         x_ss = traj(
             ca.DM(self.x0),
             forces[0, :],
@@ -550,6 +562,7 @@ class FitSession:
         parameters, integrated in one piece, so they are consistent).
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
+        refuse_inputs(effects)
         fixed = dict(fixed or {})
         for k in fixed:
             if k not in LAYOUT.index and k not in self.nu_names:
@@ -770,6 +783,7 @@ def fit_recording(
     """Fit ``effects`` (plus the base model's force nuisances) to one recording (`FitSession.fit`);
     ``progress`` gets the size of the work first, then a line per IPOPT solve."""
     effects = parse_effects(effects if isinstance(effects, str) else list(effects), model)
+    refuse_inputs(effects)
     session = FitSession(rec, exp, model, rest, events)
     session.report_progress(progress, starts)
     return session.fit(effects, starts, fixed, strict)

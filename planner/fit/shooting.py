@@ -34,6 +34,7 @@ import casadi as ca
 
 from kickflip.dynamics.compiled import CompileOptions, compile_if
 from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT, registry_cache
+from kickflip.dynamics.integrators import fit_step
 from kickflip.dynamics.model import get_model
 
 #: the parameter entries the step depends on through the fit's decision variables: the flick end
@@ -78,8 +79,9 @@ def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
     ju_t = ca.SX.sym("JuT", nz, 5 * nsub)
     jth_t = ca.SX.sym("JthT", nz, len(columns))
     xe = x
+    step = fit_step(model_name)
     for s in range(nsub):  # nsub (<= 4) substeps of one sample interval: a small graph
-        xe = m.step(xe, u[0, s], u[1, s], u[2, s], u[3, s], u[4, s], th)
+        xe = step(xe, u[0, s], u[1, s], u[2, s], u[3, s], u[4, s], th)
     xr = xe[rot]
     d_th = ca.jacobian(xr, ca.vertcat(*[th[i] for i in columns]))
     gz_t = -(ju_t @ ca.jacobian(xr, ca.vec(u)).T + jth_t @ d_th.T)
