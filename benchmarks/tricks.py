@@ -13,7 +13,9 @@ kinds right = matched with the true kind / matched; errors on matched tricks: ai
 
 Speed: a 10-minute session at 400 Hz (a generated 2-minute session tiled five times, the clock
 continued), the wall time of the ``kickflip tricks`` process (interpreter start included), median of
-repeats; times real time = 600 s / wall time.
+repeats; times real time = 600 s / wall time.  Beside it the process's CPU time (user + system, from
+the child's resource usage): on a machine shared with other work the wall time measures the
+contention, the CPU time what the command costs; the load average is printed with both.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -34,9 +37,10 @@ import numpy as np
 from kickflip.testing.street import CSV_HEADER, KINDS, generate_session
 
 TITLE = "Street sessions: kickflip tricks on generated sessions (recall, false tricks, kinds, errors, speed)"
-#: seeds 10000-10049, 200-340 and below 1000 were looked at while the detector was developed: the
-#: study uses a range no one tuned on
-FIRST_SEED = 50_000
+#: seeds 10000-10049, 200-340 and below 1000 were looked at while the detector was developed, and
+#: 50000-50054 (the study's earlier range) for its two missed tre flips: the study uses a range no
+#: one tuned on
+FIRST_SEED = 60_000
 N_FULL = 50
 N_QUICK = 8
 CLI = [
@@ -148,8 +152,20 @@ def _study_options(seed: int) -> dict:
     return opts
 
 
+def _children_cpu_s() -> float:
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
+
+
 def run_cli(csv: Path, toml: Path, out_json: Path) -> tuple[list[dict], float, int]:
     """``kickflip tricks`` in a fresh process: the tricks, the wall time (s) and the exit code."""
+    found, wall, _, code = run_cli_timed(csv, toml, out_json)
+    return found, wall, code
+
+
+def run_cli_timed(csv: Path, toml: Path, out_json: Path) -> tuple[list[dict], float, float, int]:
+    """`run_cli` with the process's CPU time (s): the tricks, wall, CPU and the exit code."""
+    cpu0 = _children_cpu_s()
     t0 = time.perf_counter()
     proc = subprocess.run(
         [*CLI, "tricks", str(csv), "--meta", str(toml), "--json", str(out_json)],
@@ -157,11 +173,12 @@ def run_cli(csv: Path, toml: Path, out_json: Path) -> tuple[list[dict], float, i
         text=True,
     )
     wall = time.perf_counter() - t0
+    cpu = _children_cpu_s() - cpu0
     if proc.returncode != 0:
         print(f"[tricks] {csv.name}: exit {proc.returncode}: {proc.stderr.strip()[-300:]}", file=sys.stderr)
-        return [], wall, proc.returncode
+        return [], wall, cpu, proc.returncode
     with open(out_json, encoding="utf-8") as fh:
-        return list(json.load(fh)["tricks"]), wall, 0
+        return list(json.load(fh)["tricks"]), wall, cpu, 0
 
 
 def study(seeds: list[int], folder: Path, progress: bool = True) -> tuple[Score, dict]:
@@ -215,17 +232,18 @@ def tiled_session_csv(
     return long_csv, long_toml
 
 
-def speed(folder: Path, repeats: int) -> tuple[float, float, int]:
-    """Median wall time (s) of ``kickflip tricks`` on the tiled 10-minute session, its length (s) and
-    the tricks found."""
+def speed(folder: Path, repeats: int) -> tuple[float, float, float, int, float]:
+    """Median wall and CPU time (s) of ``kickflip tricks`` on the tiled 10-minute session, its length
+    (s), the tricks found and the 1-minute load average after the runs."""
     csv, toml = tiled_session_csv(folder, FIRST_SEED + 999)
-    walls, n = [], 0
+    walls, cpus, n = [], [], 0
     for _ in range(repeats):
-        found, wall, _ = run_cli(csv, toml, folder / "speed.json")
+        found, wall, cpu, _ = run_cli_timed(csv, toml, folder / "speed.json")
         walls.append(wall)
+        cpus.append(cpu)
         n = len(found)
     t = np.loadtxt(csv, delimiter=",", skiprows=1, usecols=0)
-    return float(np.median(walls)), float(t[-1] - t[0]), n
+    return float(np.median(walls)), float(np.median(cpus)), float(t[-1] - t[0]), n, os.getloadavg()[0]
 
 
 def _confusion_table(score: Score) -> list[str]:
@@ -240,7 +258,9 @@ def _confusion_table(score: Score) -> list[str]:
     return lines
 
 
-def report(score: Score, details: dict, n_sessions: int, speed_row: tuple[float, float, int] | None) -> str:
+def report(
+    score: Score, details: dict, n_sessions: int, speed_row: tuple[float, float, float, int, float] | None
+) -> str:
     air = _stats(score.airtime_ms)
     roll = _stats(score.roll_deg)
     yaw = _stats(score.yaw_deg)
@@ -265,11 +285,14 @@ def report(score: Score, details: dict, n_sessions: int, speed_row: tuple[float,
         f"| landing time error, median / p95 | {land[0]:.1f} / {land[1]:.1f} ms | |",
     ]
     if speed_row is not None:
-        wall, length, n = speed_row
-        lines.append(
-            f"| speed: {length / 60:.1f} min at 400 Hz ({n} tricks found), wall time of the command | "
-            f"{wall:.2f} s = {length / wall:.0f} x real time | >= 100 x |"
-        )
+        wall, cpu, length, n, load = speed_row
+        lines += [
+            f"| speed: {length / 60:.1f} min at 400 Hz ({n} tricks found), wall time of the command "
+            f"(load average {load:.1f} on {os.cpu_count()} cores) | "
+            f"{wall:.2f} s = {length / wall:.0f} x real time | >= 100 x |",
+            f"| the same, CPU time of the command (user + system) | "
+            f"{cpu:.2f} s = {length / cpu:.0f} x real time | |",
+        ]
     lines += ["", "Confusion of kinds (rows: true; columns: found; `missed`: no detection overlaps):", ""]
     lines += _confusion_table(score)
     lines += [

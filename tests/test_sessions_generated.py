@@ -84,3 +84,21 @@ def test_a_four_g_accelerometer_keeps_doubles(tmp_path) -> None:
     assert report.kinds == [x["kind"] for x in truth]
     for x, trick in zip(truth, report.tricks, strict=True):
         assert abs(trick.roll_deg - x["roll_deg"]) < 15.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, pop_s", [(50006, 24.331), (50039, 36.180)])
+def test_a_100_hz_tre_flip_with_held_rows_is_found(seed: int, pop_s: float, tmp_path) -> None:
+    """The two tricks an earlier tricks study missed (its seeds, now retired from the study): tre
+    flips at 100 Hz with held rows, one with a +-1000 deg/s gyro clipped through the flight.  The
+    precession's lever-arm terms fail the free-fall test at a sample or two in mid-flight; the
+    flight must still be one, and the trick a tre flip."""
+    duration = float(np.random.default_rng(seed + 7).uniform(25.0, 60.0))
+    session = generate_session(seed, duration_s=duration)
+    truth = [x for x in session.truth["tricks"] if abs(x["pop_s"] - pop_s) < 0.01]
+    assert [x["kind"] for x in truth] == ["tre_flip"]
+    report, _, _ = _found(session, tmp_path)
+    found = [t for t in report.tricks if abs(t.pop_s - pop_s) < 0.05]
+    assert [t.kind for t in found] == ["tre_flip"]
+    period = 1.0 / session.imu.rate_hz
+    assert abs(found[0].airtime_s - truth[0]["airtime_s"]) <= 3.0 * period

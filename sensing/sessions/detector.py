@@ -42,14 +42,19 @@ CANDIDATE_G = 0.12
 FREE_FALL_G = 0.3
 #: shortest free fall of a trick, s
 MIN_FREE_FALL_S = 0.05
-#: free-fall runs closer than this, with nothing above `IMPACT_G` between, are one flight, s
+#: free-fall runs closer than this, or with at most `MERGE_SAMPLES` samples between and more on
+#: either side (a tre flip's precession at 100 Hz fails the free-fall test at a sample or two),
+#: with nothing above `IMPACT_G` between, are one flight, s
 MERGE_S = 0.03
+MERGE_SAMPLES = 2
 IMPACT_G = 1.5
 #: ... or closer than this with the specific force smooth throughout, s
 BRIDGE_S = 0.3
 #: with the gyro clipped: free flight if the specific force strays from a line through its
 #: neighbours by less than this share of 1 + |f| (`flight.smooth_force`)
 SMOOTH_G = 0.02
+#: ... the share scaled by the square of the sample spacing over this (`flight.smooth_force`), s
+SMOOTH_SPACING_S = 0.005
 #: the free fall starts at most this long after the takeoff (the feet leave the board), s
 SCOOP_MAX_S = 0.3
 #: a pop starts from the ground: at least this long after the last trick's landing, s
@@ -82,7 +87,11 @@ def _merged_runs(
     for a, b in runs(mask):
         gap = time_s[a] - time_s[out[-1][1] - 1] if out else np.inf
         between = slice(out[-1][1], a) if out else slice(0, 0)
-        if (gap <= MERGE_S and not big[between].any()) or (gap <= BRIDGE_S and smooth[between].all()):
+        # a hole of a sample or two inside a flight, with free fall either side for longer than
+        # the hole (short scraps of free fall while the feet still press are not bridged)
+        hole = bool(out) and a - out[-1][1] <= MERGE_SAMPLES < min(out[-1][1] - out[-1][0], b - a)
+        close = gap <= MERGE_S or (hole and gap <= BRIDGE_S)
+        if (close and not big[between].any()) or (gap <= BRIDGE_S and smooth[between].all()):
             out[-1] = (out[-1][0], b)
         else:
             out.append((a, b))
@@ -236,7 +245,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     score = flight.free_fall_score(t, acc, lever, asat)
     free = np.where(
         clipped,
-        (smooth < SMOOTH_G) & ~asat.all(axis=1),
+        (flight.smooth_force(t, acc, SMOOTH_SPACING_S) < SMOOTH_G) & ~asat.all(axis=1),
         (flight.free_fall_force(t, w, acc, r, asat) < FREE_FALL_G) | (score < CANDIDATE_G),
     )
     flights = [

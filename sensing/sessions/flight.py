@@ -77,14 +77,17 @@ def free_fall_force(
     saturated: np.ndarray | None = None,
 ) -> np.ndarray:
     """|specific force at the centre of mass| (N,), g, relative to its uncertainty
-    ``1 + LEVER_ERROR |A r|``: the smaller of the two one-sided estimates of dw/dt (so that a
-    flight's first and last samples are judged on their own).
+    ``1 + LEVER_ERROR |A r|``: the smallest over three estimates of dw/dt, the central difference
+    (second order: inside a flight sampled at 100 Hz, where a tre flip's precession changes the
+    rates by hundreds of deg/s a sample, the one-sided ones are off by several g of ``dw/dt x r``)
+    and the two one-sided ones (so that a flight's first and last samples are judged on their
+    own, without the impact on the other side).
     ``saturated`` (N, 3): axes read at full scale, which bound the force (`clipped_residual`)."""
     out = np.full(len(time_s), np.inf)
     if len(time_s) < 2:
         return out
-    for wd in one_sided_accelerations(time_s, omega_rps):
-        lever_g = (lever_matrices(omega_rps, wd) @ np.asarray(r_m, float)) / GRAVITY_MPS2
+    for wd in (angular_acceleration(time_s, omega_rps), *one_sided_accelerations(time_s, omega_rps)):
+        lever_g = lever_force(omega_rps, wd, r_m) / GRAVITY_MPS2
         fc = acc_g - lever_g
         if saturated is not None:
             fc = clipped_residual(fc, acc_g, saturated)
@@ -103,27 +106,49 @@ def clipped_residual(fc_g: np.ndarray, acc_g: np.ndarray, saturated: np.ndarray)
     return np.where(beyond, 0.0, fc_g)
 
 
-def smooth_force(time_s: np.ndarray, acc_g: np.ndarray) -> np.ndarray:
+def smooth_force(time_s: np.ndarray, acc_g: np.ndarray, spacing_s: float | None = None) -> np.ndarray:
     """How far the specific force (g) strays from a straight line through its neighbours (N,),
     relative to ``1 + |f|``: small in torque-free flight, where the lever-arm terms change slowly
     and smoothly, whatever their size; large on the ground (vibration) and at impacts.  Each
     sample takes the smallest of the three triples it belongs to (the flight's first and last
-    samples are judged with their neighbours inside the flight)."""
+    samples are judged with their neighbours inside the flight).
+
+    A smooth signal strays from the chord through its neighbours by its curvature times the
+    square of the sample spacing: with ``spacing_s`` the deviation is divided by
+    ``max(1, (h / spacing_s)^2)``, ``h`` the triple's mean spacing (a tumble's lever-arm terms
+    sampled at 100 Hz, held rows left out, stray from the chord by several times what they do at
+    400 Hz; riding vibration and impacts, aliased at any rate, stay rough)."""
     n = len(time_s)
     if n < 3:
         return np.full(n, np.inf)
     t0, t1, t2 = time_s[:-2], time_s[1:-1], time_s[2:]
     w = ((t1 - t0) / (t2 - t0))[:, None]
     line = acc_g[:-2] + w * (acc_g[2:] - acc_g[:-2])
-    dev = np.linalg.norm(acc_g[1:-1] - line, axis=1) / (1.0 + np.linalg.norm(acc_g[1:-1], axis=1))
+    spacing = 1.0 if spacing_s is None else np.maximum(1.0, (0.5 * (t2 - t0) / spacing_s) ** 2)
+    dev = np.linalg.norm(acc_g[1:-1] - line, axis=1) / (1.0 + np.linalg.norm(acc_g[1:-1], axis=1)) / spacing
     centred = np.concatenate([[np.inf], dev, [np.inf]])
     return np.minimum(np.minimum(centred, np.roll(centred, 1)), np.roll(centred, -1))
 
 
 def lever_matrices(omega_rps: np.ndarray, omega_dot: np.ndarray) -> np.ndarray:
     """``A`` (N, 3, 3) with lever-arm specific force ``A @ r``, m/s^2 per m."""
-    w = skew(omega_rps)
-    return skew(omega_dot) + w @ w
+    # [w]x [w]x = w w^T - |w|^2 I
+    a = omega_rps[:, :, None] * omega_rps[:, None, :]
+    a -= np.einsum("ni,ni->n", omega_rps, omega_rps)[:, None, None] * np.eye(3)
+    x, y, z = omega_dot[:, 0], omega_dot[:, 1], omega_dot[:, 2]
+    a[:, 0, 1] -= z
+    a[:, 0, 2] += y
+    a[:, 1, 0] += z
+    a[:, 1, 2] -= x
+    a[:, 2, 0] -= y
+    a[:, 2, 1] += x
+    return a
+
+
+def lever_force(omega_rps: np.ndarray, omega_dot: np.ndarray, r_m: np.ndarray) -> np.ndarray:
+    """``A @ r`` (N, 3), m/s^2, for one ``r``: ``dw/dt x r + w x (w x r)`` without the matrices."""
+    r = np.asarray(r_m, float)
+    return np.cross(omega_dot, r) + np.cross(omega_rps, np.cross(omega_rps, r))
 
 
 def centre_of_mass_force(acc_g: np.ndarray, lever: np.ndarray, r_m: np.ndarray) -> np.ndarray:
