@@ -177,6 +177,9 @@ class Effect:
         values in that form), simplest first; empty for an effect of one form.  A fit of the
         effect tries its forms and keeps the one the data support (`planner.fit.forms`); the
         effect keeps its one name whichever form is fitted.
+    candidate : bool
+        A cause the diagnosis looks for (default); False for a rider's input that the planner
+        chooses (the scoop), which is simulated and can be fitted but is never a candidate cause.
     """
 
     name: ClassVar[str]
@@ -191,6 +194,7 @@ class Effect:
     isolation_rank: ClassVar[int] = 10
     separated_from: ClassVar[Mapping[str, str]] = {}
     forms: ClassVar[Mapping[str, tuple[str, ...]]] = {}
+    candidate: ClassVar[bool] = True
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
