@@ -17,7 +17,16 @@ import time
 from pathlib import Path
 
 #: study modules in the order they appear in RESULTS.md
-STUDIES = ("simulation", "attitude", "calibration", "diagnosis", "ringing", "planning", "plan_kinds", "tricks")
+STUDIES = (
+    "simulation",
+    "attitude",
+    "calibration",
+    "diagnosis",
+    "ringing",
+    "planning",
+    "plan_kinds",
+    "tricks",
+)
 
 
 def _machine() -> str:
