@@ -430,3 +430,60 @@ def _record(d: _Draw, truth: TruthEffects, sens: SensorTruth, rng: np.random.Gen
         landing=LandingImpact(),
     )
     return record(tr, cfg, rng, source=f"<hidden case {seed}>")
+
+
+def another_flick(
+    case: HiddenCase,
+    seed: int,
+    flick: TruthFlick | None = None,
+    flight_s: tuple[float, float] = FLIGHT_S,
+    record: bool = True,
+) -> HiddenCase:
+    """Another recording of the board and sensor of ``case``: the same hidden effects with the
+    same amounts and shapes (rebound ring, drag ratios, sensor errors), the same logger (sample
+    rate and gyro noise), a new gyro bias, FSR calibration, noise draw and flick (drawn from
+    ``seed``, or ``flick``), its free flight drawn from ``flight_s``.  The table release keeps its
+    fraction of the flick and the force lag its excess over 1.5 sample periods (`_apply`); the
+    sizes in ``signature_x_noise`` are those of the new flick."""
+    rng = np.random.default_rng(seed)
+    d = _draw(rng, flight_s)
+    if flick is not None:
+        d = replace(d, flick=flick, t_end_s=flick.end_s + float(rng.uniform(*flight_s)))
+    d = replace(d, fs_hz=case.fs_hz, noise_dps=np.asarray(case.gyro_noise_dps, float))
+    truth = case.truth
+    sens = replace(case.sensor_truth, fsr_scale=float(rng.uniform(0.9, 1.1)))
+    f = d.flick
+    if "table_contact" in case.effects:
+        truth = replace(truth, table_release_s=f.start_s + case.amounts["table_contact"] * f.duration_s)
+    if "force_lag" in case.effects:
+        sign = float(np.sign(case.sensor_truth.force_lag_s)) or 1.0
+        sens = replace(sens, force_lag_s=sign * (1.5 / d.fs_hz + case.amounts["force_lag"]))
+    sizes: dict[str, float] = {}
+    if case.effects:
+        sig = _Signature(d)
+        for e in case.effects:
+            t_e, s_e = _apply_from(e, truth, sens)
+            # the force lag: the fit, driven by the lagged record, sees the flight shifted (`_Signature`)
+            lagged = replace(f, start_s=f.start_s - s_e.force_lag_s)
+            sizes[e] = sig.of(_readings(_simulate(d, t_e, sig.times, lagged), s_e))
+    return _finish(seed, case.effects, dict(case.amounts), sizes, d, truth, sens, rng, record)
+
+
+def _apply_from(effect: str, truth: TruthEffects, sens: SensorTruth):
+    """The truth and sensor errors of ``effect`` alone, taken from the full ``truth``/``sens`` of a
+    case (for the size of one effect in its own signature)."""
+    fields = {
+        "rebound": ("rebound_torque_Nm", "rebound_decay_s", "rebound_freq_hz"),
+        "table_contact": ("table_release_s",),
+        "air_drag": ("drag_c",),
+        "toe_friction": ("friction_mu",),
+        "inertia": ("extra_mass_kg", "extra_mass_x_m", "extra_mass_z_m"),
+    }
+    sensor_fields = {
+        "gyro_scale": ("gyro_scale",),
+        "gyro_misalignment": ("misalignment_zyx_rad",),
+        "force_lag": ("force_lag_s",),
+    }
+    alone_t = replace(TruthEffects(), **{k: getattr(truth, k) for k in fields.get(effect, ())})
+    alone_s = replace(SensorTruth(), **{k: getattr(sens, k) for k in sensor_fields.get(effect, ())})
+    return alone_t, alone_s

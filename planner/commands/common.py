@@ -31,6 +31,71 @@ def experiment_for(meta: str | None, recording: str | None = None) -> Experiment
     return default_experiment()
 
 
+def add_recordings_args(p: argparse.ArgumentParser, what: str) -> None:
+    """The recordings (one, or several of one board, ``what`` jointly), ``--meta`` (once, or once
+    per recording) and ``--per-recording`` of ``kickflip fit`` and ``kickflip diagnose``."""
+    p.add_argument(
+        "recording",
+        metavar="REC.csv",
+        nargs="+",
+        help="recording (CSV of spec section 3 or raw int16 log); several recordings of one board are "
+        f"{what} jointly: the effects' parameters shared, each recording's force nuisances and table "
+        "release its own",
+    )
+    p.add_argument(
+        "--meta",
+        default=None,
+        action="append",
+        help="experiment file (default: beside each recording); with several recordings give it once "
+        "(for all) or once per recording, in the same order",
+    )
+    p.add_argument(
+        "--per-recording",
+        default="",
+        metavar="NAMES",
+        help="with several recordings: comma-separated effects or effect parameters that each recording "
+        "has of its own (they change from flick to flick); the table release always is",
+    )
+
+
+def recorded_flips(args: argparse.Namespace, command: str) -> tuple[list, list[str]]:
+    """The recordings of `add_recordings_args` loaded with their experiments (each checked to be one
+    lab flip), and every input path (the outputs are checked by `planner.output.check_outputs`)."""
+    from kickflip.results import RecordedFlip
+
+    for path in args.recording:
+        require_file(path, "recording")
+    for meta in args.meta or []:
+        require_file(meta, "experiment")
+    if args.per_recording and len(args.recording) == 1:
+        raise InputError(f"--per-recording needs several recordings (a joint {command})")
+    inputs = list(args.recording) + list(args.meta or [])
+    exps = experiments_for(args.meta, args.recording)
+    flips = [
+        RecordedFlip(load_recording_for(path, exp, one_flip=command), exp)
+        for path, exp in zip(args.recording, exps, strict=True)
+    ]
+    return flips, inputs
+
+
+def experiments_for(metas: list[str] | None, recordings: list[str]) -> list[Experiment]:
+    """One experiment per recording: ``--meta`` given once (for every recording) or once per
+    recording in the same order, else each recording's own (``A.toml`` beside ``A.csv``)."""
+    metas = list(metas or [])
+    if len(metas) not in (0, 1, len(recordings)):
+        raise InputError(
+            f"--meta given {len(metas)} times for {len(recordings)} recordings: give it once (for every "
+            "recording), once per recording in the same order, or not at all (each recording's own "
+            "experiment file beside it)"
+        )
+    if len(metas) == 1:
+        exp = load_experiment(metas[0])
+        return [exp] * len(recordings)
+    if metas:
+        return [load_experiment(m) for m in metas]
+    return [experiment_for(None, r) for r in recordings]
+
+
 #: the [flick] values a rectangular pulse needs
 FLICK_KEYS = ("force_N", "start_s", "duration_s")
 

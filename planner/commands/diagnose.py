@@ -6,11 +6,7 @@ import argparse
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import (
-    experiment_for,
-    load_recording_for,
-    require_file,
-)
+from kickflip.planner.commands.common import add_recordings_args, recorded_flips
 from kickflip.planner.output import save_figure, write_json
 
 
@@ -24,8 +20,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
             "and report the causes, the gain, and pairs that this recording cannot tell apart."
         ),
     )
-    p.add_argument("recording", metavar="REC.csv", help="recording (CSV of spec section 3 or raw int16 log)")
-    p.add_argument("--meta", default=None, help="experiment file (default: beside the recording)")
+    add_recordings_args(p, "diagnosed")
     p.add_argument(
         "--baseline",
         choices=("rigid", "paper"),
@@ -47,18 +42,20 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip import RecordedFlip, diagnose
+    from kickflip import diagnose
     from kickflip.planner.plots.diagnose import percent
 
-    require_file(args.recording, "recording")
-    if args.meta is not None:
-        require_file(args.meta, "experiment")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
-    exp = experiment_for(args.meta, args.recording)
-    rec = load_recording_for(args.recording, exp, one_flip="diagnose")
-    d = diagnose(RecordedFlip(rec, exp), args.baseline, workers=args.workers, progress=progress)
-    inputs = [args.recording] + ([args.meta] if args.meta else [])
+    flips, inputs = recorded_flips(args, "diagnose")
+    d = diagnose(
+        flips[0] if len(flips) == 1 else flips,
+        args.baseline,
+        workers=args.workers,
+        progress=progress,
+        per_recording=args.per_recording,
+    )
+    joint = len(flips) > 1
     if d.causes:
         causes = ", ".join(d.causes)
     elif d.base_chi2 <= d.rule.floor_chi2:
@@ -73,21 +70,30 @@ def run(args: argparse.Namespace) -> int:
     )
     for c in d.not_identifiable:
         progress(
-            f"diagnose: not identifiable from this recording: {c.effects[0]} or {c.effects[1]}; "
+            f"diagnose: not identifiable from {'these recordings' if joint else 'this recording'}: "
+            f"{c.effects[0]} or {c.effects[1]}; "
             f"to separate them, collect {c.collect}"
         )
-    ph, ax, xn = d.base_misfit.worst()
-    if ph:
-        progress(
-            f"diagnose: the base model misses most in the {ph.replace('_', ' ')} phase, "
-            f"axis {ax} ({xn:.1f}x noise)"
-        )
+    for one in d.recordings if joint else [d]:
+        ph, ax, xn = one.base_misfit.worst()
+        if ph:
+            where = f" on {one.source}" if joint else ""
+            progress(
+                f"diagnose: the base model misses most{where} in the {ph.replace('_', ' ')} phase, "
+                f"axis {ax} ({xn:.1f}x noise)"
+            )
     if args.json:
         write_json(args.json, d.to_json(), inputs=inputs)
     if args.plot:
-        from kickflip.planner.plots.diagnose import diagnosis_figure
+        if joint:
+            from kickflip.planner.plots.joint import joint_fit_figure
 
-        save_figure(args.plot, diagnosis_figure(d), inputs=inputs)
+            fig = joint_fit_figure(d.extended, title=f"joint diagnosis: causes {causes}")
+        else:
+            from kickflip.planner.plots.diagnose import diagnosis_figure
+
+            fig = diagnosis_figure(d)
+        save_figure(args.plot, fig, inputs=inputs)
     if not args.json:
         print(f"causes: {causes}")
     return 0

@@ -618,8 +618,26 @@ def diagnose(
     ``session``: a `FitSession` of this recording to fit with (else one is built, with the
     candidate fits' iteration cap `CANDIDATE_MAX_ITER`)."""
     t_start = time.perf_counter()
-    rule = rule or SelectionRule()
     say = progress or (lambda _m: None)
+    if session is None:
+        say(f"diagnose: building the fit of {getattr(rec, 'source', 'the recording')} ({baseline} model)")
+        session = SessionRecipe(rec, exp, baseline, {"max_iter": CANDIDATE_MAX_ITER})
+    search, ext, listed = run_search(session, baseline, rule, candidates, workers, say)
+    return _diagnosis(search, rec, baseline, listed, ext, time.perf_counter() - t_start)
+
+
+def run_search(
+    session,
+    baseline: str,
+    rule: SelectionRule | None,
+    candidates: Sequence[str] | None,
+    workers: int | None,
+    say: Callable[[str], None],
+) -> tuple[DiagnosisSearch, object, tuple[str, ...]]:
+    """The whole search (module doc) on ``session`` (a `FitSession`, a `SessionRecipe`, or anything
+    with their ``base``/``fit`` methods, such as a joint session of several recordings):
+    ``(search, extended fit, candidates listed)``."""
+    rule = rule or SelectionRule()
     listed = tuple(candidates) if candidates is not None else candidates_for(baseline)
     for c in listed:
         if baseline not in EFFECTS[c].models:
@@ -630,9 +648,6 @@ def diagnose(
         # process (`register`, `extra_effects`) the fits are made here
         say("diagnose: effects registered in this process: the fits run here, not in worker processes")
         workers = 1
-    if session is None:
-        say(f"diagnose: building the fit of {getattr(rec, 'source', 'the recording')} ({baseline} model)")
-        session = SessionRecipe(rec, exp, baseline, {"max_iter": CANDIDATE_MAX_ITER})
     # the workers build their sessions from the recipe (or the given session's pickle); in this
     # process the recipe is built here
     fits = WorkerFits(session, workers) if workers > 1 else LocalFits(session)
@@ -646,7 +661,7 @@ def diagnose(
         ext = search.final_fit()
     finally:
         fits.close()
-    return _diagnosis(search, rec, baseline, listed, ext, time.perf_counter() - t_start)
+    return search, ext, listed
 
 
 def _diagnosis(search: DiagnosisSearch, rec, baseline: str, listed, ext, elapsed_s: float) -> Diagnosis:
