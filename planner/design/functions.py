@@ -15,20 +15,23 @@ the recording's noise.  With ``r_k = rates_a - rates_b`` at knot ``k`` and the p
 
     S_fixed = sum_k (w_k / T) |r_k / sigma_k|^2
 
-is the expected chi-square by which model b misses data made by model a, b's parameters held at
-their fit of the first recording (``w_k`` the knot's share of the window, ``T`` the sample
-period: the sum over the new recording's samples).  That over-states it: fitted jointly to both
-recordings, b re-adjusts its parameters.  ``S_refit`` is the separation after that refit,
-linearised (one Gauss-Newton step, exact for a model linear in its parameters):
+is the expected chi-square by which one model misses data made by the other, both held at their
+fit of the first recording (``w_k`` the knot's share of the window, ``T`` the sample period: the
+sum over the new recording's samples).  That over-states it: fitted to both recordings, each
+model re-adjusts its parameters, and the true one's are only known as well as the first
+recording told.  ``S_refit`` is the least chi-square to which the two predictions can be brought
+together, linearised (one Gauss-Newton step):
 
-    S_refit = min_v |W^(1/2) (r - J v)|^2 + v_e' I_1 v_e
+    S_refit = min_v |W^(1/2) (r + J v)|^2 + v' P v
 
-over ``v`` = b's free effect parameters (their shift ``v_e``, shared with the first recording,
-costs ``v_e' I_1 v_e``, ``I_1`` the information the first recording's fit had about them: the
-inverse of its covariance) and the second recording's force scale (a nuisance of every recording,
-free), ``J = d rates_b / d v``.  Both directions are computed (b refitted to a's data, a to b's):
-the design does not know which explanation is true.  ``S`` is an expected log-likelihood ratio
-times two (a chi-square); ``sqrt(S)`` the distance of the two predictions in noise units.
+over ``v`` (`DesignStructure.v_layout`) = both models' effect parameters (their shifts cost
+``v_e' I_1 v_e``, ``I_1`` each fit's information about them from the first recording: the
+inverse of its covariance, the nuisances profiled) and both log force scales (the true model's
+within `FORCE_SCALE_SIGMA`, the FSR's calibration; the other's free: its fit frees it).  Taken
+once with a as the true model and once with b (`refit_prior`); the design maximises the smaller.
+``S`` is twice an expected log-likelihood ratio (a chi-square); ``sqrt(S)`` the distance of the
+two predictions in noise units.  `planner.design.search` reports the same quantity with the
+refit iterated to convergence on the nonlinear model (`residual_function`).
 
 Every number enters as a parameter (`DesignStructure.params`), so the functions depend only on
 the `DesignStructure` (model, step counts, number of refitted effect parameters) and are built
@@ -105,20 +108,22 @@ class DesignStructure:
         )
 
 
-#: step counts of the window after the flick: the smallest that keeps the steps at most
-#: `DESIGN_MAX_STEP_S` (a few sizes, so recordings of similar length share one structure and its
-#: compiled library)
-POST_STEP_COUNTS = (8, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
+#: step counts over the flick and over the window after it: the smallest that keeps the steps at
+#: most `DESIGN_MAX_STEP_S` (a few sizes, so recordings of similar length share one structure and
+#: its compiled library)
+STEP_COUNTS = (8, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
 
 
 def design_steps(
     duration_max_s: float, window_s: float, max_step_s: float = DESIGN_MAX_STEP_S
 ) -> tuple[int, int]:
-    """Steps over the longest flick and over the window after it (`POST_STEP_COUNTS`)."""
-    n_flick = max(4, math.ceil(duration_max_s / max_step_s - 1e-9))
-    need = window_s / max_step_s - 1e-9
-    n_post = next((n for n in POST_STEP_COUNTS if n >= need), math.ceil(need))
-    return n_flick, n_post
+    """Steps over the longest flick and over the window after it (`STEP_COUNTS`)."""
+
+    def count(span_s: float) -> int:
+        need = span_s / max_step_s - 1e-9
+        return next((n for n in STEP_COUNTS if n >= need), math.ceil(need))
+
+    return count(duration_max_s), count(window_s)
 
 
 @registry_cache(maxsize=16)

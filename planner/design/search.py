@@ -5,11 +5,10 @@ For a pair of effects (a, b) that one recording cannot tell apart (`planner.diag
 plus b: models A and B, `planner.fit.FitSession`), and looks for the flick ``z`` within the
 experiment's ``[plan]`` bounds (force, point, direction cone, duration; `planner.plan.problem`)
 whose predicted gyro traces under A and B differ most in units of the recording's noise, after
-each model's parameters are refitted to the other's prediction (`planner.design.functions`:
+both models' parameters are refitted to bring the predictions together (`planner.design.functions`:
 ``S_refit``, a linearised min-max).  The NLP (IPOPT, L-BFGS Hessian):
 
-    maximise  s   subject to   s <= ln(1 + S_refit(B refitted to A)),
-                               s <= ln(1 + S_refit(A refitted to B)),
+    maximise  s   subject to   s <= ln(1 + S_refit(a true)),  s <= ln(1 + S_refit(b true)),
                                |rate| <= 0.9 gyro range (both models, every knot),
                                the direction within the cone,
 
@@ -94,9 +93,10 @@ class DesignFlick:
 @dataclass(frozen=True)
 class Separation:
     """How far apart the two explanations' predictions of one flick are, chi-square over the new
-    recording's samples (`planner.design.functions`): ``refit`` with the other model's parameters
-    refitted (nonlinear, iterated), ``linearised`` the NLP's one-step value, ``fixed`` with them held
-    at the first recording's fit; each as (b refitted to a's data, a refitted to b's).
+    recording's samples (`planner.design.functions`): ``refit`` with both models' parameters
+    refitted to bring the predictions together (nonlinear, iterated), ``linearised`` the NLP's
+    one-step value, each as (a the true model, b the true model); ``fixed`` with the parameters held
+    at the first recording's fit.
     ``peak_rate_dps``: the largest predicted rate of either model."""
 
     refit: tuple[float, float]
@@ -277,7 +277,8 @@ def _setup(session, exp: Experiment, fit_a, fit_b, effects_a, effects_b, vary: S
         info_a[: len(names_a), : len(names_a)] = _information(fit_a, names_a)
     if names_b:
         info_b[: len(names_b), : len(names_b)] = _information(fit_b, names_b)
-    hi_dur = max(float(hi[PLAN.index("duration_s")]), float(z_cur[PLAN.index("duration_s")]))
+    i_dur = PLAN.index("duration_s")
+    hi_dur = float(hi[i_dur]) if "duration_s" in free else float(z_cur[i_dur])
     ds = DesignStructure(session.model.name, design_steps(hi_dur, window), n)
     p = ds.params.pack(
         theta_a=fit_a.theta,
@@ -333,10 +334,10 @@ def _nlp_parts(ds: DesignStructure, free: tuple[str, ...], cone: bool):
     return plain, fns, np.concatenate(lbg), np.concatenate(ubg)
 
 
-def _solver(ds: DesignStructure, free: tuple[str, ...], cone: bool) -> ca.Function:
-    """IPOPT on the design NLP, on compiled functions (disk cache) when compiling works."""
+def _solver(ds: DesignStructure, free: tuple[str, ...], cone: bool, compiled: bool) -> ca.Function:
+    """IPOPT on the design NLP, on compiled functions (disk cache) when asked and compiling works."""
     plain, fns, _, _ = _nlp_parts(ds, free, cone)
-    if not use_compiled():
+    if not use_compiled(compiled):
         return plain
     out = cached_compile_all(fns, prefix=f"kickflip_design_{ds.model}")
     if out[0] is fns[0]:
@@ -456,9 +457,9 @@ def _screen(su: _Setup, rng: np.random.Generator, n: int) -> list[np.ndarray]:
     return [cands[i] for i in order]
 
 
-def _solve(su: _Setup, z0: np.ndarray) -> tuple[np.ndarray, str]:
+def _solve(su: _Setup, z0: np.ndarray, compiled: bool) -> tuple[np.ndarray, str]:
     cone = "tilt_x" in su.free or "tilt_y" in su.free
-    solver = _solver(su.structure, su.free, cone)
+    solver = _solver(su.structure, su.free, cone, compiled)
     _, _, lbg, ubg = _nlp_parts(su.structure, su.free, cone)
     fi = [PLAN.index(f) for f in su.free]
     sc = VAR_SCALE[fi]
@@ -502,9 +503,16 @@ def design_pair(
     local: int = LOCAL_STARTS,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    compiled: bool = True,
 ) -> PairDesign:
     """The flick that best separates effect ``pair[0]`` from ``pair[1]`` on the recording of
     ``session`` (a `planner.fit.FitSession`), each added to ``causes`` (module doc).
+
+    ``vary``: the `planner.plan.problem.VARY_GROUPS` the design may change (the others keep the
+    recording's flick); ``starts`` random flicks are screened and ``local`` IPOPT solves run from
+    the best; ``compiled``: the NLP's functions compiled through the disk cache (the first use of
+    a problem size compiles for minutes, later ones load the library), else CasADi's virtual
+    machine.
 
     Raises `InputError` for an effect that is unknown or already a cause, `SolverError` when no
     local solve ends within the bounds."""
@@ -530,13 +538,15 @@ def design_pair(
     screened = _screen(su, rng, starts)
     best, best_val, status = None, -np.inf, "not run"
     for z0 in screened[:local]:
-        z, st = _solve(su, z0)
+        z, st = _solve(su, z0, compiled)
         refit, _, ra, rb, _ = _separations(su, z)
         feasible = max(np.abs(ra).max(), np.abs(rb).max()) <= su.limit_rps * (1 + 1e-3)
         val = float(min(refit)) if feasible else -np.inf
         say(f"design:   local solve: {st}, separation {val:.1f} (linearised chi-square)")
         if val > best_val:
             best, best_val, status = z, val, st
+    if local == 0:  # the screen alone: its best flick within the gyro range
+        best, status = screened[0], "screened only"
     if best is None:
         raise SolverError(
             f"design {a} / {b}: no local solve ended with the predicted rates within the gyro range"
