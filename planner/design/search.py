@@ -373,15 +373,16 @@ def _separations(su: _Setup, z: np.ndarray):
     )
 
 
-def nonlinear_refit(su: _Setup, z: np.ndarray) -> tuple[float, float]:
+def nonlinear_refit(su: _Setup, z: np.ndarray) -> tuple[tuple[float, float], tuple[np.ndarray, np.ndarray]]:
     """The separations with both models' parameters refitted by Gauss-Newton to convergence (a the
     truth, then b; priors of `planner.design.functions.refit_prior`): the least chi-square by which
-    the two models' predictions of flick ``z`` can be brought together."""
+    the two models' predictions of flick ``z`` can be brought together, and the refit's shifts
+    (`DesignStructure.v_layout`) for each."""
     ds = su.structure
     fn = residual_function(ds)
     pv = ds.params.unpack(su.p)
     n = ds.v_layout.size
-    out = []
+    out, shifts = [], []
     for truth in ("a", "b"):
         prior = np.asarray(ca.DM(refit_prior(ds, ca.DM(pv["info_a"]), ca.DM(pv["info_b"]), truth)))
 
@@ -404,20 +405,34 @@ def nonlinear_refit(su: _Setup, z: np.ndarray) -> tuple[float, float]:
             if not improved or np.abs(lam * step).max() < 1e-8:
                 break
         out.append(c)
-    return out[0], out[1]
+        shifts.append(v)
+    return (out[0], out[1]), (shifts[0], shifts[1])
 
 
-def _separation(su: _Setup, z: np.ndarray) -> Separation:
+def _separation(su: _Setup, z: np.ndarray) -> tuple[Separation, dict]:
+    """The `Separation` of flick ``z`` and its plot data: the knot times from the flick start, both
+    models' rates as fitted to the first recording (deg/s, K x 3) and after the refit that brings
+    them closest (``a_refit_dps``, ``b_refit_dps``: the reported chi-square's)."""
     refit, fixed, ra, rb, t = _separations(su, z)
-    nl = nonlinear_refit(su, z)
+    nl, shifts = nonlinear_refit(su, z)
     period = float(su.structure.params.unpack(su.p)["period_s"])
-    return Separation(
+    sep = Separation(
         refit=(float(nl[0]), float(nl[1])),
         linearised=(float(refit[0]), float(refit[1])),
         fixed=fixed,
         n_samples=float((t[-1] - t[0]) / period),
         peak_rate_dps=float(np.degrees(max(np.abs(ra).max(), np.abs(rb).max()))),
     )
+    out = residual_function(su.structure)(z, su.p, shifts[int(np.argmin(nl))])
+    trace = {
+        "time_s": t - t[0],
+        "a_dps": np.degrees(ra.T),
+        "b_dps": np.degrees(rb.T),
+        "a_refit_dps": np.degrees(np.asarray(out[3]).T),
+        "b_refit_dps": np.degrees(np.asarray(out[4]).T),
+        "flick_end_s": float(z[PLAN.index("duration_s")]),
+    }
+    return sep, trace
 
 
 def _flick(z: np.ndarray) -> DesignFlick:
@@ -551,17 +566,9 @@ def design_pair(
         raise SolverError(
             f"design {a} / {b}: no local solve ended with the predicted rates within the gyro range"
         )
-    designed = _separation(su, best)
-    current = _separation(su, su.z_current)
-    traces = {}
-    for key, z in (("designed", best), ("current", su.z_current)):
-        _, _, ra, rb, t = _separations(su, z)
-        traces[key] = {
-            "time_s": t - t[0],
-            "a_dps": np.degrees(ra.T),
-            "b_dps": np.degrees(rb.T),
-            "flick_end_s": float(z[PLAN.index("duration_s")]),
-        }
+    designed, designed_trace = _separation(su, best)
+    current, current_trace = _separation(su, su.z_current)
+    traces = {"designed": designed_trace, "current": current_trace}
     return PairDesign(
         effects=(a, b),
         models=(effects_a, effects_b),

@@ -22,8 +22,10 @@ def _flick_text(f) -> str:
 
 
 def design_figure(report) -> Figure:
-    """Per pair: left the recording's own flick, right the designed flick; top the rates of model A
-    (solid) and model B (dashed) per axis, bottom their difference with the +-1 noise band."""
+    """Per pair: left the recording's own flick, right the designed flick; top the predicted rates
+    of model A (solid) and model B (dashed) per axis as fitted to the recording, bottom their
+    difference after both are refitted to come closest (what the separation measures) against the
+    +-1 noise band."""
     pairs = report.pairs
     if not pairs:
         fig = plt.figure(figsize=(8, 2.5))
@@ -48,13 +50,11 @@ def design_figure(report) -> Figure:
             t_ms = 1e3 * np.asarray(tr["time_s"])
             top, bottom = axes[2 * i, j], axes[2 * i + 1, j]
             for k in range(3):
-                top.plot(
-                    t_ms, tr["a_dps"][:, k], "-", color=_COLOURS[k], lw=1.6, label=f"{_AXES[k]}: with {a}"
-                )
-                top.plot(
-                    t_ms, tr["b_dps"][:, k], "--", color=_COLOURS[k], lw=1.2, label=f"{_AXES[k]}: with {b}"
-                )
-                bottom.plot(t_ms, tr["a_dps"][:, k] - tr["b_dps"][:, k], "-", color=_COLOURS[k], lw=1.2)
+                c = _COLOURS[k]
+                top.plot(t_ms, tr["a_dps"][:, k], "-", color=c, lw=1.6, label=f"{_AXES[k]}: A")
+                top.plot(t_ms, tr["b_dps"][:, k], "--", color=c, lw=1.2, label=f"{_AXES[k]}: B")
+                diff = tr["a_refit_dps"][:, k] - tr["b_refit_dps"][:, k]
+                bottom.plot(t_ms, diff, "-", color=c, lw=1.2, label=f"{_AXES[k]}")
             noise = report.noise_dps
             bottom.axhspan(-noise, noise, color="0.85", label=f"+-noise ({noise:.2f} deg/s)")
             for ax in (top, bottom):
@@ -62,19 +62,19 @@ def design_figure(report) -> Figure:
                 ax.grid(alpha=0.3)
             which = "the recording's own flick" if key == "current" else "the designed flick"
             top.set_title(
-                f"{a} or {b}: {which}\n{_flick_text(flick)}; separation chi-square {sep.chi2:.3g} "
-                f"({sep.sigma:.1f} sigma)",
-                fontsize=10,
+                f"A = + {a}, B = + {b}: {which}\n{_flick_text(flick)}\nseparation chi-square "
+                f"{sep.chi2:.3g} ({sep.sigma:.1f} sigma; {sep.fixed:.3g} without the refit)",
+                fontsize=9,
             )
             top.set_ylabel("predicted rate (deg/s)")
-            bottom.set_ylabel(f"{a} - {b} (deg/s)")
+            bottom.set_ylabel("A - B refitted (deg/s)")
             bottom.set_xlabel("time from the flick start (ms); dotted: flick end")
             if j == 0:
                 top.legend(fontsize=7, ncol=2, loc="best")
                 bottom.legend(fontsize=8, loc="best")
     fig.suptitle(
-        f"kickflip design: {report.source} (both explanations fitted to it; the separations are after "
-        "refitting each to the other)",
+        f"kickflip design: {report.source}: both explanations fitted to it (top); their difference "
+        "after refitting both to come closest (bottom)",
         fontsize=11,
     )
     fig.tight_layout()
