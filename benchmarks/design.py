@@ -89,7 +89,9 @@ def joint_outcome(recs, exps, hidden: tuple[str, ...]) -> dict:
     }
 
 
-def run_case(seed: int, effects: tuple[str, ...], variant: str, control: bool = False) -> dict:
+def run_case(
+    seed: int, effects: tuple[str, ...], variant: str, control: bool = False, first: bool = True
+) -> dict:
     from benchmarks.diagnosis import CONFOUNDED, draw
     from kickflip.planner.design import design_pair
     from kickflip.planner.diagnosis import diagnose
@@ -99,13 +101,13 @@ def run_case(seed: int, effects: tuple[str, ...], variant: str, control: bool = 
     hidden, mimic = CONFOUNDED[variant][:2]
     case, rec, cosine = draw(seed, effects, variant)
     exp = case.experiment
-    d1 = diagnose(rec, exp, "rigid")
-    pairs = [tuple(c.effects) for c in d1.not_identifiable]
+    d1 = diagnose(rec, exp, "rigid") if first else None
+    pairs = [tuple(c.effects) for c in d1.not_identifiable] if d1 is not None else []
     pair_from = "diagnosis"
     if not pairs:
         pairs, pair_from = [(hidden, mimic)], "generator"
     pair = next((p for p in pairs if hidden in p), pairs[0])
-    causes = tuple(c for c in d1.causes if c not in pair)
+    causes = tuple(c for c in d1.causes if c not in pair) if d1 is not None else ()
     t0 = time.perf_counter()
     session = FitSession(rec, exp, "rigid", ipopt={"max_iter": CANDIDATE_MAX_ITER})
     design = design_pair(session, exp, pair, causes, seed=seed, local=DESIGN_LOCAL, compiled=False)
@@ -124,8 +126,11 @@ def run_case(seed: int, effects: tuple[str, ...], variant: str, control: bool = 
         "variant": variant,
         "hidden": case.effects,
         "size_x_noise": float(case.signature_x_noise[hidden]),
+        "mimic": mimic,
         "cosine": cosine,
-        "first": {"found": tuple(d1.causes), "confounded": [tuple(c.effects) for c in d1.not_identifiable]},
+        "first": None
+        if d1 is None
+        else {"found": tuple(d1.causes), "confounded": [tuple(c.effects) for c in d1.not_identifiable]},
         "pair": pair,
         "pair_from": pair_from,
         "designed_flick": design.designed.to_json(),
@@ -140,19 +145,19 @@ def run_case(seed: int, effects: tuple[str, ...], variant: str, control: bool = 
     }
 
 
-def collect(cases, jsonl: str | None = None, control: bool = False) -> list[dict]:
+def collect(cases, jsonl: str | None = None, control: bool = False, first: bool = True) -> list[dict]:
     import json
 
     rows = []
     for i, (seed, effects, variant) in enumerate(cases):
-        r = run_case(seed, effects, variant, control)
+        r = run_case(seed, effects, variant, control, first)
         rows.append(r)
         if jsonl:
             with open(jsonl, "a", encoding="utf-8") as f:
                 f.write(json.dumps(r) + "\n")
         print(
-            f"[design] {i + 1}/{len(cases)} seed {seed} [{variant}]: first {r['first']['found'] or 'none'} "
-            f"{r['first']['confounded']}; pair {' / '.join(r['pair'])} ({r['pair_from']}): separation "
+            f"[design] {i + 1}/{len(cases)} seed {seed} [{variant}]: first {r['first']}; "
+            f"pair {' / '.join(r['pair'])} ({r['pair_from']}): separation "
             f"{r['current_chi2']:.2f} -> {r['separation_chi2']:.1f} in {r['design_s']:.0f} s; joint "
             f"{','.join(r['joint']['found']) or 'none'} {r['joint']['confounded']} "
             f"{'resolved' if r['joint']['resolved'] else 'NOT resolved'}"
@@ -197,7 +202,7 @@ def summarize(rows: list[dict]) -> str:
         "|---|---|",
         f"| resolved by the designed second recording (joint diagnosis names exactly the hidden effect, "
         f"no pair) | {resolved}/{n} |",
-        f"| ... of the cases the first diagnosis reported not identifiable | "
+        f"| ... of the cases the first diagnosis (run here) reported not identifiable | "
         f"{sum(r['joint']['resolved'] for r in from_diag)}/{len(from_diag)} |",
         f"| control: a second recording of the same flick (new noise) | {control}/{len(controlled)} |",
         f"| separation of the designed flick, median (min) | {np.median(sep):.0f} ({sep.min():.0f}) |",
@@ -209,8 +214,11 @@ def summarize(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        first = ", ".join(r["first"]["found"]) or "none"
-        if r["first"]["confounded"]:
+        if r["first"] is None:
+            first = "not diagnosed here"
+        else:
+            first = ", ".join(r["first"]["found"]) or "none"
+        if r["first"] and r["first"]["confounded"]:
             first += "; not identifiable " + "; ".join(" / ".join(c) for c in r["first"]["confounded"])
 
         def outcome(o: dict) -> str:
@@ -243,9 +251,15 @@ if __name__ == "__main__":
     ap.add_argument("--start", type=int, default=0)
     ap.add_argument("--stop", type=int, default=None)
     ap.add_argument("--control", action="store_true", help="also the same flick repeated (control)")
+    ap.add_argument(
+        "--no-first",
+        action="store_true",
+        help="design for the generator's pair without diagnosing the first recording here",
+    )
     a = ap.parse_args()
     if a.summarize:
         with open(a.summarize, encoding="utf-8") as fh:
             print(summarize([json.loads(line) for line in fh if line.strip()]))
     else:
-        print(summarize(collect(confounded_cases(a.quick)[a.start : a.stop], a.jsonl, a.control)))
+        cases = confounded_cases(a.quick)[a.start : a.stop]
+        print(summarize(collect(cases, a.jsonl, a.control, not a.no_first)))
