@@ -181,9 +181,20 @@ def _flick_text(f: dict) -> str:
     )
 
 
+def pair_resolved(r: dict, which: str = "joint") -> bool:
+    """The pair designed for is told apart: the hidden effect named, the other of the pair not, and
+    no not-identifiable report holding either (other reports may remain: see ``resolved``)."""
+    o = r[which]
+    hidden = set(r["hidden"])
+    other = set(r["pair"]) - hidden
+    in_pairs = {e for c in o["confounded"] for e in c}
+    return hidden <= set(o["found"]) and not (other & set(o["found"])) and not (set(r["pair"]) & in_pairs)
+
+
 def summarize(rows: list[dict]) -> str:
     n = len(rows)
     resolved = sum(r["joint"]["resolved"] for r in rows)
+    told_apart = sum(pair_resolved(r) for r in rows)
     controlled = [r for r in rows if r.get("control")]
     control = sum(r["control"]["resolved"] for r in controlled)
     from_diag = [r for r in rows if r["pair_from"] == "diagnosis"]
@@ -192,9 +203,16 @@ def summarize(rows: list[dict]) -> str:
     dt = np.array([r["design_s"] for r in rows])
     body = [
         f"{n} confounded cases of the diagnosis study (seeds {min(r['seed'] for r in rows)}-"
-        f"{max(r['seed'] for r in rows)}, the same draws); the pair designed for is the one the first "
-        "recording's diagnosis reports not identifiable, or, where it named a cause instead, the "
-        "generator's pair (hidden effect and mimic). Separation: chi-square over the new recording's "
+        f"{max(r['seed'] for r in rows)}, the same draws); "
+        + (
+            "the pair designed for is the one the first recording's diagnosis reports not identifiable, "
+            "or, where it named a cause instead, the generator's pair (hidden effect and mimic). "
+            if any(r.get("first") for r in rows)
+            else "the pair designed for is the generator's (hidden effect and mimic), the first recording "
+            "not diagnosed again here (`--no-first`; what its diagnosis said is the diagnosis study's "
+            "table of confounded cases). "
+        )
+        + "Separation: chi-square over the new recording's "
         "samples by which the two explanations' predictions differ after both are refitted to each "
         "other (the smaller of the two ways round; `planner.design`).",
         "",
@@ -202,6 +220,8 @@ def summarize(rows: list[dict]) -> str:
         "|---|---|",
         f"| resolved by the designed second recording (joint diagnosis names exactly the hidden effect, "
         f"no pair) | {resolved}/{n} |",
+        f"| the pair told apart (hidden effect named, its mimic not, neither in a not-identifiable report; "
+        f"other reports allowed) | {told_apart}/{n} |",
         f"| ... of the cases the first diagnosis (run here) reported not identifiable | "
         f"{sum(r['joint']['resolved'] for r in from_diag)}/{len(from_diag)} |",
         f"| control: a second recording of the same flick (new noise) | {control}/{len(controlled)} |",
