@@ -389,7 +389,9 @@ def nonlinear_refit(su: _Setup, z: np.ndarray) -> tuple[tuple[float, float], tup
         def cost(vv, prior=prior):
             r, j = (np.asarray(x) for x in fn(z, su.p, vv)[:2])
             r = r.ravel()
-            return float(r @ r + vv @ prior @ vv), r, j
+            with np.errstate(over="ignore", invalid="ignore"):  # a step too far: an infinite cost
+                c = float(r @ r + vv @ prior @ vv)
+            return (c if np.isfinite(c) else np.inf), r, j
 
         v = np.zeros(n)
         c, r, j = cost(v)
