@@ -5,6 +5,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 import kickflip.planner.plots  # noqa: F401  (selects the Agg backend)
 from kickflip.dynamics.experiment import Experiment
@@ -35,8 +36,10 @@ def tricks_figure(rec: Recording, exp: Experiment, report: TrickReport, title: s
     t, rates, amag = _board_signals(rec, exp, report)
     tricks = report.tricks
     rows = (len(tricks) + _COLUMNS - 1) // _COLUMNS
-    fig = plt.figure(figsize=(13, 5.2 + 2.6 * rows))
-    gs = fig.add_gridspec(2 + rows, _COLUMNS, height_ratios=[2.2, 1.0] + [1.6] * rows, hspace=0.55)
+    fig = plt.figure(figsize=(13, 4.6 + 2.8 * rows))
+    gs = fig.add_gridspec(
+        2 + rows, _COLUMNS, height_ratios=[2.2, 1.0] + [1.6] * rows, hspace=0.6, wspace=0.45
+    )
     ax_w = fig.add_subplot(gs[0, :])
     ax_a = fig.add_subplot(gs[1, :], sharex=ax_w)
     for k, name in enumerate("xyz"):
@@ -71,7 +74,16 @@ def tricks_figure(rec: Recording, exp: Experiment, report: TrickReport, title: s
         ax2 = ax.twinx()
         ax2.plot(t[sel], amag[sel], color="0.5", lw=0.7)
         ax2.set_ylim(0, max(float(amag[sel].max()) if sel.any() else 1.0, 2.0) * 2.2)
-        ax2.tick_params(labelsize=6)
+        ax2.tick_params(labelsize=6, colors="0.4")
+        ax2.yaxis.set_major_locator(MaxNLocator(4))
+        ax.yaxis.set_major_locator(MaxNLocator(5))
+        column = i % _COLUMNS
+        if column == 0:
+            ax.set_ylabel("rate (deg/s)", fontsize=7)
+        if column == _COLUMNS - 1 or i == len(tricks) - 1:
+            ax2.set_ylabel("|a| (g, grey)", fontsize=7, color="0.4")
+        if i + _COLUMNS >= len(tricks):
+            ax.set_xlabel("time (s)", fontsize=7)
         for when, style, label in (
             (tr.pop_s, "k-", "pop"),
             (tr.takeoff_s, "k--", "takeoff"),
