@@ -51,13 +51,16 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kickflip.planner.design.report import design_recording
-    from kickflip.planner.design.search import SCREEN_STARTS
-    from kickflip.planner.plan.problem import VARY_GROUPS, parse_vary
+    from kickflip.planner.design.search import DESIGN_GROUPS, SCREEN_STARTS
+    from kickflip.planner.plan.problem import parse_vary
 
     require_file(args.recording, "recording")
     if args.meta is not None:
         require_file(args.meta, "experiment")
-    vary = parse_vary(args.vary) if args.vary is not None else tuple(VARY_GROUPS)
+    vary = parse_vary(args.vary) if args.vary is not None else DESIGN_GROUPS
+    for g in vary:
+        if g not in DESIGN_GROUPS:
+            raise InputError(f"--vary {g}: not part of the flick; choose from {', '.join(DESIGN_GROUPS)}")
     starts = SCREEN_STARTS if args.starts is None else args.starts
     if not 1 <= starts <= MAX_STARTS:
         raise InputError(f"--starts {starts}: must be between 1 and {MAX_STARTS}")

@@ -11,8 +11,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from kickflip.dynamics.experiment import Experiment
-from kickflip.planner.design.search import LOCAL_STARTS, SCREEN_STARTS, PairDesign, design_pair
-from kickflip.planner.plan.problem import VARY_GROUPS
+from kickflip.planner.design.search import DESIGN_GROUPS, LOCAL_STARTS, SCREEN_STARTS, PairDesign, design_pair
 
 #: what the separations mean, written into the JSON
 SEPARATION_MEANING = (
@@ -62,7 +61,7 @@ def design_recording(
     rec,
     exp: Experiment,
     baseline: str = "rigid",
-    vary: Sequence[str] = tuple(VARY_GROUPS),
+    vary: Sequence[str] = DESIGN_GROUPS,
     starts: int = SCREEN_STARTS,
     local: int = LOCAL_STARTS,
     workers: int | None = None,

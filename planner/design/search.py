@@ -48,7 +48,7 @@ from kickflip.planner.plan.problem import (
     direction_from_tilt,
     tilt_from_direction,
 )
-from kickflip.planner.plan.variables import PLAN, VAR_SCALE, plan_values
+from kickflip.planner.plan.variables import FLICK_VARIABLES, PLAN, SCOOP_VARIABLES, VAR_SCALE, plan_values
 
 #: the predicted rates must stay below this share of the gyro's full scale (a clipped gyro
 #: records nothing of the difference)
@@ -219,6 +219,27 @@ def _select(names: Sequence[str], n: int) -> tuple[np.ndarray, np.ndarray]:
     return sel, np.eye(n)
 
 
+#: the `VARY_GROUPS` of the flick: what a design may change (the scoop is not a flick of the lab)
+DESIGN_GROUPS = ("force", "point", "direction", "duration")
+#: the plan vector's scoop entries (`planner.plan.variables.SCOOP_VARIABLES`) and the model
+#: parameters they set: a design has no scoop (its force zero, the rest at the neutral values)
+_SCOOP_PARAMS = {
+    "scoop_N": "scoop.force_N",
+    "scoop_x_m": "scoop.point_x_m",
+    "scoop_start_s": "scoop.start_s",
+    "scoop_duration_s": "scoop.duration_s",
+}
+
+
+def flick_vector(**flick: float) -> np.ndarray:
+    """The plan vector (`PLAN`) of a flick (`FLICK_VARIABLES` by name) without a scoop."""
+    scoop = {
+        n: float(LAYOUT.default[LAYOUT.index[_SCOOP_PARAMS[n]]]) if n in _SCOOP_PARAMS else 0.0
+        for n in SCOOP_VARIABLES
+    }
+    return PLAN.pack(**flick, **scoop)
+
+
 def current_flick(session, exp: Experiment) -> tuple[np.ndarray, float]:
     """The recording's own flick as a plan vector (force: the record's impulse over the detected
     duration, times the base fit's force scale; else the pulse) and its start, s."""
@@ -234,7 +255,7 @@ def current_flick(session, exp: Experiment) -> tuple[np.ndarray, float]:
     else:
         force = float(base.params.get("pulse.force_N", exp.flick.force_N))
     tx, ty = tilt_from_direction(exp.flick.direction)
-    z = PLAN.pack(
+    z = flick_vector(
         force_N=force,
         point_x_m=exp.flick.point_m[0],
         point_y_m=exp.flick.point_m[1],
@@ -252,7 +273,7 @@ def _setup(session, exp: Experiment, fit_a, fit_b, effects_a, effects_b, vary: S
     window = max(window, 4 * data.period_s)
     pb = exp.plan
     tc = math.tan(math.radians(pb.cone_deg))
-    lo = PLAN.pack(
+    lo = flick_vector(
         force_N=0.05 * pb.force_max_N,
         point_x_m=pb.x_range_m[0],
         point_y_m=pb.y_range_m[0],
@@ -260,7 +281,7 @@ def _setup(session, exp: Experiment, fit_a, fit_b, effects_a, effects_b, vary: S
         tilt_y=-tc,
         duration_s=DURATION_RANGE_S[0],
     )
-    hi = PLAN.pack(
+    hi = flick_vector(
         force_N=pb.force_max_N,
         point_x_m=pb.x_range_m[1],
         point_y_m=pb.y_range_m[1],
@@ -268,7 +289,12 @@ def _setup(session, exp: Experiment, fit_a, fit_b, effects_a, effects_b, vary: S
         tilt_y=tc,
         duration_s=DURATION_RANGE_S[1],
     )
-    free = tuple(n for n in PLAN.names if any(n in VARY_GROUPS[g] for g in vary))
+    for g in vary:
+        if g not in DESIGN_GROUPS:
+            raise InputError(
+                f"design: --vary {g!r} is not part of the flick; choose from {', '.join(DESIGN_GROUPS)}"
+            )
+    free = tuple(n for n in FLICK_VARIABLES if any(n in VARY_GROUPS[g] for g in vary))
     names_a, names_b = _refitted(fit_a, effects_a), _refitted(fit_b, effects_b)
     n = max(len(names_a), len(names_b), 1)
     sel_a, info_a = _select(names_a, n)
@@ -515,7 +541,7 @@ def design_pair(
     exp: Experiment,
     pair: tuple[str, str],
     causes: Sequence[str] = (),
-    vary: Sequence[str] = tuple(VARY_GROUPS),
+    vary: Sequence[str] = DESIGN_GROUPS,
     starts: int = SCREEN_STARTS,
     local: int = LOCAL_STARTS,
     seed: int = 0,
