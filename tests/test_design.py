@@ -145,6 +145,7 @@ def test_a_recording_without_a_confounded_pair_says_so(null_files, tmp_path, cap
     "args, text",
     [
         (["--vary", "speed"], "unknown factor"),
+        (["--vary", "point,scoop"], "not part of the flick"),
         (["--starts", "0"], "--starts 0"),
         (["--plot", "fig.txt"], "unknown figure format"),
         (["--workers", "0"], "--workers 0"),
