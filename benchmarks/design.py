@@ -214,7 +214,9 @@ def summarize(rows: list[dict]) -> str:
         )
         + "Separation: chi-square over the new recording's "
         "samples by which the two explanations' predictions differ after both are refitted to each "
-        "other (the smaller of the two ways round; `planner.design`).",
+        "other (the smaller of a true and b true; `planner.design`). No control (the same flick recorded "
+        "again) was run unless the table has its column filled: what a second recording gains "
+        "without the design is not measured here.",
         "",
         "| measure | value |",
         "|---|---|",
@@ -222,9 +224,17 @@ def summarize(rows: list[dict]) -> str:
         f"no pair) | {resolved}/{n} |",
         f"| the pair told apart (hidden effect named, its mimic not, neither in a not-identifiable report; "
         f"other reports allowed) | {told_apart}/{n} |",
-        f"| ... of the cases the first diagnosis (run here) reported not identifiable | "
-        f"{sum(r['joint']['resolved'] for r in from_diag)}/{len(from_diag)} |",
-        f"| control: a second recording of the same flick (new noise) | {control}/{len(controlled)} |",
+    ]
+    if from_diag:
+        body.append(
+            f"| ... of the cases the first diagnosis (run here) reported not identifiable | "
+            f"{sum(r['joint']['resolved'] for r in from_diag)}/{len(from_diag)} |"
+        )
+    if controlled:
+        body.append(
+            f"| control: a second recording of the same flick (new noise) | {control}/{len(controlled)} |"
+        )
+    body += [
         f"| separation of the designed flick, median (min) | {np.median(sep):.0f} ({sep.min():.0f}) |",
         f"| separation of the recording's own flick, median (max) | {np.median(cur):.2f} ({cur.max():.2f}) |",
         f"| design time per pair, median / max | {np.median(dt):.0f} s / {dt.max():.0f} s |",
