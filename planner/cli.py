@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "diagnose": "kickflip.planner.commands.diagnose",
     "fit": "kickflip.planner.commands.fit",
     "tricks": "kickflip.planner.commands.tricks",
+    "flick": "kickflip.planner.commands.flick",
 }
 
 

@@ -100,8 +100,7 @@ def require_one_flip(rec, exp: Experiment, command: str) -> None:
         rec,
         exp,
         command,
-        "pick one trick of a session with --trick N (not available in this version yet; "
-        "`kickflip tricks` lists them)",
+        "pick one trick of a session with --trick N (`kickflip tricks` lists them)",
     )
 
 
@@ -128,6 +127,17 @@ def effects_epilog() -> str:
         only = "" if set(models) >= {"rigid", "paper"} else f" [model {', '.join(models)} only]"
         lines.append(f"  {name:<20} {text}{only}")
     return "\n".join(lines)
+
+
+def add_trick_arg(p: argparse.ArgumentParser) -> None:
+    """``--trick N``: one trick of a session, numbered as ``kickflip tricks`` lists them (from 1)."""
+    p.add_argument(
+        "--trick",
+        type=int,
+        default=None,
+        metavar="N",
+        help="one trick of a riding session, numbered as `kickflip tricks` lists them (from 1)",
+    )
 
 
 def add_model_arg(p: argparse.ArgumentParser, flag: str = "--model") -> None:

@@ -9,6 +9,7 @@ from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
 from kickflip.planner.commands.common import (
     add_model_arg,
+    add_trick_arg,
     effects_epilog,
     experiment_for,
     load_recording_for,
@@ -38,6 +39,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument("--plot", default=None, metavar="FIG.png", help="figure: measured, base and fitted rates")
     add_model_arg(p)
     p.add_argument("--starts", type=int, default=1, help="multi-starts of the effect parameters (default 1)")
+    add_trick_arg(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
@@ -55,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.plot):
         if out:
             check_output_path(out, inputs)
+    if args.trick is not None:
+        return run_trick(args, effects, inputs)
     exp = experiment_for(args.meta, args.recording)
     rec = load_recording_for(args.recording, exp, one_flip="fit")
     r = fit(RecordedFlip(rec, exp), effects, model=args.model, starts=args.starts, progress=progress).fit
@@ -75,4 +79,33 @@ def run(args: argparse.Namespace) -> int:
         from kickflip.planner.plots.fit import fit_figure
 
         save_figure(args.plot, fit_figure(r), inputs=inputs)
+    return 0
+
+
+def run_trick(args: argparse.Namespace, effects: list[str], inputs: list[str]) -> int:
+    """``fit --trick N``: one trick of a session from its measured state, the flick a nuisance pulse."""
+    from kickflip.street_fit import flick, load_session
+
+    if args.model != "rigid":
+        raise InputError("--trick fits the rigid model (--model rigid)")
+    if args.starts != 1:
+        raise InputError("--trick: the street fit starts once on each edge; --starts does not apply")
+    rec = load_session(args.recording, args.meta, progress=progress)
+    result = flick(rec, trick=args.trick, effects=effects, progress=progress)
+    r, data = result.fit, result.to_json()
+    progress(
+        f"fit: trick {args.trick}: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s, "
+        f"over the free flight {r.rms_flight_dps:.3f} deg/s (in-flight noise {max(r.sigma_dps):.3f} "
+        f"deg/s, reduced chi-square {r.chi2:.3g}); {r.edge}-side edge; {r.solve_time_s:.1f} s"
+    )
+    for name in r.names:
+        progress(f"fit:   {name} = {r.params[name]:.6g} +- {r.stderr[name]:.2g}")
+    for w in r.warnings:
+        progress(f"fit: warning: {w}")
+    if args.json:
+        write_json(args.json, data, inputs=inputs)
+    if args.plot:
+        from kickflip.planner.plots.flick import flick_figure
+
+        save_figure(args.plot, flick_figure(r), inputs=inputs)
     return 0
