@@ -278,8 +278,14 @@ def fit(
     fixed: Mapping[str, float] | None = None,
     strict: bool = True,
     progress: Progress | None = None,
+    trick: int | None = None,
 ) -> Calibration:
     """Calibrate the model to a recording: the named effects with the force nuisances.
+
+    With ``trick=N`` (one trick of a riding session, numbered from 1 as `find_tricks` lists
+    them) the street fit instead: the model starts from the measured state at the takeoff, the
+    flick is a nuisance pulse, both edges are tried; it returns that fit
+    (`kickflip.planner.fit.street.StreetFit`, the same as ``kickflip.flick(...).fit``).
 
     Weighted least squares on the gyro rates over the flight (multiple shooting, IPOPT,
     Gauss-Newton Hessian), with standard errors and identifiability warnings.
@@ -320,6 +326,10 @@ def fit(
     from kickflip.planner.fit.problem import MAX_STARTS
 
     flip = _recording(recording)
+    if trick is not None:
+        from kickflip.street_fit import fit_trick
+
+        return fit_trick(flip, trick, effects, progress)
     _require_one_flip(flip, "fit")
     get_model(model)
     names = parse_effects(effects, model)
@@ -341,8 +351,12 @@ def diagnose(
     candidates: Sequence[str] | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
+    trick: int | None = None,
 ) -> Diagnosis:
     """Name what the base model lacks on a recording.
+
+    With ``trick=N`` (one trick of a riding session, from 1 as `find_tricks` lists them) the street
+    fit's diagnosis instead (`kickflip.planner.fit.street_diagnosis.StreetDiagnosis`).
 
     Fits the base model, then adds candidate effects by forward selection while one improves
     a noise-aware BIC decisively; pairs the recording cannot tell apart are reported with the
@@ -372,6 +386,10 @@ def diagnose(
     from kickflip.planner.diagnosis import diagnose as search
 
     flip = _recording(recording)
+    if trick is not None:
+        from kickflip.street_fit import diagnose_trick
+
+        return diagnose_trick(flip, trick, candidates, progress)
     _require_one_flip(flip, "diagnose")
     get_model(baseline)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):

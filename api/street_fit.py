@@ -136,3 +136,20 @@ def flick(
 
     flip = _recording(recording)
     return FlickInference(fit_trick(flip, trick, effects, progress), flip.experiment.rider.stance)
+
+
+def diagnose_trick(
+    recording: RecordedFlip | str | Path,
+    trick: int,
+    candidates: Sequence[str] | None = None,
+    progress: Progress | None = None,
+):
+    """What the base model misses on trick ``trick`` of a session and which street candidates explain
+    it (`kickflip.planner.fit.street_diagnosis.StreetDiagnosis`)."""
+    from kickflip.dynamics.effects import parse_effects
+    from kickflip.pipeline import _recording
+    from kickflip.planner.fit.street_diagnosis import diagnose_trick as search
+
+    flip = _recording(recording)
+    listed = None if candidates is None else tuple(parse_effects(list(candidates), "rigid"))
+    return search(trick_window(flip, trick), flip.experiment, listed, progress)

@@ -7,6 +7,7 @@ import argparse
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
 from kickflip.planner.commands.common import (
+    add_trick_arg,
     experiment_for,
     load_recording_for,
     require_file,
@@ -43,6 +44,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         help="worker processes for the candidate fits (default: one per available CPU, at most one "
         "per candidate; 1 fits in this process)",
     )
+    add_trick_arg(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
@@ -55,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         require_file(args.meta, "experiment")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
+    if args.trick is not None:
+        return run_trick(args)
     exp = experiment_for(args.meta, args.recording)
     rec = load_recording_for(args.recording, exp, one_flip="diagnose")
     d = diagnose(RecordedFlip(rec, exp), args.baseline, workers=args.workers, progress=progress)
@@ -90,4 +94,39 @@ def run(args: argparse.Namespace) -> int:
         save_figure(args.plot, diagnosis_figure(d), inputs=inputs)
     if not args.json:
         print(f"causes: {causes}")
+    return 0
+
+
+def run_trick(args: argparse.Namespace) -> int:
+    """``diagnose --trick N``: the street fit's misfit on one trick of a session and its causes."""
+    from kickflip.planner.output import check_output_path
+    from kickflip.street_fit import diagnose_trick, load_session
+
+    if args.baseline != "rigid":
+        raise InputError("--trick diagnoses against the rigid model (--baseline rigid)")
+    inputs = [args.recording] + ([args.meta] if args.meta else [])
+    for out, kind in ((args.json, "file"), (args.plot, "figure")):
+        if out:
+            check_output_path(out, inputs, kind)
+    rec = load_session(args.recording, args.meta, progress=progress)
+    d = diagnose_trick(rec, args.trick, progress=progress)
+    progress(
+        f"diagnose: trick {args.trick}: causes: {d.verdict()}; rms {d.base.rms_dps:.2f} -> "
+        f"{d.extended.rms_dps:.2f} deg/s (free flight {d.base.rms_flight_dps:.2f} -> "
+        f"{d.extended.rms_flight_dps:.2f}, in-flight noise "
+        f"{max(d.base.sigma_dps):.2f} deg/s); {d.n_fits} fits"
+    )
+    for phase, v in d.misfit.items():
+        progress(
+            f"diagnose: base model over the {phase.replace('_', ' ')}: "
+            + ", ".join(f"{a} {x:.0f}x noise" for a, x in zip("xyz", v, strict=True))
+        )
+    if args.json:
+        write_json(args.json, d.to_json(), inputs=inputs)
+    if args.plot:
+        from kickflip.planner.plots.flick import flick_figure
+
+        save_figure(args.plot, flick_figure(d.extended), inputs=inputs)
+    if not args.json:
+        print(f"causes: {d.verdict()}")
     return 0

@@ -62,6 +62,8 @@ DIRECTION_BOUND = 1.5
 OMEGA0_SPAN_RPS = 3.0
 #: the parameter sensitivities are padded to a multiple of this (one compiled function per size)
 PAD = 4
+#: a warning when an axis is at full scale on more than this share of the window
+SATURATED_SHARE = 0.25
 #: a parameter within this share of its range from a bound is at the bound
 AT_BOUND_SHARE = 1e-4
 EDGES = ("heel", "toe")
@@ -106,8 +108,9 @@ class StreetFit:
     ``params``/``stderr``: every fitted value by name (``flick.*``, ``initial.*``, effect
     parameters); ``correlation`` (names ``names``); ``edge`` the edge kept, ``edges`` both fits;
     ``time_s``/``measured_dps``/``fitted_dps`` (K, 3) the rates compared (board axes);
-    ``sigma_dps`` (3,) the weights' noise; ``rms_dps`` overall, ``rms_flight_dps`` from the feet
-    leaving the board (the detector's free-fall time) to the end; ``chi2`` the reduced chi-square;
+    ``used`` (K, 3) the readings fitted (an axis at full scale is not); ``sigma_dps`` (3,) the
+    weights' noise; ``rms_dps`` overall, ``rms_flight_dps`` from the feet leaving the board (the
+    detector's free-fall time) to the end; ``chi2`` the reduced chi-square;
     ``derived``: the flick's angular impulses (N m s), the roll-rate change and force peak, each
     with ``derived_stderr``; ``warnings``."""
 
@@ -189,8 +192,8 @@ class StreetFitProblem:
         self.effect_names = tuple(effect_param_names(self.effects))
         self.names = FLICK_NAMES + OMEGA_NAMES + self.effect_names
         w = window
-        self.used = ~w.saturated
-        if self.used.sum() < 10:
+        self.used = ~w.saturated  # (K, 3): a saturated axis is left out, its sample's other axes kept
+        if self.used.any(axis=1).sum() < 10:
             raise InputError(
                 f"{w.source}: trick {w.index}: fewer than 10 unsaturated gyro samples in its window"
             )
@@ -307,10 +310,10 @@ class StreetFitProblem:
         rates, drates = self._gyro(xs[:, idx], sk, np.repeat(theta, k, axis=1), np.tile(dth, (1, k)))
         rates = np.asarray(rates).T
         drates = np.asarray(drates).reshape(3, k, npad)[:, :, :n]
-        used = np.flatnonzero(self.used)
         sig = w.sigma_rps
-        resid = ((rates[used] - w.gyro_rps[used]) / sig[None, :]).ravel()
-        jac = (drates[:, used, :] / sig[:, None, None]).transpose(1, 0, 2).reshape(len(used) * 3, n)
+        mask = self.used.ravel()
+        resid = ((rates - w.gyro_rps) / sig[None, :]).ravel()[mask]
+        jac = (drates / sig[:, None, None]).transpose(1, 0, 2).reshape(k * 3, n)[mask]
         # the flick's angular impulse: the torque per newton r x (R^T u) at each substep's start
         # times the substep's middle force and length
         tq, dtq = self._torque(xs[:, :-1], ss[:, :-1, :].reshape(nx, ns * npad), th_rep, dth_rep)
@@ -537,9 +540,9 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     fitted = np.degrees(ev["rates"])
     meas = np.degrees(w.gyro_rps)
     used = prob.used
-    res = (fitted - meas)[used]
-    flight = used & (w.time_s >= w.free_fall_s)
-    res_f = (fitted - meas)[flight] if flight.any() else res
+    res = np.where(used, fitted - meas, np.nan)
+    flight = w.time_s >= w.free_fall_s
+    res_f = res[flight] if flight.any() else res
     warnings = []
     for n in runs_bound(runs, edge):
         i = names.index(n)
@@ -559,6 +562,14 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         )
     if not sol.success:
         warnings.append(f"the least-squares solver stopped: {sol.message}")
+    for k, axis in enumerate("xyz"):
+        share = float(np.mean(~used[:, k]))
+        if share > SATURATED_SHARE:
+            warnings.append(
+                f"the gyro's {axis} axis is at full scale on {100 * share:.0f} % of the window: what it "
+                "would have read comes from the other axes (the torque-free precession) and the model's "
+                "inertia"
+            )
     return StreetFit(
         window=w,
         effects=prob.effects,
@@ -573,9 +584,9 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         fitted_dps=fitted,
         sigma_dps=np.degrees(w.sigma_rps),
         used=used,
-        rms_dps=float(np.sqrt(np.mean(res**2))),
-        rms_flight_dps=float(np.sqrt(np.mean(res_f**2))),
-        rms_flight_per_axis_dps=tuple(float(x) for x in np.sqrt(np.mean(res_f**2, axis=0))),  # type: ignore[arg-type]
+        rms_dps=float(np.sqrt(np.nanmean(res**2))),
+        rms_flight_dps=float(np.sqrt(np.nanmean(res_f**2))),
+        rms_flight_per_axis_dps=tuple(float(x) for x in np.sqrt(np.nanmean(res_f**2, axis=0))),  # type: ignore[arg-type]
         chi2=chi2,
         stderr_scale=scale,
         derived=derived,

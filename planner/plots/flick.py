@@ -25,7 +25,12 @@ def flick_figure(fit: StreetFit, title: str | None = None):
         a = ax[k]
         a.plot(w.show_time_s, w.show_gyro_dps[:, k], ".", color="0.6", ms=3, label="gyro (around the trick)")
         a.plot(
-            fit.time_s[fit.used], fit.measured_dps[fit.used, k], ".", color="k", ms=4, label="gyro (fitted)"
+            fit.time_s[fit.used[:, k]],
+            fit.measured_dps[fit.used[:, k], k],
+            ".",
+            color="k",
+            ms=4,
+            label="gyro (fitted)",
         )
         a.plot(
             fit.time_s,

@@ -5,9 +5,10 @@
 
 - the samples in board axes (``[sensor] axes``, then the residual tilt the detector estimated from
   gravity), the gyro bias of the session removed, rad/s;
-- the model's start ``start_s``: the takeoff (the tail leaves the ground; the flick starts after it).
-  From the pop to the takeoff the tail is on the ground, which the base model does not describe; the
-  window shown around the trick (``show_*``) starts a little before the pop;
+- the model's start ``start_s``: the takeoff (the tail leaves the ground), or a little before the
+  flick's onset when the roll rate rises earlier (`model_start_s`); from the pop to the takeoff the
+  tail is on the ground, which the base model does not describe; the window shown around the trick
+  (``show_*``) starts a little before the pop;
 - the fit's end ``end_s``: just before the landing impact (the impact is never fitted);
 - the measured state at the start: the attitude from the attitude estimate (`sensing.filters`, with
   the session's flights gating the accelerometer) and the body rates from the gyro, interpolated to
@@ -31,6 +32,8 @@ from kickflip.sensing.sessions.report import Trick, TrickReport
 #: the window shown around a trick starts this long before the pop and ends this long after the landing, s
 SHOW_LEAD_S = 0.15
 SHOW_TAIL_S = 0.15
+#: the roll rate's rise starts where it first leaves this share of its change across the flick
+RISE_SHARE = 0.03
 #: the fit ends this long (at least one sample period) before the detected landing impact, s
 LANDING_GUARD_S = 0.002
 #: smallest gyro standard deviation used as a weight: a 16-bit reading's quantisation at the range
@@ -44,7 +47,8 @@ class TrickWindow:
     """One trick of a recording for the model (times in s on the recording's clock).
 
     ``time_s`` (K,), ``gyro_rps`` (K, 3): the samples from ``start_s`` to ``end_s`` in board axes,
-    bias removed; ``saturated`` (K,) a gyro axis at full scale there (left out of fits);
+    bias removed; ``saturated`` (K, 3) the board axis reads a sensor axis at full scale (left out
+    of fits, the other axes kept);
     ``sigma_rps`` (3,) the in-flight noise per axis; ``quat0`` (w, x, y, z) the board's attitude at
     ``start_s`` (body to world, from the attitude estimate), ``omega0_rps`` its body rates there (gyro);
     ``quat`` (K, 4) the attitude estimate at ``time_s``; ``free_fall_s`` when the feet are off (the
@@ -93,7 +97,7 @@ class TrickWindow:
         t = self.trick
         return (
             f"trick {self.index}: {t.kind}, pop {t.pop_s:.3f} s, takeoff {t.takeoff_s:.3f} s, landing "
-            f"{t.landing_s:.3f} s; the model from {self.start_s:.3f} s (takeoff) to {self.end_s:.3f} s "
+            f"{t.landing_s:.3f} s; the model from {self.start_s:.3f} s to {self.end_s:.3f} s "
             f"(before the landing impact), {len(self.time_s)} samples"
         )
 
@@ -121,6 +125,23 @@ def in_flight_noise_rps(time_s: np.ndarray, gyro_rps: np.ndarray, floor_rps: flo
     return np.maximum(mad / np.sqrt(_FOURTH_DIFF_VAR), floor_rps)
 
 
+def model_start_s(time_s: np.ndarray, roll_rate_dps: np.ndarray, trick: Trick, period_s: float) -> float:
+    """Where the model starts: the takeoff, or earlier when the roll rate already rises before it
+    (the toe can flick while the tail still touches): a sample period before the rise's start
+    (where the roll rate last stood within `RISE_SHARE` of its change from its value at the pop),
+    never before the pop."""
+    seg = (time_s >= trick.pop_s) & (time_s <= max(trick.free_fall_s, trick.takeoff_s) + 0.05)
+    ts, wx = time_s[seg], roll_rate_dps[seg]
+    if len(ts) < 4:
+        return float(trick.takeoff_s)
+    change = wx - wx[0]
+    k_end = int(np.argmax(np.abs(change)))
+    big = np.abs(change[: k_end + 1]) > RISE_SHARE * abs(change[k_end])
+    k_rise = int(np.argmax(big)) if big.any() else 0
+    rise = float(ts[max(k_rise - 1, 0)]) - period_s
+    return float(max(trick.pop_s, min(trick.takeoff_s, rise)))
+
+
 def trick_window(
     rec: Recording, exp: Experiment, number: int, report: TrickReport | None = None
 ) -> TrickWindow:
@@ -129,7 +150,7 @@ def trick_window(
     ``rec`` as logged (sensor axes); ``report`` the `find_tricks` report when already at hand."""
     from kickflip.sensing.filters import estimate
     from kickflip.sensing.sessions.detector import find_tricks
-    from kickflip.sensing.sessions.filter_inputs import board_recording, filter_inputs
+    from kickflip.sensing.sessions.filter_inputs import board_recording, session_rest, trick_events
     from kickflip.sensing.sessions.samples import sample_quality
 
     if report is None:
@@ -143,9 +164,10 @@ def trick_window(
     c = tilt_matrix(*np.radians(tilt_deg))
     bias = np.asarray(report.gyro_bias.get("bias_dps", np.zeros(3)), float)
     gyro_dps = (board.gyro_dps[keep] - bias) @ c.T
-    sat = board.gyro_saturated[keep].any(axis=1)
+    # a board axis is saturated where a sensor axis it takes more than a tenth from is at full scale
+    sat = (board.gyro_saturated[keep].astype(float) @ (np.abs(c) > 0.1).T) > 0
     period = float(np.median(np.diff(t)))
-    start = float(trick.takeoff_s)
+    start = model_start_s(t, gyro_dps[:, 0], trick, period)
     end = float(trick.landing_s) - max(LANDING_GUARD_S, 0.5 * period)
     sel = (t >= start) & (t <= end)
     if sel.sum() < 10:
@@ -153,11 +175,13 @@ def trick_window(
             f"{rec.source}: trick {number} has {int(sel.sum())} samples from the takeoff to the landing "
             "(at least 10 needed to fit it)"
         )
-    ff = (t >= trick.free_fall_s) & (t <= end) & ~sat
+    ff = (t >= trick.free_fall_s) & (t <= end) & ~sat.any(axis=1)
     floor = np.radians(gyro_full_scale_dps(exp.sensor) * 2 * QUANTISATION_SHARE)
     sigma = in_flight_noise_rps(t[ff], np.radians(gyro_dps[ff]), float(floor))
-    rest, events, _ = filter_inputs(board, exp_b)
-    att = estimate(board, exp_b, "ekf-rts", rest, events)
+    # the session's flights gate the accelerometer, its bias and noise stand in for a rest window
+    # (the report is of the logged axes; `board` is in board axes already)
+    in_board = replace(report, mounting={**report.mounting, "axes": ["x", "y", "z"]})
+    att = estimate(board, exp_b, "ekf-rts", session_rest(board, in_board), trick_events(report))
     q_s = np.array([np.interp(start, att.time_s, att.quat[:, k]) for k in range(4)])
     q_s /= np.linalg.norm(q_s)
     quat0 = _quat_times_rot_t(q_s, c)
