@@ -8,6 +8,7 @@ from pathlib import Path
 
 from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.trick_kinds import PLAN_KINDS
 from kickflip.planner.calibration import load_calibration
 from kickflip.planner.commands.common import (
     add_model_arg,
@@ -23,6 +24,8 @@ from kickflip.planner.plan.nlp import SOLVERS
 from kickflip.planner.plan.problem import (
     DEFAULT_LOCAL,
     OBJECTIVES,
+    SCOOP_LOCAL,
+    SCOOP_STARTS,
     STARTS_BY_SOLVER,
     parse_vary,
 )
@@ -49,7 +52,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument(
         "--vary",
         default=None,
-        help="factors to free: force,point,direction[,duration] (default: all but duration)",
+        help="factors to free: force,point,direction[,duration][,scoop,scoop_direction] (default: the first "
+        "three, and the scoop's two for a kind with a shove)",
     )
     p.add_argument(
         "--objective",
@@ -63,6 +67,23 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument(
         "--target-roll", type=float, default=None, help="target roll, deg (default: [plan]; -360 kickflip)"
     )
+    # --- trick kinds (street-plan): the trick to land, its roll and heading targets ------------
+    p.add_argument(
+        "--kind",
+        choices=PLAN_KINDS,
+        default=None,
+        help="the trick to land (default: [plan] kind, else the target roll alone): its roll and, with a "
+        "shove, its heading at the target time, for [rider] stance (goofy mirrors); a shove frees the "
+        "back foot's scoop, the second force",
+    )
+    p.add_argument(
+        "--filmstrip",
+        default=None,
+        metavar="FIG.png",
+        help="the planned trick as a filmstrip of the board in 3D (roll at quarters of the target; a "
+        "shove-it: its heading)",
+    )
+    # --- end of trick kinds ---------------------------------------------------------------------
     p.add_argument(
         "--effects", default=None, help="effects switched on at typical sizes, e.g. rebound,table_contact"
     )
@@ -78,7 +99,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         default=None,
         help="plans screened in the batched multi-start (default "
         + ", ".join(f"{n} for {s}" for s, n in STARTS_BY_SOLVER.items())
-        + ")",
+        + f"; at least {SCOOP_STARTS} with the scoop)",
     )
     p.add_argument(
         "--local",
@@ -86,7 +107,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         default=None,
         help="local solves from the best screened starts (default "
         + ", ".join(f"{n} for {o}" for o, n in DEFAULT_LOCAL.items())
-        + ")",
+        + f"; at least {SCOOP_LOCAL} with the scoop)",
     )
     p.add_argument(
         "--solver",
@@ -123,7 +144,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     )
     p.add_argument("--json", default=None, help="write the plan JSON here (else printed)")
     p.add_argument("--plot", default=None, help="roll and pitch of the plan and the paper's plans (PNG)")
-    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
+    p.set_defaults(run=run, outputs={"json": "file", "plot": "figure", "filmstrip": "figure"})
 
 
 def success_share(mc: dict) -> str:
@@ -132,12 +153,21 @@ def success_share(mc: dict) -> str:
 
 
 def flick_line(plan: dict) -> str:
-    """One line of a plan's flick and its result (the summary line of ``kickflip plan``)."""
-    return (
+    """One line of a plan's flick and its result (the summary line of ``kickflip plan``); with a
+    scoop, the scoop and the heading too."""
+    line = (
         f"F {plan['force_N']:.3f} N at [{plan['point_m'][0] * 1e3:.1f}, {plan['point_m'][1] * 1e3:.1f}] mm"
         f" for {1e3 * plan['duration_s']:.1f} ms: roll {plan['roll_deg']:.2f} deg, peak |pitch| "
         f"{plan['max_abs_pitch_deg']:.2f} deg"
     )
+    scoop = plan.get("scoop")
+    if scoop:
+        line += (
+            f"; scoop {scoop['force_N']:.1f} N peak at x {scoop['point_m'][0] * 1e3:.0f} mm from "
+            f"{scoop['start_s']:.3f} s for {1e3 * scoop['duration_s']:.1f} ms: heading "
+            f"{plan['heading_deg']:.2f} deg"
+        )
+    return line
 
 
 def _plan_inputs(args: argparse.Namespace) -> tuple:
@@ -160,12 +190,13 @@ def _plan_inputs(args: argparse.Namespace) -> tuple:
 
 def _problem_options(args: argparse.Namespace) -> dict:
     return {
-        "vary": parse_vary(getattr(args, "vary", None)),
+        "vary": getattr(args, "vary", None),  # None: the default, with the scoop for a kind with a shove
         "objective": getattr(args, "objective", "peak-pitch"),
         "model": args.model,
         "effects": parse_effects(args.effects, args.model),
         "target_time_s": args.target_time,
         "target_roll_deg": args.target_roll,
+        "kind": getattr(args, "kind", None),
     }
 
 
@@ -211,9 +242,10 @@ def run(args: argparse.Namespace) -> int:
     robust = report.get("robust")
     if robust:
         success = result.robust.success
+        heading = " and |heading - target|" if problem.target_heading_deg is not None else ""
         p0 = robust["nominal_plan"]
         progress(
-            f"plan: the plan lands (|roll - target| <= {success.roll_tol_deg:g} deg, peak |pitch| < "
+            f"plan: the plan lands (|roll - target|{heading} <= {success.roll_tol_deg:g} deg, peak |pitch| < "
             f"{success.pitch_limit_deg:g} deg) in {success_share(p0)} of {p0['n']} flips under "
             "execution noise"
         )
@@ -223,6 +255,8 @@ def run(args: argparse.Namespace) -> int:
                 f"plan: robust plan: {flick_line(r)}: lands in {success_share(r)}, the plan in "
                 f"{success_share(robust['nominal_plan_same_draws'])} of the same flips"
             )
+    if getattr(args, "filmstrip", None):
+        _filmstrip(args, problem, result, report)
     if args.plot:
         from kickflip.planner.plots.plan import plan_figure
 
@@ -233,11 +267,43 @@ def run(args: argparse.Namespace) -> int:
         if result.robust is not None and result.robust.optimised_z is not None:
             rname = f"robust plan, lands {success_share(robust['robust_plan'])}"
             trajs[rname] = trajectory_of(problem, result.robust.optimised_z)
-        for pname, z in paper_plan_vectors(problem).items():
-            trajs[pname] = trajectory_of(problem, z)
+        if problem.trick_kind is None:  # the seed paper's plans are kickflips of its lab board
+            for pname, z in paper_plan_vectors(problem).items():
+                trajs[pname] = trajectory_of(problem, z)
         title = f"{experiment_name(problem.experiment)}: model {problem.model}, {problem.objective}"
+        if problem.trick_kind is not None:
+            title += f", {problem.trick_kind.replace('_', ' ')} ({problem.experiment.rider.stance})"
         if report["at_bound"]:
-            title += "\n" + "; ".join(report["at_bound"])
+            import textwrap
+
+            title += "\n" + textwrap.fill("; ".join(report["at_bound"]), 120)
         fig = plan_figure(trajs, problem, title=title)
         save_figure(args.plot, fig, inputs=[p for p in (args.meta, args.calibration) if p])
     return 0
+
+
+def _filmstrip(args: argparse.Namespace, problem, result, report: dict) -> None:
+    """``--filmstrip``: the planned trick drawn in 3D at quarters of its target roll (street-plan)."""
+    from kickflip.planner.plan.solve import trajectory_of
+    from kickflip.planner.plots.filmstrip import Flip, filmstrip_figure, trick_moments
+
+    heading = problem.target_heading_deg
+    roll = problem.target_deg
+    moments = trick_moments(roll, None if heading is None else heading - problem.experiment.initial.yaw_deg)
+    angle = "heading" if roll == 0.0 else "roll"
+    tr = trajectory_of(problem, result.solution.z, problem.target_s + 0.02)
+    kind = (problem.trick_kind or "plan").replace("_", " ")
+    label = f"{kind}\n(planned)"
+    extra = ""
+    if report.get("scoop"):
+        sc = report["scoop"]
+        extra = f"; scoop {sc['force_N']:.0f} N peak at x {1e3 * sc['point_m'][0]:.0f} mm"
+    title = (
+        f"{experiment_name(problem.experiment)}: {kind} ({problem.experiment.rider.stance}), flick "
+        f"{report['force_N']:.0f} N at "
+        f"[{1e3 * report['point_m'][0]:.0f}, {1e3 * report['point_m'][1]:.0f}] mm"
+        f"{extra}: the board when its {angle} passes " + ", ".join(f"{m:.0f}" for m in moments) + " deg"
+    )
+    flip = Flip(label, tr.time_s, tr.quat, tr.euler_deg[:, 0] if angle == "roll" else None)
+    fig = filmstrip_figure([flip], problem.experiment.board, moments, title=title, angle=angle)
+    save_figure(args.filmstrip, fig, inputs=[p for p in (args.meta, args.calibration) if p])
