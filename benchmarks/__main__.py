@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 #: study modules in the order they appear in RESULTS.md
-STUDIES = ("simulation", "attitude", "calibration", "diagnosis", "planning", "plan_kinds", "tricks")
+STUDIES = ("simulation", "attitude", "calibration", "diagnosis", "planning", "plan_kinds", "tricks", "flick")
 
 
 def _machine() -> str:

@@ -55,9 +55,18 @@ def truth_of(session) -> dict:
     }
 
 
+def feet_rate_change_dps(session, start_s: float) -> float:
+    """The true body-x rate's change from ``start_s`` (the model's start) to the feet leaving the
+    board: the flick's and everything else the feet did to the roll (the scoop's push at deck height,
+    the gyroscopic terms of the levelling), deg/s."""
+    t, w = session.grid_time_s, session.grid_omega
+    plan = session.pieces[0].plan
+    return math.degrees(float(np.interp(plan.feet_off_s, t, w[:, 0]) - np.interp(start_s, t, w[:, 0])))
+
+
 def draw(seed: int, folder: Path):
-    """The session of ``seed`` written to ``folder`` (CSV + TOML) and its truth, or None when the
-    generator cannot place the trick (listed by the study)."""
+    """The session of ``seed`` written to ``folder`` (CSV + TOML), the session and its truth, or None
+    when the generator cannot place the trick (listed by the study)."""
     from kickflip.testing.street import generate_session
 
     rng = np.random.default_rng(seed)
@@ -68,7 +77,7 @@ def draw(seed: int, folder: Path):
     except ValueError:
         return None
     csv, toml = session.write(folder, f"flick-{seed}")
-    return csv, toml, truth_of(session)
+    return csv, toml, truth_of(session), session
 
 
 def one(seed: int, folder: Path) -> dict | None:
@@ -77,7 +86,7 @@ def one(seed: int, folder: Path) -> dict | None:
     drawn = draw(seed, folder)
     if drawn is None:
         return {"seed": seed, "skipped": "the generator could not place the trick"}
-    csv, toml, truth = drawn
+    csv, toml, truth, session = drawn
     rec = kickflip.load_recording(csv, toml)
     report = kickflip.find_tricks(rec)
     if len(report.tricks) != 1:
@@ -89,6 +98,7 @@ def one(seed: int, folder: Path) -> dict | None:
     d, se = fit.derived, fit.derived_stderr
     z = (d["roll_rate_change_dps"] - truth["roll_rate_change_dps"]) / se["roll_rate_change_dps"]
     costs = {e.edge: e.cost for e in fit.edges}
+    feet = feet_rate_change_dps(session, fit.window.start_s)
     return {
         "seed": seed,
         **truth,
@@ -96,6 +106,8 @@ def one(seed: int, folder: Path) -> dict | None:
         "fit_rate_change_se_dps": se["roll_rate_change_dps"],
         "fit_roll_impulse_Nms": d["roll_impulse_Nms"],
         "z": z,
+        "feet_rate_change_dps": feet,
+        "z_feet": (d["roll_rate_change_dps"] - feet) / se["roll_rate_change_dps"],
         "edge_fit": fit.edge,
         "edge_cost_ratio": max(costs.values()) / min(costs.values()),
         "rms_flight_dps": fit.rms_flight_dps,
@@ -139,6 +151,8 @@ def report(rows: list[dict]) -> str:
     ratio = np.array([r["rms_flight_dps"] / r["noise_dps"] for r in done])
     rel = np.array([(r["fit_rate_change_dps"] / r["roll_rate_change_dps"] - 1.0) for r in done])
     imp = np.array([(r["fit_roll_impulse_Nms"] / r["roll_impulse_Nms"] - 1.0) for r in done])
+    zf = np.array([r["z_feet"] for r in done])
+    feet = np.array([r["feet_rate_change_dps"] / r["roll_rate_change_dps"] - 1.0 for r in done])
     times = np.array([r["time_s"] for r in done])
     lines = [
         f"{len(done)} generated street flips fitted (seeds {rows[0]['seed']}-{rows[-1]['seed']}, "
@@ -153,6 +167,11 @@ def report(rows: list[dict]) -> str:
         f"| roll-rate change within 3 SE of the truth | {100 * cover:.0f} % "
         f"({int(np.sum(np.abs(z) <= 3))}/{len(z)}) |",
         f"| within 1 SE | {100 * float(np.mean(np.abs(z) <= 1)):.0f} % |",
+        "| the true roll-rate change from the model's start to the feet leaving, over the flick's own, "
+        f"median (95th pct of abs) | {100 * np.median(feet):+.1f} % "
+        f"({100 * np.percentile(np.abs(feet), 95):.1f} %) |",
+        "| fitted roll-rate change within 3 SE of that feet-on change | "
+        f"{100 * float(np.mean(np.abs(zf) <= 3)):.0f} % |",
         f"| error of the roll-rate change, median abs (95th pct) | {100 * np.median(np.abs(rel)):.2f} % "
         f"({100 * np.percentile(np.abs(rel), 95):.2f} %) |",
         f"| error of the roll impulse (N m s, the street preset's roll inertia), median abs | "
@@ -170,6 +189,23 @@ def report(rows: list[dict]) -> str:
         "board (the front foot's levelling torque is a street effect), so its residual is far above the "
         "noise and the standard errors are widened by the square root of the reduced chi-square.",
     ]
+    lines += [
+        "",
+        "What the base model attributes to the flick is every roll torque the feet exert while they are on "
+        "(the generator's scoop pushes across the tail at deck height, above the centre of mass, and rolls "
+        "the board too; the levelling foot's pitch, wrong in the base model, enters the roll through the "
+        "gyroscopic terms): the rows above compare with both.",
+        "",
+        "| seed | kind | Hz | fitted (deg/s) | SE | flick's own | feet-on total | z | edge |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in done:
+        lines.append(
+            f"| {r['seed']} | {r['kind']} | {r['rate_hz']:.0f} | {r['fit_rate_change_dps']:.1f} | "
+            f"{r['fit_rate_change_se_dps']:.1f} | {r['roll_rate_change_dps']:.1f} | "
+            f"{r['feet_rate_change_dps']:.1f} | "
+            f"{r['z']:+.2f} | {r['edge_fit']} ({r['edge']}) |"
+        )
     return "\n".join(lines)
 
 

@@ -39,7 +39,7 @@ def street_candidates() -> tuple[str, ...]:
     """The registered effects a street trick's diagnosis tries (registry order)."""
     out = []
     for e in registry().for_model("rigid"):
-        if e.name in LAB_ONLY or getattr(e, "rider_input", False) or not effect_param_names([e.name]):
+        if e.name in LAB_ONLY or not getattr(e, "candidate", True) or not effect_param_names([e.name]):
             continue
         out.append(e.name)
     return tuple(out)
