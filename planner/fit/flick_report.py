@@ -174,6 +174,12 @@ def flick_sentences(fit: StreetFit) -> list[str]:
             f"point across the deck and impulse trade off through the torque (correlation {c:+.3f}): the "
             "recording fixes their product far better than either"
         )
+    lines.append(
+        "the roll impulse is all that rolled the board while the feet were on as the model sees it: "
+        "a back foot's scoop pushing across the tail at deck height rolls it too, and without a scoop in "
+        "the model the gyro cannot tell the two apart"
+        + ("" if any("scoop" in e for e in fit.effects) else " (no scoop fitted)")
+    )
     loose = _not_pinned(fit)
     if loose:
         lines.append("not pinned down by this recording: " + ", ".join(WORDS[n] for n in loose))
