@@ -13,6 +13,8 @@
 - the measured state at the start: the attitude from the attitude estimate (`sensing.filters`, with
   the session's flights gating the accelerometer) and the body rates from the gyro, interpolated to
   ``start_s``;
+- with ``[sensor] delay_ms`` the readings are compared with the model that much earlier (the sensor's
+  low-pass filter delays them), as in the lab fit;
 - the in-flight gyro noise: from the fourth differences of the rates over the free flight (the
   torque-free motion is smooth on that scale, the white noise is not), never below the quantisation.
 """
@@ -189,13 +191,16 @@ def trick_window(
     q_win = np.array([_quat_times_rot_t(q / np.linalg.norm(q), c) for q in q_win])
     omega0 = np.radians([np.interp(start, t, gyro_dps[:, k]) for k in range(3)])
     show = (t >= trick.pop_s - SHOW_LEAD_S) & (t <= trick.landing_s + SHOW_TAIL_S)
+    # with [sensor] delay_ms the reading logged at t shows the board at t - delay (a low-pass filter's
+    # group delay): the model meets the readings there, as the lab fit does
+    delay = float(exp.sensor.delay_ms) * 1e-3
     return TrickWindow(
         index=number,
         trick=trick,
         source=rec.source,
-        start_s=start,
-        end_s=end,
-        time_s=t[sel],
+        start_s=start - delay,
+        end_s=end - delay,
+        time_s=t[sel] - delay,
         gyro_rps=np.radians(gyro_dps[sel]),
         saturated=sat[sel],
         sigma_rps=sigma,
