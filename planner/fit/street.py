@@ -71,6 +71,8 @@ EDGES = ("heel", "toe")
 FTOL = 1e-6
 #: evaluations of each edge's start before the better is solved to convergence
 SCREEN_EVALUATIONS = 12
+#: most evaluations of the solve to convergence (a fit that stops there says so in its warnings)
+MAX_EVALUATIONS = 100
 
 FLICK_NAMES = (
     "flick.impulse_Ns",
@@ -371,7 +373,7 @@ class StreetFitProblem:
         return _Box(self.names, np.clip(start, lo, hi), lo, hi, sc)
 
     # ------------------------------------------------------------------ solving
-    def solve(self, box: _Box, max_nfev: int = 60, start: np.ndarray | None = None):
+    def solve(self, box: _Box, max_nfev: int = MAX_EVALUATIONS, start: np.ndarray | None = None):
         """Trust-region reflective least squares from ``box.start`` (parameters scaled by ``box.scale``)."""
         sc = box.scale
 
@@ -468,11 +470,13 @@ def fit_trick(
             box.start[i] = val
             box.lower[i] = val - 1e-12 * max(abs(val), 1.0)
             box.upper[i] = val + 1e-12 * max(abs(val), 1.0)
-        screened.append((edge, box, prob.solve(box, SCREEN_EVALUATIONS if len(edges) > 1 else 60)))
+        screened.append(
+            (edge, box, prob.solve(box, SCREEN_EVALUATIONS if len(edges) > 1 else MAX_EVALUATIONS))
+        )
     # every edge's start a few iterations, then the best to convergence (the other stays as screened)
     lead = min(range(len(screened)), key=lambda i: screened[i][2].cost)
     for i, (edge, box, sol) in enumerate(screened):
-        if i == lead and not sol.status > 0 or i == lead and len(edges) > 1:
+        if i == lead and len(edges) > 1:  # a single edge was solved to convergence already
             sol = prob.solve(box, start=sol.x * box.scale)
         params = sol.x * box.scale
         cost = 2.0 * float(sol.cost)
@@ -584,9 +588,9 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         fitted_dps=fitted,
         sigma_dps=np.degrees(w.sigma_rps),
         used=used,
-        rms_dps=float(np.sqrt(np.nanmean(res**2))),
-        rms_flight_dps=float(np.sqrt(np.nanmean(res_f**2))),
-        rms_flight_per_axis_dps=tuple(float(x) for x in np.sqrt(np.nanmean(res_f**2, axis=0))),  # type: ignore[arg-type]
+        rms_dps=_rms(res),
+        rms_flight_dps=_rms(res_f),
+        rms_flight_per_axis_dps=tuple(_rms(res_f[:, k]) for k in range(3)),  # type: ignore[arg-type]
         chi2=chi2,
         stderr_scale=scale,
         derived=derived,
@@ -596,6 +600,13 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         solve_time_s=elapsed,
         warnings=tuple(warnings),
     )
+
+
+def _rms(res: np.ndarray) -> float:
+    """Rms of the finite entries (NaN: a reading left out); NaN when none is left (an axis at full
+    scale throughout: JSON null)."""
+    ok = np.isfinite(res)
+    return float(np.sqrt(np.mean(res[ok] ** 2))) if ok.any() else float("nan")
 
 
 def runs_bound(runs, edge: str) -> tuple[str, ...]:
