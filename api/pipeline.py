@@ -323,16 +323,17 @@ def fit(
     from kickflip.dynamics.effects import parse_effects
     from kickflip.dynamics.model import get_model
     from kickflip.planner.fit import FitSession
-    from kickflip.planner.fit.problem import MAX_STARTS
+    from kickflip.planner.fit.problem import MAX_STARTS, refuse_inputs
 
+    get_model(model)
+    names = parse_effects(effects, model)
+    refuse_inputs(names)  # before any work on the recording
     flip = _recording(recording)
     if trick is not None:
         from kickflip.street_fit import fit_trick
 
-        return fit_trick(flip, trick, effects, progress)
+        return fit_trick(flip, trick, names, progress)
     _require_one_flip(flip, "fit")
-    get_model(model)
-    names = parse_effects(effects, model)
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         raise InputError(f"starts must be a whole number from 1 to {MAX_STARTS}, got {starts!r}")
     session = flip._fit_sessions.get(model)
@@ -617,6 +618,10 @@ def plan(
         model=problem.model,
         values=dict(problem.values),
         robust=robustness,
+        kind=report["kind"],
+        heading_deg=float(report["heading_deg"]),
+        target_heading_deg=report["target_heading_deg"],
+        scoop=report["scoop"],
         problem=problem,
         solution=result,
         report=report,

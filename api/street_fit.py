@@ -89,10 +89,12 @@ def fit_trick(
     """The street fit (`kickflip.planner.fit.street.StreetFit`) of trick ``trick`` with ``effects``."""
     from kickflip.dynamics.effects import parse_effects
     from kickflip.pipeline import _recording
+    from kickflip.planner.fit.problem import refuse_inputs
     from kickflip.planner.fit.street import fit_trick as street_fit
 
-    flip = _recording(recording)
     names = parse_effects(effects, "rigid")
+    refuse_inputs(names)
+    flip = _recording(recording)
     if flip.samples.force_N is not None:
         raise InputError(
             f"{flip.source}: has a force column; --trick fits a session's trick without one (a lab flip: "

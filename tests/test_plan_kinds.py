@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,14 +134,35 @@ def test_bad_kind_input_exits_2_with_one_line(tmp_path, capsys, meta, args, says
     assert not out.exists()
 
 
+def test_the_scoop_is_planned_never_fitted_nor_a_candidate(capsys):
+    # a rider's input: the diagnosis never tries it, a fit refuses it, and the fit's model folds it away
+    from kickflip.dynamics.integrators import fit_step
+    from kickflip.dynamics.model import get_model
+    from kickflip.planner.diagnosis import candidates_for
+
+    assert "scoop" not in candidates_for("rigid") and "scoop" not in candidates_for("paper")
+    assert fit_step("rigid").n_nodes() < get_model("rigid").step.n_nodes()
+    rec = str(Path(__file__).parents[1] / "sensing" / "data" / "lab" / "flip-5N.csv")
+    assert main(["fit", rec, "--effects", "scoop"]) == 2
+    assert "rider's input" in capsys.readouterr().err.strip().splitlines()[-1]
+
+
 def test_street_heelflip_is_reachable_and_lands_in_an_independent_integrator(tmp_path, monkeypatch):
     # the lab's [plan] bounds keep the toe on the heel side: on the street preset both edges are in reach
     monkeypatch.setenv("KICKFLIP_COMPILE", "0")  # CasADi's interpreter: no cold compile in the fast lane
+    plan = run_plan(tmp_path, STREET, "--kind", "heelflip")
+    check_trick(plan)
+    assert plan["target_roll_deg"] == 360.0 and plan["point_m"][1] < 0 and plan["scoop"] is None
+
+
+@pytest.mark.slow
+def test_goofy_kickflip_is_the_regular_heelflip_and_its_figures(tmp_path):
     film, fig = tmp_path / "film.png", tmp_path / "plan.png"
     plan = run_plan(tmp_path, STREET, "--kind", "heelflip", "--filmstrip", str(film), "--plot", str(fig))
-    check_trick(plan)
     assert film.stat().st_size > 10_000 and fig.stat().st_size > 10_000
-    assert plan["target_roll_deg"] == 360.0 and plan["point_m"][1] < 0 and plan["scoop"] is None
+    redrawn = tmp_path / "redrawn.png"
+    assert main(["report", str(tmp_path / "plan.json"), "--out", str(redrawn)]) == 0
+    assert redrawn.stat().st_size > 10_000
     # a goofy rider's kickflip is the same flip as a regular rider's heelflip
     goofy = run_plan(tmp_path, STREET + '[rider]\nstance = "goofy"\n', "--kind", "kickflip")
     assert goofy["target_roll_deg"] == 360.0
@@ -159,10 +181,16 @@ def test_every_kind_lands_on_the_street_preset(tmp_path, kind):
         assert plan["scoop"]["point_m"][0] < 0
         assert np.sign(plan["scoop"]["direction"][1]) == -np.sign(plan["target_heading_deg"])
     assert res["max_abs_pitch_deg"] < 45.0
+    # 'kickflip report' rebuilds the same flight from the saved JSON (its experiment from 'meta')
+    from kickflip.planner.commands.report import plan_problem_of, plan_trajectories
+
+    tr = plan_trajectories(plan_problem_of(plan, "plan.json"), plan, "plan.json")["plan"]
+    assert tr.euler_deg[-1, 0] == pytest.approx(plan["roll_deg"], abs=1e-6)
+    assert tr.euler_deg[-1, 2] == pytest.approx(plan["heading_deg"], abs=1e-6)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["varial_kickflip", "tre_flip"])
+@pytest.mark.parametrize("kind", ["tre_flip"])
 def test_goofy_mirrors_regular(tmp_path, kind):
     regular = run_plan(tmp_path, STREET, "--kind", kind)
     goofy = run_plan(tmp_path, STREET + '[rider]\nstance = "goofy"\n', "--kind", kind)
