@@ -661,7 +661,7 @@ def _require_one_flip(flip: RecordedFlip, step: str) -> None:
     from kickflip.sensing.sessions.filter_inputs import require_one_flip
 
     require_one_flip(
-        flip.samples, flip.experiment, step, "kickflip.find_tricks lists the tricks of a session"
+        flip.samples, flip.experiment, step, "pick one trick with trick=N (kickflip.find_tricks lists them)"
     )
 
 
