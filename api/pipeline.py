@@ -278,8 +278,14 @@ def fit(
     fixed: Mapping[str, float] | None = None,
     strict: bool = True,
     progress: Progress | None = None,
+    trick: int | None = None,
 ) -> Calibration:
     """Calibrate the model to a recording: the named effects with the force nuisances.
+
+    With ``trick=N`` (one trick of a riding session, numbered from 1 as `find_tricks` lists
+    them) the street fit instead: the model starts from the measured state at the takeoff, the
+    flick is a nuisance pulse, both edges are tried; it returns that fit
+    (`kickflip.planner.fit.street.StreetFit`, the same as ``kickflip.flick(...).fit``).
 
     Weighted least squares on the gyro rates over the flight (multiple shooting, IPOPT,
     Gauss-Newton Hessian), with standard errors and identifiability warnings.
@@ -323,6 +329,10 @@ def fit(
     names = parse_effects(effects, model)
     refuse_inputs(names)  # before any work on the recording
     flip = _recording(recording)
+    if trick is not None:
+        from kickflip.street_fit import fit_trick
+
+        return fit_trick(flip, trick, names, progress)
     _require_one_flip(flip, "fit")
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         raise InputError(f"starts must be a whole number from 1 to {MAX_STARTS}, got {starts!r}")
@@ -342,8 +352,12 @@ def diagnose(
     candidates: Sequence[str] | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
+    trick: int | None = None,
 ) -> Diagnosis:
     """Name what the base model lacks on a recording.
+
+    With ``trick=N`` (one trick of a riding session, from 1 as `find_tricks` lists them) the street
+    fit's diagnosis instead (`kickflip.planner.fit.street_diagnosis.StreetDiagnosis`).
 
     Fits the base model, then adds candidate effects by forward selection while one improves
     a noise-aware BIC decisively; pairs the recording cannot tell apart are reported with the
@@ -373,6 +387,10 @@ def diagnose(
     from kickflip.planner.diagnosis import diagnose as search
 
     flip = _recording(recording)
+    if trick is not None:
+        from kickflip.street_fit import diagnose_trick
+
+        return diagnose_trick(flip, trick, candidates, progress)
     _require_one_flip(flip, "diagnose")
     get_model(baseline)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -643,7 +661,7 @@ def _require_one_flip(flip: RecordedFlip, step: str) -> None:
     from kickflip.sensing.sessions.filter_inputs import require_one_flip
 
     require_one_flip(
-        flip.samples, flip.experiment, step, "kickflip.find_tricks lists the tricks of a session"
+        flip.samples, flip.experiment, step, "pick one trick with trick=N (kickflip.find_tricks lists them)"
     )
 
 
