@@ -718,14 +718,18 @@ def _per_recording(value: Sequence[str] | str) -> tuple[str, ...]:
     return tuple(items)
 
 
-def _fit_session(flip: RecordedFlip, model: str):
-    """The recording's calibration NLP for ``model`` (built once per recording and model)."""
+def _fit_session(flip: RecordedFlip, model: str, joint: bool = False):
+    """The recording's calibration NLP for ``model`` (built once per recording and model); for a
+    joint fit with its flick end fitted (`kickflip.planner.fit.joint`)."""
     from kickflip.planner.fit import FitSession
 
-    session = flip._fit_sessions.get(model)
+    key = (model, "joint") if joint else model
+    session = flip._fit_sessions.get(key)
     if session is None:
-        session = FitSession(flip.samples, flip.experiment, model, flip.rest, flip.events)
-        flip._fit_sessions[model] = session
+        session = FitSession(
+            flip.samples, flip.experiment, model, flip.rest, flip.events, fit_flick_end=joint
+        )
+        flip._fit_sessions[key] = session
     return session
 
 
@@ -747,7 +751,7 @@ def _joint_session(flips: Sequence[RecordedFlip], model: str, starts: int, per_r
     from kickflip.planner.fit.joint import JointFitSession
 
     _check_joint_work(flips, starts)
-    return JointFitSession([_fit_session(f, model) for f in flips], per_recording)
+    return JointFitSession([_fit_session(f, model, joint=True) for f in flips], per_recording)
 
 
 def _recording(value: RecordedFlip | PathLike) -> RecordedFlip:

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 #: study modules in the order they appear in RESULTS.md
-STUDIES = ("simulation", "attitude", "calibration", "diagnosis", "planning", "tricks")
+STUDIES = ("simulation", "attitude", "calibration", "joint", "diagnosis", "planning", "tricks")
 
 
 def _machine() -> str:

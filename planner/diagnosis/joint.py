@@ -47,9 +47,8 @@ class JointRecipe(SessionRecipe):
         from kickflip.planner.fit import FitSession
         from kickflip.planner.fit.joint import JointFitSession
 
-        sessions = [
-            FitSession(r, e, self.model, ipopt=self.ipopt) for r, e in zip(self.rec, self.exp, strict=True)
-        ]
+        pairs = zip(self.rec, self.exp, strict=True)
+        sessions = [FitSession(r, e, self.model, fit_flick_end=True, ipopt=self.ipopt) for r, e in pairs]
         return JointFitSession(sessions, self.per_recording)
 
 

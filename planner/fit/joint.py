@@ -26,6 +26,13 @@ the Hessian is Gauss-Newton and the constraint Jacobian is block-diagonal in the
 recordings' windows have different lengths, sample rates and force records, so their terms are
 concatenated, not one ``map`` over recordings.
 
+The flick end (the rebound's onset) is fitted per recording: its sessions are built with
+``FitSession(fit_flick_end=True)`` (the API's and the diagnosis's are).  A single fit holds it at
+its falling-edge estimate, as a consider parameter, because freed it trades off against the
+rebound torque; in a joint fit the shared rebound pins that trade-off, and held, the ends'
+uncertainty kept the rebound's standard errors from falling with more recordings (the coverage
+study of ``benchmarks/joint.py``).
+
 Starts: each recording is first fitted alone with the same effects (`FitSession.fit`: its
 multi-starts and scans); the joint fit starts from those fits, the shared parameters at their
 inverse-variance weighted mean (the median when that does not converge).  The recordings' own
@@ -39,6 +46,7 @@ the flick ends held at their sample interval's middle as consider parameters.
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -56,6 +64,8 @@ from kickflip.planner.fit.result import FitResult
 
 #: p-value of the likelihood-ratio test below which the recordings are said to disagree
 CONSISTENCY_P = 1e-3
+#: each session's fits alone, by (effects, starts, fixed): the starts of the joint fits
+_ALONE: weakref.WeakKeyDictionary[FitSession, dict] = weakref.WeakKeyDictionary()
 
 
 def per_recording_names(extra: Sequence[str] = ()) -> frozenset[str]:
@@ -390,12 +400,7 @@ class JointFitSession:
         fixed = dict(fixed or {})
         t_all = time.perf_counter()
         check_joint_work(self.sources, [s._n_int * s._nsub for s in self.sessions], starts)
-        alone = []
-        for i, s in enumerate(self.sessions):
-            try:
-                alone.append(s.fit(effects, starts, fixed, strict=False))
-            except SolverError as exc:
-                raise SolverError(f"{self.sources[i]}: {exc}") from None
+        alone = [self._alone(i, effects, starts, fixed) for i in range(len(self.sessions))]
         shared = tuple(
             n for n in effect_param_names(effects) if n not in self.per_recording and n not in fixed
         )
@@ -434,6 +439,19 @@ class JointFitSession:
             notes.append(f"IPOPT stopped with {best.status}: the joint fit is not proven optimal")
         return self._result(effects, shared, own, layout, boxes, best, alone, fixed, starts, notes, t_all)
 
+    def _alone(self, i: int, effects: tuple[str, ...], starts: int, fixed: dict[str, float]) -> FitResult:
+        """Recording ``i`` fitted alone (kept per session: a later joint fit of the same recording,
+        alone or with others, starts from the same fit)."""
+        s = self.sessions[i]
+        key = (tuple(effects), starts, tuple(sorted(fixed.items())))
+        done = _ALONE.setdefault(s, {})
+        if key not in done:
+            try:
+                done[key] = s.fit(effects, starts, fixed, strict=False)
+            except SolverError as exc:
+                raise SolverError(f"{self.sources[i]}: {exc}") from None
+        return done[key]
+
     def _box(self, s: FitSession, alone: FitResult, shared, own, fixed, layout: VariableLayout) -> _Box:
         """One recording's place in the joint NLP: its z start and bounds (from its own fit, the
         shared entries replaced later), the selection of the joint free vector into its z."""
@@ -447,9 +465,8 @@ class JointFitSession:
         r = self.sessions.index(s)
         for n in own:
             select[labels.index(n), layout.index(label(n, r))] = 1.0
-        cols = np.flatnonzero(select.any(axis=1))
         idx = [labels.index(n) for n in shared]
-        return _Box(z0, lo, hi, select, cols, lo[idx], hi[idx], idx)
+        return _Box(z0, lo, hi, select, lo[idx], hi[idx], idx)
 
     def _solve(self, boxes: list[_Box], shared_start: np.ndarray, layout: VariableLayout) -> _JointRun:
         """IPOPT from the recordings' own fits with the shared parameters at ``shared_start``
@@ -568,9 +585,9 @@ class JointFitSession:
                 )
             )
         warnings = list(notes) + list(cov.warnings)
-        for r, one in enumerate(per):
-            warnings += [f"{self.sources[r]}: {n} ended at its bound" for n in one.at_bound if n in shared]
-        consistency = _consistency(run.cost, alone, len(shared), n_total, len(names))
+        bound = [w for w in per[0].warnings if any(w.startswith(f"{n} ended at its") for n in shared)]
+        warnings += bound  # a shared parameter at a bound: the same in every recording's result
+        consistency = _consistency(run.cost, alone, per, len(shared), n_total, len(names))
         if consistency is not None and not consistency.agree:
             warnings.append(
                 f"the recordings disagree on the shared parameters beyond their noise (likelihood ratio "
@@ -642,7 +659,6 @@ class _Box:
     lo: np.ndarray
     hi: np.ndarray
     select: np.ndarray
-    free_rows: np.ndarray
     shared_lo: np.ndarray
     shared_hi: np.ndarray
     shared_idx: list[int]
@@ -681,15 +697,18 @@ def _median(alone: Sequence[FitResult], shared: Sequence[str]) -> np.ndarray:
     return np.array([np.median([a.params[n] for a in alone]) / _scaled(n) for n in shared])
 
 
-def _consistency(cost: float, alone: Sequence[FitResult], n_shared: int, n_res: int, n_params: int):
-    """The likelihood-ratio check that the recordings agree on the shared parameters."""
+def _consistency(cost, alone: Sequence[FitResult], joint: Sequence[FitResult], n_shared, n_res, n_params):
+    """The likelihood-ratio check that the recordings agree on the shared parameters.  A recording's
+    own fit that ended above its cost at the joint solution (a local minimum) counts with the
+    latter: the joint solution is a feasible fit of it alone."""
     from scipy.stats import chi2
 
     dof = (len(alone) - 1) * n_shared
     if dof <= 0:
         return None
     phi = max(1.0, cost / max(n_res - n_params, 1))
-    stat = max(0.0, (cost - sum(a.cost for a in alone)) / phi)
+    best_alone = sum(min(a.cost, j.cost) for a, j in zip(alone, joint, strict=True))
+    stat = max(0.0, (cost - best_alone) / phi)
     return Consistency(float(stat), int(dof), float(chi2.sf(stat, dof)), float(phi))
 
 
