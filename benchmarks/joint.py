@@ -78,16 +78,18 @@ def measure_board(k: int, starts: int = 1) -> dict:
     sessions = [FitSession(c.recording, c.experiment, fit_flick_end=True) for c in cases]
     out: dict = {"board": k, "z": {n: {} for n in ns}, "se": {n: {} for n in ns}, "alone_se": {}}
     try:
-        alone, t_alone = [], []
+        alone, t_alone, cpu_alone = [], [], []
         for s in sessions:  # each recording alone (kept: the joint fits start from them)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             alone.append(JointFitSession([s])._alone(0, EFFECTS, starts, {}))
             t_alone.append(time.perf_counter() - t0)
-        fits, t_joint = {}, {}
+            cpu_alone.append(time.process_time() - c0)
+        fits, t_joint, cpu_joint = {}, {}, {}
         for n in ns[1:]:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fits[n] = JointFitSession(sessions[:n]).fit(EFFECTS, starts=starts)
             t_joint[n] = time.perf_counter() - t0
+            cpu_joint[n] = time.process_time() - c0
     except Exception as exc:  # a failed fit is a result of the study: counted, not hidden
         return {"board": k, "failed": f"board {k}: {type(exc).__name__}: {exc}"}
     for name, truth in values.items():
@@ -98,8 +100,8 @@ def measure_board(k: int, starts: int = 1) -> dict:
             out["z"][n][name] = (fits[n].params[name] - truth) / fits[n].stderr[name]
             out["se"][n][name] = fits[n].stderr[name]
     out["disagree"] = {n: bool(fits[n].consistency and not fits[n].consistency.agree) for n in ns[1:]}
-    out["t_alone"] = t_alone
-    out["t_joint"] = t_joint
+    out["t_alone"], out["t_joint"] = t_alone, t_joint
+    out["cpu_alone"], out["cpu_joint"] = cpu_alone, cpu_joint
     return out
 
 
@@ -173,6 +175,18 @@ def coverage_table(records: list[dict], starts: int = 1) -> str:
     t_total = {n: [r["t_joint"][n] + sum(r["t_alone"][:n]) for r in having(n)] for n in NS[1:]}
     disagree = {n: sum(r["disagree"][n] for r in having(n)) for n in NS[1:]}
     med = statistics.median
+    timed = [r for r in ok if "cpu_alone" in r]
+    cpu = ""
+    if timed:
+        c_alone = med([t for r in timed for t in r["cpu_alone"]])
+        c_joint = {
+            n: med([r["cpu_joint"][n] for r in timed if n in r["cpu_joint"]] or [float("nan")])
+            for n in NS[1:]
+        }
+        cpu = (
+            f"; CPU time (this process, less dependent on the load): own fit {c_alone:.2f} s, joint "
+            f"part {c_joint[2]:.2f} s (n = 2), {c_joint[4]:.2f} s (n = 4)"
+        )
     lines += [
         "",
         "`info. sum`: the joint SE over `1/sqrt(sum_r 1/SE_r^2)` from the recordings fitted alone (1 if the "
@@ -184,7 +198,8 @@ def coverage_table(records: list[dict], starts: int = 1) -> str:
         "(every board is one board: expected about 0.1 %)",
         f"- time: one recording's own fit median {med(t_alone):.2f} s; the joint part (NLP build, solve, "
         f"covariance) median {med(t_joint[2]):.2f} s (n = 2), {med(t_joint[4]):.2f} s (n = 4); a joint fit "
-        f"with its recordings' own fits {med(t_total[2]):.2f} s (n = 2), {med(t_total[4]):.2f} s (n = 4)"
+        f"with its recordings' own fits {med(t_total[2]):.2f} s (n = 2), {med(t_total[4]):.2f} s (n = 4) "
+        f"(wall clock){cpu}"
         if ok
         else "- time: no board fitted",
         f"- failed boards: {len(failed)}" + "".join(f"\n  - {f}" for f in failed),

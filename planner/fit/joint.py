@@ -406,29 +406,41 @@ class JointFitSession:
         )
         if not shared:
             return self._separate(effects, alone, time.perf_counter() - t_all)
-        own = [tuple(n for n in r.correlation_names if n not in shared) for r in alone]
-        layout = VariableLayout.of(
-            ("shared", shared), *[(f"own{r}", tuple(label(n, r) for n in o)) for r, o in enumerate(own) if o]
-        )
-        boxes = [
-            self._box(s, r, shared, o, fixed, layout)
-            for s, r, o in zip(self.sessions, alone, own, strict=True)
-        ]
-        start = _weighted_mean(alone, shared)
-        lo, hi = boxes[0].shared_lo, boxes[0].shared_hi
-        runs = []
-        for center in (start, _median(alone, shared)):
-            runs.append(self._solve(boxes, np.clip(center, lo, hi), layout))
+        own_free = [tuple(n for n in r.correlation_names if n not in shared) for r in alone]
+        # the flick ends free, from two starts; then held at each recording's own fit (as a single fit
+        # holds them: consider parameters) when neither converged
+        held = [tuple(n for n in o if n != "force.end_s") for o in own_free]
+        attempts = [(own_free, c) for c in (_weighted_mean(alone, shared), _median(alone, shared))]
+        if held != own_free:
+            attempts.append((held, _weighted_mean(alone, shared)))
+        runs, notes = [], []
+        for own, center in attempts:
+            layout = VariableLayout.of(
+                ("shared", shared),
+                *[(f"own{r}", tuple(label(n, r) for n in o)) for r, o in enumerate(own) if o],
+            )
+            boxes = [
+                self._box(s, r, shared, o, fixed, layout)
+                for s, r, o in zip(self.sessions, alone, own, strict=True)
+            ]
+            run = self._solve(boxes, np.clip(center, boxes[0].shared_lo, boxes[0].shared_hi), layout)
+            runs.append((run, own, layout, boxes))
             if self.progress is not None:
                 self.progress(
-                    f"fit: joint fit of {len(self.sessions)} recordings, {', '.join(effects)}: "
-                    f"{runs[-1].status}, {runs[-1].iterations} iterations"
+                    f"fit: joint fit of {len(self.sessions)} recordings, {', '.join(effects)}"
+                    + (", flick ends held" if own is held else "")
+                    + f": {run.status}, {run.iterations} iterations"
                 )
-            if runs[-1].status in _OK_STATUS:
+            if run.status in _OK_STATUS:
+                if own is held:
+                    notes.append(
+                        "the joint fit with each recording's flick end free did not converge: the ends are "
+                        "held at the recordings' own fits (consider parameters, as in a single fit)"
+                    )
                 break
-        ok = [r for r in runs if r.status in _OK_STATUS and np.isfinite(r.cost)]
-        best = min(ok or runs, key=lambda r: r.cost)
-        notes = []
+        ok = [r for r in runs if r[0].status in _OK_STATUS and np.isfinite(r[0].cost)]
+        best, own, layout, boxes = min(ok or runs, key=lambda r: r[0].cost)
+        runs = [r[0] for r in runs]
         if best.status not in _OK_STATUS:
             if strict or not np.isfinite(best.cost):
                 raise SolverError(
