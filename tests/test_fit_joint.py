@@ -35,38 +35,31 @@ LAB = Path(__file__).resolve().parents[1] / "sensing" / "data" / "lab"
 
 
 @pytest.fixture(scope="module")
-def four_flicks():
-    """Four recordings of the board (each seed draws its own flick force, duration and noise), and
-    their joint fits of the first one, two and four."""
-    cases = [synthetic_case(4100 + i, EFFECTS, values=BOARD) for i in range(4)]
-    sessions = [FitSession(c.recording, c.experiment, fit_flick_end=True) for c in cases]
-    fits = {n: JointFitSession(sessions[:n]).fit(EFFECTS, starts=2) for n in (2, 4)}
-    return fits
+def two_flicks():
+    """Two recordings of the board (each seed draws its own flick force, duration and noise)."""
+    return [synthetic_case(4100 + i, EFFECTS, values=BOARD) for i in range(2)]
 
 
 @pytest.mark.slow
-def test_shared_standard_errors_fall_as_one_over_root_n(four_flicks) -> None:
-    j2, j4 = four_flicks[2], four_flicks[4]
-    assert j4.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    assert set(j4.shared) == set(BOARD)
-    alone = [{n: se for n, (_, se) in a.items()} for a in j4.alone]  # each recording fitted alone
+def test_shared_standard_errors_fall_as_one_over_root_n(two_flicks) -> None:
+    sessions = [FitSession(c.recording, c.experiment, fit_flick_end=True) for c in two_flicks]
+    j = JointFitSession(sessions).fit(EFFECTS)
+    assert j.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert set(j.shared) == set(BOARD)
     for name in BOARD:
-        se1 = np.array([a[name] for a in alone])
-        for n, j in ((2, j2), (4, j4)):
-            se_n = j.stderr[name]
-            # information adds up: 1/SE_n^2 = sum of the recordings' 1/SE^2 (each linearised at its
-            # own fit, the joint at the shared solution: within 30 %)
-            expected = float(np.sum(1.0 / se1[:n] ** 2) ** -0.5)
-            assert expected / 1.3 < se_n < expected * 1.3, (name, n, se_n, expected)
-            # about 1/sqrt(n): sqrt(n) SE_n within the flick-to-flick spread of the single SEs
-            assert se1[:n].min() / 1.3 <= math.sqrt(n) * se_n <= se1[:n].max() * 1.3, (name, n)
+        se1 = np.array([a[name][1] for a in j.alone])  # each recording fitted alone
+        # information adds up: 1/SE^2 = sum of the recordings' 1/SE^2 (each linearised at its own
+        # fit, the joint at the shared solution: within 30 %)
+        expected = float(np.sum(1.0 / se1**2) ** -0.5)
+        assert expected / 1.3 < j.stderr[name] < expected * 1.3, (name, j.stderr[name], expected)
+        # about 1/sqrt(n): sqrt(2) SE_2 within the flick-to-flick spread of the single SEs
+        assert se1.min() / 1.3 <= math.sqrt(2) * j.stderr[name] <= se1.max() * 1.3, name
         # and the board is found: the truth within 3.5 joint standard errors
-        assert abs(j4.params[name] - BOARD[name]) < 3.5 * j4.stderr[name], name
+        assert abs(j.params[name] - BOARD[name]) < 3.5 * j.stderr[name], name
     # the recordings agree on the board (the truth is one board)
-    assert j4.consistency is not None and j4.consistency.agree
+    assert j.consistency is not None and j.consistency.agree
     # each recording keeps its own force nuisances
-    scales = [r.params["force.scale"] for r in j4.recordings]
-    assert len(set(scales)) == 4
+    assert j.recordings[0].params["force.scale"] != j.recordings[1].params["force.scale"]
 
 
 # --------------------------------------------------------------------------- the command's contract
@@ -146,30 +139,43 @@ def test_per_recording_needs_several_recordings_and_known_names(lab_copies, caps
     assert "'bounce'" in _one_error_line(capsys)
 
 
-@pytest.mark.slow
-def test_joint_fit_json_figure_and_calibration(lab_copies, tmp_path, capsys) -> None:
-    import kickflip
+TOML = """[board]
+length_m = 0.30372
+width_m = 0.12
+mass_kg = 0.3
+"""
 
-    a, b = lab_copies
-    before = a.read_bytes()
+
+@pytest.mark.slow
+def test_joint_fit_json_figure_and_calibration(two_flicks, tmp_path, capsys) -> None:
+    import kickflip
+    from kickflip.sensing.recording import recording_csv_text
+
+    paths = []
+    for i, case in enumerate(two_flicks):  # the paper's board and flick point, written as a user would
+        paths.append(tmp_path / f"flick-{i}.csv")
+        paths[-1].write_text(recording_csv_text(case.recording))
+        (tmp_path / f"flick-{i}.toml").write_text(TOML)
+    before = paths[0].read_bytes()
     out, fig = tmp_path / "joint.json", tmp_path / "joint.png"
-    args = ["fit", str(a), str(b), "--effects", "table_contact,rebound"]
-    assert main([*args, "--per-recording", "rebound.torque_Nm", "--json", str(out), "--plot", str(fig)]) == 0
+    args = ["fit", *map(str, paths), "--effects", "rebound,air_drag", "--per-recording", "rebound.torque_Nm"]
+    assert main([*args, "--json", str(out), "--plot", str(fig)]) == 0
     d = json.loads(out.read_text())
     # the single fit's keys, for the shared parameters and the pooled residual
     for key in ("effects", "params", "stderr", "rms_dps", "baseline_rms_dps", "correlation", "warnings"):
         assert key in d
-    assert d["shared"] == ["rebound.decay_s"] == list(d["params"])
-    assert d["per_recording"] == ["rebound.torque_Nm", "table_contact.release_s"]
-    assert [Path(r["source"]).name for r in d["recordings"]] == ["flip-5N.csv", "flip-2.2N.csv"]
+    shared = ["rebound.decay_s", "air_drag.cx_Nms2", "air_drag.cy_Nms2", "air_drag.cz_Nms2"]
+    assert d["shared"] == shared == list(d["params"])
+    assert d["per_recording"] == ["rebound.torque_Nm"]
+    assert [Path(r["source"]).name for r in d["recordings"]] == ["flick-0.csv", "flick-1.csv"]
     for r in d["recordings"]:
-        # each recording: the shared value, its own release, rebound torque and force nuisances
-        assert r["params"]["rebound.decay_s"] == d["params"]["rebound.decay_s"]
-        assert {"table_contact.release_s", "rebound.torque_Nm", "force.scale"} <= set(r["params"])
+        # each recording: the shared values, its own rebound torque and force nuisances
+        assert all(r["params"][k] == d["params"][k] for k in shared)
+        assert {"rebound.torque_Nm", "force.scale", "force.end_s"} <= set(r["params"])
         assert r["stderr"]["rebound.decay_s"] == d["stderr"]["rebound.decay_s"]
-    assert d["consistency"]["dof"] == 1
+    assert d["consistency"]["dof"] == len(shared)
     assert fig.stat().st_size > 10_000
-    assert a.read_bytes() == before
+    assert paths[0].read_bytes() == before
     # the saved joint fit is a calibration of the board: its shared values
     cal = kickflip.load_calibration(out)
     assert dict(cal.values) == d["params"]

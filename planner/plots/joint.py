@@ -67,7 +67,8 @@ def joint_fit_figure(r: JointFitResult, title: str | None = None):
             a.errorbar(
                 v, n, xerr=2 * se if np.isfinite(se) else 0.0, fmt="s", color="tab:blue", ms=5, capsize=3
             )
-            a.set_yticks(range(n + 1), [f"[{i}] alone" for i in range(n)] + ["joint"], fontsize=7)
+            alone_rows = list(range(len(r.alone)))  # none when redrawn from a diagnosis (not saved there)
+            a.set_yticks([*alone_rows, n], [f"[{i}] alone" for i in alone_rows] + ["joint"], fontsize=7)
             a.set_title(f"{name} (+-2 SE)", fontsize=9)
             a.tick_params(axis="x", labelsize=7)
             a.grid(alpha=0.3)
