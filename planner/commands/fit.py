@@ -41,11 +41,12 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kickflip import fit
-    from kickflip.planner.fit.problem import MAX_STARTS
+    from kickflip.planner.fit.problem import MAX_STARTS, refuse_inputs
 
     if args.starts < 1 or args.starts > MAX_STARTS:
         raise InputError(f"--starts {args.starts}: must be between 1 and {MAX_STARTS}")
     effects = parse_effects(args.effects, args.model)
+    refuse_inputs(effects)
     flips, inputs = recorded_flips(args, "fit")
     cal = fit(
         flips[0] if len(flips) == 1 else flips,
