@@ -17,7 +17,17 @@ import time
 from pathlib import Path
 
 #: study modules in the order they appear in RESULTS.md
-STUDIES = ("simulation", "attitude", "calibration", "diagnosis", "planning", "plan_kinds", "tricks", "flick")
+STUDIES = (
+    "simulation",
+    "attitude",
+    "calibration",
+    "joint",
+    "diagnosis",
+    "planning",
+    "plan_kinds",
+    "tricks",
+    "flick",
+)
 
 
 def _machine() -> str:
