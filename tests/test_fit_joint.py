@@ -103,6 +103,14 @@ def test_a_recording_given_twice_is_refused(lab_copies, tmp_path, command, capsy
     assert "same recording" in _one_error_line(capsys)
 
 
+@pytest.mark.parametrize("command", ["fit", "diagnose"])
+def test_one_trick_of_several_recordings_is_refused(lab_copies, command, capsys) -> None:
+    """``--trick N`` picks a trick of one session; a joint fit is of lab flips."""
+    a, b = lab_copies
+    assert main([command, str(a), str(b), "--trick", "1"]) == 2
+    assert "--trick N takes one recording, got 2" in _one_error_line(capsys)
+
+
 def test_meta_given_neither_once_nor_per_recording_is_refused(lab_copies, capsys) -> None:
     a, b = lab_copies
     m = str(a.with_suffix(".toml"))
