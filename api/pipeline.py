@@ -281,8 +281,14 @@ def fit(
     strict: bool = True,
     progress: Progress | None = None,
     per_recording: Sequence[str] | str = (),
+    trick: int | None = None,
 ) -> Calibration:
     """Calibrate the model to a recording, or to several recordings of one board at once.
+
+    With ``trick=N`` (one trick of a riding session, numbered from 1 as `find_tricks` lists
+    them) the street fit instead: the model starts from the measured state at the takeoff, the
+    flick is a nuisance pulse, both edges are tried; it returns that fit
+    (`kickflip.planner.fit.street.StreetFit`, the same as ``kickflip.flick(...).fit``).
 
     Weighted least squares on the gyro rates over the flight (multiple shooting, IPOPT,
     Gauss-Newton Hessian), with standard errors and identifiability warnings.  Given several
@@ -336,7 +342,11 @@ def fit(
 
     get_model(model)
     names = parse_effects(effects, model)
-    refuse_inputs(names)  # before any work on the recording
+    refuse_inputs(names)  # before any work on the recordings
+    if trick is not None:
+        from kickflip.street_fit import fit_trick
+
+        return fit_trick(_one_session(recording, "fit"), trick, names, progress)
     flips = _recordings(recording, "fit")
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         raise InputError(f"starts must be a whole number from 1 to {MAX_STARTS}, got {starts!r}")
@@ -359,8 +369,12 @@ def diagnose(
     workers: int | None = None,
     progress: Progress | None = None,
     per_recording: Sequence[str] | str = (),
+    trick: int | None = None,
 ) -> Diagnosis | JointDiagnosis:
     """Name what the base model lacks on a recording, or on several recordings of one board.
+
+    With ``trick=N`` (one trick of a riding session, from 1 as `find_tricks` lists them) the street
+    fit's diagnosis instead (`kickflip.planner.fit.street_diagnosis.StreetDiagnosis`).
 
     Fits the base model, then adds candidate effects by forward selection while one improves
     a noise-aware BIC decisively; pairs the recording cannot tell apart are reported with the
@@ -396,6 +410,10 @@ def diagnose(
     from kickflip.dynamics.model import get_model
     from kickflip.planner.diagnosis import diagnose as search
 
+    if trick is not None:
+        from kickflip.street_fit import diagnose_trick
+
+        return diagnose_trick(_one_session(recording, "diagnose"), trick, candidates, progress)
     flips = _recordings(recording, "diagnose")
     get_model(baseline)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -681,7 +699,7 @@ def _require_one_flip(flip: RecordedFlip, step: str) -> None:
     from kickflip.sensing.sessions.filter_inputs import require_one_flip
 
     require_one_flip(
-        flip.samples, flip.experiment, step, "kickflip.find_tricks lists the tricks of a session"
+        flip.samples, flip.experiment, step, "pick one trick with trick=N (kickflip.find_tricks lists them)"
     )
 
 
@@ -699,6 +717,15 @@ def _recordings(value: RecordingLike | Sequence[RecordingLike], step: str) -> li
     if len(flips) > 1:
         _require_one_board(flips)
     return flips
+
+
+def _one_session(value: RecordingLike | Sequence[RecordingLike], step: str) -> RecordedFlip:
+    """The one recording of ``trick=N`` (a joint fit is of lab flips)."""
+    if isinstance(value, list | tuple):
+        if len(value) != 1:
+            raise InputError(f"{step} with trick=N takes one recording, got {len(value)}")
+        value = value[0]
+    return _recording(value)
 
 
 def _name(flip: RecordedFlip) -> str:
@@ -746,14 +773,18 @@ def _per_recording(value: Sequence[str] | str) -> tuple[str, ...]:
     return tuple(items)
 
 
-def _fit_session(flip: RecordedFlip, model: str):
-    """The recording's calibration NLP for ``model`` (built once per recording and model)."""
+def _fit_session(flip: RecordedFlip, model: str, joint: bool = False):
+    """The recording's calibration NLP for ``model`` (built once per recording and model); for a
+    joint fit with its flick end fitted (`kickflip.planner.fit.joint`)."""
     from kickflip.planner.fit import FitSession
 
-    session = flip._fit_sessions.get(model)
+    key = (model, "joint") if joint else model
+    session = flip._fit_sessions.get(key)
     if session is None:
-        session = FitSession(flip.samples, flip.experiment, model, flip.rest, flip.events)
-        flip._fit_sessions[model] = session
+        session = FitSession(
+            flip.samples, flip.experiment, model, flip.rest, flip.events, fit_flick_end=joint
+        )
+        flip._fit_sessions[key] = session
     return session
 
 
@@ -775,7 +806,7 @@ def _joint_session(flips: Sequence[RecordedFlip], model: str, starts: int, per_r
     from kickflip.planner.fit.joint import JointFitSession
 
     _check_joint_work(flips, starts)
-    return JointFitSession([_fit_session(f, model) for f in flips], per_recording)
+    return JointFitSession([_fit_session(f, model, joint=True) for f in flips], per_recording)
 
 
 def _recording(value: RecordedFlip | PathLike) -> RecordedFlip:

@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "fit": "kickflip.planner.commands.fit",
     "tricks": "kickflip.planner.commands.tricks",
     "design": "kickflip.planner.commands.design",
+    "flick": "kickflip.planner.commands.flick",
 }
 
 

@@ -58,6 +58,21 @@ def add_recordings_args(p: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def one_session(args: argparse.Namespace, command: str) -> tuple[str, str | None]:
+    """The one recording and experiment file of ``--trick N`` (`add_recordings_args` takes several,
+    for the joint fits of lab flips); `InputError` for more."""
+    if len(args.recording) > 1:
+        raise InputError(
+            f"--trick N takes one recording, got {len(args.recording)} (several recordings are a joint "
+            f"{command} of lab flips)"
+        )
+    if args.meta and len(args.meta) > 1:
+        raise InputError(f"--trick N: give --meta once, got {len(args.meta)}")
+    if getattr(args, "per_recording", ""):
+        raise InputError(f"--per-recording needs several recordings (a joint {command})")
+    return args.recording[0], (args.meta[0] if args.meta else None)
+
+
 def recorded_flips(args: argparse.Namespace, command: str) -> tuple[list, list[str]]:
     """The recordings of `add_recordings_args` loaded with their experiments (each checked to be one
     lab flip), and every input path (the outputs are checked by `planner.output.check_outputs`)."""
@@ -165,8 +180,7 @@ def require_one_flip(rec, exp: Experiment, command: str) -> None:
         rec,
         exp,
         command,
-        "pick one trick of a session with --trick N (not available in this version yet; "
-        "`kickflip tricks` lists them)",
+        "pick one trick of a session with --trick N (`kickflip tricks` lists them)",
     )
 
 
@@ -193,6 +207,17 @@ def effects_epilog() -> str:
         only = "" if set(models) >= {"rigid", "paper"} else f" [model {', '.join(models)} only]"
         lines.append(f"  {name:<20} {text}{only}")
     return "\n".join(lines)
+
+
+def add_trick_arg(p: argparse.ArgumentParser) -> None:
+    """``--trick N``: one trick of a session, numbered as ``kickflip tricks`` lists them (from 1)."""
+    p.add_argument(
+        "--trick",
+        type=int,
+        default=None,
+        metavar="N",
+        help="one trick of a riding session, numbered as `kickflip tricks` lists them (from 1)",
+    )
 
 
 def add_model_arg(p: argparse.ArgumentParser, flag: str = "--model") -> None:

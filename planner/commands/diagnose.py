@@ -6,7 +6,7 @@ import argparse
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import add_recordings_args, recorded_flips
+from kickflip.planner.commands.common import add_recordings_args, add_trick_arg, one_session, recorded_flips
 from kickflip.planner.output import save_figure, write_json
 
 
@@ -38,6 +38,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         help="worker processes for the candidate fits (default: one per available CPU, at most one "
         "per candidate; 1 fits in this process)",
     )
+    add_trick_arg(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
@@ -47,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
+    if args.trick is not None:
+        return run_trick(args)
     flips, inputs = recorded_flips(args, "diagnose")
     d = diagnose(
         flips[0] if len(flips) == 1 else flips,
@@ -96,4 +99,40 @@ def run(args: argparse.Namespace) -> int:
         save_figure(args.plot, fig, inputs=inputs)
     if not args.json:
         print(f"causes: {causes}")
+    return 0
+
+
+def run_trick(args: argparse.Namespace) -> int:
+    """``diagnose --trick N``: the street fit's misfit on one trick of a session and its causes."""
+    from kickflip.planner.output import check_output_path
+    from kickflip.street_fit import diagnose_trick, load_session
+
+    if args.baseline != "rigid":
+        raise InputError("--trick diagnoses against the rigid model (--baseline rigid)")
+    path, meta = one_session(args, "diagnose")
+    inputs = [path] + ([meta] if meta else [])
+    for out, kind in ((args.json, "file"), (args.plot, "figure")):
+        if out:
+            check_output_path(out, inputs, kind)
+    rec = load_session(path, meta, progress=progress)
+    d = diagnose_trick(rec, args.trick, progress=progress)
+    progress(
+        f"diagnose: trick {args.trick}: causes: {d.verdict()}; rms {d.base.rms_dps:.2f} -> "
+        f"{d.extended.rms_dps:.2f} deg/s (free flight {d.base.rms_flight_dps:.2f} -> "
+        f"{d.extended.rms_flight_dps:.2f}, in-flight noise "
+        f"{max(d.base.sigma_dps):.2f} deg/s); {d.n_fits} fits"
+    )
+    for phase, v in d.misfit.items():
+        progress(
+            f"diagnose: base model over the {phase.replace('_', ' ')}: "
+            + ", ".join(f"{a} {x:.0f}x noise" for a, x in zip("xyz", v, strict=True))
+        )
+    if args.json:
+        write_json(args.json, d.to_json(), inputs=inputs)
+    if args.plot:
+        from kickflip.planner.plots.flick import flick_figure
+
+        save_figure(args.plot, flick_figure(d.extended), inputs=inputs)
+    if not args.json:
+        print(f"causes: {d.verdict()}")
     return 0

@@ -10,10 +10,12 @@ from kickflip.planner.cli import progress
 from kickflip.planner.commands.common import (
     add_model_arg,
     add_recordings_args,
+    add_trick_arg,
     effects_epilog,
+    one_session,
     recorded_flips,
 )
-from kickflip.planner.output import save_figure, write_json
+from kickflip.planner.output import check_output_path, save_figure, write_json
 
 
 def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
@@ -36,6 +38,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument("--plot", default=None, metavar="FIG.png", help="figure: measured, base and fitted rates")
     add_model_arg(p)
     p.add_argument("--starts", type=int, default=1, help="multi-starts of the effect parameters (default 1)")
+    add_trick_arg(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
@@ -46,7 +49,14 @@ def run(args: argparse.Namespace) -> int:
     if args.starts < 1 or args.starts > MAX_STARTS:
         raise InputError(f"--starts {args.starts}: must be between 1 and {MAX_STARTS}")
     effects = parse_effects(args.effects, args.model)
-    refuse_inputs(effects)  # before any work on the recordings
+    refuse_inputs(effects)
+    if args.trick is not None:
+        path, meta = one_session(args, "fit")
+        inputs = [path] + ([meta] if meta else [])
+        for out in (args.json, args.plot):
+            if out:
+                check_output_path(out, inputs)
+        return run_trick(args, effects, inputs, path, meta)
     flips, inputs = recorded_flips(args, "fit")
     cal = fit(
         flips[0] if len(flips) == 1 else flips,
@@ -91,4 +101,35 @@ def run(args: argparse.Namespace) -> int:
             from kickflip.planner.plots.fit import fit_figure as figure
 
         save_figure(args.plot, figure(r), inputs=inputs)
+    return 0
+
+
+def run_trick(
+    args: argparse.Namespace, effects: list[str], inputs: list[str], path: str, meta: str | None
+) -> int:
+    """``fit --trick N``: one trick of a session from its measured state, the flick a nuisance pulse."""
+    from kickflip.street_fit import flick, load_session
+
+    if args.model != "rigid":
+        raise InputError("--trick fits the rigid model (--model rigid)")
+    if args.starts != 1:
+        raise InputError("--trick: the street fit starts once on each edge; --starts does not apply")
+    rec = load_session(path, meta, progress=progress)
+    result = flick(rec, trick=args.trick, effects=effects, progress=progress)
+    r, data = result.fit, result.to_json()
+    progress(
+        f"fit: trick {args.trick}: {', '.join(effects) or 'base model'}: rms {r.rms_dps:.3f} deg/s, "
+        f"over the free flight {r.rms_flight_dps:.3f} deg/s (in-flight noise {max(r.sigma_dps):.3f} "
+        f"deg/s, reduced chi-square {r.chi2:.3g}); {r.edge}-side edge; {r.solve_time_s:.1f} s"
+    )
+    for name in r.names:
+        progress(f"fit:   {name} = {r.params[name]:.6g} +- {r.stderr[name]:.2g}")
+    for w in r.warnings:
+        progress(f"fit: warning: {w}")
+    if args.json:
+        write_json(args.json, data, inputs=inputs)
+    if args.plot:
+        from kickflip.planner.plots.flick import flick_figure
+
+        save_figure(args.plot, flick_figure(r), inputs=inputs)
     return 0
