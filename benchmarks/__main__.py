@@ -23,6 +23,7 @@ STUDIES = (
     "calibration",
     "joint",
     "diagnosis",
+    "design",
     "planning",
     "plan_kinds",
     "tricks",
