@@ -21,11 +21,14 @@ STUDIES = (
     "simulation",
     "attitude",
     "calibration",
+    "joint",
     "diagnosis",
     "ringing",
+    "design",
     "planning",
     "plan_kinds",
     "tricks",
+    "flick",
 )
 
 

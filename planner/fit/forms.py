@@ -48,6 +48,18 @@ def forms_of(effects: Sequence[str], fixed: Mapping[str, float]) -> list[str]:
     return out
 
 
+def held_simplest(effects: Sequence[str], fixed: Mapping[str, float], results: Sequence[FitResult]) -> dict:
+    """The parameters to hold at neutral in a fit that joins ``results`` (fits of ``effects``, one
+    per recording): an effect's simplest form's held parameters when every one of them chose that
+    form (freed, they would start where their derivatives vanish)."""
+    held: dict[str, float] = {}
+    for e in forms_of(effects, fixed):
+        first, names = next(iter(EFFECTS[e].forms.items()))
+        if all(EFFECTS[e].form_of(r.params) == first for r in results):
+            held.update({n: float(LAYOUT.default[LAYOUT.index[n]]) for n in names})
+    return held
+
+
 def onset_residual(result: FitResult) -> OnsetResidual | None:
     """The roll residual of ``result`` after the flick end, as a damped sine (None: too few samples)."""
     theta = result.theta
