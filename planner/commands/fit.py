@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         f"base model {r.baseline_rms_dps:.3f} deg/s, noise {max(r.noise_dps):.3f} deg/s; "
         f"{r.status}, {r.iterations} iterations, {r.solve_time_s:.2f} s"
     )
-    for effect, form in r.forms.items():
+    for effect, form in getattr(r, "forms", {}).items():
         progress(f"fit:   {effect}: {form}")
     for name, value in r.params.items():
         progress(f"fit:   {name} = {value:.6g} +- {r.stderr[name]:.2g}" + (" (shared)" if joint else ""))
