@@ -546,7 +546,7 @@ def design_pair(
     local: int = LOCAL_STARTS,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
-    compiled: bool = True,
+    compiled: bool = False,
 ) -> PairDesign:
     """The flick that best separates effect ``pair[0]`` from ``pair[1]`` on the recording of
     ``session`` (a `planner.fit.FitSession`), each added to ``causes`` (module doc).
@@ -554,8 +554,8 @@ def design_pair(
     ``vary``: the `planner.plan.problem.VARY_GROUPS` the design may change (the others keep the
     recording's flick); ``starts`` random flicks are screened and ``local`` IPOPT solves run from
     the best; ``compiled``: the NLP's functions compiled through the disk cache (the first use of
-    a problem size compiles for minutes, later ones load the library), else CasADi's virtual
-    machine.
+    a problem size compiles for minutes, later ones load the library); by default CasADi's
+    virtual machine, as ``kickflip design`` and the design study run it.
 
     Raises `InputError` for an effect that is unknown or already a cause, `SolverError` when no
     local solve ends within the bounds."""
