@@ -17,7 +17,16 @@ Channels (an effect overrides the hooks of its channel; the others are identitie
 ``sensor``      a transform of the true body rates into gyro readings (`Effect.gyro_reading`),
                 in two stages: ``frame`` (rotations of the rate vector into the sensor frame)
                 before ``axes`` (errors of each sensor axis);
-``input``       a transform of the measured force record: its delay (`Effect.input_delay_s`).
+``input``       a transform of the measured force record: its delay (`Effect.input_delay_s`);
+``accelerometer`` a term of the accelerometer's prediction: the specific force at the sensor
+                (`Effect.accel_reading`, `Model.specific_force`).  The fits and the diagnosis
+                use the gyro rates only, so an effect of this channel is never a diagnosis
+                candidate (`kickflip.planner.diagnosis.search.candidates_for`).
+
+Where an effect applies (`Effect.applies_to`): ``"lab"`` (the seed paper's set-up: a plate flicked
+off a table with a force sensor) and/or ``"street"`` (a street board in a rider's session).  The
+diagnosis takes its candidates from the effects of its setting only, so the lab's candidate list
+does not change when street effects are added to the library.
 
 An effect is "off" when its parameters hold their neutral values; the terms
 must then vanish (zero torque, unit scale, open gate, no delay), so one model
@@ -33,7 +42,9 @@ from typing import Any, ClassVar
 import casadi as ca
 
 #: the channels an effect can act through (module docstring)
-CHANNELS: tuple[str, ...] = ("torque", "constraint", "sensor", "input")
+CHANNELS: tuple[str, ...] = ("torque", "constraint", "sensor", "input", "accelerometer")
+#: the settings a recording comes from (`Effect.applies_to`)
+SETTINGS: tuple[str, ...] = ("lab", "street")
 #: the stages of the sensor channel, applied in this order
 SENSOR_STAGES: tuple[str, ...] = ("frame", "axes")
 
@@ -142,6 +153,25 @@ class DynamicsContext:
         return replace(self, inertia_kgm2=inertia_kgm2)
 
 
+@dataclass(frozen=True)
+class AccelContext:
+    """The quantities an accelerometer term may use (CasADi SX, body frame).
+
+    Attributes
+    ----------
+    omega_rps : casadi.SX
+        Body angular velocity (3), rad/s.
+    omega_dot_rps2 : casadi.SX
+        Body angular acceleration (3), rad/s^2.
+    theta : ThetaView
+        The parameters, by name.
+    """
+
+    omega_rps: ca.SX
+    omega_dot_rps2: ca.SX
+    theta: ThetaView
+
+
 class Effect:
     """A candidate effect: subclass it, set the class attributes, override the hooks of its channel.
 
@@ -172,6 +202,8 @@ class Effect:
     separated_from : Mapping[str, str]
         The measurement that separates it from a specific look-alike (effect name -> text);
         a pair is given by one of its two effects only.
+    applies_to : tuple of str
+        The settings (`SETTINGS`) whose recordings it is a diagnosis candidate for.
     """
 
     name: ClassVar[str]
@@ -185,6 +217,7 @@ class Effect:
     isolated_by: ClassVar[str | None] = None
     isolation_rank: ClassVar[int] = 10
     separated_from: ClassVar[Mapping[str, str]] = {}
+    applies_to: ClassVar[tuple[str, ...]] = ("lab",)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
@@ -229,3 +262,7 @@ class Effect:
     def input_delay_s(self, theta: ThetaView) -> Any:
         """Input channel: the delay of the force record behind the IMU clock, s; None for none."""
         return None
+
+    def accel_reading(self, ctx: AccelContext, specific_force_mps2: ca.SX) -> ca.SX:
+        """Accelerometer channel: the specific force (3, body frame, m/s^2) after this term."""
+        return specific_force_mps2

@@ -59,15 +59,24 @@ from kickflip.planner.diagnosis.workers import (
 
 #: the library's candidates against each baseline (spec section 5); the paper model also lacks the
 #: gyroscopic term
-RIGID_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "rigid" in e.models)
-PAPER_CANDIDATES: tuple[str, ...] = tuple(n for n, e in EFFECTS.items() if "paper" in e.models)
+RIGID_CANDIDATES: tuple[str, ...] = tuple(
+    n for n, e in EFFECTS.items() if "rigid" in e.models and "lab" in e.applies_to
+)
+PAPER_CANDIDATES: tuple[str, ...] = tuple(
+    n for n, e in EFFECTS.items() if "paper" in e.models and "lab" in e.applies_to
+)
 
 
-def candidates_for(baseline: str) -> tuple[str, ...]:
-    """Every registered effect that applies to the baseline model, in registry order."""
+def candidates_for(baseline: str, setting: str = "lab") -> tuple[str, ...]:
+    """The candidates of a diagnosis against ``baseline``: every registered effect that applies to
+    the baseline model and to recordings of ``setting`` (``"lab"``: a flip off the table with a force
+    sensor; ``"street"``: one trick of a street session; `Effect.applies_to`), in registry order.
+
+    Effects on the accelerometer's prediction (channel ``"accelerometer"``: the lever arm) are never
+    candidates: the fits use the gyro rates only, which they do not change."""
     if baseline not in ("rigid", "paper"):
         raise InputError(f"unknown baseline {baseline!r}; choose rigid or paper")
-    return tuple(e.name for e in registry().for_model(baseline))
+    return tuple(e.name for e in registry().for_setting(baseline, setting) if e.channel != "accelerometer")
 
 
 @dataclass(frozen=True)

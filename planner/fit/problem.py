@@ -550,6 +550,12 @@ class FitSession:
         parameters, integrated in one piece, so they are consistent).
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
+        unseen = [e for e in effects if EFFECTS[e].channel == "accelerometer"]
+        if unseen:
+            raise InputError(
+                f"effect {unseen[0]!r} acts on the accelerometer's prediction only; "
+                "the fit uses the gyro rates, which it does not change"
+            )
         fixed = dict(fixed or {})
         for k in fixed:
             if k not in LAYOUT.index and k not in self.nu_names:
