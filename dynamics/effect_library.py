@@ -262,6 +262,8 @@ class GyroscopicCoupling(Effect):
 
 #: Width of the smooth feet-off switch of `FootDrag`, s (the foot leaves over a few milliseconds).
 FEET_OFF_SWITCH_WIDTH_S = 3.0e-3
+#: Upper bound of a street effect's time, s: a trick anywhere in a day-long session
+STREET_TIME_MAX_S = 1.0e5
 
 
 class TailContact(Effect):
@@ -303,7 +305,7 @@ class TailContact(Effect):
             "s",
             -1.0,
             -1.0,
-            100.0,
+            STREET_TIME_MAX_S,
             0.1,
             "time the tail leaves the ground",
             within_fit_window=True,
@@ -376,7 +378,7 @@ class FootDrag(Effect):
             "s",
             -1.0,
             -1.0,
-            100.0,
+            STREET_TIME_MAX_S,
             0.1,
             "time the feet leave the board",
             within_fit_window=True,
