@@ -271,7 +271,10 @@ class TailContact(Effect):
 
     The back foot drives the tail into the ground and the ground stops it; what the board takes
     from the contact is a pitch impulse ``J`` (N m s, positive nose-up) over the contact, which
-    ends when the tail leaves the ground at ``release_s``.  The tool's form is a smooth pulse
+    ends when the tail leaves the ground at ``release_s``.  The sign is the data's: the ground's
+    push up at the tail, behind the centre of mass, takes nose-up rate out (``J < 0``, as the
+    street flip generator's spring-damper ground does in every draw); a back foot still driving
+    the tail down adds nose-up rate (``J > 0``).  The tool's form is a smooth pulse
     (raised cosine) of pitch torque over ``[release_s - duration_s, release_s]``::
 
         tau_y = -J / d * (1 - cos(2 pi s)),  s = (t - release_s + d) / d in (0, 1)
@@ -280,8 +283,8 @@ class TailContact(Effect):
     so the pitch rate jumps by ``-J / I_y`` over the contact, nothing else changes.
 
     Bounds: ``|J|`` up to 2 N m s (a street board's pitch rate changes by at most about
-    20 rad/s), contact 2-30 ms.  Typical: 0.1 N m s over 8 ms (about 60 deg/s of pitch rate on a
-    street board of 0.092 kg m^2).
+    20 rad/s), contact 2-30 ms.  Typical: -0.1 N m s over 8 ms (about 60 deg/s of nose-up pitch
+    rate taken out on a street board of 0.092 kg m^2).
 
     Separating measurement: a pitch-rate step confined to the pop, with the vertical specific-force
     spike of the tail strike at the same instant (the accelerometer dates it); the front foot's
@@ -298,7 +301,7 @@ class TailContact(Effect):
     )
     params = (
         Param(
-            "tail_contact.impulse_Nms", "N m s", 0.0, -2.0, 2.0, 0.05, "pitch impulse, nose-up", typical=0.1
+            "tail_contact.impulse_Nms", "N m s", 0.0, -2.0, 2.0, 0.05, "pitch impulse, nose-up", typical=-0.1
         ),
         Param(
             "tail_contact.release_s",
@@ -327,7 +330,7 @@ class TailContact(Effect):
     def typical_values(self, flick_end_s: float) -> dict[str, float]:
         """The tail leaves the ground 40 ms before the flick ends."""
         return {
-            "tail_contact.impulse_Nms": 0.1,
+            "tail_contact.impulse_Nms": -0.1,
             "tail_contact.release_s": float(flick_end_s) - 0.04,
             "tail_contact.duration_s": 0.008,
         }

@@ -31,7 +31,9 @@ unless ``sensor_errors=True``.
 
 Options: ``effects`` (a sequence of `STREET_EFFECTS`; default drawn: a null in a quarter of the
 seeds, else one effect), ``kind`` (``kickflip`` or ``heelflip``), ``stance``, ``rate_hz``
-(100-400), ``duration_s``, ``sensor_errors``, ``axes``, ``gyro_range_dps``, ``accel_range_g``.
+(100-400), ``duration_s``, ``sensor_errors``, ``axes``, ``gyro_range_dps``, ``accel_range_g``,
+``lpf_hz`` (the sensor's low-pass filter, as `street_imu`; it delays the readings by about
+``0.225 / lpf_hz`` s, which the experiment file states as ``[sensor] delay_ms``).
 """
 
 from __future__ import annotations
@@ -77,6 +79,10 @@ RATES_HZ = (100.0, 200.0, 250.0, 400.0)
 #: width of the smooth one-sidedness of the contacts (spring-damper ground, foot patch), m/s or m
 SOFT_MPS = 0.02
 MAX_ATTEMPTS = 12
+#: the largest nose-up pitch rate at takeoff, deg/s (riders' boards pitch at 300-1500 deg/s after the pop)
+MAX_TAKEOFF_PITCH_DPS = 1500.0
+#: the board stands still for this long at the start, s
+STILL_FIRST_S = (2.5, 4.0)
 #: how long after the pop's kinematic phase the ground can still hold the tail, s (later in the
 #: flight the board is high above it; at the landing the wheels meet the ground, not the tail)
 TAIL_WINDOW_S = 0.03
@@ -90,6 +96,7 @@ _OPTIONS = {
     "axes",
     "gyro_range_dps",
     "accel_range_g",
+    "lpf_hz",
 }
 
 
@@ -458,6 +465,8 @@ def _shoot(plan, board: PointMassBoard, hidden: HiddenEffects, base: RideBase):
     fit = root(residual, u0, method="hybr", options={"xtol": 1e-7, "maxfev": 40})
     if not (np.linalg.norm(fit.fun) < 0.05 and fit.x[0] > 0.0 and fit.x[1] > 0.0):
         raise _Rejected(f"shooting failed ({np.linalg.norm(fit.fun):.2e} rad)")
+    if fit.x[1] > math.radians(MAX_TAKEOFF_PITCH_DPS):
+        raise _Rejected(f"a takeoff pitch rate of {math.degrees(fit.x[1]):.0f} deg/s")
     p2, ground, flight, _ = run(fit.x, 1e-9, True)
     _check(p2, flight)
     return p2, ground, flight
@@ -515,6 +524,9 @@ def _experiment_toml(board: PointMassBoard, imu, stance: str, hidden: frozenset[
     ]
     if "lever_arm" not in hidden:
         lines.append("position_m = [" + ", ".join(f"{v:.4f}" for v in imu.position_m) + "]")
+    # the low-pass filter's group delay at low frequency (second-order Butterworth: sqrt(2)/(2 pi f_c)),
+    # what a rider reads off the logger's filter setting
+    lines.append(f"delay_ms = {1e3 * math.sqrt(2.0) / (2.0 * math.pi * imu.lpf_hz):.2f}")
     lines += [
         "axes = [" + ", ".join(f'"{a}"' for a in imu.axes) + "]",
         f"gyro_range_dps = {imu.gyro_range_dps:g}",
@@ -554,7 +566,7 @@ def generate_street_flip(seed: int, **options) -> StreetFlip:
     rate = float(options.get("rate_hz") or RATES_HZ[int(r_setup.integers(len(RATES_HZ)))])
     if not 100.0 <= rate <= 400.0:
         raise ValueError(f"rate_hz must be within 100-400 Hz, got {rate}")
-    duration = float(options.get("duration_s") or r_setup.uniform(10.0, 13.0))
+    duration = float(options.get("duration_s") or r_setup.uniform(11.0, 14.0))
     board = draw_point_mass_board(r_setup)
     hidden = _draw_hidden(r_setup, on)
     imu = draw_imu(
@@ -563,6 +575,7 @@ def generate_street_flip(seed: int, **options) -> StreetFlip:
         axes=options.get("axes"),
         gyro_range_dps=options.get("gyro_range_dps"),
         accel_range_g=options.get("accel_range_g"),
+        lpf_hz=options.get("lpf_hz"),
         held_prob=0.0,
         dropout_prob=0.0,
         n_gaps=0,
@@ -571,6 +584,8 @@ def generate_street_flip(seed: int, **options) -> StreetFlip:
         tilt = (imu.tilt_deg[0], imu.tilt_deg[1], 0.0)  # gravity shows roll and pitch tilt only
         imu = dataclasses.replace(imu, tilt_deg=tilt, gyro_scale=(0.0, 0.0, 0.0), cross_axis=0.0)
     ride = draw_ride(r_ride, duration, 2.0 * board.truck_x_m, still_first=True, stop_mid=False)
+    # standing still long enough first for the gyro bias and the mounting tilt
+    ride = dataclasses.replace(ride, still=((-10.0, r_ride.uniform(*STILL_FIRST_S)),))
     intervals = riding_intervals(ride)
     pops = _trick_times(r_ride, intervals, 1)
     if not pops:
