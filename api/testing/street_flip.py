@@ -32,6 +32,7 @@ unless ``sensor_errors=True``.
 Options: ``effects`` (a sequence of `STREET_EFFECTS`; default drawn: a null in a quarter of the
 seeds, else one effect), ``kind`` (``kickflip`` or ``heelflip``), ``stance``, ``rate_hz``
 (100-400), ``duration_s``, ``sensor_errors``, ``axes``, ``gyro_range_dps``, ``accel_range_g``,
+``tilt_deg`` (the sensor's unstated tilt, roll, pitch, yaw; default drawn within 4 deg, no yaw),
 ``lpf_hz`` (the sensor's low-pass filter, as `street_imu`; it delays the readings by about
 ``0.225 / lpf_hz`` s, which the experiment file states as ``[sensor] delay_ms``).
 """
@@ -97,6 +98,7 @@ _OPTIONS = {
     "gyro_range_dps",
     "accel_range_g",
     "lpf_hz",
+    "tilt_deg",
 }
 
 
@@ -576,12 +578,15 @@ def generate_street_flip(seed: int, **options) -> StreetFlip:
         gyro_range_dps=options.get("gyro_range_dps"),
         accel_range_g=options.get("accel_range_g"),
         lpf_hz=options.get("lpf_hz"),
+        tilt_deg=options.get("tilt_deg"),
         held_prob=0.0,
         dropout_prob=0.0,
         n_gaps=0,
     )
     if not options.get("sensor_errors", False):
-        tilt = (imu.tilt_deg[0], imu.tilt_deg[1], 0.0)  # gravity shows roll and pitch tilt only
+        # gravity shows roll and pitch tilt only (a tilt given in the options is kept as it is)
+        given = options.get("tilt_deg") is not None
+        tilt = imu.tilt_deg if given else (imu.tilt_deg[0], imu.tilt_deg[1], 0.0)
         imu = dataclasses.replace(imu, tilt_deg=tilt, gyro_scale=(0.0, 0.0, 0.0), cross_axis=0.0)
     ride = draw_ride(r_ride, duration, 2.0 * board.truck_x_m, still_first=True, stop_mid=False)
     # standing still long enough first for the gyro bias and the mounting tilt
