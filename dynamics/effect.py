@@ -204,6 +204,9 @@ class Effect:
         a pair is given by one of its two effects only.
     applies_to : tuple of str
         The settings (`SETTINGS`) whose recordings it is a diagnosis candidate for.
+    candidate : bool
+        A cause the diagnosis looks for (default); False for a rider's input that the planner
+        chooses (the scoop), which is simulated and can be fitted but is never a candidate cause.
     """
 
     name: ClassVar[str]
@@ -218,6 +221,7 @@ class Effect:
     isolation_rank: ClassVar[int] = 10
     separated_from: ClassVar[Mapping[str, str]] = {}
     applies_to: ClassVar[tuple[str, ...]] = ("lab",)
+    candidate: ClassVar[bool] = True
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
