@@ -332,7 +332,7 @@ def fit(
     if trick is not None:
         from kickflip.street_fit import fit_trick
 
-        return fit_trick(flip, trick, effects, progress)
+        return fit_trick(flip, trick, names, progress)
     _require_one_flip(flip, "fit")
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         raise InputError(f"starts must be a whole number from 1 to {MAX_STARTS}, got {starts!r}")
@@ -661,7 +661,7 @@ def _require_one_flip(flip: RecordedFlip, step: str) -> None:
     from kickflip.sensing.sessions.filter_inputs import require_one_flip
 
     require_one_flip(
-        flip.samples, flip.experiment, step, "kickflip.find_tricks lists the tricks of a session"
+        flip.samples, flip.experiment, step, "pick one trick with trick=N (kickflip.find_tricks lists them)"
     )
 
 
