@@ -172,12 +172,19 @@ def _best(runs: Sequence[Run]) -> Run:
 
 def refuse_inputs(effects: tuple[str, ...]) -> None:
     """`InputError` for an effect that is a rider's input the planner sets (`input_effects`: the
-    scoop): the fit's model has it folded away (`dynamics.integrators.fit_step`)."""
+    scoop): the fit's model has it folded away (`dynamics.integrators.fit_step`); and for an effect
+    on the accelerometer's prediction (the lever arm), which the gyro rates the fit uses never show."""
     inputs = [e for e in effects if e in input_effects()]
     if inputs:
         raise InputError(
             f"effect {inputs[0]!r} is a rider's input that the planner sets, not fitted; fit the effects "
             "that a recording can show instead"
+        )
+    unseen = [e for e in effects if EFFECTS[e].channel == "accelerometer"]
+    if unseen:
+        raise InputError(
+            f"effect {unseen[0]!r} acts on the accelerometer's prediction only; "
+            "the fit uses the gyro rates, which it does not change"
         )
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kickflip.dynamics.effects import effect_param_names, registry
+from kickflip.dynamics.effects import effect_param_names
 from kickflip.dynamics.experiment import Experiment
 from kickflip.planner.fit.street import StreetFit, fit_trick
 from kickflip.sensing.sessions.window import TrickWindow
@@ -36,13 +36,14 @@ MAX_CAUSES = 3
 
 
 def street_candidates() -> tuple[str, ...]:
-    """The registered effects a street trick's diagnosis tries (registry order)."""
-    out = []
-    for e in registry().for_model("rigid"):
-        if e.name in LAB_ONLY or not getattr(e, "candidate", True) or not effect_param_names([e.name]):
-            continue
-        out.append(e.name)
-    return tuple(out)
+    """The registered effects a street trick's diagnosis tries (registry order): the candidates of
+    the street setting (`kickflip.planner.diagnosis.search.candidates_for`; `Effect.applies_to`),
+    which leaves out the lab's set-up (`LAB_ONLY`), the rider's own inputs and the effects on the
+    accelerometer's prediction (the lever arm: the gyro fit never sees it)."""
+    from kickflip.planner.diagnosis.search import candidates_for
+
+    street = candidates_for("rigid", "street")
+    return tuple(n for n in street if n not in LAB_ONLY and effect_param_names([n]))
 
 
 @dataclass(frozen=True)
