@@ -23,6 +23,7 @@ STUDIES = (
     "calibration",
     "joint",
     "diagnosis",
+    "ringing",
     "design",
     "planning",
     "plan_kinds",

@@ -59,8 +59,13 @@ def run(args: argparse.Namespace) -> int:
         per_recording=args.per_recording,
     )
     joint = len(flips) > 1
+    left = getattr(d, "unexplained", None)
+    left = left if left is not None and left.above_noise else None
     if d.causes:
-        causes = ", ".join(d.causes)
+        causes = ", ".join(d.named_causes() if hasattr(d, "named_causes") else d.causes)
+        if left is not None:
+            lacks = "which no candidate in the library explains"
+            causes += f"; {left.times_noise:.1f} times the noise remains, {lacks}"
     elif d.base_chi2 <= d.rule.floor_chi2:
         causes = "none (the base model fits to within the noise)"
     else:
@@ -77,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
             f"{c.effects[0]} or {c.effects[1]}; "
             f"to separate them, collect {c.collect}"
         )
+    if left is not None:
+        progress(f"diagnose: what remains: {left.remains()}")
     for one in d.recordings if joint else [d]:
         ph, ax, xn = one.base_misfit.worst()
         if ph:

@@ -26,7 +26,10 @@ After the forward rounds a backward check drops a cause that later ones made
 redundant; a confounded pair is judged again on the final model (a stand-in
 that loses to its rival there is swapped, and the backward check runs again).
 The extended model (all causes) is fitted last; ``gain = 1 - extended/baseline``
-from the RMS residuals.
+from the RMS residuals.  A cause accepted only far above the noise floor (step 3's
+``rule.far_chi2`` branch, not decisive) is not named when the extended model stays far
+above the floor; what the extended model leaves is described by
+`planner.diagnosis.unexplained` (the Diagnosis's ``unexplained``).
 
 `DiagnosisSearch` holds the state of one diagnosis (the fits by effect set, the
 rounds, the causes) with one method per step; the fits are made in this process
@@ -154,6 +157,15 @@ class Diagnosis:
     base_dps: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
     extended_dps: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
     phases_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the fitted form of each cause with several forms (`Effect.forms`), e.g. ``{"rebound":
+    #: "ringing, 38 Hz, decay 12 1/s"}``
+    forms: dict[str, str] = field(default_factory=dict)
+    #: what the extended model leaves unexplained (`planner.diagnosis.unexplained`); None: not analysed
+    unexplained: object = None
+
+    def named_causes(self) -> list[str]:
+        """The causes, each with its form when it has several (``"rebound (ringing, 38 Hz, ...)"``)."""
+        return [f"{c} ({self.forms[c]})" if self.forms.get(c) else c for c in self.causes]
 
     @property
     def gain(self) -> float:
@@ -225,6 +237,8 @@ class Diagnosis:
             },
             "n_fits": self.n_fits,
             "elapsed_s": self.elapsed_s,
+            "forms": dict(self.forms),
+            **({} if self.unexplained is None else {"unexplained": self.unexplained.to_json()}),
         }
 
 
@@ -579,6 +593,26 @@ class DiagnosisSearch:
             # what the stand-in could not explain: with the winner in, it is checked again
             self.backward_check()
 
+    def drop_far_only_causes(self) -> bool:
+        """A cause accepted only because the misfit was far above the noise floor (not decisive)
+        is not named when the final model is still far above it (``rule.far_chi2``): it explained
+        a share of a misfit that stays unexplained.  True when one was dropped (refit the model)."""
+        final = tuple(self.causes)
+        if final not in self.stats or self.stats[final].chi2 <= self.rule.far_chi2:
+            return False
+        far = [r.chosen for r in self.rounds if r.chosen and r.decision.startswith("accepted far above")]
+        drop = [c for c in self.causes if c in far]
+        for c in drop:
+            self.causes.remove(c)
+            self.current = tuple(x for x in self.current if x != c)
+            decision = (
+                f"removed {c}: accepted only far above the noise floor, and the final model stays far "
+                f"above it (reduced chi-square {self.stats[final].chi2:.0f} > {self.rule.far_chi2:g})"
+            )
+            self.rounds.append(Round(final, {}, None, decision))
+            self.say(f"diagnose:   {decision}")
+        return bool(drop)
+
     def final_fit(self):
         """The extended model (every cause); a failed fit of it raises `SolverError`."""
         final = tuple(self.causes)
@@ -673,6 +707,8 @@ def run_search(
         search.backward_check()
         search.rejudge_confounded()
         ext = search.final_fit()
+        if search.drop_far_only_causes():
+            ext = search.final_fit()
     finally:
         fits.close()
     return search, ext, listed
@@ -722,4 +758,34 @@ def _diagnosis(search: DiagnosisSearch, rec, baseline: str, listed, ext, elapsed
         base_dps=np.asarray(base.fitted_dps),
         extended_dps=np.asarray(ext.fitted_dps),
         phases_s=(float(ev.flick_start_s), float(ev.flick_end_s), flight_s),
+        forms={c: f for c, f in getattr(ext, "forms", {}).items() if c in final and f},
+        unexplained=_unexplained(
+            rec, ext, noise, (float(ev.flick_start_s), float(ev.flick_end_s), flight_s), search
+        ),
+    )
+
+
+def _unexplained(rec, ext, noise: np.ndarray, phases_s: tuple[float, float, float], search: DiagnosisSearch):
+    """What the extended fit ``ext`` leaves unexplained (`planner.diagnosis.unexplained`)."""
+    from kickflip.dynamics.effects import LAYOUT
+    from kickflip.planner.diagnosis.unexplained import describe_unexplained
+
+    theta = np.asarray(ext.theta, float)
+    inertia = {
+        a: float(theta[LAYOUT.index[f"inertia_{a}_kgm2"]]) * float(ext.params.get(f"inertia.scale_{a}", 1.0))
+        for a in ("x", "y", "z")
+    }
+    force = getattr(rec, "force_N", None)
+    force_at = None if force is None else np.interp(ext.time_s, np.asarray(rec.time_s), np.asarray(force))
+    return describe_unexplained(
+        ext.time_s,
+        ext.fitted_dps - ext.measured_dps,
+        ext.sigma_dps,
+        ext.measured_dps,
+        noise,
+        phases_s,
+        search.rule.floor_chi2,
+        inertia,
+        force_at,
+        int(ext.n_params),
     )

@@ -59,6 +59,7 @@ from kickflip.dynamics.layout import VariableLayout
 from kickflip.planner.fit.budget import check_fit_work, check_joint_work, substeps_per_interval
 from kickflip.planner.fit.covariance import gauss_newton_covariance
 from kickflip.planner.fit.data import prepare
+from kickflip.planner.fit.forms import held_simplest
 from kickflip.planner.fit.problem import _OK_STATUS, MAX_STEP_S, N_BASE, FitSession, Run, nlp_options
 from kickflip.planner.fit.result import FitResult
 
@@ -401,6 +402,7 @@ class JointFitSession:
         t_all = time.perf_counter()
         check_joint_work(self.sources, [s._n_int * s._nsub for s in self.sessions], starts)
         alone = [self._alone(i, effects, starts, fixed) for i in range(len(self.sessions))]
+        fixed = {**held_simplest(effects, fixed, alone), **fixed}
         shared = tuple(
             n for n in effect_param_names(effects) if n not in self.per_recording and n not in fixed
         )

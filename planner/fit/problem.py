@@ -584,6 +584,9 @@ class FitSession:
         starts: int = 1,
         fixed: Mapping[str, float] | None = None,
         strict: bool = True,
+        *,
+        choose_forms: bool = True,
+        start: Mapping[str, float] | None = None,
     ) -> FitResult:
         """Fit the base model's nuisances plus the parameters of ``effects``.
 
@@ -593,6 +596,9 @@ class FitSession:
         converge raises `SolverError` when ``strict``, else it is returned with
         its IPOPT status and a warning (its rates and cost are those of its
         parameters, integrated in one piece, so they are consistent).
+        An effect with several forms (`Effect.forms`) is fitted in the form the data
+        support (`planner.fit.forms`; ``choose_forms=False``: every parameter free);
+        ``start`` overrides the first start's values of named effect parameters.
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         refuse_inputs(effects)
@@ -600,6 +606,11 @@ class FitSession:
         for k in fixed:
             if k not in LAYOUT.index and k not in self.nu_names:
                 raise InputError(f"unknown parameter {k!r} to hold fixed")
+        if choose_forms:
+            from kickflip.planner.fit.forms import fit_forms, forms_of
+
+            if forms_of(effects, fixed):
+                return fit_forms(self, effects, starts, fixed, strict)
         if self._base is None and (effects or fixed):
             self.base(strict)
         check_fit_work(str(getattr(self.rec, "source", "")), self._n_int, self._nsub, starts)
@@ -614,6 +625,10 @@ class FitSession:
         ]
         free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
+        starts_list[0] = {
+            **starts_list[0],
+            **{k: float(v) for k, v in (start or {}).items() if k not in fixed},
+        }
         runs = []
         for i, v in enumerate(starts_list):
             runs.append(self._run(free, {**v, **fixed}, fixed))
@@ -644,7 +659,11 @@ class FitSession:
             runs.append(self._run(free, {**neutral, **fixed}, fixed))
             best = _best(runs)
         notes: list[str] = []
-        if effects and best.cost > base_cost * (1 + 1e-9) and not fixed and self._base_run is not None:
+        # values held at their neutral values (a simpler form of an effect) keep the base solution valid
+        held_off = [
+            k for k, v in fixed.items() if k not in LAYOUT.index or v != LAYOUT.default[LAYOUT.index[k]]
+        ]
+        if effects and best.cost > base_cost * (1 + 1e-9) and not held_off and self._base_run is not None:
             # no start improved on the base model: report the base solution (effects at neutral)
             _, lo, hi = self._z_bounds(free, {})
             best = replace(
