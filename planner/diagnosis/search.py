@@ -8,7 +8,9 @@ effect set reuses it), then repeats:
    (reduced chi-square <= ``rule.floor_chi2``);
 2. fit the current model plus each remaining candidate (in parallel worker
    processes) and score each against the current model (`scoring.score`);
-3. stop if no score exceeds ``rule.decisive_score``;
+3. stop if no score exceeds the round's threshold, ``rule.threshold(m)``:
+   ``decisive_score`` plus ``2 ln m`` for the ``m`` candidates the round
+   chooses from (the library's size counted: `scoring` module docstring);
 4. if the runner-up improves on the current model too and explains the data
    about as well as the best (explains ``rule.min_excess_fraction`` of the
    excess misfit, and their score difference on the best's scale,
@@ -197,6 +199,8 @@ class Diagnosis:
             "selection": {
                 "score": "(cost_ref - cost)/phi - (k - k_ref) ln N, phi = max(1, chi2) (1+rho)/(1-rho)",
                 "decisive_score": self.rule.decisive_score,
+                "threshold": "decisive_score + 2 library_weight ln m, m the candidates a round chooses from",
+                "library_weight": self.rule.library_weight,
                 "floor_chi2": self.rule.floor_chi2,
                 "confound_margin": self.rule.confound_margin,
                 "confound_test": (
@@ -250,10 +254,13 @@ def _decisive(
     c: str,
     score_c: float,
     rule: SelectionRule,
+    threshold: float | None = None,
 ) -> bool:
-    """Candidate ``c`` on top of ``current``: a decisive score, and a decisive share of the excess
-    misfit of ``current`` (its cost above the noise expectation N - k) explained."""
-    if not score_c > rule.decisive_score or current + (c,) not in stats:
+    """Candidate ``c`` on top of ``current``: a score above ``threshold`` (default
+    ``rule.decisive_score``: one candidate; a round's is `SelectionRule.threshold`), and a decisive
+    share of the excess misfit of ``current`` (its cost above the noise expectation N - k) explained."""
+    threshold = rule.decisive_score if threshold is None else threshold
+    if not score_c > threshold or current + (c,) not in stats:
         return False
     explained, excess = _excess_explained(stats, current, c)
     return explained >= rule.min_excess_fraction * excess
@@ -265,10 +272,14 @@ def _explains_most_far_from_floor(
     c: str,
     score_c: float,
     rule: SelectionRule,
+    n_candidates: int = 1,
 ) -> bool:
-    """Far above the noise floor (``rule.far_chi2``): candidate ``c`` has a positive score and
-    explains ``rule.far_min_excess_fraction`` of the excess misfit of ``current`` (`SelectionRule`)."""
-    if not (stats[current].chi2 > rule.far_chi2 and score_c > 0 and current + (c,) in stats):
+    """Far above the noise floor (``rule.far_chi2``): candidate ``c`` has a score above the
+    library's share of the threshold (`SelectionRule.library_penalty` of the ``n_candidates`` of
+    the round; 0 for one) and explains ``rule.far_min_excess_fraction`` of the excess misfit of
+    ``current`` (`SelectionRule`)."""
+    floor = rule.library_penalty(n_candidates)
+    if not (stats[current].chi2 > rule.far_chi2 and score_c > floor and current + (c,) in stats):
         return False
     explained, excess = _excess_explained(stats, current, c)
     return explained >= rule.far_min_excess_fraction * excess
@@ -391,12 +402,18 @@ class DiagnosisSearch:
         self.say(
             "diagnose:   scores " + ", ".join(f"{c} {scores[c]:.1f}" for c in order if np.isfinite(scores[c]))
         )
-        decisive = _decisive(self.stats, current, best, scores[best], rule)
-        far = not decisive and _explains_most_far_from_floor(self.stats, current, best, scores[best], rule)
+        # --- the threshold of this round: the library's size counted (`scoring` docstring)
+        n_family = self.family_size(current)
+        threshold = rule.threshold(n_family)
+        decisive = _decisive(self.stats, current, best, scores[best], rule, threshold)
+        far = not decisive and _explains_most_far_from_floor(
+            self.stats, current, best, scores[best], rule, n_family
+        )
         if not (far or decisive):
             self.rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
             self.stop = (
-                f"no candidate improves the score by more than {rule.decisive_score:g} while explaining "
+                f"no candidate improves the score by more than {threshold:.1f} ({rule.decisive_score:g} + "
+                f"2 ln {n_family} for the {n_family} candidates of the round) while explaining "
                 f"{100 * rule.min_excess_fraction:.0f} % of the excess misfit"
             )
             return False
@@ -419,6 +436,11 @@ class DiagnosisSearch:
         self.rounds.append(Round(current, scores, best, decision, round_stats))
         self.say(f"diagnose:   cause {len(self.causes)}: {best} (score {scores[best]:.1f})")
         return True
+
+    def family_size(self, model: Key) -> int:
+        """The candidates a round on ``model`` chooses from: every candidate of the library not in
+        it (those no longer refitted, `_drop_hopeless`, count: they were tried)."""
+        return max(1, sum(c not in model for c in self.candidates))
 
     def _round_stats(
         self, remaining: list[str], sets: list[Key], scores: dict[str, float], cur_stats: FitStats
@@ -527,7 +549,9 @@ class DiagnosisSearch:
                 return
             weakest = min(keep_scores, key=keep_scores.get)
             kept = keep_scores[weakest]
-            if kept > self.rule.decisive_score:
+            # the forward threshold of the round that would add it back: a cause kept needs the
+            # evidence a new one needs
+            if kept > self.rule.threshold(self.family_size(tuple(x for x in full if x != weakest))):
                 return
             self.say(f"diagnose:   {weakest} is redundant next to the other causes (score {kept:.1f})")
             self.causes.remove(weakest)
