@@ -211,7 +211,7 @@ def run_case(
         case, rec, cosine = draw(seed, effects, variant)
     except RuntimeError as exc:  # no plausible draw of these effects from this seed
         return {**base, "skipped": str(exc)}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     collect_ = []
     try:
         flip = kickflip.RecordedFlip(rec, case.experiment, f"hidden-{seed}")
@@ -231,7 +231,7 @@ def run_case(
         chi2 = (float(d.base_chi2), float(d.extended_chi2))
     except Exception as exc:  # a failure is a wrong answer, reported
         found, confounded, err, n_fits, chi2 = (), [], f"{type(exc).__name__}: {exc}", 0, (np.nan, np.nan)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     hidden = base["hidden"]
     return {
         **base,
@@ -240,6 +240,8 @@ def run_case(
         # a not-identifiable report must name the measurement that separates the pair
         "right": is_right(hidden, variant, found, confounded) and not err and all(collect_),
         "time_s": dt,
+        # CPU time of this process (the fits run here: workers=1): the work itself, whatever the load
+        "cpu_s": cpu,
         "n_fits": n_fits,
         "chi2": chi2,
         "error": err,
@@ -546,6 +548,13 @@ def summarize(rows: list[dict], lab: list[dict] | None = None) -> str:
         f"{np.median(times):.1f} s / {np.percentile(times, 90):.1f} s / {times.max():.1f} s |",
         f"| fits per recording, median / max | {np.median(fits):.0f} / {fits.max():.0f} |",
     ]
+    cpu = np.array([r["cpu_s"] for r in rows if "cpu_s" in r])
+    if cpu.size:
+        body.append(
+            f"| CPU time per recording (the diagnosis's own process), median / 90th percentile / max "
+            f"({cpu.size} cases) | {np.median(cpu):.1f} s / {np.percentile(cpu, 90):.1f} s / "
+            f"{cpu.max():.1f} s |"
+        )
     if lab:
         lt = np.array([r["time_s"] for r in lab])
         body.append(
