@@ -39,17 +39,23 @@ def test_the_chance_of_a_false_pass_per_round_does_not_grow_with_the_library(n_r
     assert 1.0 - (1.0 - p_flat) ** 64 > 30 * chances[0]
 
 
+#: a few of the library's candidates (quick fits), so that the test stays short
+SOME = ("toe_friction", "gyro_scale", "gyro_misalignment")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [31])
-def test_three_more_real_effects_add_no_false_cause_on_a_null_recording(seed: int) -> None:
-    case = draw_case(seed, ())
-    # the noise-floor stop switched off: every round is decided by the score threshold alone
+def test_three_more_real_effects_add_no_false_cause_on_a_null_recording() -> None:
+    case = draw_case(31, ())
+    # the noise-floor stop switched off: the round is decided by the score threshold alone
     rule = SelectionRule(floor_chi2=0.0)
-    base = diagnose(case.recording, case.experiment, "rigid", rule=rule, workers=1)
+    base = diagnose(case.recording, case.experiment, "rigid", rule=rule, candidates=SOME, workers=1)
     with extra_effects(*extra_library()):
         assert set(EXTRA_EFFECTS) <= set(candidates_for("rigid"))
-        grown = diagnose(case.recording, case.experiment, "rigid", rule=rule, workers=1)
+        grown = diagnose(
+            case.recording, case.experiment, "rigid", rule=rule, candidates=SOME + EXTRA_EFFECTS, workers=1
+        )
     assert base.causes == () and grown.causes == ()
-    # the larger library tried every extra effect in its first round, against a higher threshold
-    assert set(EXTRA_EFFECTS) <= set(grown.rounds[0].scores)
-    assert "2 ln 11" in grown.stop_reason and "2 ln 8" in base.stop_reason
+    # the larger library tried every extra effect, against a threshold higher by 2 ln 2
+    assert set(grown.rounds[0].scores) == set(SOME + EXTRA_EFFECTS)
+    assert grown.rounds[0].threshold == pytest.approx(base.rounds[0].threshold + 2 * np.log(2))
+    assert "2 ln 6" in grown.stop_reason and "2 ln 3" in base.stop_reason

@@ -110,6 +110,8 @@ class Round:
     chosen: str | None
     decision: str
     stats: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: the score a candidate had to exceed (`SelectionRule.threshold`; NaN: not a forward round)
+    threshold: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -187,6 +189,7 @@ class Diagnosis:
                     "chosen": r.chosen,
                     "decision": r.decision,
                     "stats": r.stats,
+                    "threshold": r.threshold,
                 }
                 for r in self.rounds
             ],
@@ -410,7 +413,9 @@ class DiagnosisSearch:
             self.stats, current, best, scores[best], rule, n_family
         )
         if not (far or decisive):
-            self.rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
+            self.rounds.append(
+                Round(current, scores, None, "no candidate improves decisively", round_stats, threshold)
+            )
             self.stop = (
                 f"no candidate improves the score by more than {threshold:.1f} ({rule.decisive_score:g} + "
                 f"2 ln {n_family} for the {n_family} candidates of the round) while explaining "
@@ -433,7 +438,7 @@ class DiagnosisSearch:
             decision = joint
         self.causes.append(best)
         self.current = current + (best,)
-        self.rounds.append(Round(current, scores, best, decision, round_stats))
+        self.rounds.append(Round(current, scores, best, decision, round_stats, threshold))
         self.say(f"diagnose:   cause {len(self.causes)}: {best} (score {scores[best]:.1f})")
         return True
 

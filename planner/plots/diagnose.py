@@ -36,6 +36,17 @@ def _decision_of(d, effect: str) -> str:
     return ""
 
 
+def _threshold_of(d, effect: str | None) -> float:
+    """The threshold of the round that accepted ``effect`` (None: the first round's), else the rule's
+    for the candidates listed (`SelectionRule.threshold`: it counts the library)."""
+    for r in getattr(d, "rounds", None) or ():
+        chosen = r.get("chosen") if isinstance(r, dict) else r.chosen
+        value = r.get("threshold") if isinstance(r, dict) else getattr(r, "threshold", None)
+        if (effect is None or chosen == effect) and value is not None and np.isfinite(value):
+            return float(value)
+    return float(d.rule.threshold(len(d.candidates)))
+
+
 def below_line_reason(d, effect: str) -> str:
     """Why a cause whose score is below the decisive line was accepted (short, for the figure)."""
     decision = _decision_of(d, effect)
@@ -118,7 +129,7 @@ def diagnosis_figure(d) -> Figure:
     below = [
         (yi, c)
         for yi, s, c in zip(y, scores, cands, strict=True)
-        if c.effect in d.causes and np.isfinite(s) and s < d.rule.decisive_score
+        if c.effect in d.causes and np.isfinite(s) and s < _threshold_of(d, c.effect)
     ]
     if below:  # room for the note under the lowest bar
         axb.set_ylim(-1.5 if min(yi for yi, _ in below) == 0 else -0.6, len(names) - 0.4)
@@ -134,10 +145,11 @@ def diagnosis_figure(d) -> Figure:
         )
     axb.set_yticks(y, names, fontsize=8.5)
     axb.set_xscale("symlog", linthresh=10.0)
-    axb.axvline(d.rule.decisive_score, color="k", ls=":", lw=1)
+    axb.axvline(_threshold_of(d, None), color="k", ls=":", lw=1)
     axb.set_xlabel(
-        "best score over the rounds, vs the model of its round\n(symlog; dotted: decisive; "
-        "blue: cause, orange: not identifiable)\nin brackets: rms with the candidate alone"
+        "best score over the rounds, vs the model of its round (symlog)\n"
+        f"dotted: decisive among {len(cands)}; blue: cause, orange: not identifiable\n"
+        "in brackets: rms with the candidate alone"
     )
     axb.grid(alpha=0.3, axis="x")
     title = (
