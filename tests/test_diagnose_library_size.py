@@ -40,7 +40,7 @@ def test_the_chance_of_a_false_pass_per_round_does_not_grow_with_the_library(n_r
 
 
 #: a few of the library's candidates (quick fits), so that the test stays short
-SOME = ("toe_friction", "gyro_scale", "gyro_misalignment")
+SOME = ("toe_friction", "gyro_misalignment")
 
 
 @pytest.mark.slow
@@ -55,7 +55,7 @@ def test_three_more_real_effects_add_no_false_cause_on_a_null_recording() -> Non
             case.recording, case.experiment, "rigid", rule=rule, candidates=SOME + EXTRA_EFFECTS, workers=1
         )
     assert base.causes == () and grown.causes == ()
-    # the larger library tried every extra effect, against a threshold higher by 2 ln 2
+    # the larger library tried every extra effect, against a threshold higher by 2 ln (5/2)
     assert set(grown.rounds[0].scores) == set(SOME + EXTRA_EFFECTS)
-    assert grown.rounds[0].threshold == pytest.approx(base.rounds[0].threshold + 2 * np.log(2))
-    assert "2 ln 6" in grown.stop_reason and "2 ln 3" in base.stop_reason
+    assert grown.rounds[0].threshold == pytest.approx(base.rounds[0].threshold + 2 * np.log(5 / 2))
+    assert "2 ln 5" in grown.stop_reason and "2 ln 2" in base.stop_reason
