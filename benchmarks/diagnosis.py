@@ -632,7 +632,11 @@ def summarize(rows: list[dict], lab: list[dict] | None = None) -> str:
                 + (f" [{r['variant']}]" if r.get("variant") else "")
                 + (f" ({', '.join(f'{k} {v:.1f}x' for k, v in r['sizes'].items())})" if r["sizes"] else "")
                 + f" -> named {', '.join(r['found']) or 'none'}"
-                + (f"; not identifiable {' / '.join(r['confounded'][0])}" if r["confounded"] else "")
+                + (
+                    "; not identifiable " + "; ".join(" / ".join(c) for c in r["confounded"])
+                    if r["confounded"]
+                    else ""
+                )
                 + (f"; {r['error']}" if r["error"] else "")
             )
     return "\n".join(body)
