@@ -61,6 +61,7 @@ def friction_design(friction_case):
     )
 
 
+@pytest.mark.study
 def test_designed_flick_separates_the_pair_more_than_the_recorded_flick(friction_design) -> None:
     case, d = friction_design
     cur, des = d.current_separation, d.designed_separation
@@ -81,7 +82,7 @@ def test_designed_flick_separates_the_pair_more_than_the_recorded_flick(friction
     assert des.peak_rate_dps <= 0.9 * case.experiment.sensor.gyro_range_dps * (1 + 1e-3)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_the_nlp_improves_on_its_screened_start(friction_case, friction_design) -> None:
     from kickflip.planner.design import design_pair
 
@@ -130,7 +131,7 @@ def null_files(tmp_path_factory) -> tuple[Path, Path]:
     return rec, meta
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_a_recording_without_a_confounded_pair_says_so(null_files, tmp_path, capsys) -> None:
     rec, meta = null_files
     out, fig = tmp_path / "design.json", tmp_path / "design.png"

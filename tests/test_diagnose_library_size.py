@@ -43,7 +43,7 @@ def test_the_chance_of_a_false_pass_per_round_does_not_grow_with_the_library(n_r
 SOME = ("toe_friction", "gyro_misalignment")
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_three_more_real_effects_add_no_false_cause_on_a_null_recording() -> None:
     case = draw_case(31, ())
     # the noise-floor stop switched off: the round is decided by the score threshold alone

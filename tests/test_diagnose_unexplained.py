@@ -17,7 +17,7 @@ from kickflip.planner.diagnosis.unexplained import describe_unexplained
 from kickflip.testing.hidden_effects import draw_case
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_a_ringing_deck_is_named_rebound_in_its_ringing_form() -> None:
     case = draw_case(3, ("rebound",), variant="ringing_rebound")
     d = diagnose(case.recording, case.experiment, "rigid")
@@ -29,7 +29,7 @@ def test_a_ringing_deck_is_named_rebound_in_its_ringing_form() -> None:
     assert d.to_json()["forms"] == {"rebound": d.forms["rebound"]}
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_a_ringing_deck_outside_the_library_is_described_as_unexplained() -> None:
     case = draw_case(1, ("rebound",), variant="ringing_rebound")
     others = tuple(c for c in candidates_for("rigid") if c != "rebound")
@@ -48,7 +48,7 @@ def test_a_ringing_deck_outside_the_library_is_described_as_unexplained() -> Non
     assert js["axes"][0]["axis"] == "x" and js["above_noise"] is True
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_a_null_recording_fits_to_within_the_noise() -> None:
     case = draw_case(24, ())
     d = diagnose(case.recording, case.experiment, "rigid")

@@ -40,7 +40,7 @@ def two_flicks():
     return [synthetic_case(4100 + i, EFFECTS, values=BOARD) for i in range(2)]
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_shared_standard_errors_fall_as_one_over_root_n(two_flicks) -> None:
     sessions = [FitSession(c.recording, c.experiment, fit_flick_end=True) for c in two_flicks]
     j = JointFitSession(sessions).fit(EFFECTS)
@@ -154,7 +154,7 @@ mass_kg = 0.3
 """
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_joint_fit_json_figure_and_calibration(two_flicks, tmp_path, capsys) -> None:
     import kickflip
     from kickflip.sensing.recording import recording_csv_text

@@ -103,7 +103,7 @@ def test_the_ringing_truth_is_not_the_tools_exponential_envelope(seed: int) -> N
     assert fit.cost > (1e-3) ** 2 * len(s)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_a_fit_of_a_ringing_deck_chooses_the_ringing_form_and_its_frequency() -> None:
     from kickflip.planner.fit import FitSession
 

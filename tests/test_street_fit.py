@@ -86,7 +86,7 @@ def test_trick_number_out_of_range_is_one_clear_error(flip):
             pick_trick(report, n)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_flick_covers_the_truth_and_finds_the_edge(flip, inference):
     truth = _truth(flip[0])
     fit = inference.fit
@@ -101,7 +101,7 @@ def test_flick_covers_the_truth_and_finds_the_edge(flip, inference):
     assert abs(fit.params["flick.onset_s"] - truth["onset_s"]) < 0.02
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_wrong_edge_alone_never_collapses_silently(flip, inference):
     rec = flip[3]
     w = trick_window(rec.samples, rec.experiment, 1)
@@ -112,7 +112,7 @@ def test_wrong_edge_alone_never_collapses_silently(flip, inference):
     assert fit.chi2 > 10 * inference.fit.chi2
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_flick_json_and_words(inference):
     data = inference.to_json()
     for key in (
@@ -138,7 +138,7 @@ def _cli(*args, cwd=None):
     return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_flick_command_contract(flip, tmp_path):
     _, csv, toml, _ = flip
     out_json, out_png = tmp_path / "f.json", tmp_path / "f.png"
@@ -182,7 +182,7 @@ def test_session_without_trick_is_refused_naming_the_option(flip):
     assert "--trick N" in r.stderr and "not available" not in r.stderr
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_coverage_over_draws(tmp_path):
     """The roll-rate change within 3 SE of the truth over fresh draws (the benchmark runs 30)."""
     from benchmarks.flick import one
@@ -194,7 +194,7 @@ def test_coverage_over_draws(tmp_path):
     assert all(r["edge_fit"] == r["edge"] for r in done)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_diagnose_trick_says_what_it_found(flip):
     d = kickflip.diagnose(flip[3], trick=1, candidates=["gyro_misalignment"])
     data = d.to_json()
