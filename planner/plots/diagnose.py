@@ -161,13 +161,22 @@ def diagnosis_figure(d) -> Figure:
     if d.not_identifiable:
         title += "\nnot identifiable: " + "; ".join(" / ".join(c.effects) for c in d.not_identifiable)
     left = getattr(d, "unexplained", None)
-    if left is not None and left.above_noise:
+    lines: list[str] = []
+    if isinstance(left, dict):  # a diagnosis redrawn from its JSON (``kickflip report``)
+        if left.get("above_noise"):
+            lines = [
+                f"Unexplained: no candidate in the library explains the misfit "
+                f"({float(left.get('times_noise', float('nan'))):.1f} times the noise)",
+                textwrap.fill(str(left.get("summary", "")), 200, subsequent_indent="    "),
+            ]
+    elif left is not None and left.above_noise:
         # what the library lacks, under the residual panels: one line per axis with structure
         lines = [
             f"Unexplained: no candidate in the library explains the misfit ({left.times_noise:.1f} times the "
             "noise)" + ("" if left.axes else f"; {left.remains()}")
         ]
         lines += [textwrap.fill(a.short(), 200, subsequent_indent="    ") for a in left.axes]
+    if lines:
         text = "\n".join(lines)
         extra_in = 0.16 * (text.count("\n") + 1)
         height = fig.get_figheight()
