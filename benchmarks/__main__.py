@@ -17,19 +17,7 @@ import time
 from pathlib import Path
 
 #: study modules in the order they appear in RESULTS.md
-STUDIES = (
-    "simulation",
-    "attitude",
-    "calibration",
-    "joint",
-    "diagnosis",
-    "ringing",
-    "design",
-    "planning",
-    "plan_kinds",
-    "tricks",
-    "flick",
-)
+STUDIES = ("simulation", "attitude", "calibration", "diagnosis", "planning", "plan_kinds", "tricks")
 
 
 def _machine() -> str:
