@@ -132,17 +132,9 @@ def smooth_force(time_s: np.ndarray, acc_g: np.ndarray, spacing_s: float | None 
 
 def lever_matrices(omega_rps: np.ndarray, omega_dot: np.ndarray) -> np.ndarray:
     """``A`` (N, 3, 3) with lever-arm specific force ``A @ r``, m/s^2 per m."""
-    # [w]x [w]x = w w^T - |w|^2 I
-    a = omega_rps[:, :, None] * omega_rps[:, None, :]
-    a -= np.einsum("ni,ni->n", omega_rps, omega_rps)[:, None, None] * np.eye(3)
-    x, y, z = omega_dot[:, 0], omega_dot[:, 1], omega_dot[:, 2]
-    a[:, 0, 1] -= z
-    a[:, 0, 2] += y
-    a[:, 1, 0] += z
-    a[:, 1, 2] -= x
-    a[:, 2, 0] -= y
-    a[:, 2, 1] += x
-    return a
+    # [w]x [w]x = w w^T - |w|^2 I, without the batched 3x3 product
+    ww = omega_rps[:, :, None] * omega_rps[:, None, :]
+    return skew(omega_dot) + ww - np.einsum("ni,ni->n", omega_rps, omega_rps)[:, None, None] * np.eye(3)
 
 
 def lever_force(omega_rps: np.ndarray, omega_dot: np.ndarray, r_m: np.ndarray) -> np.ndarray:
