@@ -17,6 +17,7 @@ The Python API (the ``kickflip`` command is a thin layer over it)::
 ``diagnose``   name the causes of the misfit -> ``Diagnosis``
 ``plan``       the perfect flip -> `Plan`
 ``find_tricks`` every trick of a riding session -> ``TrickReport``
+``flick``      the inferred flick of one trick of a session -> `FlickInference`
 
 Wrong arguments raise `InputError` (one clear message); numerical failures `SolverError`.
 The steps of the pipeline are in ``kickflip.pipeline``, their results in ``kickflip.results``.
@@ -39,6 +40,7 @@ from kickflip.pipeline import (
 )
 from kickflip.planner.calibration import Calibration, load_calibration
 from kickflip.results import Plan, RecordedFlip, Robustness, Trajectory
+from kickflip.street_fit import FlickInference, flick
 
 
 def __getattr__(name: str) -> str:
@@ -56,6 +58,7 @@ def __getattr__(name: str) -> str:
 __all__ = [
     "Calibration",
     "Experiment",
+    "FlickInference",
     "InputError",
     "Plan",
     "RecordedFlip",
@@ -67,6 +70,7 @@ __all__ = [
     "estimate",
     "find_tricks",
     "fit",
+    "flick",
     "lab_names",
     "lab_recording",
     "load_calibration",

@@ -21,11 +21,13 @@ from kickflip.results import Plan, RecordedFlip, Robustness, Trajectory
 
 if TYPE_CHECKING:
     from kickflip.planner.diagnosis import Diagnosis
+    from kickflip.planner.diagnosis.joint import JointDiagnosis
     from kickflip.planner.plan.problem import PlanProblem
     from kickflip.sensing.filters import Attitude
     from kickflip.sensing.sessions.report import TrickReport
 
 PathLike = str | Path
+RecordingLike = RecordedFlip | PathLike
 Progress = Callable[[str], None]
 
 #: the highest output rate of `simulate`, Hz, and its longest simulated time, s (a flip lasts
@@ -270,7 +272,7 @@ def estimate(recording: RecordedFlip | PathLike, filter: str = "ekf-rts") -> Att
 
 
 def fit(
-    recording: RecordedFlip | PathLike,
+    recording: RecordingLike | Sequence[RecordingLike],
     effects: Sequence[str] | str = (),
     *,
     model: str = "rigid",
@@ -278,16 +280,28 @@ def fit(
     fixed: Mapping[str, float] | None = None,
     strict: bool = True,
     progress: Progress | None = None,
+    per_recording: Sequence[str] | str = (),
+    trick: int | None = None,
 ) -> Calibration:
-    """Calibrate the model to a recording: the named effects with the force nuisances.
+    """Calibrate the model to a recording, or to several recordings of one board at once.
+
+    With ``trick=N`` (one trick of a riding session, numbered from 1 as `find_tricks` lists
+    them) the street fit instead: the model starts from the measured state at the takeoff, the
+    flick is a nuisance pulse, both edges are tried; it returns that fit
+    (`kickflip.planner.fit.street.StreetFit`, the same as ``kickflip.flick(...).fit``).
 
     Weighted least squares on the gyro rates over the flight (multiple shooting, IPOPT,
-    Gauss-Newton Hessian), with standard errors and identifiability warnings.
+    Gauss-Newton Hessian), with standard errors and identifiability warnings.  Given several
+    recordings, one NLP fits them together: the effects' parameters shared (the board's), each
+    recording's force nuisances and table release its own, standard errors from the joint
+    covariance with each recording's own noise level (``kickflip.planner.fit.joint``).
 
     Parameters
     ----------
-    recording : RecordedFlip, str or Path
-        From `load_recording` or `lab_recording` (a path is loaded with its experiment).
+    recording : RecordedFlip, str or Path, or a sequence of them
+        From `load_recording` or `lab_recording` (a path is loaded with its experiment).  A
+        sequence of two or more is fitted jointly: recordings of the same board (the same
+        ``[board]``), each one lab flip, none given twice.
     effects : sequence of str or str
         Effects to fit (``docs/interfaces.md`` section 5); none fits the base model only.
     model : {"rigid", "paper"}
@@ -300,59 +314,79 @@ def fit(
         Raise `SolverError` when no start converged (else return it, with a warning).
     progress : callable, optional
         Called with one line: the size of the work, then one per IPOPT solve.
+    per_recording : sequence of str or str
+        With several recordings: effects (all their parameters) or effect parameters that each
+        recording has of its own (they change from flick to flick), besides the table release,
+        which always does.
 
     Returns
     -------
     Calibration
         ``values`` (model parameters, what `plan` uses) apart from ``nuisances`` (``force.*``,
-        ``pulse.*``), ``stderr``, the residuals and the full fit (``calibration.fit``).
+        ``pulse.*``), ``stderr``, the residuals and the full fit (``calibration.fit``).  For
+        several recordings: ``values``/``stderr`` the shared parameters, ``recordings`` each
+        recording's own `Calibration` at the joint solution, ``fit`` the `JointFitResult`.
 
     Raises
     ------
     InputError
-        An unknown effect or model, one that does not apply to the model, or bad ``starts``.
+        An unknown effect or model, one that does not apply to the model, or bad ``starts``;
+        for several recordings also different boards, a recording given twice, or more work
+        than the fit budget (``kickflip.planner.fit.budget``).
     SolverError
         With ``strict``, when the fit did not converge.
     """
     from kickflip.dynamics.effects import parse_effects
     from kickflip.dynamics.model import get_model
-    from kickflip.planner.fit import FitSession
     from kickflip.planner.fit.problem import MAX_STARTS, refuse_inputs
 
     get_model(model)
     names = parse_effects(effects, model)
-    refuse_inputs(names)  # before any work on the recording
-    flip = _recording(recording)
-    _require_one_flip(flip, "fit")
+    refuse_inputs(names)  # before any work on the recordings
+    if trick is not None:
+        from kickflip.street_fit import fit_trick
+
+        return fit_trick(_one_session(recording, "fit"), trick, names, progress)
+    flips = _recordings(recording, "fit")
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         raise InputError(f"starts must be a whole number from 1 to {MAX_STARTS}, got {starts!r}")
-    session = flip._fit_sessions.get(model)
-    if session is None:
-        session = FitSession(flip.samples, flip.experiment, model, flip.rest, flip.events)
-        flip._fit_sessions[model] = session
-    session.report_progress(progress, starts)
-    result = session.fit(names, starts, fixed, strict)
-    return Calibration.from_fit(result, flip.experiment)
+    extra = _per_recording(per_recording)
+    if len(flips) == 1:
+        session = _fit_session(flips[0], model)
+        session.report_progress(progress, starts)
+        return Calibration.from_fit(session.fit(names, starts, fixed, strict), flips[0].experiment)
+    joint = _joint_session(flips, model, starts, extra)
+    joint.report_progress(progress, starts)
+    result = joint.fit(names, starts, fixed, strict)
+    return Calibration.from_joint(result, [f.experiment for f in flips])
 
 
 def diagnose(
-    recording: RecordedFlip | PathLike,
+    recording: RecordingLike | Sequence[RecordingLike],
     baseline: str = "rigid",
     *,
     candidates: Sequence[str] | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
-) -> Diagnosis:
-    """Name what the base model lacks on a recording.
+    per_recording: Sequence[str] | str = (),
+    trick: int | None = None,
+) -> Diagnosis | JointDiagnosis:
+    """Name what the base model lacks on a recording, or on several recordings of one board.
+
+    With ``trick=N`` (one trick of a riding session, from 1 as `find_tricks` lists them) the street
+    fit's diagnosis instead (`kickflip.planner.fit.street_diagnosis.StreetDiagnosis`).
 
     Fits the base model, then adds candidate effects by forward selection while one improves
     a noise-aware BIC decisively; pairs the recording cannot tell apart are reported with the
-    measurement that would separate them.
+    measurement that would separate them.  Given several recordings, every candidate is
+    fitted to all of them at once (`fit` with a sequence) and scored on the summed cost, so a
+    pair that one recording cannot tell apart may be told apart by two.
 
     Parameters
     ----------
-    recording : RecordedFlip, str or Path
-        From `load_recording` or `lab_recording` (a path is loaded with its experiment).
+    recording : RecordedFlip, str or Path, or a sequence of them
+        From `load_recording` or `lab_recording` (a path is loaded with its experiment); two or
+        more: recordings of the same board, diagnosed jointly.
     baseline : {"rigid", "paper"}
         The base model.
     candidates : sequence of str, optional
@@ -361,19 +395,26 @@ def diagnose(
         Worker processes for the candidate fits (default: from the machine).
     progress : callable, optional
         Called with a line of text as the search goes.
+    per_recording : sequence of str or str
+        With several recordings: effects or effect parameters each recording has of its own
+        (as `fit`).
 
     Returns
     -------
-    Diagnosis
+    Diagnosis or JointDiagnosis
         ``causes`` (most important first), ``baseline_rms_dps``, ``extended_rms_dps``, ``gain``,
         ``noise_dps``, ``candidates``, ``not_identifiable``; ``to_json()`` is the JSON of
-        ``kickflip diagnose``.
+        ``kickflip diagnose``.  For several recordings a ``JointDiagnosis``: the same fields
+        pooled over the recordings, and ``recordings``, one ``Diagnosis`` per recording.
     """
     from kickflip.dynamics.model import get_model
     from kickflip.planner.diagnosis import diagnose as search
 
-    flip = _recording(recording)
-    _require_one_flip(flip, "diagnose")
+    if trick is not None:
+        from kickflip.street_fit import diagnose_trick
+
+        return diagnose_trick(_one_session(recording, "diagnose"), trick, candidates, progress)
+    flips = _recordings(recording, "diagnose")
     get_model(baseline)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"workers must be a whole number of at least 1, got {workers!r}")
@@ -381,8 +422,23 @@ def diagnose(
         from kickflip.dynamics.effects import parse_effects
 
         candidates = parse_effects(list(candidates), baseline)
-    return search(
-        flip.samples, flip.experiment, baseline, candidates=candidates, workers=workers, progress=progress
+    extra = _per_recording(per_recording)
+    if len(flips) == 1:
+        flip = flips[0]
+        return search(
+            flip.samples, flip.experiment, baseline, candidates=candidates, workers=workers, progress=progress
+        )
+    from kickflip.planner.diagnosis.joint import diagnose_joint
+
+    _check_joint_work(flips)
+    return diagnose_joint(
+        [f.samples for f in flips],
+        [f.experiment for f in flips],
+        baseline,
+        candidates=candidates,
+        workers=workers,
+        progress=progress,
+        per_recording=extra,
     )
 
 
@@ -643,8 +699,114 @@ def _require_one_flip(flip: RecordedFlip, step: str) -> None:
     from kickflip.sensing.sessions.filter_inputs import require_one_flip
 
     require_one_flip(
-        flip.samples, flip.experiment, step, "kickflip.find_tricks lists the tricks of a session"
+        flip.samples, flip.experiment, step, "pick one trick with trick=N (kickflip.find_tricks lists them)"
     )
+
+
+def _recordings(value: RecordingLike | Sequence[RecordingLike], step: str) -> list[RecordedFlip]:
+    """One recording or several (a list or tuple), each loaded and checked to be one lab flip;
+    several must be of one board and distinct (`_require_one_board`)."""
+    if isinstance(value, list | tuple):
+        if not value:
+            raise InputError(f"{step}: no recordings given")
+        flips = [_recording(v) for v in value]
+    else:
+        flips = [_recording(value)]
+    for flip in flips:
+        _require_one_flip(flip, step)
+    if len(flips) > 1:
+        _require_one_board(flips)
+    return flips
+
+
+def _one_session(value: RecordingLike | Sequence[RecordingLike], step: str) -> RecordedFlip:
+    """The one recording of ``trick=N`` (a joint fit is of lab flips)."""
+    if isinstance(value, list | tuple):
+        if len(value) != 1:
+            raise InputError(f"{step} with trick=N takes one recording, got {len(value)}")
+        value = value[0]
+    return _recording(value)
+
+
+def _name(flip: RecordedFlip) -> str:
+    return flip.name or flip.source
+
+
+def _require_one_board(flips: Sequence[RecordedFlip]) -> None:
+    """Refuse recordings of different boards (their ``[board]`` differs) or one recording given
+    twice (its information would count twice): a joint fit shares the board's parameters."""
+    import numpy as np
+
+    first = flips[0]
+    for flip in flips[1:]:
+        a, b = first.experiment.board, flip.experiment.board
+        if a != b:
+            diff = [
+                f"{k} {getattr(a, k)!r} vs {getattr(b, k)!r}"
+                for k in a.__dataclass_fields__
+                if getattr(a, k) != getattr(b, k)
+            ]
+            raise InputError(
+                f"{_name(flip)}: its board differs from {_name(first)}'s ({'; '.join(diff)}): a joint fit "
+                "shares the board's parameters; fit different boards separately"
+            )
+    for i, flip in enumerate(flips):
+        for other in flips[:i]:
+            same_file = flip.source == other.source and not flip.source.startswith("<")
+            if same_file or (
+                flip.samples.gyro_dps.shape == other.samples.gyro_dps.shape
+                and np.array_equal(flip.samples.gyro_dps, other.samples.gyro_dps)
+            ):
+                raise InputError(
+                    f"{_name(flip)} is the same recording as {_name(other)}: given twice, its information "
+                    "would count twice"
+                )
+
+
+def _per_recording(value: Sequence[str] | str) -> tuple[str, ...]:
+    from kickflip.planner.fit.joint import per_recording_names
+
+    items = [v.strip() for v in value.split(",") if v.strip()] if isinstance(value, str) else list(value)
+    if not all(isinstance(v, str) for v in items):
+        raise InputError(f"per_recording must name effects or effect parameters, got {value!r}")
+    per_recording_names(items)  # checks the names
+    return tuple(items)
+
+
+def _fit_session(flip: RecordedFlip, model: str, joint: bool = False):
+    """The recording's calibration NLP for ``model`` (built once per recording and model); for a
+    joint fit with its flick end fitted (`kickflip.planner.fit.joint`)."""
+    from kickflip.planner.fit import FitSession
+
+    key = (model, "joint") if joint else model
+    session = flip._fit_sessions.get(key)
+    if session is None:
+        session = FitSession(
+            flip.samples, flip.experiment, model, flip.rest, flip.events, fit_flick_end=joint
+        )
+        flip._fit_sessions[key] = session
+    return session
+
+
+def _check_joint_work(flips: Sequence[RecordedFlip], starts: int = 1) -> None:
+    """Refuse a joint fit beyond the budget before any NLP is built."""
+    from kickflip.planner.fit.joint import check_recordings
+
+    check_recordings(
+        [f.samples for f in flips],
+        [f.experiment for f in flips],
+        [f.rest for f in flips],
+        [f.events for f in flips],
+        starts,
+    )
+
+
+def _joint_session(flips: Sequence[RecordedFlip], model: str, starts: int, per_recording: Sequence[str]):
+    """The joint calibration NLP of several recordings, from their own sessions."""
+    from kickflip.planner.fit.joint import JointFitSession
+
+    _check_joint_work(flips, starts)
+    return JointFitSession([_fit_session(f, model, joint=True) for f in flips], per_recording)
 
 
 def _recording(value: RecordedFlip | PathLike) -> RecordedFlip:

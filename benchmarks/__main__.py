@@ -17,7 +17,19 @@ import time
 from pathlib import Path
 
 #: study modules in the order they appear in RESULTS.md
-STUDIES = ("simulation", "attitude", "calibration", "diagnosis", "planning", "plan_kinds", "tricks")
+STUDIES = (
+    "simulation",
+    "attitude",
+    "calibration",
+    "joint",
+    "diagnosis",
+    "ringing",
+    "design",
+    "planning",
+    "plan_kinds",
+    "tricks",
+    "flick",
+)
 
 
 def _machine() -> str:

@@ -135,15 +135,16 @@ def _timing_section(quick: bool) -> str:
         fit_t.append(time.perf_counter() - t1)
         fit_cpu.append(time.process_time() - c1)
         session_t.append(time.perf_counter() - t)
-    from kickflip.dynamics.effects import EFFECT_NAMES, EFFECTS
+    from kickflip.planner.diagnosis.search import candidates_for
+
+    lab = candidates_for("rigid")  # the lab's effects (the street's need a street trick)
 
     t, c = time.perf_counter(), time.process_time()
     s = FitSession(case.recording, case.experiment)
     build, build_cpu = time.perf_counter() - t, time.process_time() - c
 
-    names = [e for e in EFFECT_NAMES if EFFECTS[e].candidate]  # the scoop is a rider's input
-    singles = [(e,) for e in names if e != "gyroscopic_coupling"]
-    pairs = [("rebound", e) for e in names if e not in ("rebound", "gyroscopic_coupling")]
+    singles = [(e,) for e in lab]
+    pairs = [("rebound", e) for e in lab if e != "rebound"]
     sets = (singles + pairs)[: 4 if quick else 19]
     t, c = time.perf_counter(), time.process_time()
     s.base(strict=False)

@@ -1,12 +1,35 @@
-"""Diagnosis study: hidden-effect cases, confusion matrix, null false-alarm rate, time per recording.
+"""Diagnosis study: false discoveries, power per effect and size, exact causes, time per recording.
 
-Fresh seeded cases from `kickflip.testing.hidden_effects` (seeds disjoint from the
-tests'): null recordings, one hidden effect (each effect equally often) and
-pairs, each diagnosed by `planner.diagnosis.diagnose` against all candidates.
-A case is right when the causes named are exactly the hidden set (no
-`not_identifiable` entry, no false cause).  The confusion matrix counts, for
-each hidden effect (rows, "none" for nulls), which effects were named
-(columns, "none" when nothing was).
+Fresh seeded hidden-effect cases (`kickflip.testing.hidden_effects`, seeds from
+`SEED0`, disjoint from the tests' and from earlier runs of this study), each
+diagnosed through the public path a user runs (`kickflip.diagnose` on a
+`kickflip.RecordedFlip`, rigid baseline, every candidate of the library).  The
+plan (`plan_cases`) draws each case's kind at random (`KINDS`: nulls, one
+hidden effect, two, and confounded cases), the effects uniformly over
+`hidden_effects.HIDEABLE`; the generator draws from the case's seed the
+effect sizes (3-10x the noise in each effect's own signature), the flick
+(force, point, duration, pulse shape), the sample rate, noise and bias.  The
+plan of ``n`` cases is the first ``n`` of one seeded sequence, so a quick run
+is a prefix of the full one.
+
+What is measured (`summarize`, definitions in its output):
+
+- the false-discovery rate: false causes named / all causes named, pooled over
+  every case (a cause is false when it is not hidden in the case), with a
+  one-sided 95 % Clopper-Pearson upper bound; and per case: the share of null
+  recordings with any cause named, and of all cases with any false cause;
+- power: per hidden effect and size bin (`SIZE_BINS`, the effect's signature
+  in units of the noise), the fraction of the hidden effects named (single and
+  pair cases);
+- exact: the causes named are exactly the hidden set (no not-identifiable
+  report, no false cause); a confounded case is right when the pair is
+  reported not identifiable with a separating measurement and no cause outside
+  it is named (`CONFOUNDED`);
+- time per recording of `diagnose` (the whole search: session, base fit, every
+  candidate, extended fit).  The cases run `jobs` at a time in separate
+  processes (`collect`), each diagnosis in its own process (``workers=1``):
+  on 2 cores, 2 diagnoses side by side.  The lab flips are timed after the
+  cases, one after another, with the tool's own parallelism.
 
 Confounded cases (`CONFOUNDED`): a recording that ends `SHORT_FLIGHT_S` after
 the flick (the logger stopped, the board was caught), with an effect whose
@@ -15,14 +38,17 @@ signature another candidate reproduces over so short a flight: toe friction
 misalignment (the roll rate, which follows the same impulse, leaking into the
 yaw axis), and a roll-only air drag against a slowly decaying rebound torque
 (both a near-constant roll deceleration after the flick).  The two fitted
-signatures are checked to be collinear (cosine, weighted by the noise); the
-case is right when the tool reports the pair not identifiable (the hidden
-effect in it, a separating measurement named) and names no cause outside it.
+signatures are checked to be collinear (cosine, weighted by the noise).
 
-Time per recording is the whole candidate search (session build, base fit,
-every candidate, extended fit) with the tool's own parallelism (2 worker
-processes for the candidate fits of a round on 2 cores), cases one after
-another; the lab flips are timed the same way.
+``--extra-library`` diagnoses the cases with three more real effects registered
+(`kickflip.testing.library_effects`, in no truth): every time one is named it is
+a false discovery; the rows are kept apart in the summary (false discoveries
+against the library's size).
+
+``python -m benchmarks.diagnosis --cases N --jsonl FILE`` runs the study alone,
+appending each case's row to FILE as it finishes (a partial run stays usable;
+a rerun with the same FILE skips the cases already there); ``--summarize FILE``
+writes the section from the rows.
 """
 
 from __future__ import annotations
@@ -33,10 +59,26 @@ from collections import Counter
 
 import numpy as np
 
-TITLE = "Diagnosis: hidden effects found (confusion matrix) and time per recording"
+TITLE = "Diagnosis: false discoveries, power per effect and size, exact causes, time per recording"
 
-#: first seed of the benchmark's cases (the tests use seeds below 1000)
-SEED0 = 100_000
+#: first seed of the study's cases (the tests use seeds below 1000; the earlier runs of this study
+#: used 100001-100116 and their redraws up to 150000)
+SEED0 = 200_000
+#: cases of the full study and of ``--quick`` (the first cases of the same plan)
+N_CASES = 1000
+N_QUICK = 12
+#: kinds of case and their shares in the plan
+KINDS: tuple[tuple[str, float], ...] = (
+    ("null", 0.25),
+    ("single", 0.45),
+    ("pair", 0.25),
+    ("confounded", 0.05),
+)
+#: size bins of the power table, RMS of the effect's signature in units of the noise (the generator
+#: draws 3-10x and accepts up to 10 % outside)
+SIZE_BINS: tuple[tuple[float, float], ...] = ((0.0, 5.0), (5.0, 7.5), (7.5, np.inf))
+#: processes running cases side by side (one diagnosis each, in its own process)
+JOBS = 2
 
 
 #: the recording of a confounded case ends this long after the flick, s (at 50 ms the data begin to
@@ -52,33 +94,38 @@ CONFOUNDED: dict[str, tuple[str, str, str | None, tuple[float, float]]] = {
 }
 
 
-def plan_cases(quick: bool) -> list[tuple[int, tuple[str, ...], str | None]]:
-    """(seed, hidden effects, variant) of the study: nulls, every effect alone, pairs, and the
-    confounded cases (`CONFOUNDED`)."""
+def plan_cases(n: int) -> list[tuple[int, tuple[str, ...], str | None]]:
+    """(seed, hidden effects, variant) of the first ``n`` cases of the study's seeded plan: each
+    case's kind drawn with the shares of `KINDS`, its effects uniformly from ``HIDEABLE`` (a
+    confounded case: one of `CONFOUNDED`, equally often)."""
     from kickflip.testing.hidden_effects import HIDEABLE
 
     rng = np.random.default_rng(SEED0)
-    if quick:
-        plan = [
-            ((), None),
-            (("toe_friction",), None),
-            (("gyro_misalignment",), None),
-            (("toe_friction",), "short_friction"),
-        ]
-    else:
-        plan = [((), None)] * 20
-        for e in HIDEABLE:
-            plan += [((e,), None)] * 9
-        for _ in range(12):
+    names, shares = zip(*KINDS, strict=True)
+    variants = sorted(CONFOUNDED)
+    plan = []
+    for i in range(n):
+        kind = names[int(rng.choice(len(names), p=np.asarray(shares) / sum(shares)))]
+        variant = None
+        if kind == "null":
+            effects: tuple[str, ...] = ()
+        elif kind == "single":
+            effects = (HIDEABLE[int(rng.integers(len(HIDEABLE)))],)
+        elif kind == "pair":
             a, b = rng.choice(len(HIDEABLE), 2, replace=False)
-            plan.append((tuple(sorted((HIDEABLE[a], HIDEABLE[b]))), None))
-        # four slots of the interleaved plan (the seeds of every other case stay those of earlier
-        # runs), then eight more confounded cases after it
-        plan += [(("toe_friction",), "short_friction"), (("air_drag",), "short_roll_drag")] * 2
-        order = rng.permutation(len(plan))
-        plan = [plan[i] for i in order]
-        plan += [(("toe_friction",), "short_friction"), (("air_drag",), "short_roll_drag")] * 4
-    return [(SEED0 + 1 + i, e, v) for i, (e, v) in enumerate(plan)]
+            effects = tuple(sorted((HIDEABLE[a], HIDEABLE[b])))
+        else:
+            variant = variants[int(rng.integers(len(variants)))]
+            effects = (CONFOUNDED[variant][0],)
+        plan.append((SEED0 + 1 + i, effects, variant))
+    return plan
+
+
+def kind_of(row: dict) -> str:
+    """null, single, pair or confounded."""
+    if row.get("variant") in CONFOUNDED:
+        return "confounded"
+    return {0: "null", 1: "single"}.get(len(row["hidden"]), "pair")
 
 
 def is_right(hidden: tuple[str, ...], variant: str | None, found: tuple[str, ...], confounded: list) -> bool:
@@ -147,38 +194,143 @@ def signature_cosine(rec, exp, a: str, b: str) -> tuple[float, float]:
     return (float(va @ vb / den) if den > 0 else float("nan")), float(np.sqrt(np.mean(va**2)))
 
 
-def run_case(seed: int, effects: tuple[str, ...], variant: str | None = None) -> dict:
-    from kickflip.planner.diagnosis import diagnose
+def run_case(
+    seed: int, effects: tuple[str, ...], variant: str | None = None, extra_library: bool = False
+) -> dict:
+    """Draw and diagnose one case (`kickflip.diagnose`, one process); a failure is a row with its
+    error (a draw the generator cannot make: ``skipped``)."""
+    import kickflip
 
-    case, rec, cosine = draw(seed, effects, variant)
-    t0 = time.perf_counter()
-    collect = []
-    try:
-        d = diagnose(rec, case.experiment, "rigid")
-        found = tuple(d.causes)
-        confounded = [tuple(c.effects) for c in d.not_identifiable]
-        collect = [c.collect for c in d.not_identifiable]
-        err = ""
-        n_fits = d.n_fits
-    except Exception as exc:  # a failure is a wrong answer, reported
-        found, confounded, err, n_fits = ("<failed>",), [], f"{type(exc).__name__}: {exc}", 0
-    dt = time.perf_counter() - t0
-    return {
+    base = {
         "seed": seed,
         "hidden": tuple(sorted(effects)),
         "variant": variant,
+        "extra_library": extra_library,
+    }
+    try:
+        case, rec, cosine = draw(seed, effects, variant)
+    except RuntimeError as exc:  # no plausible draw of these effects from this seed
+        return {**base, "skipped": str(exc)}
+    t0, c0 = time.perf_counter(), time.process_time()
+    collect_ = []
+    try:
+        flip = kickflip.RecordedFlip(rec, case.experiment, f"hidden-{seed}")
+        if extra_library:
+            from kickflip.dynamics.effects import extra_effects
+            from kickflip.testing.library_effects import extra_library as extras
+
+            with extra_effects(*extras()):
+                d = kickflip.diagnose(flip, workers=1)
+        else:
+            d = kickflip.diagnose(flip, workers=1)
+        found = tuple(d.causes)
+        confounded = [tuple(c.effects) for c in d.not_identifiable]
+        collect_ = [c.collect for c in d.not_identifiable]
+        err = ""
+        n_fits = d.n_fits
+        chi2 = (float(d.base_chi2), float(d.extended_chi2))
+    except Exception as exc:  # a failure is a wrong answer, reported
+        found, confounded, err, n_fits, chi2 = (), [], f"{type(exc).__name__}: {exc}", 0, (np.nan, np.nan)
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    hidden = base["hidden"]
+    return {
+        **base,
         "found": found,
         "confounded": confounded,
         # a not-identifiable report must name the measurement that separates the pair
-        "right": is_right(tuple(sorted(effects)), variant, found, confounded) and not err and all(collect),
+        "right": is_right(hidden, variant, found, confounded) and not err and all(collect_),
         "time_s": dt,
+        # CPU time of this process (the fits run here: workers=1): the work itself, whatever the load
+        "cpu_s": cpu,
         "n_fits": n_fits,
+        "chi2": chi2,
         "error": err,
         "sizes": dict(case.signature_x_noise),
-        "collect": collect,
+        "collect": collect_,
         "cosine": cosine,
         "draw_seed": case.seed,
     }
+
+
+def _run_case_args(args: tuple) -> dict:
+    return run_case(*args)
+
+
+def collect(cases, jsonl: str | None = None, jobs: int = JOBS, extra_library: bool = False) -> list[dict]:
+    """Diagnose every case, ``jobs`` processes side by side (progress on stderr; each row appended to
+    ``jsonl`` as it finishes; cases already in ``jsonl`` are read back, not run again)."""
+    import json
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    done: dict[int, dict] = {}
+    if jsonl and os.path.exists(jsonl):
+        for r in read_rows(jsonl):
+            if "seed" in r and bool(r.get("extra_library")) == extra_library:
+                done[r["seed"]] = r
+    todo = [(s, e, v, extra_library) for s, e, v in cases if s not in done]
+    rows = [done[s] for s, _e, _v in cases if s in done]
+    if rows:
+        print(f"[diagnosis] {len(rows)} cases read back from {jsonl}", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+
+    def finished(r: dict) -> None:
+        rows.append(r)
+        if jsonl:
+            with open(jsonl, "a", encoding="utf-8") as f:
+                f.write(json.dumps(r) + "\n")
+        named = [r2 for r2 in rows if "found" in r2]
+        n_named = sum(len(x["found"]) for x in named)
+        n_false = sum(len(set(x["found"]) - set(x["hidden"])) for x in named)
+        k = len(rows) - (len(cases) - len(todo))
+        eta = (time.perf_counter() - t0) / max(k, 1) * (len(todo) - k)
+        what = (
+            f"skipped ({r['skipped']})"
+            if "skipped" in r
+            else f"-> {','.join(r['found']) or 'none'}"
+            + (f" (not identifiable {r['confounded']})" if r["confounded"] else "")
+            + f" {'ok' if r['right'] else 'WRONG'} {r['time_s']:.1f} s {r['error']}"
+        )
+        print(
+            f"[diagnosis] {len(rows)}/{len(cases)} seed {r['seed']}: hidden {','.join(r['hidden']) or 'none'}"
+            f"{' [' + r['variant'] + ']' if r['variant'] else ''} {what} | false {n_false}/{n_named} named"
+            f" | eta {eta / 60:.0f} min",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    if jobs <= 1:
+        for args in todo:
+            finished(run_case(*args))
+    else:
+        # fresh interpreters (no fork of a process holding CasADi state); a worker is replaced after
+        # some cases so that the compiled sessions of earlier recordings do not pile up
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(jobs, mp_context=ctx, max_tasks_per_child=40) as pool:
+            futures = [pool.submit(_run_case_args, args) for args in todo]
+            for fut in as_completed(futures):
+                finished(fut.result())
+    order = {s: i for i, (s, _e, _v) in enumerate(cases)}
+    return sorted(rows, key=lambda r: order[r["seed"]])
+
+
+def read_rows(path: str) -> list[dict]:
+    """The rows of a JSON-lines file of `collect` (tuples restored)."""
+    import json
+
+    rows = []
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            if line.strip():
+                r = json.loads(line)
+                for k in ("hidden", "found"):
+                    if k in r:
+                        r[k] = tuple(r[k])
+                if "confounded" in r:
+                    r["confounded"] = [tuple(c) for c in r["confounded"]]
+                rows.append(r)
+    return rows
 
 
 def confusion_table(rows: list[dict]) -> str:
@@ -214,44 +366,6 @@ def confusion_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def pair_table(rows: list[dict]) -> str:
-    """Pairs: hidden -> named (and not-identifiable reports)."""
-    lines = ["| seed | hidden | named | not identifiable | right |", "|---|---|---|---|---|"]
-    for r in rows:
-        if len(r["hidden"]) < 2 or r.get("variant"):
-            continue
-        conf = "; ".join(" / ".join(c) for c in r["confounded"])
-        lines.append(
-            f"| {r['seed']} | {' + '.join(r['hidden'])} | {', '.join(r['found']) or 'none'} | {conf} | "
-            f"{'yes' if r['right'] else 'NO'} |"
-        )
-    return "\n".join(lines)
-
-
-def confounded_table(rows: list[dict]) -> str:
-    """Confounded cases: the hidden effect, its mimic, how collinear their fitted signatures are,
-    what the tool said and the measurement it asked for."""
-    lines = [
-        "| seed (drawn) | hidden (size) | mimic | signature cosine | named | not identifiable | collect "
-        "| right |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if r.get("variant") not in CONFOUNDED:
-            continue
-        hidden, mimic = CONFOUNDED[r["variant"]][:2]
-        conf = "; ".join(" / ".join(c) for c in r["confounded"])
-        size = r["sizes"].get(hidden, float("nan"))
-        cos = r.get("cosine")
-        collect = "; ".join(r.get("collect") or [])
-        lines.append(
-            f"| {r['seed']} ({r.get('draw_seed', r['seed'])}) | {hidden} ({size:.1f}x) | {mimic} | "
-            f"{'' if cos is None else f'{cos:.4f}'} | {', '.join(r['found']) or 'none'} | {conf} | "
-            f"{collect} | {'yes' if r['right'] else 'NO'} |"
-        )
-    return "\n".join(lines)
-
-
 def lab_times() -> list[dict]:
     """`diagnose` on every lab flip (rigid baseline, default workers): causes, gain, time."""
     from kickflip.planner.diagnosis import diagnose
@@ -280,105 +394,226 @@ def lab_times() -> list[dict]:
     return out
 
 
-def run(quick: bool) -> str:
-    rows = collect(plan_cases(quick))
-    return summarize(rows, lab_times())
+def upper_bound(k: int, n: int, confidence: float = 0.95) -> float:
+    """One-sided Clopper-Pearson upper bound of a rate seen ``k`` times in ``n``."""
+    from scipy.stats import beta
+
+    if n <= 0:
+        return float("nan")
+    return 1.0 if k >= n else float(beta.ppf(confidence, k + 1, n - k))
 
 
-def collect(cases, jsonl: str | None = None) -> list[dict]:
-    """Diagnose every case (progress on stderr; each row appended to ``jsonl`` if given)."""
-    import json
+def discoveries(rows: list[dict]) -> dict:
+    """False-discovery counts of diagnosed rows (definitions: `summarize`)."""
+    named = sum(len(r["found"]) for r in rows)
+    false = sum(len(set(r["found"]) - set(r["hidden"])) for r in rows)
+    nulls = [r for r in rows if not r["hidden"]]
+    return {
+        "named": named,
+        "false": false,
+        "cases": len(rows),
+        "cases_false": sum(bool(set(r["found"]) - set(r["hidden"])) for r in rows),
+        "nulls": len(nulls),
+        "nulls_named": sum(bool(r["found"]) for r in nulls),
+    }
 
-    rows = []
-    for i, (seed, effects, variant) in enumerate(cases):
-        r = run_case(seed, effects, variant)
-        rows.append(r)
-        if jsonl:
-            with open(jsonl, "a", encoding="utf-8") as f:
-                f.write(json.dumps(r) + "\n")
-        conf = f" (not identifiable {r['confounded']})" if r["confounded"] else ""
-        print(
-            f"[diagnosis] {i + 1}/{len(cases)} seed {seed}: hidden {','.join(r['hidden']) or 'none'}"
-            f"{' [' + variant + ']' if variant else ''} -> {','.join(r['found']) or 'none'}{conf}"
-            f" {'ok' if r['right'] else 'WRONG'} {r['time_s']:.1f} s {r['error']}",
-            file=sys.stderr,
-            flush=True,
+
+def _pct(k: int, n: int) -> str:
+    return f"{k}/{n} ({100 * k / n:.1f} %)" if n else "0/0"
+
+
+def power_table(rows: list[dict]) -> str:
+    """Hidden effect x size bin -> fraction of the hidden effects named (single and pair cases)."""
+    from kickflip.testing.hidden_effects import HIDEABLE
+
+    hits: Counter = Counter()
+    tries: Counter = Counter()
+    for r in rows:
+        if kind_of(r) not in ("single", "pair"):
+            continue
+        for e in r["hidden"]:
+            size = float(r["sizes"].get(e, np.nan))
+            b = next((i for i, (lo, hi) in enumerate(SIZE_BINS) if lo <= size < hi), None)
+            if b is None:
+                continue
+            tries[e, b] += 1
+            hits[e, b] += e in r["found"]
+    heads = [
+        f"{lo:g}-{hi:g}x" if np.isfinite(hi) and lo > 0 else (f"< {hi:g}x" if lo <= 0 else f">= {lo:g}x")
+        for lo, hi in SIZE_BINS
+    ]
+    lines = ["| hidden effect | " + " | ".join(heads) + " | all sizes |", "|---|" + "---|" * (len(heads) + 1)]
+    for e in [*HIDEABLE, None]:
+        keys = [(e2, b) for e2 in (HIDEABLE if e is None else (e,)) for b in range(len(SIZE_BINS))]
+        cells = []
+        for b in range(len(SIZE_BINS)):
+            k = sum(hits[x] for x in keys if x[1] == b)
+            n = sum(tries[x] for x in keys if x[1] == b)
+            cells.append(f"{k / n:.2f} ({k}/{n})" if n else "")
+        k_all, n_all = sum(hits[x] for x in keys), sum(tries[x] for x in keys)
+        cells.append(f"{k_all / n_all:.2f} ({k_all}/{n_all})" if n_all else "")
+        lines.append(f"| {e or '**every effect**'} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def false_cause_table(rows: list[dict]) -> str:
+    """Which effect was named falsely, and in which kind of case."""
+    kinds = [k for k, _ in KINDS]
+    count: dict[str, Counter] = {}
+    for r in rows:
+        for f in set(r["found"]) - set(r["hidden"]):
+            count.setdefault(f, Counter())[kind_of(r)] += 1
+    if not count:
+        return "No false cause was named."
+    lines = ["| named falsely | " + " | ".join(kinds) + " | all |", "|---|" + "---|" * (len(kinds) + 1)]
+    for f in sorted(count, key=lambda x: -sum(count[x].values())):
+        lines.append(
+            f"| {f} | "
+            + " | ".join(str(count[f].get(k, "")) for k in kinds)
+            + f" | {sum(count[f].values())} |"
         )
-    return rows
+    return "\n".join(lines)
 
 
 def summarize(rows: list[dict], lab: list[dict] | None = None) -> str:
-    """The markdown body: rates, times, confusion matrix, confounded cases, lab flips, wrong cases.
-    Rows with a ``name`` (from `lab_times`) are lab flips."""
+    """The markdown body: false discoveries, power, exact causes, times, confusion matrix, confounded
+    cases, lab flips, wrong cases.  Rows with a ``name`` (from `lab_times`) are lab flips; rows of
+    ``--extra-library`` are summarised apart."""
+    from kickflip.testing.library_effects import EXTRA_EFFECTS
+
     lab = list(lab or []) + [r for r in rows if "name" in r]
-    rows = [r for r in rows if "seed" in r]
+    cases = [r for r in rows if "seed" in r]
+    skipped = [r for r in cases if "skipped" in r]
+    extra = [r for r in cases if "found" in r and r.get("extra_library")]
+    rows = [r for r in cases if "found" in r and not r.get("extra_library")]
+    if not rows:
+        return "No case was diagnosed."
     seeds = [r["seed"] for r in rows]
     n = len(rows)
-    right = sum(r["right"] for r in rows)
-    nulls = [r for r in rows if not r["hidden"]]
-    null_ok = sum(r["right"] for r in nulls)
-    singles = [r for r in rows if len(r["hidden"]) == 1 and not r.get("variant")]
-    conf_rows = [r for r in rows if r.get("variant") in CONFOUNDED]
-    regular = [r for r in rows if not r.get("variant")]
-    pairs = [r for r in rows if len(r["hidden"]) == 2]
+    by_kind = {k: [r for r in rows if kind_of(r) == k] for k, _ in KINDS}
+    regular = [r for r in rows if kind_of(r) != "confounded"]
+    right, reg_right = sum(r["right"] for r in rows), sum(r["right"] for r in regular)
+    failed = [r for r in rows if r["error"]]
+    fd = discoveries(rows)
     times = np.array([r["time_s"] for r in rows])
-    reg_times = np.array([r["time_s"] for r in regular]) if regular else times
     fits = np.array([r["n_fits"] for r in rows])
     wrong = [r for r in rows if not r["right"]]
+    conf_rows = by_kind["confounded"]
     cos = [r["cosine"] for r in conf_rows if r.get("cosine") is not None]
-    reg_right = sum(r["right"] for r in regular)
     body = [
-        f"{n} fresh hidden-effect cases (seeds {min(seeds)}-{max(seeds)}; sizes 3-10x the per-sample noise "
-        "in each effect's own signature (confounded cases: `CONFOUNDED`);",
-        "effect shapes of the independent SciPy truth, not the fitted model's).",
+        f"{n} fresh hidden-effect cases (seeds {min(seeds)}-{max(seeds)} of the seeded plan, "
+        f"`benchmarks.diagnosis.plan_cases`; kinds drawn at random: "
+        + ", ".join(f"{len(by_kind[k])} {k}" for k, _ in KINDS)
+        + "; effects uniform over the 8 hideable ones, sizes 3-10x the per-sample noise in each effect's "
+        "own signature, flick, pulse shape, sample rate, noise and bias drawn by the generator from the "
+        "seed; effect shapes of the independent SciPy truth, not the fitted model's), each diagnosed by "
+        "`kickflip.diagnose` (rigid baseline, the library's 8 candidates)"
+        + (f"; {len(skipped)} planned seeds the generator could not draw, skipped" if skipped else "")
+        + ".",
+        "",
+        "Definitions. A named cause is *false* when it is not hidden in the case (for a confounded case: "
+        "not the hidden effect). **False-discovery rate** = false causes named / all causes named, pooled "
+        "over every case; a not-identifiable report names no cause. Per case: the share of null recordings "
+        "with any cause named, and the share of all cases with at least one false cause. Upper bounds: "
+        "one-sided 95 % Clopper-Pearson.",
         "",
         "| measure | value |",
         "|---|---|",
-        f"| exact set of causes, all cases | {right}/{n} ({100 * right / n:.0f} %) |",
-        f"| exact set of causes, nulls + singles + pairs | {reg_right}/{len(regular)} "
-        f"({100 * reg_right / max(len(regular), 1):.0f} %) |",
-        f"| null recordings with no cause | {null_ok}/{len(nulls)} |",
-        f"| single hidden effect found exactly | {sum(r['right'] for r in singles)}/{len(singles)} |",
-        f"| pairs found exactly | {sum(r['right'] for r in pairs)}/{len(pairs)} |",
-        f"| confounded cases reported not identifiable with a separating measurement, no false cause | "
-        f"{sum(r['right'] for r in conf_rows)}/{len(conf_rows)}"
-        + (f" (signature cosine {min(cos):.4f}-{max(cos):.4f})" if cos else "")
-        + " |",
-        f"| time per recording, median / max (cases one after another, 2 worker processes) | "
-        f"{np.median(times):.1f} s / {times.max():.1f} s |",
-        f"| ... nulls + singles + pairs only | {np.median(reg_times):.1f} s / {reg_times.max():.1f} s |",
+        "| **false-discovery rate** (false causes / causes named, all cases) | "
+        f"{_pct(fd['false'], fd['named'])}"
+        f", 95 % upper bound {100 * upper_bound(fd['false'], fd['named']):.1f} % |",
+        f"| null recordings with any cause named | {_pct(fd['nulls_named'], fd['nulls'])}, 95 % upper bound "
+        f"{100 * upper_bound(fd['nulls_named'], fd['nulls']):.1f} % |",
+        f"| cases with at least one false cause | {_pct(fd['cases_false'], fd['cases'])} |",
+        f"| exact set of causes, all cases | {_pct(right, n)} |",
+        f"| exact set of causes, nulls + singles + pairs | {_pct(reg_right, len(regular))} |",
+    ]
+    for k, _ in KINDS:
+        if by_kind[k]:
+            what = {
+                "null": "nulls with no cause and no report",
+                "single": "single hidden effect found exactly",
+                "pair": "pairs found exactly",
+                "confounded": "confounded cases reported not identifiable with a separating measurement, "
+                "no false cause",
+            }[k]
+            body.append(
+                f"| {what} | {_pct(sum(r['right'] for r in by_kind[k]), len(by_kind[k]))}"
+                + (f" (signature cosine {min(cos):.4f}-{max(cos):.4f})" if k == "confounded" and cos else "")
+                + " |"
+            )
+    body += [
+        f"| diagnoses that failed (counted wrong) | {len(failed)} |",
+        f"| time per recording, median / 90th percentile / max (one process each, {JOBS} side by side) | "
+        f"{np.median(times):.1f} s / {np.percentile(times, 90):.1f} s / {times.max():.1f} s |",
         f"| fits per recording, median / max | {np.median(fits):.0f} / {fits.max():.0f} |",
     ]
+    cpu = np.array([r["cpu_s"] for r in rows if "cpu_s" in r])
+    if cpu.size:
+        body.append(
+            f"| CPU time per recording (the diagnosis's own process), median / 90th percentile / max "
+            f"({cpu.size} cases) | {np.median(cpu):.1f} s / {np.percentile(cpu, 90):.1f} s / "
+            f"{cpu.max():.1f} s |"
+        )
     if lab:
         lt = np.array([r["time_s"] for r in lab])
         body.append(
-            f"| lab flips, time per recording, median / max | {np.median(lt):.1f} s / {lt.max():.1f} s |"
+            f"| lab flips, time per recording, median / max (one after another, the tool's worker "
+            f"processes) | {np.median(lt):.1f} s / {lt.max():.1f} s |"
         )
+    if extra:
+        fe = discoveries(extra)
+        seeds_e = {r["seed"] for r in extra}
+        same = [r for r in rows if r["seed"] in seeds_e]
+        fs = discoveries(same)
+        body += [
+            "",
+            f"A larger library: the same {len(extra)} cases diagnosed again with three more real effects "
+            f"registered ({', '.join(EXTRA_EFFECTS)}: `kickflip.testing.library_effects`, in no truth; 11 "
+            "candidates, so every round's threshold is 2 ln(11/8) higher):",
+            "",
+            "| library | false causes / causes named | nulls with a cause | cases with a false cause "
+            "| exact |",
+            "|---|---|---|---|---|",
+            f"| 8 effects | {_pct(fs['false'], fs['named'])} | {_pct(fs['nulls_named'], fs['nulls'])} | "
+            f"{_pct(fs['cases_false'], fs['cases'])} | {_pct(sum(r['right'] for r in same), len(same))} |",
+            f"| 11 effects | {_pct(fe['false'], fe['named'])} | {_pct(fe['nulls_named'], fe['nulls'])} | "
+            f"{_pct(fe['cases_false'], fe['cases'])} | {_pct(sum(r['right'] for r in extra), len(extra))} |",
+        ]
     body += [
+        "",
+        "Power: the fraction of hidden effects named, by effect and size (signature RMS in units of the "
+        "noise; single and pair cases; in brackets named/hidden):",
+        "",
+        power_table(rows),
+        "",
+        "False causes by the kind of case they were named in:",
+        "",
+        false_cause_table(rows),
         "",
         "Confusion matrix of the null and single-effect cases (rows: hidden; columns: named):",
         "",
         confusion_table(rows),
-        "",
-        "Pairs:",
-        "",
-        pair_table(rows),
     ]
     if conf_rows:
         body += [
             "",
-            f"Confounded cases: the recording ends {1e3 * SHORT_FLIGHT_S:.0f} ms after the flick; the mimic "
-            "is the candidate that reproduces the hidden effect's signature over so short a flight "
-            f"(cosine of the two fitted signatures, noise-weighted; a draw below {COLLINEAR_COSINE} is not "
-            f"confounded, and one whose effect leaves less than {MIN_SIGNATURE_X_NOISE}x the noise in the "
-            "short recording is not detectable: both are drawn again, seed + 10000):",
-            "",
-            confounded_table(rows),
+            f"Confounded cases: the recording ends {1e3 * SHORT_FLIGHT_S:.0f} ms after the flick; "
+            + ", ".join(
+                f"{sum(r['right'] for r in conf_rows if r['variant'] == v)}/"
+                f"{sum(r['variant'] == v for r in conf_rows)} {v} "
+                f"({CONFOUNDED[v][0]} against {CONFOUNDED[v][1]})"
+                for v in sorted(CONFOUNDED)
+            )
+            + f" right (a draw whose fitted signatures have a cosine below {COLLINEAR_COSINE}, or whose "
+            f"effect leaves less than {MIN_SIGNATURE_X_NOISE}x the noise in the short recording, is drawn "
+            f"again, seed + {REDRAW_SEED_STEP}).",
         ]
     if lab:
         body += [
             "",
-            "Lab flips (`kickflip diagnose sensing/data/lab/NAME.csv`, rigid baseline, same timing):",
+            "Lab flips (simulated recordings; `kickflip diagnose sensing/data/lab/NAME.csv`, rigid "
+            "baseline):",
             "",
             "| recording | causes | not identifiable | rms base -> extended (deg/s) | gain | fits | time |",
             "|---|---|---|---|---|---|---|",
@@ -390,43 +625,62 @@ def summarize(rows: list[dict], lab: list[dict] | None = None) -> str:
                 f"{r['rms'][1]:.3f} | {100 * r['gain']:.1f} % | {r['n_fits']} | {r['time_s']:.1f} s |"
             )
     if wrong:
-        body += ["", "Wrong cases:", ""]
+        body += ["", f"Wrong cases ({len(wrong)}):", ""]
         for r in wrong:
             body.append(
                 f"- seed {r['seed']}: hidden {', '.join(r['hidden']) or 'none'}"
                 + (f" [{r['variant']}]" if r.get("variant") else "")
-                + f" ({', '.join(f'{k} {v:.1f}x' for k, v in r['sizes'].items())}) -> named "
-                f"{', '.join(r['found']) or 'none'}"
-                + (f"; not identifiable {r['confounded']}" if r["confounded"] else "")
+                + (f" ({', '.join(f'{k} {v:.1f}x' for k, v in r['sizes'].items())})" if r["sizes"] else "")
+                + f" -> named {', '.join(r['found']) or 'none'}"
+                + (
+                    "; not identifiable " + "; ".join(" / ".join(c) for c in r["confounded"])
+                    if r["confounded"]
+                    else ""
+                )
                 + (f"; {r['error']}" if r["error"] else "")
             )
     return "\n".join(body)
 
 
-if __name__ == "__main__":
+def run(quick: bool) -> str:
+    rows = collect(plan_cases(N_QUICK if quick else N_CASES))
+    return summarize(rows, lab_times())
+
+
+def main(argv: list[str] | None = None) -> int:
     import argparse
     import json
 
-    ap = argparse.ArgumentParser(description="the diagnosis study alone, rows appended to a JSON-lines file")
-    ap.add_argument("--quick", action="store_true")
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.diagnosis",
+        description="the diagnosis study alone, rows appended to a JSON-lines file",
+    )
+    ap.add_argument("--quick", action="store_true", help=f"the first {N_QUICK} cases of the plan")
+    ap.add_argument("--cases", type=int, default=None, help=f"cases of the plan (default {N_CASES})")
+    ap.add_argument("--start", type=int, default=0, help="first case of the plan to run")
+    ap.add_argument("--jobs", type=int, default=JOBS, help="cases side by side (processes)")
     ap.add_argument("--jsonl", default=None, help="append each case's row here (partial runs stay usable)")
     ap.add_argument("--summarize", default=None, help="only summarise the rows of this JSON-lines file")
-    ap.add_argument("--start", type=int, default=0, help="first case of the plan to run")
-    ap.add_argument("--stop", type=int, default=None, help="case of the plan to stop before")
     ap.add_argument("--lab", action="store_true", help="also time the lab flips (rows appended to --jsonl)")
-    a = ap.parse_args()
+    ap.add_argument("--extra-library", action="store_true", help="diagnose with three more real effects")
+    a = ap.parse_args(argv)
     if a.summarize:
-        with open(a.summarize, encoding="utf-8") as fh:
-            rows = [json.loads(line) for line in fh if line.strip()]
-        for r in rows:
-            r["hidden"] = tuple(r["hidden"])
-            r["found"] = tuple(r["found"])
-        print(summarize(rows))
-    else:
-        rows = collect(plan_cases(a.quick)[a.start : a.stop], a.jsonl)
-        lab = lab_times() if a.lab else []
-        if a.jsonl:
-            with open(a.jsonl, "a", encoding="utf-8") as fh:
-                for r in lab:
-                    fh.write(json.dumps(r) + "\n")
-        print(summarize(rows, lab))
+        print(summarize(read_rows(a.summarize)))
+        return 0
+    n = a.cases if a.cases is not None else (N_QUICK if a.quick else N_CASES)
+    rows = collect(plan_cases(n)[a.start :], a.jsonl, a.jobs, a.extra_library)
+    lab = lab_times() if a.lab else []
+    if a.jsonl:
+        with open(a.jsonl, "a", encoding="utf-8") as fh:
+            for r in lab:
+                fh.write(json.dumps(r) + "\n")
+    print(summarize(rows, lab))
+    return 0
+
+
+if __name__ == "__main__":
+    # the functions the worker processes run are pickled by module name: run them from the module,
+    # not from __main__
+    from benchmarks import diagnosis as _study
+
+    sys.exit(_study.main())

@@ -33,7 +33,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from kickflip.dynamics.effect import CHANNELS, SENSOR_STAGES, Effect, Param, ThetaView
+from kickflip.dynamics.effect import CHANNELS, SENSOR_STAGES, SETTINGS, Effect, Param, ThetaView
 from kickflip.dynamics.effect_library import BUILTIN_EFFECTS, CONTACT_SWITCH_WIDTH_S
 from kickflip.dynamics.errors import InputError
 
@@ -187,6 +187,19 @@ class EffectRegistry:
         """The effects that apply to ``model``, in ``theta`` order."""
         return tuple(e for e in self._effects.values() if model in e.models)
 
+    def for_setting(self, model: str, setting: str) -> tuple[Effect, ...]:
+        """The effects of ``model`` that apply to recordings of ``setting`` (`Effect.applies_to`:
+        ``"lab"`` or ``"street"``), in ``theta`` order.
+
+        Raises
+        ------
+        InputError
+            For a setting that is not one of `SETTINGS`.
+        """
+        if setting not in SETTINGS:
+            raise InputError(f"unknown setting {setting!r}; choose from {', '.join(SETTINGS)}")
+        return tuple(e for e in self.for_model(model) if setting in e.applies_to)
+
     def with_effects(self, *effects: Effect) -> EffectRegistry:
         """A new registry: these effects followed by ``effects``."""
         return EffectRegistry((*self._effects.values(), *effects))
@@ -223,6 +236,8 @@ def _validate(e: Effect, known: Mapping[str, Effect]) -> None:
         raise ValueError(f"effect {name!r}: sensor stage {e.sensor_stage!r} is not one of {SENSOR_STAGES}")
     if not e.models or not all(isinstance(m, str) for m in e.models):
         raise ValueError(f"effect {name!r}: models {e.models!r} must be a tuple of model names")
+    if not e.applies_to or not set(e.applies_to) <= set(SETTINGS):
+        raise ValueError(f"effect {name!r}: applies_to {e.applies_to!r} must name settings among {SETTINGS}")
     for p in e.params:
         if not p.name.startswith(name + "."):
             raise ValueError(f"effect {name!r}: parameter {p.name!r} must be named '{name}.*'")

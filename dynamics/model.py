@@ -33,6 +33,10 @@ Every model exposes the same Functions:
 ``quat(x) -> q``  attitude quaternion, body to world
 ``accel(x, F, t, theta) -> (omega_dot, a_com)``  body angular acceleration and
 world acceleration of the centre of mass (for accelerometer synthesis).
+``specific_force(x, F, t, theta) -> f``  what the accelerometer reads (body frame, m/s^2): the
+specific force of the centre of mass ``R^T (a_com - g)`` after the accelerometer effects
+(`kickflip.dynamics.effect.Effect.accel_reading`: the lever arm).  The fits use the gyro rates
+only; this is the accelerometer's prediction for simulation and tests.
 
 and its state layout (`dynamics.state.StateLayout`: named slices of the state, and the
 attitude's form), so callers never need the model's name to read a state.
@@ -45,7 +49,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from kickflip.dynamics.effect import SENSOR_STAGES, DynamicsContext
+from kickflip.dynamics.effect import SENSOR_STAGES, AccelContext, DynamicsContext
 from kickflip.dynamics.effects import LAYOUT, registry, registry_cache
 from kickflip.dynamics.state import PAPER_STATE, RIGID_STATE, StateLayout
 
@@ -132,6 +136,23 @@ def _gyro_reading(omega: ca.SX, theta: ca.SX, model: str) -> ca.SX:
     return rates
 
 
+def _accel_reading(R: ca.SX, omega: ca.SX, wdot: ca.SX, a_com: ca.SX, theta: ca.SX, model: str) -> ca.SX:
+    """The specific force the accelerometer reads (body frame, m/s^2): ``R^T (a_com - g)`` at the
+    centre of mass, then the accelerometer effects of ``model`` in registry order."""
+    th = LAYOUT.view(theta)
+    f = R.T @ (a_com - ca.DM([0.0, 0.0, -GRAVITY_MPS2]))
+    ctx = AccelContext(omega, wdot, th)
+    for e in registry().for_model(model):
+        if e.channel == "accelerometer":
+            f = e.accel_reading(ctx, f)
+    return f
+
+
+def _specific_force_function(R: ca.SX, omega, wdot, a_com, x, F, t, theta, model: str) -> ca.Function:
+    f = _accel_reading(R, omega, wdot, a_com, theta, model)
+    return ca.Function("specific_force", [x, F, t, theta], [f], ["x", "F", "t", "theta"], ["f"])
+
+
 @dataclass(frozen=True)
 class Model:
     """One symbolic model and its CasADi Functions (see module docstring)."""
@@ -143,6 +164,7 @@ class Model:
     gyro: ca.Function
     quat: ca.Function
     accel: ca.Function
+    specific_force: ca.Function
 
     @property
     def nx(self) -> int:
@@ -216,6 +238,7 @@ def _build_rigid() -> Model:
         accel=ca.Function(
             "accel", [x, F, t, theta], [wdot, a_com], ["x", "F", "t", "theta"], ["wdot", "a_com"]
         ),
+        specific_force=_specific_force_function(R, omega, wdot, a_com, x, F, t, theta, "rigid"),
     )
 
 
@@ -242,6 +265,7 @@ def _build_paper() -> Model:
         accel=ca.Function(
             "accel", [x, F, t, theta], [wdot, a_com], ["x", "F", "t", "theta"], ["wdot", "a_com"]
         ),
+        specific_force=_specific_force_function(R, omega, wdot, a_com, x, F, t, theta, "paper"),
     )
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,6 +28,7 @@ from kickflip.dynamics.errors import InputError
 
 if TYPE_CHECKING:
     from kickflip.dynamics.experiment import Experiment
+    from kickflip.planner.fit.joint import JointFitResult
     from kickflip.planner.fit.result import FitResult
 
 #: parameters a plan chooses itself (the flick, and the scoop: a rider's input); a calibration never
@@ -77,8 +78,11 @@ class Calibration:
         The recording (or the file the calibration was read from).
     experiment : Experiment or None
         The recording's experiment (board, flick, bounds) when made from a fit, else None.
-    fit : FitResult or None
+    fit : FitResult, JointFitResult or None
         The full fit (rates, residuals, correlations) when made from one, else None.
+    recordings : tuple of Calibration
+        For a joint fit of several recordings (`from_joint`): each recording's own calibration
+        (shared values, its nuisances and per-recording parameters); empty otherwise.
     """
 
     effects: tuple[str, ...]
@@ -92,7 +96,10 @@ class Calibration:
     warnings: tuple[str, ...] = ()
     source: str = ""
     experiment: Experiment | None = field(default=None, repr=False, compare=False)
-    fit: FitResult | None = field(default=None, repr=False, compare=False)
+    fit: FitResult | JointFitResult | None = field(default=None, repr=False, compare=False)
+    #: a joint fit of several recordings (`from_joint`): each recording's calibration at the joint
+    #: solution (the shared values and its own nuisances), in the order given; else empty
+    recordings: tuple[Calibration, ...] = field(default=(), repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in self.values:
@@ -200,6 +207,28 @@ class Calibration:
             "source": self.source,
             "flick_start_s": self.flick_start_s,
         }
+
+    @classmethod
+    def from_joint(cls, fit: JointFitResult, experiments: Sequence[Experiment | None] = ()) -> Calibration:
+        """The calibration of a joint fit of several recordings (`planner.fit.joint`): ``values``
+        the shared parameters (what holds for the board), ``recordings`` each recording's own
+        calibration; parameters fitted per recording (a table release on each recording's clock)
+        are in ``recordings`` only, so a plan of the board does not use them."""
+        exps = list(experiments) + [None] * (len(fit.recordings) - len(experiments))
+        per = tuple(cls.from_fit(r, e) for r, e in zip(fit.recordings, exps, strict=True))
+        return cls(
+            effects=tuple(fit.effects),
+            model=fit.model,
+            values=dict(fit.params),
+            stderr={k: v for k, v in fit.stderr.items() if math.isfinite(v)},
+            rms_dps=fit.rms_dps,
+            baseline_rms_dps=fit.baseline_rms_dps,
+            warnings=tuple(fit.warnings),
+            source=fit.source,
+            experiment=exps[0] if exps else None,
+            fit=fit,
+            recordings=per,
+        )
 
     # ------------------------------------------------------------------ using one
     def plan_values(self, model: str | None = None, flick_start_s: float | None = None) -> dict[str, float]:

@@ -27,6 +27,8 @@ COMMANDS: dict[str, str] = {
     "diagnose": "kickflip.planner.commands.diagnose",
     "fit": "kickflip.planner.commands.fit",
     "tricks": "kickflip.planner.commands.tricks",
+    "design": "kickflip.planner.commands.design",
+    "flick": "kickflip.planner.commands.flick",
 }
 
 

@@ -131,9 +131,10 @@ def check_outputs(args: Any) -> None:
     """Validate every output a command declares (``outputs``: argument name -> kind) before the
     work: each path as `check_output_path`, none the same as another or as an input."""
     declared: dict[str, str] = getattr(args, "outputs", None) or {}
-    inputs = [
-        getattr(args, n) for n in ("recording", "meta", "calibration", "result") if getattr(args, n, None)
-    ]
+    inputs = []
+    for n in ("recording", "meta", "calibration", "result"):
+        value = getattr(args, n, None)  # one path, or a list (several recordings, --meta repeated)
+        inputs += list(value) if isinstance(value, list | tuple) else [value] if value else []
     seen: dict[Path, str] = {}
     for name, kind in declared.items():
         value = getattr(args, name, None)

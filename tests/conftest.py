@@ -10,6 +10,13 @@ import tempfile
 import pytest
 
 
+def pytest_collection_modifyitems(config, items):
+    """A ``study`` test is ``slow`` as well (so ``-m "not slow"``, the fast lane, leaves it out)."""
+    for item in items:
+        if item.get_closest_marker("study") is not None:
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _private_compile_cache():
     if "KICKFLIP_CACHE_DIR" in os.environ:

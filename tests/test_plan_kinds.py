@@ -155,7 +155,7 @@ def test_street_heelflip_is_reachable_and_lands_in_an_independent_integrator(tmp
     assert plan["target_roll_deg"] == 360.0 and plan["point_m"][1] < 0 and plan["scoop"] is None
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_goofy_kickflip_is_the_regular_heelflip_and_its_figures(tmp_path):
     film, fig = tmp_path / "film.png", tmp_path / "plan.png"
     plan = run_plan(tmp_path, STREET, "--kind", "heelflip", "--filmstrip", str(film), "--plot", str(fig))
@@ -170,7 +170,7 @@ def test_goofy_kickflip_is_the_regular_heelflip_and_its_figures(tmp_path):
     assert goofy["point_m"] == pytest.approx(plan["point_m"], abs=1e-9)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 @pytest.mark.parametrize("kind", PLAN_KINDS)
 def test_every_kind_lands_on_the_street_preset(tmp_path, kind):
     plan = run_plan(tmp_path, STREET, "--kind", kind)
@@ -189,7 +189,7 @@ def test_every_kind_lands_on_the_street_preset(tmp_path, kind):
     assert tr.euler_deg[-1, 2] == pytest.approx(plan["heading_deg"], abs=1e-6)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 @pytest.mark.parametrize("kind", ["tre_flip"])
 def test_goofy_mirrors_regular(tmp_path, kind):
     regular = run_plan(tmp_path, STREET, "--kind", kind)

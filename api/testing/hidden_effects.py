@@ -137,6 +137,8 @@ def _apply(effect: str, amount: float, d: _Draw, truth: TruthEffects, sens: Sens
             rebound_torque_Nm=s["sign"] * amount,
             rebound_decay_s=s["decay_s"],
             rebound_freq_hz=s["freq_hz"],
+            rebound_phase_rad=s["phase_rad"],
+            rebound_damping_power=s["damping_power"],
         )
     elif effect == "table_contact":
         truth = replace(truth, table_release_s=f.start_s + amount * f.duration_s)
@@ -254,7 +256,25 @@ def _solve_amount(
     return a, s
 
 
-def _draw(rng: np.random.Generator, flight_s: tuple[float, float] = FLIGHT_S) -> _Draw:
+def _rebound_form(form_rng: np.random.Generator, ringing: bool) -> dict[str, float]:
+    """The rebound's shape draws beyond ``sign``/``decay_s``/``freq_hz`` (a generator of their own,
+    so the draws of every other quantity of a case stay those of earlier versions): the damping
+    law's power and, for a ringing deck, its frequency, decay (1-4 cycles per decay time) and phase."""
+    power = float(form_rng.uniform(*RINGING_DAMPING_POWER)) if ringing else float(form_rng.uniform(0.8, 1.25))
+    if not ringing:
+        return {"damping_power": power, "phase_rad": 0.0}
+    freq = float(form_rng.uniform(*RINGING_FREQ_HZ))
+    cycles = float(form_rng.uniform(*RINGING_CYCLES))
+    phase = float(form_rng.uniform(-0.5 * np.pi, 0.5 * np.pi))
+    return {"damping_power": power, "phase_rad": phase, "freq_hz": freq, "decay_s": cycles / freq}
+
+
+def _draw(
+    rng: np.random.Generator,
+    flight_s: tuple[float, float] = FLIGHT_S,
+    form_rng: np.random.Generator | None = None,
+    ringing: bool = False,
+) -> _Draw:
     shape = PULSE_SHAPES[int(rng.integers(len(PULSE_SHAPES)))]
     start = float(rng.uniform(*REST_S))
     duration = float(rng.uniform(0.022, 0.045))
@@ -291,11 +311,18 @@ def _draw(rng: np.random.Generator, flight_s: tuple[float, float] = FLIGHT_S) ->
         "gyro_misalignment": {"direction": unit3()},
         "force_lag": {"sign": float(rng.choice([-1.0, 1.0]))},
     }
+    form_rng = form_rng if form_rng is not None else np.random.default_rng(0)
+    shape_rng["rebound"].update(_rebound_form(form_rng, ringing))
     return _Draw(flick, fs, t_end, noise, bias, shape_rng)
 
 
-#: variants that make a case confounded on purpose (see `draw_case`)
-VARIANTS = ("roll_drag",)
+#: variants of a case (see `draw_case`): confounded on purpose, or a ringing deck
+VARIANTS = ("roll_drag", "ringing_rebound")
+#: the ringing deck of ``variant="ringing_rebound"``: frequency (Hz), cycles per decay time and the
+#: power of its stretched-exponential damping law
+RINGING_FREQ_HZ = (12.0, 50.0)
+RINGING_CYCLES = (1.0, 4.0)
+RINGING_DAMPING_POWER = (0.7, 1.4)
 #: the free flight of the confounded variant: a low flick that lands early, s
 SHORT_FLIGHT_S = (0.10, 0.14)
 
@@ -317,6 +344,9 @@ def draw_case(
     drag's signature is then a short, nearly constant roll deceleration that a slowly decaying
     rebound torque reproduces as well, so the right answer is "not identifiable from this
     recording" (rebound or air drag), not either one.
+    ``variant="ringing_rebound"``: the rebound (when hidden) is a ringing deck, a damped
+    oscillation of `RINGING_FREQ_HZ` lasting `RINGING_CYCLES` cycles per decay time, with a
+    stretched-exponential damping law and a random phase at the flick end.
     ``size_x_noise`` overrides `SIZE_RANGE_X_NOISE` for the draw of the sizes."""
     if variant is not None and variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
@@ -329,8 +359,14 @@ def draw_case(
     for e in effects:
         if e not in HIDEABLE:
             raise ValueError(f"cannot hide {e!r}; choose from {', '.join(HIDEABLE)}")
+    form_rng = np.random.default_rng([seed, 1616])
     for _ in range(max_tries):
-        d = _draw(rng, SHORT_FLIGHT_S if variant == "roll_drag" else FLIGHT_S)
+        d = _draw(
+            rng,
+            SHORT_FLIGHT_S if variant == "roll_drag" else FLIGHT_S,
+            form_rng,
+            variant == "ringing_rebound",
+        )
         if variant == "roll_drag":
             d.shape_rng["air_drag"]["ratios"] = (1.0, 0.0, 0.0)
         truth, sens = TruthEffects(), SensorTruth(fsr_scale=float(rng.uniform(0.9, 1.1)))
@@ -430,3 +466,60 @@ def _record(d: _Draw, truth: TruthEffects, sens: SensorTruth, rng: np.random.Gen
         landing=LandingImpact(),
     )
     return record(tr, cfg, rng, source=f"<hidden case {seed}>")
+
+
+def another_flick(
+    case: HiddenCase,
+    seed: int,
+    flick: TruthFlick | None = None,
+    flight_s: tuple[float, float] = FLIGHT_S,
+    record: bool = True,
+) -> HiddenCase:
+    """Another recording of the board and sensor of ``case``: the same hidden effects with the
+    same amounts and shapes (rebound ring, drag ratios, sensor errors), the same logger (sample
+    rate and gyro noise), a new gyro bias, FSR calibration, noise draw and flick (drawn from
+    ``seed``, or ``flick``), its free flight drawn from ``flight_s``.  The table release keeps its
+    fraction of the flick and the force lag its excess over 1.5 sample periods (`_apply`); the
+    sizes in ``signature_x_noise`` are those of the new flick."""
+    rng = np.random.default_rng(seed)
+    d = _draw(rng, flight_s)
+    if flick is not None:
+        d = replace(d, flick=flick, t_end_s=flick.end_s + float(rng.uniform(*flight_s)))
+    d = replace(d, fs_hz=case.fs_hz, noise_dps=np.asarray(case.gyro_noise_dps, float))
+    truth = case.truth
+    sens = replace(case.sensor_truth, fsr_scale=float(rng.uniform(0.9, 1.1)))
+    f = d.flick
+    if "table_contact" in case.effects:
+        truth = replace(truth, table_release_s=f.start_s + case.amounts["table_contact"] * f.duration_s)
+    if "force_lag" in case.effects:
+        sign = float(np.sign(case.sensor_truth.force_lag_s)) or 1.0
+        sens = replace(sens, force_lag_s=sign * (1.5 / d.fs_hz + case.amounts["force_lag"]))
+    sizes: dict[str, float] = {}
+    if case.effects:
+        sig = _Signature(d)
+        for e in case.effects:
+            t_e, s_e = _apply_from(e, truth, sens)
+            # the force lag: the fit, driven by the lagged record, sees the flight shifted (`_Signature`)
+            lagged = replace(f, start_s=f.start_s - s_e.force_lag_s)
+            sizes[e] = sig.of(_readings(_simulate(d, t_e, sig.times, lagged), s_e))
+    return _finish(seed, case.effects, dict(case.amounts), sizes, d, truth, sens, rng, record)
+
+
+def _apply_from(effect: str, truth: TruthEffects, sens: SensorTruth):
+    """The truth and sensor errors of ``effect`` alone, taken from the full ``truth``/``sens`` of a
+    case (for the size of one effect in its own signature)."""
+    fields = {
+        "rebound": ("rebound_torque_Nm", "rebound_decay_s", "rebound_freq_hz"),
+        "table_contact": ("table_release_s",),
+        "air_drag": ("drag_c",),
+        "toe_friction": ("friction_mu",),
+        "inertia": ("extra_mass_kg", "extra_mass_x_m", "extra_mass_z_m"),
+    }
+    sensor_fields = {
+        "gyro_scale": ("gyro_scale",),
+        "gyro_misalignment": ("misalignment_zyx_rad",),
+        "force_lag": ("force_lag_s",),
+    }
+    alone_t = replace(TruthEffects(), **{k: getattr(truth, k) for k in fields.get(effect, ())})
+    alone_s = replace(SensorTruth(), **{k: getattr(sens, k) for k in sensor_fields.get(effect, ())})
+    return alone_t, alone_s

@@ -8,8 +8,11 @@ flick direction applied at a body-fixed point, Euler's equations with the full
 inertia tensor, quaternion attitude), and the effects take their own, more
 physical shapes (see `TruthEffects`), deliberately NOT the fitting model's:
 
-* rebound: a damped *oscillation* of the deck, ``A exp(-s/decay) cos(2 pi f s)``
-  (the fitted candidate is a plain decaying torque);
+* rebound: a damped *oscillation* of the deck released at the flick end,
+  ``A exp(-(s/decay)^p) cos(2 pi f s + phase)``: a stretched-exponential damping
+  law (``p`` != 1: the damping grows or falls as the ring dies out) and the
+  phase the flick left the deck in (the fitted candidate decays exponentially:
+  a plain decaying torque, or its ringing form with an exponential envelope);
 * table contact: pitch acceleration held at zero by the table edge, released
   with a linear ramp (the candidate uses a tanh switch);
 * air drag: ``-c_i sign(w_i) |w_i|^1.85`` (the candidate is quadratic);
@@ -75,10 +78,12 @@ class TruthFlick:
 class TruthEffects:
     """Parameters of the true hidden effects (zero/None = absent).  Own shapes, see module doc."""
 
-    #: rebound: roll torque A exp(-s/decay) cos(2 pi f s), s = t - flick end
+    #: rebound: roll torque A exp(-(s/decay)^p) cos(2 pi f s + phase), s = t - flick end
     rebound_torque_Nm: float = 0.0
     rebound_decay_s: float = 0.05
     rebound_freq_hz: float = 4.0
+    rebound_phase_rad: float = 0.0
+    rebound_damping_power: float = 1.0
     #: table contact: pitch acceleration held at zero until release_s (ramp over ramp_s); None = no table
     table_release_s: float | None = None
     table_ramp_s: float = 2.0e-3
@@ -180,8 +185,8 @@ class _Dynamics:
             s = t - self.flick.end_s
             tau[0] += (
                 e.rebound_torque_Nm
-                * np.exp(-s / e.rebound_decay_s)
-                * np.cos(2 * np.pi * e.rebound_freq_hz * s)
+                * np.exp(-((s / e.rebound_decay_s) ** e.rebound_damping_power))
+                * np.cos(2 * np.pi * e.rebound_freq_hz * s + e.rebound_phase_rad)
             )
         c = np.asarray(e.drag_c, float)
         if np.any(c):

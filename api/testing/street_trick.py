@@ -350,21 +350,31 @@ FEET_RAMP_S = 0.008
 LANDING_TOLERANCE_RAD = 0.2
 
 
+def rigid_body_derivative(quat, omega, torque, inertia) -> list[float]:
+    """Time derivative of (quaternion (x, y, z, w), body rate) of a rigid body under a body torque:
+    quaternion kinematics and Euler's equations (plain floats: an integrator's inner loop)."""
+    x, yq, z, w = quat
+    p, q, r = omega
+    tx, ty, tz = torque
+    ix, iy, iz = inertia
+    return [
+        0.5 * (w * p + yq * r - z * q),
+        0.5 * (w * q + z * p - x * r),
+        0.5 * (w * r + x * q - yq * p),
+        -0.5 * (x * p + yq * q + z * r),
+        (tx - (iz - iy) * q * r) / ix,
+        (ty - (ix - iz) * r * p) / iy,
+        (tz - (iy - ix) * p * q) / iz,
+    ]
+
+
 def _rhs(feet: _Feet):
     ix, iy, iz = feet.board.inertia_kgm2
 
     def f(t: float, y: np.ndarray) -> list[float]:
         x, yq, z, w, p, q, r = y.tolist()
-        (tx, ty, tz), _ = feet.wrench(t, (x, yq, z, w), (p, q, r))
-        return [
-            0.5 * (w * p + yq * r - z * q),
-            0.5 * (w * q + z * p - x * r),
-            0.5 * (w * r + x * q - yq * p),
-            -0.5 * (x * p + yq * q + z * r),
-            (tx - (iz - iy) * q * r) / ix,
-            (ty - (ix - iz) * r * p) / iy,
-            (tz - (iy - ix) * p * q) / iz,
-        ]
+        torque, _ = feet.wrench(t, (x, yq, z, w), (p, q, r))
+        return rigid_body_derivative((x, yq, z, w), (p, q, r), torque, (ix, iy, iz))
 
     return f
 
@@ -622,15 +632,30 @@ def _inverse_right_jacobian(e: np.ndarray) -> np.ndarray:
     return np.eye(3) + 0.5 * k + c * (k @ k)
 
 
-def simulate_trick(plan: TrickPlan, board: StreetBoardTruth, base: RideBase) -> TrickPiece:
-    """Simulate ``plan`` over riding ``base``: ground phase, shot flight, landing.  Raises
-    `TrickRejected` when the flight cannot land the plan's trick on its branch."""
+def ground_phase(plan: TrickPlan, board: StreetBoardTruth, base: RideBase):
+    """The snap and pop of ``plan`` over riding ``base`` on the local grid up to takeoff: times,
+    attitude, body rate and the specific force at the centre of mass (body frame)."""
     start = plan.snap_s - WINDOW_LEAD_S
     t_ground = np.arange(start, plan.takeoff_s, LOCAL_DT_S)
     t_ground = np.append(t_ground[t_ground < plan.takeoff_s - 1e-9], plan.takeoff_s)
     rot_g, omega_g, f_g, _ = _ground_phase(plan, board, base, t_ground)
+    return t_ground, rot_g, omega_g, f_g
+
+
+def simulate_trick(plan: TrickPlan, board: StreetBoardTruth, base: RideBase) -> TrickPiece:
+    """Simulate ``plan`` over riding ``base``: ground phase, shot flight, landing.  Raises
+    `TrickRejected` when the flight cannot land the plan's trick on its branch."""
+    ground = ground_phase(plan, board, base)
+    t_ground, rot_g, omega_g, _ = ground
     heading_pop = float(np.interp(plan.pop_s, t_ground, heading_rad(rot_g)))
     flight = solve_flight(plan, board, rot_g[-1], omega_g[-1], heading_pop)
+    return trick_piece(plan, base, ground, flight)
+
+
+def trick_piece(plan: TrickPlan, base: RideBase, ground, flight) -> TrickPiece:
+    """The whole trick from its ground phase (`ground_phase`), a solved ``flight`` (anything with
+    `Flight.state`) and the landing over riding ``base``."""
+    t_ground, rot_g, omega_g, f_g = ground
     t_air = np.arange(plan.takeoff_s, plan.landing_s, LOCAL_DT_S)[1:]
     rot_a, omega_a, domega_a, f_a = flight.state(t_air)
     t_land = np.arange(plan.landing_s, plan.settle_s + LOCAL_DT_S / 2, LOCAL_DT_S)

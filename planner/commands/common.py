@@ -31,6 +31,86 @@ def experiment_for(meta: str | None, recording: str | None = None) -> Experiment
     return default_experiment()
 
 
+def add_recordings_args(p: argparse.ArgumentParser, what: str) -> None:
+    """The recordings (one, or several of one board, ``what`` jointly), ``--meta`` (once, or once
+    per recording) and ``--per-recording`` of ``kickflip fit`` and ``kickflip diagnose``."""
+    p.add_argument(
+        "recording",
+        metavar="REC.csv",
+        nargs="+",
+        help="recording (CSV of spec section 3 or raw int16 log); several recordings of one board are "
+        f"{what} jointly: the effects' parameters shared, each recording's force nuisances and table "
+        "release its own",
+    )
+    p.add_argument(
+        "--meta",
+        default=None,
+        action="append",
+        help="experiment file (default: beside each recording); with several recordings give it once "
+        "(for all) or once per recording, in the same order",
+    )
+    p.add_argument(
+        "--per-recording",
+        default="",
+        metavar="NAMES",
+        help="with several recordings: comma-separated effects or effect parameters that each recording "
+        "has of its own (they change from flick to flick); the table release always is",
+    )
+
+
+def one_session(args: argparse.Namespace, command: str) -> tuple[str, str | None]:
+    """The one recording and experiment file of ``--trick N`` (`add_recordings_args` takes several,
+    for the joint fits of lab flips); `InputError` for more."""
+    if len(args.recording) > 1:
+        raise InputError(
+            f"--trick N takes one recording, got {len(args.recording)} (several recordings are a joint "
+            f"{command} of lab flips)"
+        )
+    if args.meta and len(args.meta) > 1:
+        raise InputError(f"--trick N: give --meta once, got {len(args.meta)}")
+    if getattr(args, "per_recording", ""):
+        raise InputError(f"--per-recording needs several recordings (a joint {command})")
+    return args.recording[0], (args.meta[0] if args.meta else None)
+
+
+def recorded_flips(args: argparse.Namespace, command: str) -> tuple[list, list[str]]:
+    """The recordings of `add_recordings_args` loaded with their experiments (each checked to be one
+    lab flip), and every input path (the outputs are checked by `planner.output.check_outputs`)."""
+    from kickflip.results import RecordedFlip
+
+    for path in args.recording:
+        require_file(path, "recording")
+    for meta in args.meta or []:
+        require_file(meta, "experiment")
+    if args.per_recording and len(args.recording) == 1:
+        raise InputError(f"--per-recording needs several recordings (a joint {command})")
+    inputs = list(args.recording) + list(args.meta or [])
+    exps = experiments_for(args.meta, args.recording)
+    flips = [
+        RecordedFlip(load_recording_for(path, exp, one_flip=command), exp)
+        for path, exp in zip(args.recording, exps, strict=True)
+    ]
+    return flips, inputs
+
+
+def experiments_for(metas: list[str] | None, recordings: list[str]) -> list[Experiment]:
+    """One experiment per recording: ``--meta`` given once (for every recording) or once per
+    recording in the same order, else each recording's own (``A.toml`` beside ``A.csv``)."""
+    metas = list(metas or [])
+    if len(metas) not in (0, 1, len(recordings)):
+        raise InputError(
+            f"--meta given {len(metas)} times for {len(recordings)} recordings: give it once (for every "
+            "recording), once per recording in the same order, or not at all (each recording's own "
+            "experiment file beside it)"
+        )
+    if len(metas) == 1:
+        exp = load_experiment(metas[0])
+        return [exp] * len(recordings)
+    if metas:
+        return [load_experiment(m) for m in metas]
+    return [experiment_for(None, r) for r in recordings]
+
+
 #: the [flick] values a rectangular pulse needs
 FLICK_KEYS = ("force_N", "start_s", "duration_s")
 
@@ -100,8 +180,7 @@ def require_one_flip(rec, exp: Experiment, command: str) -> None:
         rec,
         exp,
         command,
-        "pick one trick of a session with --trick N (not available in this version yet; "
-        "`kickflip tricks` lists them)",
+        "pick one trick of a session with --trick N (`kickflip tricks` lists them)",
     )
 
 
@@ -128,6 +207,17 @@ def effects_epilog() -> str:
         only = "" if set(models) >= {"rigid", "paper"} else f" [model {', '.join(models)} only]"
         lines.append(f"  {name:<20} {text}{only}")
     return "\n".join(lines)
+
+
+def add_trick_arg(p: argparse.ArgumentParser) -> None:
+    """``--trick N``: one trick of a session, numbered as ``kickflip tricks`` lists them (from 1)."""
+    p.add_argument(
+        "--trick",
+        type=int,
+        default=None,
+        metavar="N",
+        help="one trick of a riding session, numbered as `kickflip tricks` lists them (from 1)",
+    )
 
 
 def add_model_arg(p: argparse.ArgumentParser, flag: str = "--model") -> None:

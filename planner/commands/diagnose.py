@@ -6,11 +6,7 @@ import argparse
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import (
-    experiment_for,
-    load_recording_for,
-    require_file,
-)
+from kickflip.planner.commands.common import add_recordings_args, add_trick_arg, one_session, recorded_flips
 from kickflip.planner.output import save_figure, write_json
 
 
@@ -24,8 +20,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
             "and report the causes, the gain, and pairs that this recording cannot tell apart."
         ),
     )
-    p.add_argument("recording", metavar="REC.csv", help="recording (CSV of spec section 3 or raw int16 log)")
-    p.add_argument("--meta", default=None, help="experiment file (default: beside the recording)")
+    add_recordings_args(p, "diagnosed")
     p.add_argument(
         "--baseline",
         choices=("rigid", "paper"),
@@ -43,24 +38,34 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         help="worker processes for the candidate fits (default: one per available CPU, at most one "
         "per candidate; 1 fits in this process)",
     )
+    add_trick_arg(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 
 def run(args: argparse.Namespace) -> int:
-    from kickflip import RecordedFlip, diagnose
+    from kickflip import diagnose
     from kickflip.planner.plots.diagnose import percent
 
-    require_file(args.recording, "recording")
-    if args.meta is not None:
-        require_file(args.meta, "experiment")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
-    exp = experiment_for(args.meta, args.recording)
-    rec = load_recording_for(args.recording, exp, one_flip="diagnose")
-    d = diagnose(RecordedFlip(rec, exp), args.baseline, workers=args.workers, progress=progress)
-    inputs = [args.recording] + ([args.meta] if args.meta else [])
+    if args.trick is not None:
+        return run_trick(args)
+    flips, inputs = recorded_flips(args, "diagnose")
+    d = diagnose(
+        flips[0] if len(flips) == 1 else flips,
+        args.baseline,
+        workers=args.workers,
+        progress=progress,
+        per_recording=args.per_recording,
+    )
+    joint = len(flips) > 1
+    left = getattr(d, "unexplained", None)
+    left = left if left is not None and left.above_noise else None
     if d.causes:
-        causes = ", ".join(d.causes)
+        causes = ", ".join(d.named_causes() if hasattr(d, "named_causes") else d.causes)
+        if left is not None:
+            lacks = "which no candidate in the library explains"
+            causes += f"; {left.times_noise:.1f} times the noise remains, {lacks}"
     elif d.base_chi2 <= d.rule.floor_chi2:
         causes = "none (the base model fits to within the noise)"
     else:
@@ -73,21 +78,68 @@ def run(args: argparse.Namespace) -> int:
     )
     for c in d.not_identifiable:
         progress(
-            f"diagnose: not identifiable from this recording: {c.effects[0]} or {c.effects[1]}; "
+            f"diagnose: not identifiable from {'these recordings' if joint else 'this recording'}: "
+            f"{c.effects[0]} or {c.effects[1]}; "
             f"to separate them, collect {c.collect}"
         )
-    ph, ax, xn = d.base_misfit.worst()
-    if ph:
+    if left is not None:
+        progress(f"diagnose: what remains: {left.remains()}")
+    for one in d.recordings if joint else [d]:
+        ph, ax, xn = one.base_misfit.worst()
+        if ph:
+            where = f" on {one.source}" if joint else ""
+            progress(
+                f"diagnose: the base model misses most{where} in the {ph.replace('_', ' ')} phase, "
+                f"axis {ax} ({xn:.1f}x noise)"
+            )
+    if args.json:
+        write_json(args.json, d.to_json(), inputs=inputs)
+    if args.plot:
+        if joint:
+            from kickflip.planner.plots.joint import joint_fit_figure
+
+            fig = joint_fit_figure(d.extended, title=f"joint diagnosis: causes {causes}")
+        else:
+            from kickflip.planner.plots.diagnose import diagnosis_figure
+
+            fig = diagnosis_figure(d)
+        save_figure(args.plot, fig, inputs=inputs)
+    if not args.json:
+        print(f"causes: {causes}")
+    return 0
+
+
+def run_trick(args: argparse.Namespace) -> int:
+    """``diagnose --trick N``: the street fit's misfit on one trick of a session and its causes."""
+    from kickflip.planner.output import check_output_path
+    from kickflip.street_fit import diagnose_trick, load_session
+
+    if args.baseline != "rigid":
+        raise InputError("--trick diagnoses against the rigid model (--baseline rigid)")
+    path, meta = one_session(args, "diagnose")
+    inputs = [path] + ([meta] if meta else [])
+    for out, kind in ((args.json, "file"), (args.plot, "figure")):
+        if out:
+            check_output_path(out, inputs, kind)
+    rec = load_session(path, meta, progress=progress)
+    d = diagnose_trick(rec, args.trick, progress=progress)
+    progress(
+        f"diagnose: trick {args.trick}: causes: {d.verdict()}; rms {d.base.rms_dps:.2f} -> "
+        f"{d.extended.rms_dps:.2f} deg/s (free flight {d.base.rms_flight_dps:.2f} -> "
+        f"{d.extended.rms_flight_dps:.2f}, in-flight noise "
+        f"{max(d.base.sigma_dps):.2f} deg/s); {d.n_fits} fits"
+    )
+    for phase, v in d.misfit.items():
         progress(
-            f"diagnose: the base model misses most in the {ph.replace('_', ' ')} phase, "
-            f"axis {ax} ({xn:.1f}x noise)"
+            f"diagnose: base model over the {phase.replace('_', ' ')}: "
+            + ", ".join(f"{a} {x:.0f}x noise" for a, x in zip("xyz", v, strict=True))
         )
     if args.json:
         write_json(args.json, d.to_json(), inputs=inputs)
     if args.plot:
-        from kickflip.planner.plots.diagnose import diagnosis_figure
+        from kickflip.planner.plots.flick import flick_figure
 
-        save_figure(args.plot, diagnosis_figure(d), inputs=inputs)
+        save_figure(args.plot, flick_figure(d.extended), inputs=inputs)
     if not args.json:
-        print(f"causes: {causes}")
+        print(f"causes: {d.verdict()}")
     return 0

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 from kickflip.dynamics.experiment import default_experiment, load_experiment, meta_path_for
 from kickflip.planner.cli import progress
-from kickflip.planner.commands.common import load_recording_for, require_file
+from kickflip.planner.commands.common import add_trick_arg, load_recording_for, require_file
 from kickflip.planner.output import save_figure, write_csv
 
 HEADER = ("time_s", "roll_deg", "pitch_deg", "yaw_deg")
@@ -47,6 +49,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     p.add_argument(
         "--plot", default=None, help="figure of the angles, the paper's filter beside, events (PNG)"
     )
+    add_trick_arg(p)
     p.set_defaults(run=run, outputs={"out": "file", "plot": "figure"})
 
 
@@ -80,9 +83,14 @@ def run(args: argparse.Namespace) -> int:
     if rec.n > LARGE_RECORDING_SAMPLES:
         progress(f"estimate: {args.filter} over {rec.n} samples ({rec.time_s[-1] - rec.time_s[0]:.1f} s)")
     att = estimate(rec, exp, args.filter, rest, events)
+    keep = _trick_rows(rec, exp, args.trick) if args.trick is not None else None
     inputs = [args.recording] + ([args.meta] if args.meta else [])
     write_csv(
-        args.out, HEADER, [att.time_s, *att.euler_deg.T], ["%.6f", "%.4f", "%.4f", "%.4f"], inputs=inputs
+        args.out,
+        HEADER,
+        [att.time_s, *att.euler_deg.T] if keep is None else [att.time_s[keep], *att.euler_deg[keep].T],
+        ["%.6f", "%.4f", "%.4f", "%.4f"],
+        inputs=inputs,
     )
     if args.plot:
         from kickflip.planner.plots.attitude import attitude_figure
@@ -90,6 +98,37 @@ def run(args: argparse.Namespace) -> int:
         others = []
         if args.filter != "complementary":
             others.append(estimate(rec, exp, "complementary", rest, events))
-        fig = attitude_figure(att, others, events, rec, title=f"{Path(args.recording).name}: attitude")
+        title = f"{Path(args.recording).name}: attitude"
+        if keep is not None:  # the trick's rows only (the filters ran over the whole recording)
+            att, others, rec = _cut(att, keep), [_cut(o, keep) for o in others], _cut(rec, keep)
+            title += f", trick {args.trick}"
+        fig = attitude_figure(att, others, events, rec, title=title)
         save_figure(args.plot, fig, inputs=inputs)
     return 0
+
+
+def _trick_rows(rec, exp, number: int):
+    """The samples of trick ``number`` (from a little before its pop to a little after its landing)."""
+    from kickflip.sensing.sessions.detector import find_tricks
+    from kickflip.sensing.sessions.window import SHOW_LEAD_S, SHOW_TAIL_S, pick_trick
+
+    t = pick_trick(find_tricks(rec, exp), number)
+    keep = (rec.time_s >= t.pop_s - SHOW_LEAD_S) & (rec.time_s <= t.landing_s + SHOW_TAIL_S)
+    progress(
+        f"estimate: trick {number} ({t.kind}): {int(keep.sum())} samples from {t.pop_s - SHOW_LEAD_S:.3f} s "
+        f"(before the pop) to {t.landing_s + SHOW_TAIL_S:.3f} s (after the landing)"
+    )
+    return keep
+
+
+def _cut(obj, keep):
+    """An `Attitude` or a `Recording` cut to the samples ``keep`` (its per-sample arrays)."""
+    from dataclasses import fields, replace
+
+    n = len(keep)
+    cut = {}
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, np.ndarray) and v.shape[:1] == (n,):
+            cut[f.name] = v[keep]
+    return replace(obj, **cut)

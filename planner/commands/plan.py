@@ -177,8 +177,9 @@ def _plan_inputs(args: argparse.Namespace) -> tuple:
         if Path(args.meta).suffix.lower() == ".csv":
             raise InputError(
                 f"{args.meta}: a recording, not an experiment file; plan works from an experiment file "
-                "(and a fit of one flip, --calibration); for one trick of a session: --trick N "
-                "(not available in this version yet)"
+                # street-fit: one trick of a session (the rest of this message is the planner's)
+                "(and a fit of one flip, --calibration); for one trick of a session, kickflip flick "
+                "REC.csv --trick N infers its flick (planning from it, plan --from, is not built yet)"
             )
     exp = experiment_for(args.meta)
     # the plan frees the force (and the duration with --vary ...,duration); the rest is the experiment's

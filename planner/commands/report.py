@@ -276,9 +276,59 @@ def refit_saved(data: dict, source: str, meta: str | None, effects, params: dict
     return fit_recording(rec, exp, tuple(effects), model=model, fixed=params), rec, exp
 
 
+def render_joint(data: dict, source: str, meta: str | None, effects, model: str, title: str | None = None):
+    """The figure of a fit or diagnosis of several recordings: each recording re-fitted with its
+    saved values held (shared and own), the shared parameters as saved."""
+    from kickflip.planner.fit.joint import Consistency, JointFitResult
+    from kickflip.planner.plots.joint import joint_fit_figure
+
+    entries = data["recordings"]
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries) or not entries:
+        raise InputError(f"{source}: 'recordings' must be a list of objects, one per recording")
+    key = "params" if "params" in entries[0] else "extended_params"
+    per = tuple(refit_saved(e, source, meta, effects, _params(e, key, source), model)[0] for e in entries)
+    shared = _params(data, key, source)
+    stderr = {k: _num(v) for k, v in (data.get("stderr") or data.get("extended_stderr") or {}).items()}
+    alone = tuple(
+        {k: (_num(v.get("value")), _num(v.get("stderr"))) for k, v in a.items() if isinstance(v, dict)}
+        for a in data.get("alone", ())
+        if isinstance(a, dict)
+    )
+    c = data.get("consistency")
+    consistency = None
+    if isinstance(c, dict) and {"statistic", "dof", "p_value", "phi"} <= set(c):
+        stat, dof, p_value, phi = (_num(c[k]) for k in ("statistic", "dof", "p_value", "phi"))
+        consistency = Consistency(stat, int(dof), p_value, phi)
+    joint = JointFitResult(
+        effects=tuple(effects),
+        model=model,
+        shared=tuple(shared),
+        per_recording=tuple(data.get("per_recording", ())),
+        params=shared,
+        stderr={k: stderr.get(k, float("nan")) for k in shared},
+        correlation=np.zeros((0, 0)),
+        correlation_names=(),
+        warnings=(),
+        recordings=per,
+        cost=float(sum(r.cost for r in per)),
+        n_params=0,
+        status=str(data.get("status", "")),
+        iterations=0,
+        solve_time_s=0.0,
+        consistency=consistency,
+        alone=alone if len(alone) == len(per) else (),
+    )
+    return joint_fit_figure(joint, title=title)
+
+
 def render_fit(data: dict, source: str, meta: str | None = None):
     from kickflip.planner.plots.fit import fit_figure
 
+    if "recordings" in data:
+        effects = data["effects"]
+        if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
+            raise InputError(f"{source}: 'effects' must be a list of effect names")
+        return render_joint(data, source, meta, effects, str(data.get("model", "rigid")))
     effects = data["effects"]
     if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
         raise InputError(f"{source}: 'effects' must be a list of effect names")
@@ -333,6 +383,10 @@ def render_diagnose(data: dict, source: str, meta: str | None = None):
     if not isinstance(cands, list) or not all(isinstance(c, dict) and "effect" in c for c in cands):
         raise InputError(f"{source}: 'candidates' must be a list of objects with an 'effect'")
     baseline = str(data.get("baseline", "rigid"))
+    if "recordings" in data:
+        n = len(data["recordings"])
+        title = f"joint diagnosis of {n} recordings: causes {', '.join(causes) or 'none'}"
+        return render_joint(data, source, meta, causes, baseline, title)
     params = _params(data, "extended_params", source) if "extended_params" in data else {}
     r, rec, _ = refit_saved(data, source, meta, causes, params, baseline)
     ev = detect_events(rec, calibrate_rest(rec))

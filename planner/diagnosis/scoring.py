@@ -21,11 +21,45 @@ samples per independent residual (``(1 + rho)/(1 - rho)`` for an AR(1)
 process) measures the improvement in units of what is still unexplained,
 sample correlations counted once.
 
+The size of the library.  A round tries every remaining candidate and keeps the
+best: with ``m`` candidates the chance that one of them passes a fixed threshold
+by luck grows about as ``m`` (false discoveries grow with the library).  The
+threshold of a round is therefore
+
+    threshold(m) = decisive_score + 2 library_weight ln m
+
+(`SelectionRule.threshold`, ``m`` the candidates the round may choose from: every
+candidate of the library not yet in the model).  Two readings give this same
+correction.  (1) Bonferroni on the per-candidate likelihood-ratio test: under
+the null the gain ``(cost_ref - cost_cand)/phi`` is about chi-square with the
+added parameters' degrees of freedom, whose tail falls as ``exp(-x/2)``; adding
+``2 ln m`` to the threshold divides each candidate's chance of a false pass by
+``m``, so the chance that the best of ``m`` passes stays that of one candidate
+against ``decisive_score`` (Holm's first step, which is the only step a forward
+round takes: it names at most one cause).  Exactly so for one or two added
+parameters; the tail of ``q`` > 2 degrees of freedom carries a factor
+``x^(q/2 - 1)``, so for ``q`` = 3 (air drag) the family's chance grows as
+``sqrt(1 + 2 ln m / x)``, a few per cent per doubling of the library instead of
+a factor 2.  (2) The extended BIC of Chen and
+Chen (2008, Biometrika 95:759), which adds ``2 gamma ln C(m, k)`` for the number
+of models of each size: one more effect chosen among ``m`` costs ``2 gamma ln m``
+to first order, i.e. prior odds of ``1/m`` for each candidate, a fixed expected
+number of causes spread over a growing library.  Chosen over a Bonferroni
+p-value at a fixed level because it is the same scale as the score (a BIC,
+``2 ln`` of a Bayes factor), needs no distribution for the quasi-likelihood
+gain beyond its tail, and over a knockoff null because a knockoff of an effect
+(a second simulated copy with the same correlations) would double every
+round's fits.  ``library_weight`` = 1 is Bonferroni / EBIC with gamma = 1; the
+false-discovery rate it gives, over a growing library too, is measured by
+`benchmarks.diagnosis` and the test ``tests/test_diagnose_library_size.py``.
+
 Decisions (`SelectionRule`): a candidate is accepted when its score exceeds
-``decisive_score`` (10: "very strong" evidence on the Kass-Raftery BIC scale)
-and it explains at least ``min_excess_fraction`` of the current excess misfit
+``threshold(m)`` (``decisive_score`` = 10: "very strong" evidence on the
+Kass-Raftery BIC scale, for one candidate) and it explains at least
+``min_excess_fraction`` of the current excess misfit
 (or, far above the noise floor, ``far_chi2``, where few independent residuals
-are left, when its score is positive and it explains at least
+are left, when its score exceeds the library's share ``threshold(m) -
+decisive_score`` alone and it explains at least
 ``far_min_excess_fraction`` of the excess),
 the search stops when the reduced chi-square of the current model is at most
 ``floor_chi2`` (the residual has reached the noise floor).  Both values are
@@ -44,7 +78,8 @@ import numpy as np
 class SelectionRule:
     """Thresholds of the forward selection (dimensionless; see module docstring)."""
 
-    #: a candidate must improve the score by more than this (Kass-Raftery "very strong": 10)
+    #: a candidate must improve the score by more than this (Kass-Raftery "very strong": 10) when
+    #: it is the only one tried; a round of m candidates adds `library_penalty` (m) to it
     decisive_score: float = 10.0
     #: stop when the current model's reduced chi-square is at or below this (noise floor).  Null
     #: recordings sit near 1 (timing noise is in the weights); after the right cause(s) the seeded
@@ -76,6 +111,17 @@ class SelectionRule:
     strong_correlation: float = 0.95
     #: largest lag-1 autocorrelation used in phi (keeps phi finite)
     max_rho: float = 0.98
+    #: weight of the library-size term of the threshold, ``2 library_weight ln m`` (module
+    #: docstring: 1 is Bonferroni on the per-candidate test, the extended BIC with gamma = 1)
+    library_weight: float = 1.0
+
+    def library_penalty(self, n_candidates: int) -> float:
+        """``2 library_weight ln m``: what a round of ``m`` candidates adds to the threshold."""
+        return 2.0 * self.library_weight * float(np.log(max(int(n_candidates), 1)))
+
+    def threshold(self, n_candidates: int) -> float:
+        """The score a candidate must exceed in a round choosing among ``n_candidates``."""
+        return self.decisive_score + self.library_penalty(n_candidates)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,9 @@ effect set reuses it), then repeats:
    (reduced chi-square <= ``rule.floor_chi2``);
 2. fit the current model plus each remaining candidate (in parallel worker
    processes) and score each against the current model (`scoring.score`);
-3. stop if no score exceeds ``rule.decisive_score``;
+3. stop if no score exceeds the round's threshold, ``rule.threshold(m)``:
+   ``decisive_score`` plus ``2 ln m`` for the ``m`` candidates the round
+   chooses from (the library's size counted: `scoring` module docstring);
 4. if the runner-up improves on the current model too and explains the data
    about as well as the best (explains ``rule.min_excess_fraction`` of the
    excess misfit, and their score difference on the best's scale,
@@ -26,7 +28,10 @@ After the forward rounds a backward check drops a cause that later ones made
 redundant; a confounded pair is judged again on the final model (a stand-in
 that loses to its rival there is swapped, and the backward check runs again).
 The extended model (all causes) is fitted last; ``gain = 1 - extended/baseline``
-from the RMS residuals.
+from the RMS residuals.  A cause accepted only far above the noise floor (step 3's
+``rule.far_chi2`` branch, not decisive) is not named when the extended model stays far
+above the floor; what the extended model leaves is described by
+`planner.diagnosis.unexplained` (the Diagnosis's ``unexplained``).
 
 `DiagnosisSearch` holds the state of one diagnosis (the fits by effect set, the
 rounds, the causes) with one method per step; the fits are made in this process
@@ -60,19 +65,28 @@ from kickflip.planner.diagnosis.workers import (
 #: the library's candidates against each baseline (spec section 5); the paper model also lacks the
 #: gyroscopic term
 RIGID_CANDIDATES: tuple[str, ...] = tuple(
-    n for n, e in EFFECTS.items() if "rigid" in e.models and e.candidate
+    n for n, e in EFFECTS.items() if "rigid" in e.models and e.candidate and "lab" in e.applies_to
 )
 PAPER_CANDIDATES: tuple[str, ...] = tuple(
-    n for n, e in EFFECTS.items() if "paper" in e.models and e.candidate
+    n for n, e in EFFECTS.items() if "paper" in e.models and e.candidate and "lab" in e.applies_to
 )
 
 
-def candidates_for(baseline: str) -> tuple[str, ...]:
-    """Every registered candidate effect (`Effect.candidate`) that applies to the baseline model, in
-    registry order."""
+def candidates_for(baseline: str, setting: str = "lab") -> tuple[str, ...]:
+    """The candidates of a diagnosis against ``baseline``: every registered candidate effect
+    (`Effect.candidate`) that applies to the baseline model and to recordings of ``setting``
+    (``"lab"``: a flip off the table with a force sensor; ``"street"``: one trick of a street
+    session; `Effect.applies_to`), in registry order.
+
+    Effects on the accelerometer's prediction (channel ``"accelerometer"``: the lever arm) are never
+    candidates: the fits use the gyro rates only, which they do not change."""
     if baseline not in ("rigid", "paper"):
         raise InputError(f"unknown baseline {baseline!r}; choose rigid or paper")
-    return tuple(e.name for e in registry().for_model(baseline) if e.candidate)
+    return tuple(
+        e.name
+        for e in registry().for_setting(baseline, setting)
+        if e.candidate and e.channel != "accelerometer"
+    )
 
 
 @dataclass(frozen=True)
@@ -113,6 +127,8 @@ class Round:
     chosen: str | None
     decision: str
     stats: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: the score a candidate had to exceed (`SelectionRule.threshold`; NaN: not a forward round)
+    threshold: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -145,6 +161,15 @@ class Diagnosis:
     base_dps: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
     extended_dps: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
     phases_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the fitted form of each cause with several forms (`Effect.forms`), e.g. ``{"rebound":
+    #: "ringing, 38 Hz, decay 12 1/s"}``
+    forms: dict[str, str] = field(default_factory=dict)
+    #: what the extended model leaves unexplained (`planner.diagnosis.unexplained`); None: not analysed
+    unexplained: object = None
+
+    def named_causes(self) -> list[str]:
+        """The causes, each with its form when it has several (``"rebound (ringing, 38 Hz, ...)"``)."""
+        return [f"{c} ({self.forms[c]})" if self.forms.get(c) else c for c in self.causes]
 
     @property
     def gain(self) -> float:
@@ -190,6 +215,7 @@ class Diagnosis:
                     "chosen": r.chosen,
                     "decision": r.decision,
                     "stats": r.stats,
+                    "threshold": r.threshold,
                 }
                 for r in self.rounds
             ],
@@ -202,6 +228,8 @@ class Diagnosis:
             "selection": {
                 "score": "(cost_ref - cost)/phi - (k - k_ref) ln N, phi = max(1, chi2) (1+rho)/(1-rho)",
                 "decisive_score": self.rule.decisive_score,
+                "threshold": "decisive_score + 2 library_weight ln m, m the candidates a round chooses from",
+                "library_weight": self.rule.library_weight,
                 "floor_chi2": self.rule.floor_chi2,
                 "confound_margin": self.rule.confound_margin,
                 "confound_test": (
@@ -216,6 +244,8 @@ class Diagnosis:
             },
             "n_fits": self.n_fits,
             "elapsed_s": self.elapsed_s,
+            "forms": dict(self.forms),
+            **({} if self.unexplained is None else {"unexplained": self.unexplained.to_json()}),
         }
 
 
@@ -255,10 +285,13 @@ def _decisive(
     c: str,
     score_c: float,
     rule: SelectionRule,
+    threshold: float | None = None,
 ) -> bool:
-    """Candidate ``c`` on top of ``current``: a decisive score, and a decisive share of the excess
-    misfit of ``current`` (its cost above the noise expectation N - k) explained."""
-    if not score_c > rule.decisive_score or current + (c,) not in stats:
+    """Candidate ``c`` on top of ``current``: a score above ``threshold`` (default
+    ``rule.decisive_score``: one candidate; a round's is `SelectionRule.threshold`), and a decisive
+    share of the excess misfit of ``current`` (its cost above the noise expectation N - k) explained."""
+    threshold = rule.decisive_score if threshold is None else threshold
+    if not score_c > threshold or current + (c,) not in stats:
         return False
     explained, excess = _excess_explained(stats, current, c)
     return explained >= rule.min_excess_fraction * excess
@@ -270,10 +303,14 @@ def _explains_most_far_from_floor(
     c: str,
     score_c: float,
     rule: SelectionRule,
+    n_candidates: int = 1,
 ) -> bool:
-    """Far above the noise floor (``rule.far_chi2``): candidate ``c`` has a positive score and
-    explains ``rule.far_min_excess_fraction`` of the excess misfit of ``current`` (`SelectionRule`)."""
-    if not (stats[current].chi2 > rule.far_chi2 and score_c > 0 and current + (c,) in stats):
+    """Far above the noise floor (``rule.far_chi2``): candidate ``c`` has a score above the
+    library's share of the threshold (`SelectionRule.library_penalty` of the ``n_candidates`` of
+    the round; 0 for one) and explains ``rule.far_min_excess_fraction`` of the excess misfit of
+    ``current`` (`SelectionRule`)."""
+    floor = rule.library_penalty(n_candidates)
+    if not (stats[current].chi2 > rule.far_chi2 and score_c > floor and current + (c,) in stats):
         return False
     explained, excess = _excess_explained(stats, current, c)
     return explained >= rule.far_min_excess_fraction * excess
@@ -396,12 +433,20 @@ class DiagnosisSearch:
         self.say(
             "diagnose:   scores " + ", ".join(f"{c} {scores[c]:.1f}" for c in order if np.isfinite(scores[c]))
         )
-        decisive = _decisive(self.stats, current, best, scores[best], rule)
-        far = not decisive and _explains_most_far_from_floor(self.stats, current, best, scores[best], rule)
+        # --- the threshold of this round: the library's size counted (`scoring` docstring)
+        n_family = self.family_size(current)
+        threshold = rule.threshold(n_family)
+        decisive = _decisive(self.stats, current, best, scores[best], rule, threshold)
+        far = not decisive and _explains_most_far_from_floor(
+            self.stats, current, best, scores[best], rule, n_family
+        )
         if not (far or decisive):
-            self.rounds.append(Round(current, scores, None, "no candidate improves decisively", round_stats))
+            self.rounds.append(
+                Round(current, scores, None, "no candidate improves decisively", round_stats, threshold)
+            )
             self.stop = (
-                f"no candidate improves the score by more than {rule.decisive_score:g} while explaining "
+                f"no candidate improves the score by more than {threshold:.1f} ({rule.decisive_score:g} + "
+                f"2 ln {n_family} for the {n_family} candidates of the round) while explaining "
                 f"{100 * rule.min_excess_fraction:.0f} % of the excess misfit"
             )
             return False
@@ -421,9 +466,14 @@ class DiagnosisSearch:
             decision = joint
         self.causes.append(best)
         self.current = current + (best,)
-        self.rounds.append(Round(current, scores, best, decision, round_stats))
+        self.rounds.append(Round(current, scores, best, decision, round_stats, threshold))
         self.say(f"diagnose:   cause {len(self.causes)}: {best} (score {scores[best]:.1f})")
         return True
+
+    def family_size(self, model: Key) -> int:
+        """The candidates a round on ``model`` chooses from: every candidate of the library not in
+        it (those no longer refitted, `_drop_hopeless`, count: they were tried)."""
+        return max(1, sum(c not in model for c in self.candidates))
 
     def _round_stats(
         self, remaining: list[str], sets: list[Key], scores: dict[str, float], cur_stats: FitStats
@@ -532,7 +582,9 @@ class DiagnosisSearch:
                 return
             weakest = min(keep_scores, key=keep_scores.get)
             kept = keep_scores[weakest]
-            if kept > self.rule.decisive_score:
+            # the forward threshold of the round that would add it back: a cause kept needs the
+            # evidence a new one needs
+            if kept > self.rule.threshold(self.family_size(tuple(x for x in full if x != weakest))):
                 return
             self.say(f"diagnose:   {weakest} is redundant next to the other causes (score {kept:.1f})")
             self.causes.remove(weakest)
@@ -569,6 +621,26 @@ class DiagnosisSearch:
             # a cause accepted while the stand-in held the wrong one of the pair may have soaked up
             # what the stand-in could not explain: with the winner in, it is checked again
             self.backward_check()
+
+    def drop_far_only_causes(self) -> bool:
+        """A cause accepted only because the misfit was far above the noise floor (not decisive)
+        is not named when the final model is still far above it (``rule.far_chi2``): it explained
+        a share of a misfit that stays unexplained.  True when one was dropped (refit the model)."""
+        final = tuple(self.causes)
+        if final not in self.stats or self.stats[final].chi2 <= self.rule.far_chi2:
+            return False
+        far = [r.chosen for r in self.rounds if r.chosen and r.decision.startswith("accepted far above")]
+        drop = [c for c in self.causes if c in far]
+        for c in drop:
+            self.causes.remove(c)
+            self.current = tuple(x for x in self.current if x != c)
+            decision = (
+                f"removed {c}: accepted only far above the noise floor, and the final model stays far "
+                f"above it (reduced chi-square {self.stats[final].chi2:.0f} > {self.rule.far_chi2:g})"
+            )
+            self.rounds.append(Round(final, {}, None, decision))
+            self.say(f"diagnose:   {decision}")
+        return bool(drop)
 
     def final_fit(self):
         """The extended model (every cause); a failed fit of it raises `SolverError`."""
@@ -623,8 +695,26 @@ def diagnose(
     ``session``: a `FitSession` of this recording to fit with (else one is built, with the
     candidate fits' iteration cap `CANDIDATE_MAX_ITER`)."""
     t_start = time.perf_counter()
-    rule = rule or SelectionRule()
     say = progress or (lambda _m: None)
+    if session is None:
+        say(f"diagnose: building the fit of {getattr(rec, 'source', 'the recording')} ({baseline} model)")
+        session = SessionRecipe(rec, exp, baseline, {"max_iter": CANDIDATE_MAX_ITER})
+    search, ext, listed = run_search(session, baseline, rule, candidates, workers, say)
+    return _diagnosis(search, rec, baseline, listed, ext, time.perf_counter() - t_start)
+
+
+def run_search(
+    session,
+    baseline: str,
+    rule: SelectionRule | None,
+    candidates: Sequence[str] | None,
+    workers: int | None,
+    say: Callable[[str], None],
+) -> tuple[DiagnosisSearch, object, tuple[str, ...]]:
+    """The whole search (module doc) on ``session`` (a `FitSession`, a `SessionRecipe`, or anything
+    with their ``base``/``fit`` methods, such as a joint session of several recordings):
+    ``(search, extended fit, candidates listed)``."""
+    rule = rule or SelectionRule()
     listed = tuple(candidates) if candidates is not None else candidates_for(baseline)
     for c in listed:
         if baseline not in EFFECTS[c].models:
@@ -635,9 +725,6 @@ def diagnose(
         # process (`register`, `extra_effects`) the fits are made here
         say("diagnose: effects registered in this process: the fits run here, not in worker processes")
         workers = 1
-    if session is None:
-        say(f"diagnose: building the fit of {getattr(rec, 'source', 'the recording')} ({baseline} model)")
-        session = SessionRecipe(rec, exp, baseline, {"max_iter": CANDIDATE_MAX_ITER})
     # the workers build their sessions from the recipe (or the given session's pickle); in this
     # process the recipe is built here
     fits = WorkerFits(session, workers) if workers > 1 else LocalFits(session)
@@ -649,9 +736,11 @@ def diagnose(
         search.backward_check()
         search.rejudge_confounded()
         ext = search.final_fit()
+        if search.drop_far_only_causes():
+            ext = search.final_fit()
     finally:
         fits.close()
-    return _diagnosis(search, rec, baseline, listed, ext, time.perf_counter() - t_start)
+    return search, ext, listed
 
 
 def _diagnosis(search: DiagnosisSearch, rec, baseline: str, listed, ext, elapsed_s: float) -> Diagnosis:
@@ -698,4 +787,34 @@ def _diagnosis(search: DiagnosisSearch, rec, baseline: str, listed, ext, elapsed
         base_dps=np.asarray(base.fitted_dps),
         extended_dps=np.asarray(ext.fitted_dps),
         phases_s=(float(ev.flick_start_s), float(ev.flick_end_s), flight_s),
+        forms={c: f for c, f in getattr(ext, "forms", {}).items() if c in final and f},
+        unexplained=_unexplained(
+            rec, ext, noise, (float(ev.flick_start_s), float(ev.flick_end_s), flight_s), search
+        ),
+    )
+
+
+def _unexplained(rec, ext, noise: np.ndarray, phases_s: tuple[float, float, float], search: DiagnosisSearch):
+    """What the extended fit ``ext`` leaves unexplained (`planner.diagnosis.unexplained`)."""
+    from kickflip.dynamics.effects import LAYOUT
+    from kickflip.planner.diagnosis.unexplained import describe_unexplained
+
+    theta = np.asarray(ext.theta, float)
+    inertia = {
+        a: float(theta[LAYOUT.index[f"inertia_{a}_kgm2"]]) * float(ext.params.get(f"inertia.scale_{a}", 1.0))
+        for a in ("x", "y", "z")
+    }
+    force = getattr(rec, "force_N", None)
+    force_at = None if force is None else np.interp(ext.time_s, np.asarray(rec.time_s), np.asarray(force))
+    return describe_unexplained(
+        ext.time_s,
+        ext.fitted_dps - ext.measured_dps,
+        ext.sigma_dps,
+        ext.measured_dps,
+        noise,
+        phases_s,
+        search.rule.floor_chi2,
+        inertia,
+        force_at,
+        int(ext.n_params),
     )

@@ -7,6 +7,13 @@ model does not reach the noise (reduced chi-square ``s^2 = SSR/(n - p) > 1``)
 the covariance is multiplied by ``s^2`` (Birge ratio), so an incomplete model
 reports wider, not falsely tight, errors.
 
+Several recordings fitted together (`planner.fit.joint`) each have their own noise estimate:
+``row_groups`` gives each recording's rows and degrees of freedom, each gets its own factor
+``s_g^2 = max(1, SSR_g / dof_g)``, and the covariance is the sandwich
+``C = A^-1 (sum_g s_g^2 J_g^T J_g) A^-1`` with ``A = J^T J`` (the weights of the fit are the rest
+noise; the sandwich is the covariance of that estimator when recording g's residuals are
+``s_g`` times noisier than its weights say).  With one group it is ``s^2 A^-1``, as above.
+
 A nuisance held fixed at an uncertain value (the flick end, known only to lie
 in one sample interval) enters as a *consider* parameter: its uncertainty is
 propagated to the fitted parameters through their sensitivity to it.
@@ -20,6 +27,7 @@ components of its eigenvector are named.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +50,8 @@ class Covariance:
     condition: float
     stderr_scale: float
     warnings: tuple[str, ...]
+    #: each row group's factor ``s_g`` (with ``row_groups``), else empty
+    group_scales: tuple[float, ...] = ()
 
 
 def gauss_newton_covariance(
@@ -51,12 +61,17 @@ def gauss_newton_covariance(
     n_residuals: int,
     consider_jac: np.ndarray | None = None,
     consider_sigma: np.ndarray | None = None,
+    row_groups: Sequence[tuple[slice, float, float]] | None = None,
+    subject: str = "this recording",
 ) -> Covariance:
     """Covariance of the parameters ``names`` from the weighted residual Jacobian ``jac`` (n x p).
 
     ``consider_jac`` (n x c) and ``consider_sigma`` (c,): parameters held fixed at uncertain
     values (a "consider" covariance): their uncertainty propagates to the estimates through
-    the sensitivity ``S = -(J^T J)^-1 J^T J_c``, adding ``S diag(sigma_c^2) S^T``."""
+    the sensitivity ``S = -(J^T J)^-1 J^T J_c``, adding ``S diag(sigma_c^2) S^T``.
+    ``row_groups``: ``(rows, SSR, dof)`` of each recording of a joint fit, each with its own factor
+    (module docstring); ``ssr``/``n_residuals`` are then those of all rows.  ``subject`` names
+    the data in the warnings."""
     p = len(names)
     if p == 0:
         return Covariance((), np.zeros(0), np.zeros((0, 0)), 1.0, 1.0, ())
@@ -66,7 +81,7 @@ def gauss_newton_covariance(
     dead = d <= 1e-12 * max(float(d.max()), 1e-300)
     for i in np.flatnonzero(dead):
         warnings.append(
-            f"{names[i]} is not identifiable from this recording (the gyro rates do not depend on it here)"
+            f"{names[i]} is not identifiable from {subject} (the gyro rates do not depend on it here)"
         )
     dsafe = np.where(dead, 1.0, d)
     unit = info / np.outer(dsafe, dsafe)
@@ -81,7 +96,7 @@ def gauss_newton_covariance(
         if len(order) >= 2:
             combo = " + ".join(f"{v[i]:+.2f}*{names[i]}" for i in order)
             warnings.append(
-                f"not identifiable from this recording: {', '.join(names[i] for i in order)} "
+                f"not identifiable from {subject}: {', '.join(names[i] for i in order)} "
                 f"trade off against each other (combination {combo} in relative units, "
                 f"relative information {evals[k] / lmax:.1e}); fix one of them"
             )
@@ -89,7 +104,21 @@ def gauss_newton_covariance(
     dof = max(n_residuals - p, 1)
     s2 = float(ssr / dof)
     scale = float(np.sqrt(max(s2, 1.0)))
-    cov = inv / np.outer(dsafe, dsafe) * scale**2
+    group_scales: tuple[float, ...] = ()
+    if row_groups is None:
+        cov = inv / np.outer(dsafe, dsafe) * scale**2
+    else:
+        # the sandwich A^-1 (sum_g s_g^2 J_g^T J_g) A^-1, in the unit-diagonal scaling of A
+        a_inv = inv / np.outer(dsafe, dsafe)
+        meat = np.zeros((p, p))
+        factors = []
+        for rows, ssr_g, dof_g in row_groups:
+            s_g2 = max(float(ssr_g) / max(float(dof_g), 1.0), 1.0)
+            factors.append(float(np.sqrt(s_g2)))
+            jg = jac[rows]
+            meat += s_g2 * (jg.T @ jg)
+        cov = a_inv @ meat @ a_inv
+        group_scales = tuple(factors)
     if consider_jac is not None and consider_jac.size:
         sens = -(inv / np.outer(dsafe, dsafe)) @ (jac.T @ consider_jac)
         cov = cov + sens @ np.diag(np.asarray(consider_sigma, float) ** 2) @ sens.T
@@ -109,6 +138,7 @@ def gauss_newton_covariance(
             if not (bad[i] or bad[j]) and abs(corr[i, j]) > STRONG_CORRELATION:
                 warnings.append(
                     f"{names[i]} and {names[j]} are strongly correlated ({corr[i, j]:+.3f}): "
-                    "this recording determines mainly a combination of them"
+                    f"{subject} {'determine' if subject.startswith('these') else 'determines'} mainly a "
+                    "combination of them"
                 )
-    return Covariance(tuple(names), stderr, corr, condition, scale, tuple(warnings))
+    return Covariance(tuple(names), stderr, corr, condition, scale, tuple(warnings), group_scales)

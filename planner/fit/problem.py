@@ -57,7 +57,7 @@ from kickflip.dynamics.integrators import fit_step, input_effects
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
-from kickflip.planner.fit.budget import MAX_COMPILED_SUBSTEPS, check_fit_work
+from kickflip.planner.fit.budget import MAX_COMPILED_SUBSTEPS, check_fit_work, substeps_per_interval
 from kickflip.planner.fit.covariance import gauss_newton_covariance
 from kickflip.planner.fit.data import FitData, prepare
 from kickflip.planner.fit.result import FitResult
@@ -144,6 +144,26 @@ def more_starts_hint(starts: int) -> str:
     return f"--starts {min(MAX_STARTS, max(5, 4 * starts))}, " if starts < MAX_STARTS else ""
 
 
+def nlp_options(ipopt: Mapping[str, object], resid, w, p, gaps, scale, gauss_newton: bool = True) -> dict:
+    """``nlpsol`` options of a calibration NLP (objective ``scale/2 |resid|^2``, variables ``w``,
+    parameters ``p``, constraints ``gaps``): IPOPT's, quiet, and the Gauss-Newton Hessian
+    ``scale J_r^T J_r`` as the Lagrangian Hessian (module docstring) unless ``gauss_newton`` is off."""
+    opts: dict = {
+        "print_time": False,
+        "ipopt": dict(ipopt),
+        "error_on_fail": False,
+        "show_eval_warnings": False,
+    }
+    if gauss_newton:
+        jr = ca.jacobian(resid, w)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", gaps.numel())
+        opts["hess_lag"] = ca.Function(
+            "nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * scale * ca.triu(jr.T @ jr)]
+        )
+    return opts
+
+
 def _best(runs: Sequence[Run]) -> Run:
     """The lowest-cost converged run, else the lowest-cost run."""
     ok = [r for r in runs if r.status in _OK_STATUS and np.isfinite(r.cost)]
@@ -152,12 +172,19 @@ def _best(runs: Sequence[Run]) -> Run:
 
 def refuse_inputs(effects: tuple[str, ...]) -> None:
     """`InputError` for an effect that is a rider's input the planner sets (`input_effects`: the
-    scoop): the fit's model has it folded away (`dynamics.integrators.fit_step`)."""
+    scoop): the fit's model has it folded away (`dynamics.integrators.fit_step`); and for an effect
+    on the accelerometer's prediction (the lever arm), which the gyro rates the fit uses never show."""
     inputs = [e for e in effects if e in input_effects()]
     if inputs:
         raise InputError(
             f"effect {inputs[0]!r} is a rider's input that the planner sets, not fitted; fit the effects "
             "that a recording can show instead"
+        )
+    unseen = [e for e in effects if EFFECTS[e].channel == "accelerometer"]
+    if unseen:
+        raise InputError(
+            f"effect {unseen[0]!r} acts on the accelerometer's prediction only; "
+            "the fit uses the gyro rates, which it does not change"
         )
 
 
@@ -245,9 +272,7 @@ class FitSession:
         tn = d.node_time_s
         n_int = len(tn) - 1
         dt = np.diff(tn)
-        # substeps per sample interval from the median interval (with 1 ms jitter the rare
-        # longest intervals take slightly longer substeps instead of slowing every one)
-        nsub = max(1, int(np.ceil(np.median(dt) / self._max_step - 1e-9)))
+        nsub = substeps_per_interval(dt, self._max_step)
         knots = tn[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub + 1)[None, :]
         t0 = knots[:, :-1].ravel()
         h = np.diff(knots, axis=1).ravel()
@@ -331,7 +356,6 @@ class FitSession:
         columns (the constraint Jacobian, the main cost per iteration, has nx + n_free columns)."""
         if n_free in self._solvers:
             return self._solvers[n_free]
-        d, m = self.data, self.model
         nr, n_int, nz = self._n_rot, self._n_int, self.z_layout.size
         variables = VariableLayout.of(("nodes", self._n_x), ("free", n_free))
         params = VariableLayout.of(("objective_scale", ()), ("z_fixed", nz), ("select", (nz, n_free)))
@@ -341,6 +365,39 @@ class FitSession:
         select = ca.MX.sym("select", nz, n_free)
         scale = ca.MX.sym("objective_scale")
         z = z_fixed + select @ zf
+        gaps, resid, x_all = self.shooting_terms(xn, z)
+        w = variables.join(nodes=ca.vec(xn), free=zf)
+        p = params.join(objective_scale=scale, z_fixed=z_fixed, select=select)
+        # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
+        # infeasibility test is relative: fits far from the noise still terminate cleanly
+        objective = scale * 0.5 * ca.sumsqr(resid)
+        opts = nlp_options(self._ipopt, resid, w, p, gaps, scale, self._hessian == "gauss-newton")
+        if self._interval_jac is not None:
+            opts["jac_g"] = self._constraint_jacobian(xn, zf, z, select, w, p, x_all)
+        solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
+        self._solvers[n_free] = _FitNlp(solver, variables, params)
+        return self._solvers[n_free]
+
+    def _constraint_jacobian(self, xn, zf, z, select, w, p, x_all) -> ca.Function:
+        """``(w, p) -> (gaps, d gaps / d w)`` from `shooting_jacobian_terms`, the parameter
+        block through the selection ``S`` of the free parameters."""
+        gaps, jac_x, jac_z = self.shooting_jacobian_terms(xn, z, x_all)
+        return ca.Function(
+            "nlp_jac_g", [w, p], [gaps, ca.horzcat(jac_x, jac_z @ select)], ["x", "p"], ["g", "jac_g_x"]
+        )
+
+    # -- the NLP's terms as functions of symbolic nodes and z: also composed by `planner.fit.joint`
+    @property
+    def has_compiled_jacobian(self) -> bool:
+        """Whether `shooting_jacobian_terms` is available (the interval Jacobian compiled)."""
+        return self._interval_jac is not None
+
+    def shooting_terms(self, xn: ca.MX, z: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
+        """``(gaps, resid, x_all)`` for symbolic nodes ``xn`` (rotational state, ``n_rot x n_int``)
+        and parameter vector ``z`` (`z_layout`, scaled): the continuity gaps, the weighted gyro
+        residuals and every node's full state (the fixed rest state first)."""
+        d, m = self.data, self.model
+        nr, n_int = self._n_rot, self._n_int
         theta_used, forces, t0_row, h_row = self._inputs(*self._split(z))
         x_rot = ca.horzcat(ca.DM(self.x0[:nr]), xn)
         x_all = ca.vertcat(x_rot, ca.DM.zeros(m.nx - nr, n_int + 1))
@@ -351,34 +408,13 @@ class FitSession:
         k = d.n_samples
         rates = m.gyro.map(k)(x_all[:, self._sel], ca.repmat(theta_used, 1, k))
         resid = ca.vec((rates - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
-        w = variables.join(nodes=ca.vec(xn), free=zf)
-        p = params.join(objective_scale=scale, z_fixed=z_fixed, select=select)
-        # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
-        # infeasibility test is relative: fits far from the noise still terminate cleanly
-        objective = scale * 0.5 * ca.sumsqr(resid)
-        jr = ca.jacobian(resid, w)
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", gaps.numel())
-        hess = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * scale * ca.triu(jr.T @ jr)])
-        opts = {
-            "print_time": False,
-            "ipopt": dict(self._ipopt),
-            "error_on_fail": False,
-            "show_eval_warnings": False,
-        }
-        if self._interval_jac is not None:
-            opts["jac_g"] = self._constraint_jacobian(xn, zf, z, select, w, p, x_all)
-        if self._hessian == "gauss-newton":
-            opts["hess_lag"] = hess
-        solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
-        self._solvers[n_free] = _FitNlp(solver, variables, params)
-        return self._solvers[n_free]
+        return gaps, resid, x_all
 
-    def _constraint_jacobian(self, xn, zf, z, select, w, p, x_all) -> ca.Function:
-        """``(w, p) -> (gaps, d gaps / d w)`` from the compiled interval Jacobian
+    def shooting_jacobian_terms(self, xn: ca.MX, z: ca.MX, x_all: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
+        """``(gaps, d gaps / d nodes, d gaps / d z)`` from the compiled interval Jacobian
         (`planner.fit.shooting`): the gap of interval k depends on node k (identity), on node
-        k - 1 (``-A_k``, the first node is the fixed rest state) and on the free parameters
-        (``-(d x_end / d z) S``); the blocks are assembled with sparse concatenations."""
+        k - 1 (``-A_k``, the first node is the fixed rest state) and on ``z``
+        (``-(d x_end / d z)``); the blocks are assembled with sparse concatenations."""
         nr, n_int = self._n_rot, self._n_int
         u_all, theta_used, ju_t, jth_t = self._interval_inputs(*self._split(z))
         x_end, a_all, gz_t = self._interval_jac_all(x_all[:, :-1], u_all, theta_used, ju_t, jth_t)
@@ -387,10 +423,7 @@ class FitSession:
         sub = ca.diagcat(*ca.horzsplit(a_all, nr)[1:])
         lower = ca.horzcat(ca.vertcat(ca.MX(nr, n - nr), -sub), ca.MX(n, nr))
         jac_x = ca.MX(ca.DM.eye(n)) + lower
-        jac_z = gz_t[: z.numel(), :].T @ select
-        return ca.Function(
-            "nlp_jac_g", [w, p], [gaps, ca.horzcat(jac_x, jac_z)], ["x", "p"], ["g", "jac_g_x"]
-        )
+        return gaps, jac_x, gz_t[: z.numel(), :].T
 
     def _symbolic_inputs(self, zth: ca.MX, znu: ca.MX, t0: np.ndarray, h: np.ndarray, nsub: int):
         """theta as the model sees it, the step forces and the step grid (rows, MX).
@@ -551,6 +584,9 @@ class FitSession:
         starts: int = 1,
         fixed: Mapping[str, float] | None = None,
         strict: bool = True,
+        *,
+        choose_forms: bool = True,
+        start: Mapping[str, float] | None = None,
     ) -> FitResult:
         """Fit the base model's nuisances plus the parameters of ``effects``.
 
@@ -560,6 +596,9 @@ class FitSession:
         converge raises `SolverError` when ``strict``, else it is returned with
         its IPOPT status and a warning (its rates and cost are those of its
         parameters, integrated in one piece, so they are consistent).
+        An effect with several forms (`Effect.forms`) is fitted in the form the data
+        support (`planner.fit.forms`; ``choose_forms=False``: every parameter free);
+        ``start`` overrides the first start's values of named effect parameters.
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         refuse_inputs(effects)
@@ -567,6 +606,11 @@ class FitSession:
         for k in fixed:
             if k not in LAYOUT.index and k not in self.nu_names:
                 raise InputError(f"unknown parameter {k!r} to hold fixed")
+        if choose_forms:
+            from kickflip.planner.fit.forms import fit_forms, forms_of
+
+            if forms_of(effects, fixed):
+                return fit_forms(self, effects, starts, fixed, strict)
         if self._base is None and (effects or fixed):
             self.base(strict)
         check_fit_work(str(getattr(self.rec, "source", "")), self._n_int, self._nsub, starts)
@@ -581,6 +625,10 @@ class FitSession:
         ]
         free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
+        starts_list[0] = {
+            **starts_list[0],
+            **{k: float(v) for k, v in (start or {}).items() if k not in fixed},
+        }
         runs = []
         for i, v in enumerate(starts_list):
             runs.append(self._run(free, {**v, **fixed}, fixed))
@@ -611,7 +659,11 @@ class FitSession:
             runs.append(self._run(free, {**neutral, **fixed}, fixed))
             best = _best(runs)
         notes: list[str] = []
-        if effects and best.cost > base_cost * (1 + 1e-9) and not fixed and self._base_run is not None:
+        # values held at their neutral values (a simpler form of an effect) keep the base solution valid
+        held_off = [
+            k for k, v in fixed.items() if k not in LAYOUT.index or v != LAYOUT.default[LAYOUT.index[k]]
+        ]
+        if effects and best.cost > base_cost * (1 + 1e-9) and not held_off and self._base_run is not None:
             # no start improved on the base model: report the base solution (effects at neutral)
             _, lo, hi = self._z_bounds(free, {})
             best = replace(

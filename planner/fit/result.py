@@ -58,6 +58,8 @@ class FitResult:
     #: the flick start on the recording's clock, s: fitted times (``table_contact.release_s``)
     #: are on that clock, and `planner.calibration.Calibration.plan_values` moves them to a plan's
     flick_start_s: float | None = None
+    #: the fitted form of each effect with several (`Effect.forms`), in words with its sizes
+    forms: dict[str, str] = field(default_factory=dict)
 
     @property
     def rms_relative_to_peak(self) -> float:
@@ -100,4 +102,5 @@ class FitResult:
             "solve_time_s": self.solve_time_s,
             "source": self.source,
             "flick_start_s": self.flick_start_s,
+            "forms": dict(self.forms),
         }

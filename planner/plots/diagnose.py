@@ -36,6 +36,17 @@ def _decision_of(d, effect: str) -> str:
     return ""
 
 
+def _threshold_of(d, effect: str | None) -> float:
+    """The threshold of the round that accepted ``effect`` (None: the first round's), else the rule's
+    for the candidates listed (`SelectionRule.threshold`: it counts the library)."""
+    for r in getattr(d, "rounds", None) or ():
+        chosen = r.get("chosen") if isinstance(r, dict) else r.chosen
+        value = r.get("threshold") if isinstance(r, dict) else getattr(r, "threshold", None)
+        if (effect is None or chosen == effect) and value is not None and np.isfinite(value):
+            return float(value)
+    return float(d.rule.threshold(len(d.candidates)))
+
+
 def below_line_reason(d, effect: str) -> str:
     """Why a cause whose score is below the decisive line was accepted (short, for the figure)."""
     decision = _decision_of(d, effect)
@@ -54,7 +65,8 @@ def diagnosis_figure(d) -> Figure:
     gs = fig.add_gridspec(6, 2, width_ratios=(2.2, 1), height_ratios=(3, 1.2) * 3, hspace=0.15, wspace=0.28)
     t = d.time_s
     t0, t1, tf = d.phases_s
-    ext_label = "extended (" + (", ".join(d.causes) if d.causes else "= base") + ")"
+    named = list(d.named_causes()) if hasattr(d, "named_causes") else list(d.causes)
+    ext_label = "extended (" + (", ".join(named) if named else "= base") + ")"
     ax0 = None
     for k in range(3):
         ax = fig.add_subplot(gs[2 * k, 0], sharex=ax0)
@@ -118,7 +130,7 @@ def diagnosis_figure(d) -> Figure:
     below = [
         (yi, c)
         for yi, s, c in zip(y, scores, cands, strict=True)
-        if c.effect in d.causes and np.isfinite(s) and s < d.rule.decisive_score
+        if c.effect in d.causes and np.isfinite(s) and s < _threshold_of(d, c.effect)
     ]
     if below:  # room for the note under the lowest bar
         axb.set_ylim(-1.5 if min(yi for yi, _ in below) == 0 else -0.6, len(names) - 0.4)
@@ -134,18 +146,42 @@ def diagnosis_figure(d) -> Figure:
         )
     axb.set_yticks(y, names, fontsize=8.5)
     axb.set_xscale("symlog", linthresh=10.0)
-    axb.axvline(d.rule.decisive_score, color="k", ls=":", lw=1)
+    axb.axvline(_threshold_of(d, None), color="k", ls=":", lw=1)
     axb.set_xlabel(
-        "best score over the rounds, vs the model of its round\n(symlog; dotted: decisive; "
-        "blue: cause, orange: not identifiable)\nin brackets: rms with the candidate alone"
+        "best score over the rounds, vs the model of its round (symlog)\n"
+        f"dotted: decisive among {len(cands)}; blue: cause, orange: not identifiable\n"
+        "in brackets: rms with the candidate alone"
     )
     axb.grid(alpha=0.3, axis="x")
     title = (
-        f"{Path(d.source).name} ({d.baseline} baseline): causes {', '.join(d.causes) or 'none'}; "
+        f"{Path(d.source).name} ({d.baseline} baseline): causes {', '.join(named) or 'none'}; "
         f"rms {d.baseline_rms_dps:.2f} -> {d.extended_rms_dps:.2f} deg/s (gain {percent(d.gain)} %), "
         f"noise {d.noise_dps:.2f} deg/s"
     )
     if d.not_identifiable:
         title += "\nnot identifiable: " + "; ".join(" / ".join(c.effects) for c in d.not_identifiable)
+    left = getattr(d, "unexplained", None)
+    lines: list[str] = []
+    if isinstance(left, dict):  # a diagnosis redrawn from its JSON (``kickflip report``)
+        if left.get("above_noise"):
+            lines = [
+                f"Unexplained: no candidate in the library explains the misfit "
+                f"({float(left.get('times_noise', float('nan'))):.1f} times the noise)",
+                textwrap.fill(str(left.get("summary", "")), 200, subsequent_indent="    "),
+            ]
+    elif left is not None and left.above_noise:
+        # what the library lacks, under the residual panels: one line per axis with structure
+        lines = [
+            f"Unexplained: no candidate in the library explains the misfit ({left.times_noise:.1f} times the "
+            "noise)" + ("" if left.axes else f"; {left.remains()}")
+        ]
+        lines += [textwrap.fill(a.short(), 200, subsequent_indent="    ") for a in left.axes]
+    if lines:
+        text = "\n".join(lines)
+        extra_in = 0.16 * (text.count("\n") + 1)
+        height = fig.get_figheight()
+        fig.set_figheight(height + extra_in)
+        fig.subplots_adjust(bottom=(0.11 * height + extra_in) / (height + extra_in))
+        fig.text(0.06, 0.01, text, fontsize=7.5, color="tab:purple", va="bottom", family="monospace")
     fig.suptitle(title, fontsize=10)
     return fig
