@@ -120,13 +120,29 @@ def input_effects() -> tuple[str, ...]:
     return tuple(e.name for e in EFFECTS.values() if not e.candidate)
 
 
-def fit_step(model_name: str) -> ca.Function:
-    """The model's RK4 ``step`` as a fit and a diagnosis use it: the rider's inputs the planner sets
-    (`input_effects`) fixed at their neutral values (folded away), every candidate effect an input."""
+def fit_effects(setting: str = "lab") -> tuple[str, ...]:
+    """The effects a fit of a recording of ``setting`` moves (`Effect.applies_to`; ``"lab"``: a flip
+    off the table with a force record, what `planner.fit.FitSession` fits), in registry order: the
+    rider's inputs the planner sets (`input_effects`: the scoop) are never among them."""
     fold = set(input_effects())
-    if not fold:
+    return tuple(e.name for e in EFFECTS.values() if setting in e.applies_to and e.name not in fold)
+
+
+def fit_param_indices(setting: str = "lab") -> tuple[int, ...]:
+    """The ``theta`` entries (LAYOUT indices, ascending) of the parameters of `fit_effects`."""
+    names = {n for e in fit_effects(setting) for n in EFFECTS[e].param_names}
+    return tuple(int(k) for k in LAYOUT.effect_index if LAYOUT.names[int(k)] in names)
+
+
+def fit_step(model_name: str, setting: str = "lab") -> ca.Function:
+    """The model's RK4 ``step`` as a fit and a diagnosis of a recording of ``setting`` use it: the
+    effects it cannot move (the rider's inputs, the effects of the other setting: `fit_effects`)
+    fixed at their neutral values and folded away, every effect of `fit_effects` an input.  (A lab
+    fit's step then holds the lab's terms only: the street effects would add work to every one.)"""
+    keep = fit_effects(setting)
+    if len(keep) == len(EFFECTS):
         return get_model(model_name).step
-    return neutral_step(model_name, tuple(n for n in EFFECTS if n not in fold))
+    return neutral_step(model_name, keep)
 
 
 @registry_cache(maxsize=8)

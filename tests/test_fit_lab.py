@@ -47,7 +47,10 @@ def test_paper_story_base_model_misses_then_two_extensions_reach_the_noise(sessi
     assert both.params["rebound.torque_Nm"] < 0
     assert 0.298 < both.params["table_contact.release_s"] < 0.331 + 0.1
     assert both.baseline_rms_dps == pytest.approx(base.rms_dps)
-    assert both.fixed == ("force.end_s",)  # held at its falling-edge estimate
+    # the flick end is held at its falling-edge estimate; the rebound's decaying form holds its
+    # ringing parameters at neutral (the simulated flip's deck does not ring)
+    assert both.forms["rebound"].startswith("decaying")
+    assert set(both.fixed) == {"force.end_s", "rebound.freq_hz", "rebound.sine_Nm"}
     for name, se in both.stderr.items():
         assert name in both.fixed or (np.isfinite(se) and se > 0), name
 

@@ -56,6 +56,7 @@ from kickflip.planner.diagnosis.phases import PhaseMisfit, phase_misfit
 from kickflip.planner.diagnosis.scoring import FitStats, SelectionRule, fit_stats, rivalry, score
 from kickflip.planner.diagnosis.workers import (
     FitOutcome,
+    FormHint,
     LocalFits,
     SessionRecipe,
     WorkerFits,
@@ -380,9 +381,33 @@ class DiagnosisSearch:
     def fit_set(self, key: Key) -> FitOutcome:
         """The outcome of the effect set ``key`` (fitted once, then kept)."""
         if key not in self.outcomes:
-            self._record(self.fits.fit_many([key])[0])
+            self._record(self.fits.fit_many([key], [self.form_hint(key)])[0])
             self.n_fits += 1
         return self.outcomes[key]
+
+    def form_hint(self, key: Key) -> FormHint | None:
+        """The forms (`Effect.forms`) the fit of ``key`` keeps: each effect of it with several forms
+        that the search has fitted before keeps the form of the fitted set sharing most effects with
+        ``key`` (held, its values the start); one new to the search has its form chosen by the fit
+        (`planner.fit.forms`).  None: ``key`` holds no effect with several forms."""
+        multi = [e for e in key if EFFECTS[e].forms]
+        if not multi:
+            return None
+        fixed: dict[str, float] = {}
+        start: dict[str, float] = {}
+        new = False
+        for e in multi:
+            fitted = [k for k, o in self.outcomes.items() if e in k and o.ok]
+            if not fitted:
+                new = True
+                continue
+            near = max(fitted, key=lambda k: (len(set(k) & set(key)), -len(set(k) ^ set(key))))
+            params = self.outcomes[near].result.params
+            held = EFFECTS[e].forms.get(EFFECTS[e].form_of(params), ())
+            fixed.update({p.name: float(p.default) for p in EFFECTS[e].params if p.name in held})
+            free = [n for n in EFFECTS[e].param_names if n not in held and n in params]
+            start.update({n: float(params[n]) for n in free})
+        return FormHint(fixed, start, new)
 
     def _full_key(self) -> Key:
         """The fitted model holding every cause (and any stand-ins)."""
@@ -415,7 +440,7 @@ class DiagnosisSearch:
             return False
         sets = [current + (c,) for c in remaining]
         self.say(f"diagnose: round {len(self.rounds) + 1}: trying {', '.join(remaining)}")
-        outcomes = self.fits.fit_many(sets)
+        outcomes = self.fits.fit_many(sets, [self.form_hint(k) for k in sets])
         self.n_fits += len(sets)
         scores: dict[str, float] = {}
         for c, s, outcome in zip(remaining, sets, outcomes, strict=True):

@@ -61,12 +61,26 @@ class SessionRecipe:
         return FitSession(self.rec, self.exp, self.model, ipopt=self.ipopt)
 
 
-def fit_outcome(session, effects: tuple[str, ...]) -> FitOutcome:
-    """Fit ``effects`` on ``session``.  ``strict=False``: a fit IPOPT did not prove optimal still has
-    a consistent cost (its parameters integrated in one piece), which is all the scores need; only
-    a fit with no usable cost fails."""
+@dataclass(frozen=True)
+class FormHint:
+    """How to fit a set whose effects with several forms (`Effect.forms`) were fitted before: their
+    chosen forms held (``fixed``: the parameters a form holds at neutral), their fitted values the
+    first start (``start``), and whether the fit still chooses a form (``choose_forms``: for an
+    effect of the set new to the search).  `DiagnosisSearch.form_hint` makes them, so a form is
+    chosen once (the richer forms cost several fits) and every larger or smaller set keeps it."""
+
+    fixed: dict
+    start: dict
+    choose_forms: bool
+
+
+def fit_outcome(session, effects: tuple[str, ...], hint: FormHint | None = None) -> FitOutcome:
+    """Fit ``effects`` on ``session`` (with the forms of ``hint``).  ``strict=False``: a fit IPOPT did
+    not prove optimal still has a consistent cost (its parameters integrated in one piece), which is
+    all the scores need; only a fit with no usable cost fails."""
+    kw = {} if hint is None else {"fixed": hint.fixed, "start": hint.start, "choose_forms": hint.choose_forms}
     try:
-        return FitOutcome(effects, session.fit(list(effects), strict=False))
+        return FitOutcome(effects, session.fit(list(effects), strict=False, **kw))
     except SolverError as exc:
         return FitOutcome(effects, failure=str(exc))
 
@@ -92,8 +106,11 @@ class LocalFits:
         """The base fit and the session's events."""
         return self.session.base(strict=False), self.session.events
 
-    def fit_many(self, sets: Sequence[tuple[str, ...]]) -> list[FitOutcome]:
-        return [fit_outcome(self.session, tuple(s)) for s in sets]
+    def fit_many(
+        self, sets: Sequence[tuple[str, ...]], hints: Sequence[FormHint | None] | None = None
+    ) -> list[FitOutcome]:
+        hints = hints or [None] * len(sets)
+        return [fit_outcome(self.session, tuple(s), h) for s, h in zip(sets, hints, strict=True)]
 
     def close(self) -> None:
         pass
@@ -108,11 +125,11 @@ def _serve(requests: Connection, answers: Connection) -> None:
             request = requests.recv()
             if request is None:
                 return
-            kind, effects = request
+            kind, effects, hint = request
             if kind == "base":
                 answers.send(("ok", (session.base(strict=False), session.events)))
             else:
-                answers.send(("ok", fit_outcome(session, effects)))
+                answers.send(("ok", fit_outcome(session, effects, hint)))
     except (EOFError, BrokenPipeError, KeyboardInterrupt):  # the parent went away or was interrupted
         return
     except BaseException:  # sent back to be raised in the parent
@@ -198,12 +215,16 @@ class WorkerFits:
         """The base fit (every worker makes it, as each one's later fits start from it) and the
         session's events."""
         for w in self._workers:
-            w.send(("base", ()))
+            w.send(("base", (), None))
         return [w.receive() for w in self._workers][0]
 
-    def fit_many(self, sets: Sequence[tuple[str, ...]]) -> list[FitOutcome]:
-        """The outcome of every set, in order; each worker gets the next set when it answers."""
+    def fit_many(
+        self, sets: Sequence[tuple[str, ...]], hints: Sequence[FormHint | None] | None = None
+    ) -> list[FitOutcome]:
+        """The outcome of every set (with its `FormHint`), in order; each worker gets the next set
+        when it answers."""
         out: list[FitOutcome | None] = [None] * len(sets)
+        hints = hints or [None] * len(sets)
         pending = list(enumerate(sets))
         idle = list(self._workers)
         busy: dict[Connection, tuple[_Worker, int]] = {}
@@ -211,7 +232,7 @@ class WorkerFits:
             while pending and idle:
                 w = idle.pop()
                 i, effects = pending.pop(0)
-                w.send(("fit", tuple(effects)))
+                w.send(("fit", tuple(effects), hints[i]))
                 busy[w.answers] = (w, i)
             for conn in wait(list(busy)):
                 w, i = busy.pop(conn)  # type: ignore[index]

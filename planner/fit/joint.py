@@ -390,18 +390,22 @@ class JointFitSession:
         starts: int = 1,
         fixed: Mapping[str, float] | None = None,
         strict: bool = True,
+        *,
+        choose_forms: bool = True,
+        start: Mapping[str, float] | None = None,
     ) -> JointFitResult:
         """Fit ``effects`` to every recording, their board parameters shared (module docstring).
 
-        ``starts``: each recording's own fit's starts (`FitSession.fit`); ``fixed``: parameters
-        (``LAYOUT`` or nuisance names) held in every recording.  A joint fit whose solve did not
-        converge raises `SolverError` when ``strict``, else it is returned with its status and a
-        warning."""
+        ``starts``, ``choose_forms``, ``start``: each recording's own fit's (`FitSession.fit`);
+        ``fixed``: parameters (``LAYOUT`` or nuisance names) held in every recording.  A joint fit
+        whose solve did not converge raises `SolverError` when ``strict``, else it is returned with
+        its status and a warning."""
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         fixed = dict(fixed or {})
         t_all = time.perf_counter()
         check_joint_work(self.sources, [s._n_int * s._nsub for s in self.sessions], starts)
-        alone = [self._alone(i, effects, starts, fixed) for i in range(len(self.sessions))]
+        own = {"choose_forms": choose_forms, "start": dict(start or {})}
+        alone = [self._alone(i, effects, starts, fixed, own) for i in range(len(self.sessions))]
         fixed = {**held_simplest(effects, fixed, alone), **fixed}
         shared = tuple(
             n for n in effect_param_names(effects) if n not in self.per_recording and n not in fixed
@@ -453,15 +457,24 @@ class JointFitSession:
             notes.append(f"IPOPT stopped with {best.status}: the joint fit is not proven optimal")
         return self._result(effects, shared, own, layout, boxes, best, alone, fixed, starts, notes, t_all)
 
-    def _alone(self, i: int, effects: tuple[str, ...], starts: int, fixed: dict[str, float]) -> FitResult:
+    def _alone(
+        self, i: int, effects: tuple[str, ...], starts: int, fixed: dict[str, float], own: dict | None = None
+    ) -> FitResult:
         """Recording ``i`` fitted alone (kept per session: a later joint fit of the same recording,
-        alone or with others, starts from the same fit)."""
+        alone or with others, starts from the same fit); ``own``: `FitSession.fit`'s form options."""
         s = self.sessions[i]
-        key = (tuple(effects), starts, tuple(sorted(fixed.items())))
+        own = own or {}
+        key = (
+            tuple(effects),
+            starts,
+            tuple(sorted(fixed.items())),
+            own.get("choose_forms", True),
+            tuple(sorted((own.get("start") or {}).items())),
+        )
         done = _ALONE.setdefault(s, {})
         if key not in done:
             try:
-                done[key] = s.fit(effects, starts, fixed, strict=False)
+                done[key] = s.fit(effects, starts, fixed, strict=False, **own)
             except SolverError as exc:
                 raise SolverError(f"{self.sources[i]}: {exc}") from None
         return done[key]

@@ -53,7 +53,7 @@ from kickflip.dynamics.effects import (
 )
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
-from kickflip.dynamics.integrators import fit_step, input_effects
+from kickflip.dynamics.integrators import fit_effects, fit_param_indices, fit_step, input_effects
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.simulate import initial_state, theta_for
@@ -188,6 +188,18 @@ def refuse_inputs(effects: tuple[str, ...]) -> None:
         )
 
 
+def refuse_other_setting(effects: tuple[str, ...]) -> None:
+    """`InputError` for an effect of street sessions only (`Effect.applies_to`): a `FitSession` fits
+    a lab flip (`fit_effects`); one trick of a street session has its own fit (`planner.fit.street`)."""
+    lab = set(fit_effects())
+    street = [e for e in effects if e not in lab]
+    if street:
+        raise InputError(
+            f"effect {street[0]!r} applies to street sessions, not to a lab flip off the table; fit one "
+            "trick of a session with --trick N"
+        )
+
+
 class FitSession:
     """The calibration NLP of one recording, built once, solved for any set of effects.
 
@@ -239,11 +251,16 @@ class FitSession:
         self.theta0 = theta_for(exp, (), None, self.model.name)
         self.x0 = np.asarray(initial_state(exp, self.model.name), float)
         self.nu_names = self.data.force.names
-        #: the fit's parameter vector ``z``: the effect parameters (LAYOUT after the base ones) and
-        #: the force nuisances, each divided by its scale
-        self.z_layout = VariableLayout.of(("effects", LAYOUT.names[N_BASE:]), ("nuisances", self.nu_names))
+        #: the theta entries of the effect parameters the fit moves (`fit_param_indices`: the lab's
+        #: effects; the others stay neutral and are folded out of the fit's step)
+        self._fit_idx = np.asarray(fit_param_indices(), int)
+        #: the fit's parameter vector ``z``: those effect parameters and the force nuisances, each
+        #: divided by its scale
+        self.z_layout = VariableLayout.of(
+            ("effects", tuple(LAYOUT.names[i] for i in self._fit_idx)), ("nuisances", self.nu_names)
+        )
         self._z_scale = self.z_layout.pack(
-            effects=LAYOUT.scale[N_BASE:], nuisances=[n.scale for n in self.data.force.nuisances]
+            effects=LAYOUT.scale[self._fit_idx], nuisances=[n.scale for n in self.data.force.nuisances]
         )
         self._max_step = max_step_s
         #: times are bounded by the recording: the board leaves the table between the flick start
@@ -431,7 +448,11 @@ class FitSession:
         With a force record the flick end ``force.end_s`` is a nuisance inside one sample
         interval; that interval's substep knots move with it (half before, half after), so
         the rebound onset is always an integration knot and the cost stays smooth."""
-        theta = ca.vertcat(ca.DM(self.theta0[:N_BASE]), zth * ca.DM(LAYOUT.scale[N_BASE:]))
+        n_fit = len(self._fit_idx)
+        scatter = ca.DM(ca.Sparsity.triplet(LAYOUT.size, n_fit, list(self._fit_idx), list(range(n_fit))), 1.0)
+        theta = ca.DM(self._theta_full(np.zeros(n_fit))) + ca.mtimes(
+            scatter, zth * ca.DM(LAYOUT.scale[self._fit_idx])
+        )
         nu_vals = znu * ca.DM(self._nu_scale)
         nu = {n: nu_vals[i] for i, n in enumerate(self.nu_names)}
         lag = registry().input_delay_s(theta)
@@ -454,6 +475,14 @@ class FitSession:
         return theta_used, forces, t0_row, h_row
 
     # ------------------------------------------------------------------ helpers
+    def _theta_full(self, fit_values: np.ndarray) -> np.ndarray:
+        """The whole ``theta`` (LAYOUT) from the fit's effect parameters (`z_layout` "effects"): the
+        experiment's base parameters, the other effects at their neutral values."""
+        theta = np.asarray(LAYOUT.default, float).copy()
+        theta[:N_BASE] = self.theta0[:N_BASE]
+        theta[self._fit_idx] = np.asarray(fit_values, float)
+        return theta
+
     def _z_bounds(self, free: set[str], values: dict[str, float]) -> Box:
         """Start, lower and upper bounds of ``z`` (`z_layout`) for the given free names and fixed values."""
         th = LAYOUT.vector({k: v for k, v in values.items() if k in LAYOUT.index}, base=self.theta0)
@@ -469,9 +498,10 @@ class FitSession:
             if n.name in free:
                 lo_n[i], hi_n[i] = n.lower, n.upper
         sc = self._z_scale
-        start = self.z_layout.pack(effects=th[N_BASE:], nuisances=nu) / sc
-        lo = self.z_layout.pack(effects=lo_t[N_BASE:], nuisances=lo_n) / sc
-        hi = self.z_layout.pack(effects=hi_t[N_BASE:], nuisances=hi_n) / sc
+        fi = self._fit_idx
+        start = self.z_layout.pack(effects=th[fi], nuisances=nu) / sc
+        lo = self.z_layout.pack(effects=lo_t[fi], nuisances=lo_n) / sc
+        hi = self.z_layout.pack(effects=hi_t[fi], nuisances=hi_n) / sc
         return Box(np.clip(start, lo, hi), lo, hi)
 
     def _initial_nodes(self, z: np.ndarray) -> np.ndarray:
@@ -602,6 +632,7 @@ class FitSession:
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         refuse_inputs(effects)
+        refuse_other_setting(effects)
         fixed = dict(fixed or {})
         for k in fixed:
             if k not in LAYOUT.index and k not in self.nu_names:
@@ -773,7 +804,7 @@ class FitSession:
         base_dps = fitted if base is None else base.fitted_dps
         base_rms = float(np.sqrt(np.mean((base_dps - meas) ** 2)))
         named = self.z_layout.unpack(values)
-        theta = np.concatenate([self.theta0[:N_BASE], named["effects"]])
+        theta = self._theta_full(named["effects"])
         nu_values = dict(zip(self.nu_names, (float(v) for v in named["nuisances"]), strict=True))
         theta[_FLICK_END] = self.data.force.flick_end(nu_values, float(registry().input_delay_s(theta)))
         n_res = len(resid)
@@ -809,6 +840,7 @@ class FitSession:
             starts=starts,
             source=str(getattr(self.rec, "source", "")),
             theta=theta,
+            forms={e: EFFECTS[e].describe_form(params) for e in effects if EFFECTS[e].forms},
         )
 
 

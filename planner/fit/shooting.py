@@ -33,8 +33,8 @@ from __future__ import annotations
 import casadi as ca
 
 from kickflip.dynamics.compiled import CompileOptions, compile_if
-from kickflip.dynamics.effects import BASE_PARAMS, LAYOUT, registry_cache
-from kickflip.dynamics.integrators import fit_step
+from kickflip.dynamics.effects import LAYOUT, registry_cache
+from kickflip.dynamics.integrators import fit_param_indices, fit_step
 from kickflip.dynamics.model import get_model
 
 #: the parameter entries the step depends on through the fit's decision variables: the flick end
@@ -46,13 +46,15 @@ MAX_NUISANCES = 3
 
 
 def theta_columns() -> tuple[int, ...]:
-    """The theta entries the fit's decision variables move: the flick end and every effect parameter."""
-    return (_FLICK_END, *range(len(BASE_PARAMS), LAYOUT.size))
+    """The theta entries the fit's decision variables move: the flick end and the parameters of
+    every effect the fit moves (`dynamics.integrators.fit_param_indices`)."""
+    return (_FLICK_END, *fit_param_indices())
 
 
 def z_size() -> int:
-    """Rows of the input sensitivities: the effect parameters plus the nuisances, padded with zeros."""
-    return LAYOUT.size - len(BASE_PARAMS) + MAX_NUISANCES
+    """Rows of the input sensitivities: the fit's effect parameters plus the nuisances, padded with
+    zeros."""
+    return len(fit_param_indices()) + MAX_NUISANCES
 
 
 #: the generated C is large (an unrolled interval and its derivatives); -O2 compiled it much more
