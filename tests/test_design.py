@@ -61,7 +61,7 @@ def friction_design(friction_case):
     )
 
 
-@pytest.mark.study
+@pytest.mark.slow
 def test_designed_flick_separates_the_pair_more_than_the_recorded_flick(friction_design) -> None:
     case, d = friction_design
     cur, des = d.current_separation, d.designed_separation
@@ -100,6 +100,7 @@ def test_the_nlp_improves_on_its_screened_start(friction_case, friction_design) 
     assert pb.y_range_m[0] - 1e-9 <= d.designed.point_m[1] <= pb.y_range_m[1] + 1e-9
 
 
+@pytest.mark.slow
 def test_design_json_keys(friction_design, tmp_path) -> None:
     from kickflip.planner.design.report import DesignReport
 

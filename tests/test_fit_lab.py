@@ -103,7 +103,12 @@ def test_cli_fit_writes_the_spec_json_and_a_plot(lab, tmp_path, capsys):
         assert key in data
     assert data["effects"] == ["rebound", "table_contact"]
     effect_params = [k for k in data["params"] if not k.startswith("force.")]
-    assert sorted(effect_params) == ["rebound.decay_s", "rebound.torque_Nm", "table_contact.release_s"]
+    # the rebound's decaying form: its ringing parameters are listed, held at neutral (zero)
+    fitted = ["rebound.decay_s", "rebound.torque_Nm", "table_contact.release_s"]
+    ringing = ["rebound.freq_hz", "rebound.sine_Nm"]
+    assert sorted(effect_params) == sorted(fitted + ringing)
+    assert data["forms"]["rebound"].startswith("decaying")
+    assert all(n in data["fixed"] and data["params"][n] == 0.0 for n in ringing)
     assert all(k in LAYOUT.index for k in effect_params)
     assert set(data["stderr"]) == set(data["params"])
     assert data["rms_dps"] < data["baseline_rms_dps"] / 10
