@@ -18,6 +18,7 @@ The Python API (the ``kickflip`` command is a thin layer over it)::
 ``plan``       the perfect flip -> `Plan`
 ``find_tricks`` every trick of a riding session -> ``TrickReport``
 ``flick``      the inferred flick of one trick of a session -> `FlickInference`
+``plan_from``  the plan for one trick of a session, and the change from the rider's flick -> `StreetPlan`
 
 Wrong arguments raise `InputError` (one clear message); numerical failures `SolverError`.
 The steps of the pipeline are in ``kickflip.pipeline``, their results in ``kickflip.results``.
@@ -41,6 +42,7 @@ from kickflip.pipeline import (
 from kickflip.planner.calibration import Calibration, load_calibration
 from kickflip.results import Plan, RecordedFlip, Robustness, Trajectory
 from kickflip.street_fit import FlickInference, flick
+from kickflip.street_plan import StreetPlan, plan_from
 
 
 def __getattr__(name: str) -> str:
@@ -64,6 +66,7 @@ __all__ = [
     "RecordedFlip",
     "Robustness",
     "SolverError",
+    "StreetPlan",
     "Trajectory",
     "__version__",
     "diagnose",
@@ -78,5 +81,6 @@ __all__ = [
     "load_recording",
     "paper_experiment",
     "plan",
+    "plan_from",
     "simulate",
 ]

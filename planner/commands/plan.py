@@ -10,6 +10,7 @@ from kickflip.dynamics.effects import parse_effects
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.trick_kinds import PLAN_KINDS
 from kickflip.planner.calibration import load_calibration
+from kickflip.planner.commands import plan_from
 from kickflip.planner.commands.common import (
     add_model_arg,
     effects_epilog,
@@ -124,7 +125,9 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         default=None,
         help="Monte Carlo success probability under execution noise; 'optimise' also maximises it",
     )
-    p.add_argument("--mc", type=int, default=10_000, help="Monte Carlo flips (default 10000)")
+    p.add_argument(
+        "--mc", type=int, default=None, help="Monte Carlo flips (default 10000; with --from: 2000 draws)"
+    )
     p.add_argument("--force-noise", type=float, default=0.10, help="force error, relative std (default 0.10)")
     p.add_argument("--point-noise-mm", type=float, default=5.0, help="toe point error std, mm (default 5)")
     p.add_argument(
@@ -144,6 +147,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
     )
     p.add_argument("--json", default=None, help="write the plan JSON here (else printed)")
     p.add_argument("--plot", default=None, help="roll and pitch of the plan and the paper's plans (PNG)")
+    plan_from.add_arguments(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure", "filmstrip": "figure"})
 
 
@@ -178,8 +182,8 @@ def _plan_inputs(args: argparse.Namespace) -> tuple:
             raise InputError(
                 f"{args.meta}: a recording, not an experiment file; plan works from an experiment file "
                 # street-fit: one trick of a session (the rest of this message is the planner's)
-                "(and a fit of one flip, --calibration); for one trick of a session, kickflip flick "
-                "REC.csv --trick N infers its flick (planning from it, plan --from, is not built yet)"
+                "(and a fit of one flip, --calibration); for one trick of a session: plan --from "
+                "REC.csv --trick N"
             )
     exp = experiment_for(args.meta)
     # the plan frees the force (and the duration with --vary ...,duration); the rest is the experiment's
@@ -206,6 +210,10 @@ def run(args: argparse.Namespace) -> int:
     from kickflip.planner.cli import progress
     from kickflip.planner.plan.solve import paper_plan_vectors, trajectory_of
 
+    plan_from.check(args)
+    if args.recording is not None:
+        return plan_from.run(args)
+    args.mc = 10_000 if args.mc is None else args.mc
     if (args.starts is not None and args.starts < 1) or (args.local is not None and args.local < 1):
         raise InputError("--starts and --local must be at least 1")
     if args.robust and not 100 <= args.mc <= MAX_MC:
