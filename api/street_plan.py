@@ -191,7 +191,7 @@ def plan_from(
         No flick within the ``[plan]`` bounds lands the trick.
     """
     from kickflip.pipeline import _recording
-    from kickflip.planner.plan.street_problem import StreetPlanProblem
+    from kickflip.planner.plan.street_problem import StreetPlanProblem, planned_kind
     from kickflip.planner.plan.street_scatter import monte_carlo, rider_scatter
     from kickflip.planner.plan.street_solve import solve_street_plan
     from kickflip.sensing.sessions.detector import find_tricks
@@ -207,10 +207,7 @@ def plan_from(
     flip = _recording(recording)
     report = find_tricks(flip.samples, flip.experiment)
     this = pick_trick(report, trick)
-    if kind is not None and kind not in ("kickflip", "heelflip", "double_kickflip", "double_heelflip"):
-        from kickflip.dynamics.trick_kinds import parse_kind
-
-        parse_kind(kind)  # an unknown name: the list of kinds
+    planned_kind(kind, this.kind, trick)  # before any fit
     _window(flip, trick, report)
     t = time.perf_counter()
     fit = fit_trick(flip, trick, effects, progress)

@@ -29,6 +29,7 @@ STUDIES = (
     "plan_kinds",
     "tricks",
     "flick",
+    "plan_from",
 )
 
 

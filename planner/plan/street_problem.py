@@ -70,6 +70,31 @@ POST_ROUNDING = 40
 LAST_FLICK_END_S = 0.05
 
 
+#: the kinds a street plan lands: flips without a shove (a shove's scoop acts during the pop, before
+#: the model's start, and the street fit does not infer it)
+FLIP_KINDS = ("kickflip", "heelflip", "double_kickflip", "double_heelflip")
+
+
+def planned_kind(kind: str | None, detected: str, number: int) -> str:
+    """The kind a street plan aims for: ``kind``, else the ``detected`` one; `InputError` for a kind
+    that is not one of `FLIP_KINDS`."""
+    if kind is not None:
+        parse_kind(kind)
+        if kind not in FLIP_KINDS:
+            raise InputError(
+                f"plan --from plans a flip without a shove ({', '.join(FLIP_KINDS)}); a "
+                f"{kind.replace('_', ' ')} needs the back foot's scoop during the pop, which the street "
+                "fit does not infer"
+            )
+        return kind
+    if detected not in FLIP_KINDS:
+        raise InputError(
+            f"trick {number} is detected as {detected.replace('_', ' ')}: plan --from plans a flip "
+            f"({', '.join(FLIP_KINDS)}); give --kind"
+        )
+    return detected
+
+
 def fit_flick_values(params: dict[str, float]) -> np.ndarray:
     """The rider's inferred flick (`StreetFit.params`) as a decision vector (`FLICK`)."""
     return FLICK.pack(**{n: float(params[f"flick.{n}"]) for n in FLICK.names})
@@ -91,14 +116,7 @@ class StreetPlanProblem:
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
-        kind = self.trick_kind
-        parse_kind(kind)
-        if self.trick.has_shove:
-            raise InputError(
-                f"plan --from plans a flip without a shove (kickflip, heelflip, double_kickflip, "
-                f"double_heelflip); a {kind} needs the back foot's scoop during the pop, which the "
-                "street fit does not infer: give --kind"
-            )
+        planned_kind(self.kind, self.detected_kind, self.window.index)
         t = self.target_s
         lo, hi = self.onset_bounds()
         if not t >= lo + DURATION_RANGE_S[0] + LAST_FLICK_END_S:
@@ -119,13 +137,7 @@ class StreetPlanProblem:
     @property
     def trick_kind(self) -> str:
         """The kind aimed for: this problem's, else the detected one."""
-        kind = self.kind if self.kind is not None else self.detected_kind
-        if kind not in ("kickflip", "heelflip", "double_kickflip", "double_heelflip") and self.kind is None:
-            raise InputError(
-                f"trick {self.window.index} is detected as {kind.replace('_', ' ')}: plan --from plans a "
-                "flip (kickflip, heelflip, double_kickflip, double_heelflip); give --kind"
-            )
-        return kind
+        return planned_kind(self.kind, self.detected_kind, self.window.index)
 
     @property
     def trick(self) -> TrickTarget:

@@ -93,7 +93,8 @@ def draws(scatter: RiderScatter, n: int, seed: int) -> np.ndarray:
     cov = scatter.covariance
     # the square root of a positive semi-definite covariance (rank <= tricks - 1)
     vals, vecs = np.linalg.eigh(cov)
-    root = vecs * np.sqrt(np.clip(vals, 0.0, None))
+    vals = np.where(vals > 1e-12 * max(float(vals.max()), 0.0), vals, 0.0)  # rounding: no direction
+    root = vecs * np.sqrt(vals)
     return rng.standard_normal((n, len(DEVIATIONS))) @ root.T
 
 
