@@ -129,12 +129,16 @@ def _bounds(pr) -> dict:
 
 
 def _window(flip: RecordedFlip, number: int, report) -> None:
-    """Put trick ``number``'s window in the recording's cache (one detection for the session)."""
-    from kickflip.sensing.sessions.window import trick_window
+    """Put trick ``number``'s window in the recording's cache (one detection and one attitude estimate
+    for the session, whatever the number of tricks)."""
+    from kickflip.sensing.sessions.window import session_attitude, trick_window
 
     key = ("trick-window", number)
     if key not in flip._fit_sessions:
-        flip._fit_sessions[key] = trick_window(flip.samples, flip.experiment, number, report)
+        if "session-attitude" not in flip._fit_sessions:
+            flip._fit_sessions["session-attitude"] = session_attitude(flip.samples, flip.experiment, report)
+        att = flip._fit_sessions["session-attitude"]
+        flip._fit_sessions[key] = trick_window(flip.samples, flip.experiment, number, report, att)
 
 
 def plan_from(

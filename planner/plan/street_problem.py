@@ -21,14 +21,14 @@ duration in `planner.plan.problem.DURATION_RANGE_S`, the onset from the model's 
 feet leave the board (the detector's free fall, or the rider's own onset when later): the toe
 flicks while it is on the deck.
 
-The flight is the one model's RK4 step (`dynamics.integrators.fit_step`, the fit's; every effect
-neutral: `neutral_step`) from the start state, on a grid of ``n_pre`` steps to the onset,
-``n_flick`` over the pulse and ``n_post`` to the target time, the step sizes functions of the onset
-and duration (so both are decisions and the pulse's ends are knots).  The pulse's shape at each
-flick step's start, middle and end is a constant (the fractions of the pulse are fixed), so the
-force is exact at RK4's points.  The target time is the rider's landing (the pop set the airtime);
-the target the trick's roll (`dynamics.trick_kinds`: the unwrapped ZYX roll, -360 for a regular
-rider's kickflip), landing with the deck level.
+The flight is the one model's RK4 step (`dynamics.integrators.neutral_step`: the effects the fit
+had stay inputs, every other one folded away at its neutral value) from the start state, on a grid
+of ``n_pre`` steps to the onset, ``n_flick`` over the pulse and ``n_post`` to the target time, the
+step sizes functions of the onset and duration (so both are decisions and the pulse's ends are
+knots).  The pulse's shape at each flick step's start, middle and end is a constant (the fractions
+of the pulse are fixed), so the force is exact at RK4's points.  The target time is the rider's
+landing (the pop set the airtime); the target the trick's roll (`dynamics.trick_kinds`: the
+unwrapped ZYX roll, -360 for a regular rider's kickflip), landing with the deck level.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ import numpy as np
 from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.experiment import Experiment
-from kickflip.dynamics.integrators import effects_neutral, fit_step, neutral_step
+from kickflip.dynamics.integrators import neutral_step
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
 from kickflip.dynamics.rotations import quat_to_matrix
@@ -66,7 +66,7 @@ FLICK_SCALE = FLICK.pack(
 N_PRE, N_FLICK, N_POST = 8, 24, 160
 MAX_POST_STEP_S = 5e-3
 POST_ROUNDING = 40
-#: the flick starts at the earliest this long before the target (s)
+#: the flick ends at the latest this long before the target (s)
 LAST_FLICK_END_S = 0.05
 
 
@@ -119,7 +119,7 @@ class StreetPlanProblem:
         planned_kind(self.kind, self.detected_kind, self.window.index)
         t = self.target_s
         lo, hi = self.onset_bounds()
-        if not t >= lo + DURATION_RANGE_S[0] + LAST_FLICK_END_S:
+        if not t >= lo + DURATION_RANGE_S[1] + LAST_FLICK_END_S:
             raise InputError(
                 f"trick {self.window.index}: its landing ({t:.3f} s) leaves no time for a flick after "
                 f"the model's start ({self.window.start_s:.3f} s)"
@@ -213,7 +213,7 @@ class StreetPlanProblem:
     def onset_bounds(self) -> tuple[float, float]:
         w = self.window
         hi = max(float(w.free_fall_s), float(self.fit.params["flick.onset_s"]), w.start_s + 0.02)
-        return float(w.start_s), min(hi, self.target_s - LAST_FLICK_END_S - DURATION_RANGE_S[0])
+        return float(w.start_s), min(hi, self.target_s - LAST_FLICK_END_S - DURATION_RANGE_S[1])
 
     @property
     def tan_cone(self) -> float:
@@ -257,8 +257,11 @@ class StreetPlanProblem:
         return N_PRE, N_FLICK, max(N_POST, n_post)
 
     @cached_property
-    def neutral(self) -> bool:
-        return effects_neutral(self.theta_base[None, :])
+    def keep(self) -> tuple[str, ...]:
+        """The effects the flight keeps: the fit's (at their fitted values), in the registry's order."""
+        from kickflip.dynamics.effects import EFFECTS
+
+        return tuple(e for e in EFFECTS if e in self.fit.effects)
 
     @cached_property
     def flight_p(self) -> np.ndarray:
@@ -274,7 +277,7 @@ class StreetPlanProblem:
     @property
     def flight(self) -> ca.Function:
         """``flight(z (FLICK), p) -> (roll, measure, time)`` (1 x N+1 each; rad unwrapped, sin pitch, s)."""
-        return street_flight_function(self.steps, self.neutral)
+        return street_flight_function(self.steps, self.keep)
 
     def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray | float]:
         """The numeric flight of decisions ``z``: time, roll and pitch (deg) at every knot, and the
@@ -325,13 +328,13 @@ def flick_theta(z: dict, th, r_ref):
 
 
 @registry_cache(maxsize=16)
-def street_flight_function(steps: tuple[int, int, int], neutral: bool) -> ca.Function:
+def street_flight_function(steps: tuple[int, int, int], keep: tuple[str, ...] = ()) -> ca.Function:
     """``flight(z (FLICK), p) -> (roll (1 x N+1) rad unwrapped, measure (1 x N+1) sin pitch, time
-    (1 x N+1) s)`` from the start state ``p.x0`` at ``p.start_s`` to ``p.target_s``; MX (callable
-    symbolically inside the NLP)."""
+    (1 x N+1) s)`` from the start state ``p.x0`` at ``p.start_s`` to ``p.target_s``, the effects ``keep``
+    acting (the others folded away); MX (callable symbolically inside the NLP)."""
     model = get_model("rigid")
     form = model.layout.form
-    step = neutral_step("rigid") if neutral else fit_step("rigid")
+    step = neutral_step("rigid", keep)
     n_pre, n_flick, n_post = steps
     z = FLICK.symbol("z")
     pl = _params(model.nx)

@@ -98,22 +98,26 @@ def draws(scatter: RiderScatter, n: int, seed: int) -> np.ndarray:
     return rng.standard_normal((n, len(DEVIATIONS))) @ root.T
 
 
-def apply(z: np.ndarray, dev: np.ndarray) -> np.ndarray:
-    """(7, n) flicks: ``z`` (FLICK) moved by each row of ``dev`` (the impulse scaled by exp)."""
+def apply(z: np.ndarray, dev: np.ndarray, start_s: float, target_s: float) -> np.ndarray:
+    """(7, n) flicks: ``z`` (FLICK) moved by each row of ``dev`` (the impulse scaled by exp), the
+    pulse kept between the model's start and the target time."""
     out = np.tile(np.asarray(z, float)[:, None], (1, len(dev)))
     out[FLICK.index("impulse_Ns")] *= np.exp(dev[:, 0])
-    out[FLICK.index("onset_s")] += dev[:, 1]
-    out[FLICK.index("duration_s")] = np.maximum(out[FLICK.index("duration_s")] + dev[:, 2], MIN_DURATION_S)
+    d = np.clip(out[FLICK.index("duration_s")] + dev[:, 2], MIN_DURATION_S, 0.5 * (target_s - start_s))
+    out[FLICK.index("duration_s")] = d
+    out[FLICK.index("onset_s")] = np.clip(
+        out[FLICK.index("onset_s")] + dev[:, 1], start_s, target_s - 1.01 * d
+    )
     for k, name in enumerate(("point_x_m", "point_y_m", "dir_p", "dir_q"), start=3):
         out[FLICK.index(name)] += dev[:, k]
     return out
 
 
 @registry_cache(maxsize=16)
-def _summary(steps: tuple[int, int, int], neutral: bool, compiled: bool) -> ca.Function:
+def _summary(steps: tuple[int, int, int], keep: tuple[str, ...], compiled: bool) -> ca.Function:
     """``summary(z, p) -> (roll at the target (rad), peak |sin pitch| after the start)``."""
     z = FLICK.symbol("z")
-    flight = street_flight_function(steps, neutral)
+    flight = street_flight_function(steps, keep)
     p = ca.MX.sym("p", flight.size1_in(1))
     roll, measure, _ = flight(z, p)
     fn = ca.Function(
@@ -128,7 +132,7 @@ def _summary(steps: tuple[int, int, int], neutral: bool, compiled: bool) -> ca.F
 
 def fly_batch(problem: StreetPlanProblem, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Roll at the target and peak |pitch| (deg) of the flicks ``zs`` (7, n), on two threads."""
-    fn = _summary(problem.steps, problem.neutral, use_compiled())
+    fn = _summary(problem.steps, problem.keep, use_compiled())
     n = zs.shape[1]
     roll, peak = fn.map(n, "thread", 2)(zs, np.tile(problem.flight_p[:, None], (1, n)))
     peak = np.degrees(np.arcsin(np.clip(np.asarray(peak).ravel(), -1, 1)))
@@ -166,7 +170,7 @@ def monte_carlo(
     out: dict = {"n": int(n), "roll_tol_deg": float(roll_tol_deg)}
     rolls = {}
     for name, z in (("plan", plan_z), ("rider", problem.rider)):
-        roll, peak = fly_batch(problem, apply(z, dev))
+        roll, peak = fly_batch(problem, apply(z, dev, problem.start_s, problem.target_s))
         out[name] = landing_summary(problem, roll, peak, roll_tol_deg)
         rolls[name] = roll
     return out, rolls

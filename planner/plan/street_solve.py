@@ -86,7 +86,7 @@ def _nlp_params(nx: int) -> VariableLayout:
 
 
 @registry_cache(maxsize=16)
-def _nlp(steps: tuple[int, int, int], neutral: bool):
+def _nlp(steps: tuple[int, int, int], keep: tuple[str, ...]):
     """The NLP's (x, p) -> (f, g) oracle, its gradient and constraint Jacobian, and ``lbg``, ``ubg``."""
     nx = get_model("rigid").nx
     pl = _nlp_params(nx)
@@ -97,7 +97,7 @@ def _nlp(steps: tuple[int, int, int], neutral: bool):
     z = x[: FLICK.size] * scale
     zeta = x[FLICK.size]
     zv = FLICK.unpack(z)
-    roll, measure, _ = street_flight_function(steps, neutral)(z, pv["flight"])
+    roll, measure, _ = street_flight_function(steps, keep)(z, pv["flight"])
     m = measure[0, 1:].T
     dz = (z - pv["rider"]) / scale
     f = zeta + REGULARISATION * ca.sumsqr(dz)
@@ -156,10 +156,10 @@ SQP_OPTIONS = {
 
 
 @registry_cache(maxsize=16)
-def _solvers(steps: tuple[int, int, int], neutral: bool, compiled: bool) -> tuple[ca.Function, ...]:
+def _solvers(steps: tuple[int, int, int], keep: tuple[str, ...], compiled: bool) -> tuple[ca.Function, ...]:
     """The local solvers: CasADi's active-set SQP (when this CasADi has DAQP; the planner's choice,
     `planner.plan.nlp`: far fewer iterations than IPOPT on a tiny NLP), then IPOPT."""
-    fns, _, _ = _nlp(steps, neutral)
+    fns, _, _ = _nlp(steps, keep)
     out = cached_compile_all(list(fns), prefix="kickflip_street_plan") if compiled else list(fns)
     solvers = []
     if out[0] is not fns[0]:
@@ -186,8 +186,8 @@ def solve_street_plan(
     ``extra_starts`` starts about it; `SolverError` when none lands it."""
     t_all = time.perf_counter()
     pr = problem
-    solvers = _solvers(pr.steps, pr.neutral, use_compiled())
-    _, lbg, ubg = _nlp(pr.steps, pr.neutral)
+    solvers = _solvers(pr.steps, pr.keep, use_compiled())
+    _, lbg, ubg = _nlp(pr.steps, pr.keep)
     nx = get_model("rigid").nx
     lo, hi = pr.bounds()
     rider = np.clip(pr.rider, lo, hi)

@@ -144,22 +144,35 @@ def model_start_s(time_s: np.ndarray, roll_rate_dps: np.ndarray, trick: Trick, p
     return float(max(trick.pop_s, min(trick.takeoff_s, rise)))
 
 
+def session_attitude(rec: Recording, exp: Experiment, report: TrickReport):
+    """The attitude estimate of the whole session in board axes (``ekf-rts``, the session's flights
+    gating the accelerometer, its bias and noise standing in for a rest window): what every trick's
+    window reads its attitude from (`trick_window`'s ``attitude``: estimate once for several tricks)."""
+    from kickflip.sensing.filters import estimate
+    from kickflip.sensing.sessions.filter_inputs import board_recording, session_rest, trick_events
+
+    board = board_recording(rec, exp.sensor.axes)
+    exp_b = replace(exp, sensor=replace(exp.sensor, axes=("x", "y", "z")))
+    # the report is of the logged axes; `board` is in board axes already
+    in_board = replace(report, mounting={**report.mounting, "axes": ["x", "y", "z"]})
+    return estimate(board, exp_b, "ekf-rts", session_rest(board, in_board), trick_events(report))
+
+
 def trick_window(
-    rec: Recording, exp: Experiment, number: int, report: TrickReport | None = None
+    rec: Recording, exp: Experiment, number: int, report: TrickReport | None = None, attitude=None
 ) -> TrickWindow:
     """Trick ``number`` (from 1) of ``rec`` as the model's window and measured initial state.
 
-    ``rec`` as logged (sensor axes); ``report`` the `find_tricks` report when already at hand."""
-    from kickflip.sensing.filters import estimate
+    ``rec`` as logged (sensor axes); ``report`` the `find_tricks` report when already at hand;
+    ``attitude`` the session's `session_attitude` when already at hand (of the same ``report``)."""
     from kickflip.sensing.sessions.detector import find_tricks
-    from kickflip.sensing.sessions.filter_inputs import board_recording, session_rest, trick_events
+    from kickflip.sensing.sessions.filter_inputs import board_recording
     from kickflip.sensing.sessions.samples import sample_quality
 
     if report is None:
         report = find_tricks(rec, exp)
     trick = pick_trick(report, number)
     board = board_recording(rec, exp.sensor.axes)
-    exp_b = replace(exp, sensor=replace(exp.sensor, axes=("x", "y", "z")))
     keep = sample_quality(board).keep
     t = board.time_s[keep]
     tilt_deg = tuple(float(v) for v in report.mounting["tilt_deg"])
@@ -180,10 +193,7 @@ def trick_window(
     ff = (t >= trick.free_fall_s) & (t <= end) & ~sat.any(axis=1)
     floor = np.radians(gyro_full_scale_dps(exp.sensor) * 2 * QUANTISATION_SHARE)
     sigma = in_flight_noise_rps(t[ff], np.radians(gyro_dps[ff]), float(floor))
-    # the session's flights gate the accelerometer, its bias and noise stand in for a rest window
-    # (the report is of the logged axes; `board` is in board axes already)
-    in_board = replace(report, mounting={**report.mounting, "axes": ["x", "y", "z"]})
-    att = estimate(board, exp_b, "ekf-rts", session_rest(board, in_board), trick_events(report))
+    att = session_attitude(rec, exp, report) if attitude is None else attitude
     q_s = np.array([np.interp(start, att.time_s, att.quat[:, k]) for k in range(4)])
     q_s /= np.linalg.norm(q_s)
     quat0 = _quat_times_rot_t(q_s, c)
