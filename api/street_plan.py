@@ -159,7 +159,8 @@ def plan_from(
     Parameters
     ----------
     recording : RecordedFlip, str or Path
-        A riding session (`load_recording`; a path is loaded with the experiment file beside it).
+        A riding session (`load_recording`; a path is loaded with the experiment file beside it, else
+        as a street board, regular stance, axes as logged).
     trick : int
         The trick's number, from 1, as `find_tricks` lists them.
     kind : str, optional
@@ -200,7 +201,7 @@ def plan_from(
     from kickflip.planner.plan.street_solve import solve_street_plan
     from kickflip.sensing.sessions.detector import find_tricks
     from kickflip.sensing.sessions.window import pick_trick
-    from kickflip.street_fit import fit_trick
+    from kickflip.street_fit import fit_trick, load_session
 
     if isinstance(mc, bool) or not isinstance(mc, int) or not 100 <= mc <= 200_000:
         raise InputError(f"--mc {mc!r}: between 100 and 200000 draws")
@@ -208,7 +209,12 @@ def plan_from(
         raise InputError(f"--roll-tol must be a positive number of degrees, got {roll_tol_deg!r}")
     say = progress or (lambda _m: None)
     t_all = time.perf_counter()
-    flip = _recording(recording)
+    # a path: the experiment file beside it, else a street board (as `kickflip flick` reads a session)
+    flip = (
+        load_session(recording, progress=progress)
+        if isinstance(recording, str | Path)
+        else _recording(recording)
+    )
     report = find_tricks(flip.samples, flip.experiment)
     this = pick_trick(report, trick)
     planned_kind(kind, this.kind, trick)  # before any fit

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from kickflip.dynamics.errors import InputError
 from kickflip.planner.commands.common import require_file
-from kickflip.planner.output import save_figure, write_json
+from kickflip.planner.output import _jsonable, save_figure, write_json
 
 #: ``kickflip plan`` options that plan from an experiment file, not from a recording's trick
 #: (argument name -> its flag); ``--from`` refuses them when given
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, data, inputs=inputs)
     else:
-        print(json.dumps(data, indent=2, allow_nan=False, default=float))
+        print(json.dumps(_jsonable(data), indent=2, allow_nan=False))  # what --json would write
     return 0
 
 
