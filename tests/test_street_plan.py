@@ -6,9 +6,10 @@ of ``kickflip.dynamics``): the target roll within the issue's +-2 deg, the repor
 pitch within 0.5 deg of the re-simulation (the planner's RK4 differs from DOP853 by far less, so a
 failure is a wrong model, a wrong start state or a wrong report).
 
-The planning NLP compiles once per process into the suite's private cache (tens of seconds); the
-tests in the default run plan with it uncompiled (``KICKFLIP_COMPILE=0`` after the street fit, which
-the street-fit tests have compiled already), the end-to-end study runs the command as a user does.
+The street fit and the planning NLP compile once per process into the suite's private cache (tens of
+seconds each, more than this file's whole run uncompiled); the tests in the default run therefore
+fit and plan with CasADi's interpreter (``KICKFLIP_COMPILE=0``: the same functions, the same
+numbers), and the end-to-end study runs the command as a user does, compiled.
 """
 
 from __future__ import annotations
@@ -30,10 +31,19 @@ from kickflip.testing.street import generate_session
 from kickflip.testing.street_plan_resim import street_plan_errors
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _interpreted():
+    mp = pytest.MonkeyPatch()
+    mp.setenv("KICKFLIP_COMPILE", "0")
+    yield
+    mp.undo()
+
+
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    """A regular rider's session with one kickflip at 200 Hz (the IMU misoriented and off-centre)."""
-    s = generate_session(11, duration_s=10.0, n_tricks=1, kinds="kickflip", stance="regular", rate_hz=200.0)
+    """A regular rider's session with one kickflip at 100 Hz (the IMU misoriented and off-centre; the
+    lowest rate of the issue keeps the uncompiled fit short)."""
+    s = generate_session(11, duration_s=8.0, n_tricks=1, kinds="kickflip", stance="regular", rate_hz=100.0)
     csv, toml = s.write(tmp_path_factory.mktemp("street-plan"), "kickflip")
     return csv, toml, kickflip.load_recording(csv, toml)
 
@@ -45,8 +55,7 @@ def problem(session):
 
 
 @pytest.mark.slow
-def test_the_plan_lands_its_trick_in_an_independent_integrator(problem, monkeypatch):
-    monkeypatch.setenv("KICKFLIP_COMPILE", "0")
+def test_the_plan_lands_its_trick_in_an_independent_integrator(problem):
     sol = solve_street_plan(problem, extra_starts=0)
     data = StreetPlan(problem, sol, None, (1,)).to_json()
     err = street_plan_errors(data)
@@ -130,7 +139,8 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(session, tmp_path, c
 
 
 @pytest.mark.study
-def test_plan_from_the_command_line_with_the_riders_scatter(tmp_path):
+def test_plan_from_the_command_line_with_the_riders_scatter(tmp_path, monkeypatch):
+    monkeypatch.delenv("KICKFLIP_COMPILE")  # as a user runs it: compiled
     # two kickflips of one rider: the plan of each lands in the independent integrator, the figure
     # is written, the robustness under the scatter of the two inferred flicks is given
     s = generate_session(5, duration_s=16.0, n_tricks=2, kinds="kickflip", stance="regular", rate_hz=250.0)
