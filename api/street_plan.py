@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from kickflip.dynamics.errors import InputError
+from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.results import RecordedFlip
 
 Progress = Callable[[str], None]
@@ -247,7 +247,7 @@ def plan_from(
                 problems[n] = StreetPlanProblem(
                     fit_trick(flip, n, effects), flip.experiment, problem.trick_kind
                 )
-            except InputError as e:  # a trick the street fit cannot take: left out, said
+            except (InputError, SolverError) as e:  # a trick the street fit cannot take: left out, said
                 warnings.append(f"trick {n} left out of the scatter: {e}")
         if len(problems) >= 2:
             rs = rider_scatter(problems)
