@@ -45,7 +45,9 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         description=(
             "Find the flick (force, point, direction, optionally duration) whose roll at the target "
             "time equals the target roll with the smallest peak |pitch| over the flight: a batched "
-            "multi-start screen, then an SQP (or IPOPT) from the best starts."
+            "multi-start screen, then an SQP (or IPOPT) from the best starts. With --from REC.csv --trick N: "
+            "the plan for one trick of a riding session, from its measured pop state and street fit, and the "
+            "change from the rider's inferred flick."
         ),
     )
     p.add_argument("--meta", default=None, help="experiment file (TOML); default: the seed paper's")
