@@ -63,6 +63,11 @@ def test_the_plan_lands_its_trick_in_an_independent_integrator(problem):
     assert abs(err["plan_report_roll_deg"]) <= 0.5 and abs(err["plan_report_pitch_deg"]) <= 0.5, err
     # the rider's own flick is reported as the same model flies it (the comparison is like for like)
     assert abs(err["inferred_report_roll_deg"]) <= 0.5 and abs(err["inferred_report_pitch_deg"]) <= 0.5, err
+    # the rider's flick in the plan's model has the roll impulse the street fit inferred
+    fit = problem.fit
+    roll = data["inferred"]["angular_impulse_Nms"][0]
+    assert abs(roll - fit.derived["roll_impulse_Nms"]) <= 2 * fit.derived_stderr["roll_impulse_Nms"]
+    assert data["change"]["roll_impulse"]["rider_Nms"] == pytest.approx(roll)
     # the plan starts from the measured state at the window's start, not from rest
     assert data["start"]["model_start_s"] == pytest.approx(problem.window.start_s)
     assert max(abs(v) for v in data["start"]["initial_rate_dps"]) > 50.0

@@ -282,7 +282,8 @@ class StreetPlanProblem:
     def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray | float]:
         """The numeric flight of decisions ``z``: time, roll and pitch (deg) at every knot, and the
         summary numbers (roll at the target, peak |pitch| after the start)."""
-        roll, measure, t = (np.asarray(a).ravel() for a in self.flight(np.asarray(z, float), self.flight_p))
+        roll, measure, t, quat = (np.asarray(a) for a in self.flight(np.asarray(z, float), self.flight_p))
+        roll, measure, t = roll.ravel(), measure.ravel(), t.ravel()
         pitch = np.degrees(np.arcsin(np.clip(measure, -1, 1)))
         return {
             "time_s": t,
@@ -290,7 +291,25 @@ class StreetPlanProblem:
             "pitch_deg": pitch,
             "roll_target_deg": float(np.degrees(roll[-1])),
             "max_abs_pitch_deg": float(np.max(np.abs(pitch[1:]))),
+            "angular_impulse_Nms": self._angular_impulse(z, quat.T),
         }
+
+    def _angular_impulse(self, z: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """The flick's angular impulse (body x, y, z; N m s): the torque ``r x (R^T F u)`` over the
+        pulse's knots (the trapezoid rule on the periodic raised cosine: exact to rounding for the
+        force, to the step's attitude change for the torque) -- the street fit's ``roll_impulse_Nms``
+        of the same flick."""
+        v = FLICK.unpack(np.asarray(z, float))
+        n0, n = self.steps[0], self.steps[1]
+        k = np.arange(n + 1)
+        force = v["impulse_Ns"] / v["duration_s"] * (1.0 - np.cos(2 * np.pi * k / n))
+        u_body = np.einsum(
+            "kji,j->ki", quat_to_matrix(quat[n0 : n0 + n + 1]), self.direction_of(v["dir_p"], v["dir_q"])
+        )
+        torque = np.cross(np.array([v["point_x_m"], v["point_y_m"], 0.0]), u_body) * force[:, None]
+        w = np.full(n + 1, v["duration_s"] / n)
+        w[[0, -1]] *= 0.5
+        return w @ torque
 
 
 @registry_cache(maxsize=4)
@@ -330,8 +349,9 @@ def flick_theta(z: dict, th, r_ref):
 @registry_cache(maxsize=16)
 def street_flight_function(steps: tuple[int, int, int], keep: tuple[str, ...] = ()) -> ca.Function:
     """``flight(z (FLICK), p) -> (roll (1 x N+1) rad unwrapped, measure (1 x N+1) sin pitch, time
-    (1 x N+1) s)`` from the start state ``p.x0`` at ``p.start_s`` to ``p.target_s``, the effects ``keep``
-    acting (the others folded away); MX (callable symbolically inside the NLP)."""
+    (1 x N+1) s, quat (4 x N+1) body to world)`` from the start state ``p.x0`` at ``p.start_s`` to
+    ``p.target_s``, the effects ``keep`` acting (the others folded away); MX (callable symbolically
+    inside the NLP)."""
     model = get_model("rigid")
     form = model.layout.form
     step = neutral_step("rigid", keep)
@@ -364,5 +384,9 @@ def street_flight_function(steps: tuple[int, int, int], keep: tuple[str, ...] = 
     measure = form.clip_measure(form.pitch_measure(att))
     time = ca.horzcat(t0, target)
     return ca.Function(
-        "street_plan_flight", [z, p], [roll, measure, time], ["z", "p"], ["roll", "measure", "time"]
+        "street_plan_flight",
+        [z, p],
+        [roll, measure, time, att],
+        ["z", "p"],
+        ["roll", "measure", "time", "quat"],
     )

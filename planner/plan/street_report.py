@@ -66,6 +66,7 @@ def flick_numbers(problem: StreetPlanProblem, z: np.ndarray) -> dict[str, Any]:
         "direction_world": [float(c) for c in u],
         "direction_tilt": [float(v["dir_p"]), float(v["dir_q"])],
         "direction_from_normal_deg": tilt,
+        "angular_impulse_Nms": [float(c) for c in ev["angular_impulse_Nms"]],
         "roll_deg": ev["roll_target_deg"],
         "max_abs_pitch_deg": ev["max_abs_pitch_deg"],
         "pitch_at_target_deg": float(ev["pitch_deg"][-1]),
@@ -112,7 +113,28 @@ def change(problem: StreetPlanProblem, plan_z: np.ndarray) -> dict[str, Any]:
     sentence = (
         "Flick " + ", ".join(pushed) + "." if pushed else "The plan is the rider's own flick: no change."
     )
-    return {"numbers": numbers, "words": words, "within_uncertainty": within, "sentence": sentence}
+    # what the recording pins down: the roll impulse (the torque about the long axis over the flick)
+    roll_p = float(problem.evaluate(plan_z)["angular_impulse_Nms"][0])
+    roll_r = float(problem.evaluate(problem.rider)["angular_impulse_Nms"][0])
+    se_r = float(fit.derived_stderr.get("roll_impulse_Nms", 0.0))
+    pct = 100.0 * (roll_p / roll_r - 1.0) if roll_r else math.inf
+    numbers["roll_impulse_pct"] = pct
+    determined = _word(pct, "pct", "larger", "smaller", "roll impulse")
+    if determined.startswith("the same"):
+        determined = "the same roll impulse"
+    else:
+        determined = "a roll impulse " + determined
+    if roll_r and se_r > 0:
+        determined += f" (what the recording pins down: yours to +-{100 * se_r / abs(roll_r):.0f} %)"
+    if pushed:
+        sentence = sentence[:-1] + f", for {determined}."
+    return {
+        "numbers": numbers,
+        "words": words,
+        "within_uncertainty": within,
+        "roll_impulse": {"plan_Nms": roll_p, "rider_Nms": roll_r, "rider_se_Nms": se_r, "words": determined},
+        "sentence": sentence,
+    }
 
 
 def inferred_numbers(problem: StreetPlanProblem) -> dict[str, Any]:

@@ -119,7 +119,7 @@ def _summary(steps: tuple[int, int, int], keep: tuple[str, ...], compiled: bool)
     z = FLICK.symbol("z")
     flight = street_flight_function(steps, keep)
     p = ca.MX.sym("p", flight.size1_in(1))
-    roll, measure, _ = flight(z, p)
+    roll, measure, *_ = flight(z, p)
     fn = ca.Function(
         "street_plan_summary",
         [z, p],

@@ -97,7 +97,7 @@ def _nlp(steps: tuple[int, int, int], keep: tuple[str, ...]):
     z = x[: FLICK.size] * scale
     zeta = x[FLICK.size]
     zv = FLICK.unpack(z)
-    roll, measure, _ = street_flight_function(steps, keep)(z, pv["flight"])
+    roll, measure, *_ = street_flight_function(steps, keep)(z, pv["flight"])
     m = measure[0, 1:].T
     dz = (z - pv["rider"]) / scale
     f = zeta + REGULARISATION * ca.sumsqr(dz)
