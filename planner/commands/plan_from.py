@@ -124,7 +124,7 @@ def _say(data: dict) -> None:
     )
     progress(f"plan: {data['change']['sentence']}")
     for entry in data["at_bound"]:
-        progress(f"plan: {entry}: the best plan may lie beyond it")
+        progress(f"plan: {entry}" + ("" if "model's start" in entry else ": the best plan may lie beyond it"))
     sc = data["scatter"]
     if sc is not None:
         a, b = sc["plan"], sc["rider"]

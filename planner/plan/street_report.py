@@ -159,7 +159,12 @@ def at_bound(problem: StreetPlanProblem, z: np.ndarray) -> list[str]:
     words = []
     for k, name in enumerate(FLICK.names):
         span = hi[k] - lo[k]
-        if z[k] - lo[k] <= 1e-6 * span:
+        if name == "onset_s" and z[k] - lo[k] <= 1e-6 * span:
+            words.append(
+                f"onset_s at the model's start ({lo[k]:.4g} s): before it the tail is on the ground, which "
+                "the model does not describe"
+            )
+        elif z[k] - lo[k] <= 1e-6 * span:
             words.append(f"{name} at its lower bound {lo[k]:.4g}")
         elif hi[k] - z[k] <= 1e-6 * span:
             words.append(f"{name} at its upper bound {hi[k]:.4g}")
