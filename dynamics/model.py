@@ -189,7 +189,9 @@ class Model:
         return self.layout.form.euler_deg(self.layout.attitude_of(xs), quat)
 
 
-def _rk4(ode: ca.Function, layout: StateLayout) -> ca.Function:
+def rk4_step(ode: ca.Function, layout: StateLayout) -> ca.Function:
+    """One RK4 step of ``ode(x, F, t, theta)`` with the force at the step's start, middle and end:
+    ``step(x, F0, Fm, F1, t0, h, theta) -> x_next`` (the attitude renormalised)."""
     x = ca.SX.sym("x", layout.nx)
     f0, fm, f1 = ca.SX.sym("F0"), ca.SX.sym("Fm"), ca.SX.sym("F1")
     t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
@@ -232,7 +234,7 @@ def _build_rigid() -> Model:
         name="rigid",
         layout=lay,
         ode=ode,
-        step=_rk4(ode, lay),
+        step=rk4_step(ode, lay),
         gyro=ca.Function("gyro", [x, theta], [rates], ["x", "theta"], ["rates"]),
         quat=ca.Function("quat", [x], [q / ca.norm_2(q)], ["x"], ["q"]),
         accel=ca.Function(
@@ -259,7 +261,7 @@ def _build_paper() -> Model:
         name="paper",
         layout=lay,
         ode=ode,
-        step=_rk4(ode, lay),
+        step=rk4_step(ode, lay),
         gyro=ca.Function("gyro", [x, theta], [rates], ["x", "theta"], ["rates"]),
         quat=ca.Function("quat", [x], [euler_to_quat_sx(ang[0], ang[1], ang[2])], ["x"], ["q"]),
         accel=ca.Function(

@@ -26,6 +26,7 @@ SPANS = {
     "flick.impulse_Ns": None,  # relative: its own value
     "flick.onset_s": 0.02,
     "flick.duration_s": 0.03,
+    "flick.shape": 1.0,
     "flick.point_x_m": 0.2,
     "flick.point_y_m": 0.1,
     "flick.dir_p": 1.0,
@@ -35,6 +36,7 @@ WORDS = {
     "flick.impulse_Ns": "the push's impulse",
     "flick.onset_s": "its onset",
     "flick.duration_s": "its duration",
+    "flick.shape": "its shape (0 a half-sine, 1 a raised cosine)",
     "flick.point_x_m": "the point along the board",
     "flick.point_y_m": "the point across the deck",
     "flick.dir_p": "the direction's tilt towards the nose",

@@ -8,12 +8,14 @@ noisy too).  The flick is a pulse with unknowns of its own:
 
 ``flick.impulse_Ns``    the impulse of the toe's push, N s (its magnitude over time);
 ``flick.onset_s``       when it starts, s;
-``flick.duration_s``    how long it lasts, s (shape: a raised cosine, smooth at both ends);
+``flick.duration_s``    how long it lasts, s;
+``flick.shape``         its shape, a blend from a half-sine (0) to a raised cosine (1), flatter
+                        than a half-sine below 0;
 ``flick.point_x_m``     where on the deck, along the board (to the nose) ...
 ``flick.point_y_m``     ... and across it (the edge: heel side or toe side of the stance);
-``flick.dir_p``, ``flick.dir_q``  the direction, tilted from the deck's downward normal (at the
-                        pulse's expected middle) towards the nose and towards +y: ``u = R_ref
-                        normalise(p, q, -1)``, fixed in the world as the model's flick is.
+``flick.dir_p``, ``flick.dir_q``  the direction, tilted from the deck's downward normal towards
+                        the nose and towards +y: ``u = normalise(p, q, -1)`` in the board's frame
+                        (the toe's push turns with the deck: `body_flick_ode`).
 
 The data decide the edge: the fit runs from a start on each edge (the point's ``y`` bounded to that
 side) and keeps the better one; both costs are reported.  On the wrong edge the push cannot turn
@@ -43,7 +45,8 @@ from kickflip.dynamics.compiled import compile_if
 from kickflip.dynamics.effects import EFFECTS, LAYOUT, effect_param_names, parse_effects, registry_cache
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
-from kickflip.dynamics.model import get_model, quat_to_rotmat
+from kickflip.dynamics.model import get_model, quat_to_rotmat, rk4_step
+from kickflip.planner.fit import sensor_filter
 from kickflip.planner.fit.shooting import COMPILE_OPTIONS
 from kickflip.sensing.sessions.window import TrickWindow
 
@@ -56,6 +59,8 @@ GYRO_SCALE_TOLERANCE = 0.03
 GYRO_SCALE_SIGMA = GYRO_SCALE_TOLERANCE / np.sqrt(3.0)
 #: the pulse lasts between these, s
 DURATION_BOUNDS_S = (0.004, 0.15)
+#: the pulse's shape: 0 a half-sine, 1 a raised cosine (`_pulse`)
+SHAPE_BOUNDS = (-0.5, 1.0)
 #: the direction's tilt from the deck normal: |p|, |q| up to this (tan of about 56 deg)
 DIRECTION_BOUND = 1.5
 #: the initial body rates may move this far from the gyro's reading, rad/s
@@ -78,12 +83,28 @@ FLICK_NAMES = (
     "flick.impulse_Ns",
     "flick.onset_s",
     "flick.duration_s",
+    "flick.shape",
     "flick.point_x_m",
     "flick.point_y_m",
     "flick.dir_p",
     "flick.dir_q",
 )
 OMEGA_NAMES = ("initial.rate_x_rps", "initial.rate_y_rps", "initial.rate_z_rps")
+#: the low-pass filter's state at the start (`planner.fit.sensor_filter`): its output per board axis
+#: and that output's rate of change
+FILTER_NAMES = (
+    "filter.rate_x_rps",
+    "filter.rate_y_rps",
+    "filter.rate_z_rps",
+    "filter.slope_x_rps2",
+    "filter.slope_y_rps2",
+    "filter.slope_z_rps2",
+)
+#: the sensor effect that holds the mount's rotation left after the detector's gravity tilt (which
+#: cannot see a turn about the vertical and carries the accelerometer's bias): always fitted
+MOUNT_EFFECT = "gyro_misalignment"
+#: the filter's initial slope may be this far from the readings', rad/s^2
+FILTER_SLOPE_SPAN_RPS2 = 500.0
 
 
 def edge_sign(edge: str, stance: str) -> float:
@@ -148,6 +169,7 @@ class StreetFit:
             self.params["flick.onset_s"],
             self.params["flick.duration_s"],
             t_s,
+            self.params.get("flick.shape", 1.0),
         )
 
     def correlation_of(self, a: str, b: str) -> float:
@@ -155,17 +177,29 @@ class StreetFit:
         return float(self.correlation[i, j])
 
 
-def pulse_numeric(impulse: float, onset: float, duration: float, t_s) -> np.ndarray:
-    """The raised-cosine pulse of ``impulse`` N s from ``onset`` for ``duration`` s, N."""
+def pulse_numeric(impulse: float, onset: float, duration: float, t_s, shape: float = 1.0) -> np.ndarray:
+    """The pulse of ``impulse`` N s from ``onset`` for ``duration`` s of ``shape`` (`_pulse`), N."""
     s = (np.asarray(t_s, float) - onset) / duration
     inside = (s > 0) & (s < 1)
-    return np.where(inside, impulse / duration * (1.0 - np.cos(2 * np.pi * s)), 0.0)
+    sin = np.sin(np.pi * np.clip(s, 0.0, 1.0))
+    unit = (1.0 - shape) * 0.5 * np.pi * sin + 2.0 * shape * sin**2
+    return np.where(inside, impulse / duration * unit, 0.0)
 
 
-def _pulse(impulse, onset, duration, t):
+def peak_share(shape):
+    """The pulse's peak over its mean force: ``(1 - a) pi / 2 + 2 a`` for shape ``a``."""
+    return (1.0 - shape) * 0.5 * np.pi + 2.0 * shape
+
+
+def _pulse(impulse, onset, duration, shape, t):
+    """The flick's pulse: unit area over ``[onset, onset + duration]``, a blend of a half-sine
+    (``shape`` 0) and a raised cosine (``shape`` 1); a negative ``shape`` is flatter than a
+    half-sine, down to `SHAPE_BOUNDS`' lower end where it stays positive throughout."""
     s = (t - onset) / duration
     inside = ca.logic_and(s > 0, s < 1)
-    return ca.if_else(inside, impulse / duration * (1.0 - ca.cos(2 * np.pi * s)), 0.0)
+    sin = ca.sin(np.pi * s)
+    unit = (1.0 - shape) * 0.5 * np.pi * sin + 2.0 * shape * sin**2
+    return ca.if_else(inside, impulse / duration * unit, 0.0)
 
 
 @dataclass(frozen=True)
@@ -178,7 +212,14 @@ class _Box:
 
 
 class StreetFitProblem:
-    """The least-squares problem of one trick window (built once, solved from any start)."""
+    """The least-squares problem of one trick window (built once, solved from any start).
+
+    Parameters fall in three groups: the dynamics' (the flick, the initial rates, the torque and
+    inertia effects), whose sensitivities are integrated with the state; the sensor's (the mount's
+    rotation left after the detector's gravity tilt, `MOUNT_EFFECT`, and any sensor effect given),
+    which act on the readings only; and, with ``[sensor] delay_ms``, the low-pass filter's initial
+    state (`FILTER_NAMES`: its output and slope per axis at the start, which carry the pop's
+    history)."""
 
     def __init__(
         self,
@@ -191,32 +232,43 @@ class StreetFitProblem:
         self.window, self.exp = window, exp
         self.model = get_model(model)
         self.effects = tuple(parse_effects(list(effects), model))
+        with_mount = self.effects + tuple(e for e in (MOUNT_EFFECT,) if e not in self.effects)
         self.effect_names = tuple(effect_param_names(self.effects))
-        self.names = FLICK_NAMES + OMEGA_NAMES + self.effect_names
+        sensor = tuple(effect_param_names(e for e in with_mount if EFFECTS[e].channel == "sensor"))
+        self.delay_s = float(exp.sensor.delay_ms) * 1e-3
+        self.filtered = self.delay_s > 0.0
+        dyn = FLICK_NAMES + OMEGA_NAMES + tuple(n for n in self.effect_names if n not in sensor)
+        self.names = dyn + sensor + (FILTER_NAMES if self.filtered else ())
+        self._dyn_cols = np.arange(len(dyn))
         w = window
         self.used = ~w.saturated  # (K, 3): a saturated axis is left out, its sample's other axes kept
         if self.used.any(axis=1).sum() < 10:
             raise InputError(
                 f"{w.source}: trick {w.index}: fewer than 10 unsaturated gyro samples in its window"
             )
-        knots = np.concatenate([[w.start_s], w.time_s[w.time_s > w.start_s + 1e-9]])
-        self._sample_node = np.searchsorted(knots, w.time_s - 1e-9)  # node index of each sample
+        # with the filter modelled the readings are compared where they were logged (the filter
+        # delays them), else the window's clock (already moved back by the delay) is the model's
+        self.sample_time_s = w.time_s + (self.delay_s if self.filtered else 0.0)
+        knots = np.concatenate([[w.start_s], self.sample_time_s[self.sample_time_s > w.start_s + 1e-9]])
+        self._sample_node = np.searchsorted(knots, self.sample_time_s - 1e-9)  # node index of each sample
         dt = np.diff(knots)
         nsub = max(1, int(np.ceil(np.median(dt) / max_step_s - 1e-9)))
         grid = knots[:-1, None] + (dt / nsub)[:, None] * np.arange(nsub + 1)[None, :]
         t0 = grid[:, :-1].ravel()
         h = np.diff(grid, axis=1).ravel()
         self.nsub, self.n_steps = nsub, len(t0)
+        if self.filtered:
+            self._phi, self._gamma = sensor_filter.step_matrices(sensor_filter.cutoff_rps(self.delay_s), h)
         self._build(t0, h)
 
     # ------------------------------------------------------------------ building
-    def _reference_rotation(self) -> np.ndarray:
-        """The deck's attitude at the flick's expected middle (estimate), body to world."""
+    def direction_world(self, params: np.ndarray) -> np.ndarray:
+        """The flick's direction in the world at the pulse's middle (the attitude estimate there)."""
         w = self.window
-        mid = self.onset_guess() + 0.015
-        k = int(np.clip(np.searchsorted(w.time_s, mid), 0, len(w.time_s) - 1))
-        q = w.quat[k]
-        return np.asarray(ca.evalf(quat_to_rotmat(ca.DM(q / np.linalg.norm(q)))))
+        mid = params[self.names.index("flick.onset_s")] + 0.5 * params[self.names.index("flick.duration_s")]
+        q = np.array([np.interp(mid, w.time_s, w.quat[:, k]) for k in range(4)])
+        r = np.asarray(ca.evalf(quat_to_rotmat(ca.DM(q / np.linalg.norm(q)))))
+        return r @ np.asarray(self._direction(params)).ravel()
 
     def onset_guess(self) -> float:
         """The roll rate's rise: where its change from the start first passes a tenth of the largest
@@ -231,18 +283,20 @@ class StreetFitProblem:
 
     def _build(self, t0: np.ndarray, h: np.ndarray) -> None:
         """The pieces of one evaluation: theta and the pulse as functions of the parameters (small
-        SX functions), and the compiled step-with-sensitivities of the shared model (`sensitivity_functions`)
-        accumulated over the grid with ``mapaccum``."""
-        m, w = self.model, self.window
+        SX functions), and the compiled step-with-sensitivities of the shared model
+        (`sensitivity_functions`, to the dynamics' parameters) accumulated over the grid with
+        ``mapaccum``; the readings (`reading_function`, to every parameter)."""
+        m = self.model
         if m.name != "rigid":
             raise InputError("the street fit uses the rigid model (its attitude is a quaternion)")
         n_par = len(self.names)
-        self._n_pad = PAD * int(np.ceil(n_par / PAD))
+        n_dyn = len(self._dyn_cols)
+        self._n_pad = PAD * int(np.ceil(n_dyn / PAD))
+        self._n_pad_all = PAD * int(np.ceil(n_par / PAD))
         p = ca.SX.sym("p", n_par)
         v = {n: p[i] for i, n in enumerate(self.names)}
-        r_ref = ca.DM(self._reference_rotation())
         u_loc = ca.vertcat(v["flick.dir_p"], v["flick.dir_q"], -1.0)
-        u = r_ref @ (u_loc / ca.norm_2(u_loc))
+        u = u_loc / ca.norm_2(u_loc)  # board frame
         th = [ca.SX(float(x)) for x in self._theta_base()]
         th[LAYOUT.index["point_x_m"]] = v["flick.point_x_m"]
         th[LAYOUT.index["point_y_m"]] = v["flick.point_y_m"]
@@ -250,34 +304,38 @@ class StreetFitProblem:
         for k, name in enumerate(("dir_x", "dir_y", "dir_z")):
             th[LAYOUT.index[name]] = u[k]
         th[LAYOUT.index["flick_end_s"]] = v["flick.onset_s"] + v["flick.duration_s"]
-        for name in self.effect_names:
-            th[LAYOUT.index[name]] = v[name]
+        for name in self.names:
+            if name in LAYOUT.index:
+                th[LAYOUT.index[name]] = v[name]
         theta = ca.vertcat(*th)
         self._theta = ca.Function("street_theta", [p], [theta, ca.jacobian(theta, p)])
         self._direction = ca.Function("street_dir", [p], [u])
-        jod = ca.SX.sym("jod", 3)
+        jod = ca.SX.sym("jod", 4)
         tt = ca.SX.sym("t")
-        f = _pulse(jod[0], jod[1], jod[2], tt)
+        f = _pulse(jod[0], jod[1], jod[2], jod[3], tt)
         eps = 1e-7
         self._t_points = np.stack([t0 + frac * h for frac in (eps, 0.5, 1.0 - eps)])  # (3, N)
         self._h = h
         self._pulse = ca.Function("street_pulse", [jod, tt], [f, ca.jacobian(f, jod)]).map(3 * len(t0))
         self._pulse_cols = [
-            self.names.index(n) for n in ("flick.impulse_Ns", "flick.onset_s", "flick.duration_s")
+            self.names.index(n)
+            for n in ("flick.impulse_Ns", "flick.onset_s", "flick.duration_s", "flick.shape")
         ]
         self._omega_cols = [self.names.index(n) for n in OMEGA_NAMES]
-        step, gyro, torque = sensitivity_functions(m.name, self._n_pad)
+        step, slope, torque = sensitivity_functions(m.name, self._n_pad)
         self._acc = step.mapaccum("street_steps", len(t0), 2)
         assert self._acc.n_out() == 2
-        k = len(w.time_s)
-        self._gyro = gyro.map(k)
+        self._slope = slope.map(len(t0) + 1)
+        self._gyro = reading_function(m.name, self._n_pad_all).map(len(self.window.time_s))
         self._torque = torque.map(len(t0))
         x0 = np.zeros(m.nx)
-        x0[m.layout.attitude] = w.quat0
+        x0[m.layout.attitude] = self.window.quat0
         self._x0 = x0
         self._rate_slice = m.layout.rates
         #: the step index (states before each step, the last the end) of each sample
         self._sample_step = self._sample_node * self.nsub
+        if self.filtered:
+            self._filter_cols = np.array([self.names.index(n) for n in FILTER_NAMES]).reshape(2, 3)
         self._last: tuple[bytes, dict] | None = None
 
     def evaluate(self, params: np.ndarray) -> dict[str, np.ndarray]:
@@ -287,13 +345,14 @@ class StreetFitProblem:
         if self._last is not None and self._last[0] == key:
             return self._last[1]
         w, nx, npad, n, ns = self.window, self.model.nx, self._n_pad, len(self.names), self.n_steps
-        theta, dth = (np.asarray(a) for a in self._theta(params))
-        dth = np.hstack([dth, np.zeros((len(theta), npad - n))])
+        nd = len(self._dyn_cols)
+        theta, dth_all = (np.asarray(a) for a in self._theta(params))
+        dth = np.hstack([dth_all[:, :nd], np.zeros((len(theta), npad - nd))])
         jod = np.array([params[i] for i in self._pulse_cols])
         f, df = self._pulse(jod, self._t_points.reshape(1, -1))
         f = np.asarray(f).reshape(3, ns)  # [RK4 point, step]
         d = np.zeros((3, ns, npad))
-        d[:, :, self._pulse_cols] = np.asarray(df).reshape(3, ns, 3)
+        d[:, :, self._pulse_cols] = np.asarray(df).reshape(3, ns, 4)
         x0 = self._x0.copy()
         x0[self._rate_slice] = [params[i] for i in self._omega_cols]
         s0 = np.zeros((nx, npad))
@@ -306,27 +365,75 @@ class StreetFitProblem:
         )
         xs = np.hstack([x0[:, None], np.asarray(xs)])  # (nx, ns + 1): before every step, and the end
         ss = np.concatenate([s0[:, None, :], np.asarray(ss).reshape(nx, ns, npad)], axis=1)
+        rates, drates = self._body_rates(params, theta, dth, xs, ss, f, d)
         idx = self._sample_step
         k = len(idx)
-        sk = ss[:, idx, :].reshape(nx, k * npad)
-        rates, drates = self._gyro(xs[:, idx], sk, np.repeat(theta, k, axis=1), np.tile(dth, (1, k)))
-        rates = np.asarray(rates).T
-        drates = np.asarray(drates).reshape(3, k, npad)[:, :, :n]
+        xk = xs[:, idx].copy()
+        xk[self._rate_slice] = rates[idx].T
+        sk = np.zeros((nx, k, self._n_pad_all))
+        sk[self._rate_slice, :, :n] = drates[idx].transpose(1, 0, 2)
+        dth_full = np.hstack([dth_all, np.zeros((len(theta), self._n_pad_all - n))])
+        readings, dread = self._gyro(
+            xk, sk.reshape(nx, k * self._n_pad_all), np.repeat(theta, k, axis=1), np.tile(dth_full, (1, k))
+        )
+        readings = np.asarray(readings).T
+        dread = np.asarray(dread).reshape(3, k, self._n_pad_all)[:, :, :n]
         sig = w.sigma_rps
         mask = self.used.ravel()
-        resid = ((rates - w.gyro_rps) / sig[None, :]).ravel()[mask]
-        jac = (drates / sig[:, None, None]).transpose(1, 0, 2).reshape(k * 3, n)[mask]
+        resid = ((readings - w.gyro_rps) / sig[None, :]).ravel()[mask]
+        jac = (dread / sig[:, None, None]).transpose(1, 0, 2).reshape(k * 3, n)[mask]
         # the flick's angular impulse: the torque per newton r x (R^T u) at each substep's start
         # times the substep's middle force and length
         tq, dtq = self._torque(xs[:, :-1], ss[:, :-1, :].reshape(nx, ns * npad), th_rep, dth_rep)
         tq = np.asarray(tq)
-        dtq = np.asarray(dtq).reshape(3, ns, npad)[:, :, :n]
+        dtq = np.asarray(dtq).reshape(3, ns, npad)[:, :, :nd]
         wgt = f[1] * self._h
         imp = tq @ wgt
-        dimp = np.einsum("akp,k->ap", dtq, wgt) + tq @ (d[1, :, :n] * self._h[:, None])
-        out = {"rates": rates, "resid": resid, "jac": jac, "impulse": imp, "impulse_jac": dimp}
+        dimp = np.zeros((3, n))
+        dimp[:, :nd] = np.einsum("akp,k->ap", dtq, wgt) + tq @ (d[1, :, :nd] * self._h[:, None])
+        out = {"rates": readings, "resid": resid, "jac": jac, "impulse": imp, "impulse_jac": dimp}
         self._last = (key, out)
         return out
+
+    def _body_rates(self, params, theta, dth, xs, ss, f, d) -> tuple[np.ndarray, np.ndarray]:
+        """The body rates the sensor sees at every node (ns + 1, 3) and their sensitivities
+        (ns + 1, 3, n): the model's, or with the filter modelled its output."""
+        n, nd, ns = len(self.names), len(self._dyn_cols), self.n_steps
+        r = self._rate_slice
+        u = xs[r].T  # (ns + 1, 3)
+        du = np.zeros((ns + 1, 3, n))
+        du[:, :, :nd] = ss[r, :, :nd].transpose(1, 0, 2)
+        if not self.filtered:
+            return u, du
+        # the rates' time derivatives at the nodes (the force there: each step's first point, the
+        # last step's end for the last node)
+        f_node = np.concatenate([f[0], f[2, -1:]])
+        d_node = np.concatenate([d[0], d[2, -1:]], axis=0)
+        t_node = np.concatenate([self._t_points[0], self._t_points[2, -1:]])
+        npad = self._n_pad
+        slope, dslope = self._slope(
+            xs,
+            ss.reshape(xs.shape[0], (ns + 1) * npad),
+            f_node[None, :],
+            d_node.reshape(1, (ns + 1) * npad),
+            t_node[None, :],
+            np.repeat(theta, ns + 1, axis=1),
+            np.tile(dth, (1, ns + 1)),
+        )
+        dslope_all = np.zeros((ns + 1, 3, n))
+        dslope_all[:, :, :nd] = np.asarray(dslope).reshape(3, ns + 1, npad)[:, :, :nd].transpose(1, 0, 2)
+        slope = np.asarray(slope).T  # (ns + 1, 3)
+        # one recurrence for every axis and column: columns (axis, value or parameter)
+        z0 = np.zeros((2, 3, n + 1))
+        for a in range(3):
+            for row in range(2):
+                c = self._filter_cols[row, a]
+                z0[row, a, 0] = params[c]
+                z0[row, a, 1 + c] = 1.0
+        uu = np.concatenate([u[:, :, None], du], axis=2).reshape(ns + 1, 3 * (n + 1))
+        ds = np.concatenate([slope[:, :, None], dslope_all], axis=2).reshape(ns + 1, 3 * (n + 1))
+        y = sensor_filter.run(self._phi, self._gamma, z0.reshape(2, -1), uu, ds).reshape(ns + 1, 3, n + 1)
+        return y[:, :, 0], y[:, :, 1:]
 
     def _theta_base(self) -> np.ndarray:
         from kickflip.dynamics.simulate import theta_for
@@ -350,6 +457,7 @@ class StreetFitProblem:
             "flick.impulse_Ns": (j0, 1e-3, 50.0, max(j0, 0.1)),
             "flick.onset_s": (onset0, w.start_s, free_end + 0.02, 0.01),
             "flick.duration_s": (0.03, *DURATION_BOUNDS_S, 0.01),
+            "flick.shape": (0.5, *SHAPE_BOUNDS, 0.3),
             "flick.point_x_m": (0.6 * b.length_m / 2, -b.length_m / 2, b.length_m / 2, 0.1),
             "flick.point_y_m": (sgn * y0, *sorted((0.0, sgn * half_w)), 0.05),
             "flick.dir_p": (0.0, -DIRECTION_BOUND, DIRECTION_BOUND, 0.3),
@@ -361,14 +469,28 @@ class StreetFitProblem:
         typical: dict[str, float] = {}
         for e in self.effects:
             typical.update(EFFECTS[e].typical_values(onset0 + 0.03))
-        for n in self.effect_names:
-            i = LAYOUT.index[n]
-            rows[n] = (
-                float(typical.get(n, LAYOUT.default[i])),
-                LAYOUT.lower[i],
-                LAYOUT.upper[i],
-                LAYOUT.scale[i],
-            )
+        for n in self.names:
+            if n in LAYOUT.index:
+                i = LAYOUT.index[n]
+                rows[n] = (
+                    float(typical.get(n, LAYOUT.default[i])),
+                    LAYOUT.lower[i],
+                    LAYOUT.upper[i],
+                    LAYOUT.scale[i],
+                )
+        if self.filtered:
+            # the filter's output at the start is what the first readings show, its slope theirs
+            t, g = w.time_s[:4], w.gyro_rps[:4]
+            slope = np.polyfit(t - t[0], g, 1)[0] if len(t) >= 2 else np.zeros(3)
+            for k in range(3):
+                y0, s0 = float(g[0, k] - slope[k] * (t[0] - w.start_s)), float(slope[k])
+                rows[FILTER_NAMES[k]] = (y0, y0 - OMEGA0_SPAN_RPS, y0 + OMEGA0_SPAN_RPS, 1.0)
+                rows[FILTER_NAMES[3 + k]] = (
+                    s0,
+                    s0 - FILTER_SLOPE_SPAN_RPS2,
+                    s0 + FILTER_SLOPE_SPAN_RPS2,
+                    50.0,
+                )
         start, lo, hi, sc = (np.array([rows[n][k] for n in self.names], float) for k in range(4))
         return _Box(self.names, np.clip(start, lo, hi), lo, hi, sc)
 
@@ -406,11 +528,12 @@ class StreetFitProblem:
 
 @registry_cache(maxsize=8)
 def sensitivity_functions(model_name: str, n_par: int) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """The model's RK4 step, gyro reading and flick torque per newton, each with its forward
-    sensitivities to ``n_par`` parameters, compiled through the disk cache (`dynamics.compiled`):
+    """The model's RK4 step, its body rates' time derivative and the flick torque per newton, each
+    with its forward sensitivities to ``n_par`` parameters, compiled through the disk cache
+    (`dynamics.compiled`):
 
     ``step(x, S, F (3), dF (3 x n_par), t0, h, theta, dtheta (ntheta x n_par)) -> (x_next, S_next)``
-    with ``S = dx/dp``; ``gyro(x, S, theta, dtheta) -> (rates, d rates/dp)``;
+    with ``S = dx/dp``; ``slope(x, S, F, dF (1 x n_par), t, theta, dtheta) -> (dw/dt, its d/dp)``;
     ``torque(x, S, theta, dtheta) -> (r x (R^T u), its d/dp)``."""
     m = get_model(model_name)
     nx, nth = m.nx, LAYOUT.size
@@ -422,21 +545,53 @@ def sensitivity_functions(model_name: str, n_par: int) -> tuple[ca.Function, ca.
     def forward(expr):
         return ca.jacobian(expr, x) @ sx + ca.jacobian(expr, th) @ dth
 
-    xn = m.step(x, f[0], f[1], f[2], t0, h, th)
+    ode = body_flick_ode(model_name)
+    xn = rk4_step(ode, m.layout)(x, f[0], f[1], f[2], t0, h, th)
     sn = forward(xn) + ca.jacobian(xn, f) @ df
     step = ca.Function(f"street_step_{model_name}_{n_par}", [x, sx, f, df, t0, h, th, dth], [xn, sn])
-    rates = m.gyro(x, th)
-    gyro = ca.Function(f"street_gyro_{model_name}_{n_par}", [x, sx, th, dth], [rates, forward(rates)])
+    wdot = ode(x, f[0], t0, th)[m.layout.rates]
+    slope = ca.Function(
+        f"street_slope_{model_name}_{n_par}",
+        [x, sx, f[0], df[0, :], t0, th, dth],
+        [wdot, forward(wdot) + ca.jacobian(wdot, f[0]) @ df[0, :]],
+    )
     view = LAYOUT.view(th)
-    q = m.quat(x)
     per_newton = ca.cross(
-        view.vector("point_x_m", "point_y_m", "point_z_m"),
-        quat_to_rotmat(q).T @ view.vector("dir_x", "dir_y", "dir_z"),
+        view.vector("point_x_m", "point_y_m", "point_z_m"), view.vector("dir_x", "dir_y", "dir_z")
     )
     torque = ca.Function(
         f"street_torque_{model_name}_{n_par}", [x, sx, th, dth], [per_newton, forward(per_newton)]
     )
-    return tuple(compile_if(fn, True, COMPILE_OPTIONS) for fn in (step, gyro, torque))  # type: ignore[return-value]
+    return tuple(compile_if(fn, True, COMPILE_OPTIONS) for fn in (step, slope, torque))  # type: ignore[return-value]
+
+
+@registry_cache(maxsize=8)
+def body_flick_ode(model_name: str) -> ca.Function:
+    """The shared model's ``ode(x, F, t, theta)`` with the flick's direction ``dir_*`` in the board's
+    frame: the toe pushes the deck, and its push turns with the deck (the model's own flick is fixed
+    in the world, as a lab's rod pushes)."""
+    m = get_model(model_name)
+    x, f, t = ca.SX.sym("x", m.nx), ca.SX.sym("F"), ca.SX.sym("t")
+    th = ca.SX.sym("theta", LAYOUT.size)
+    u_world = quat_to_rotmat(m.quat(x)) @ LAYOUT.view(th).vector("dir_x", "dir_y", "dir_z")
+    th_world = ca.SX(th)
+    for k, name in enumerate(("dir_x", "dir_y", "dir_z")):
+        th_world[LAYOUT.index[name]] = u_world[k]
+    return ca.Function(f"street_ode_{model_name}", [x, f, t, th], [m.ode(x, f, t, th_world)])
+
+
+@registry_cache(maxsize=8)
+def reading_function(model_name: str, n_par: int) -> ca.Function:
+    """The gyro's reading of a state with its sensitivities to ``n_par`` parameters (the sensor
+    effects in ``theta``): ``gyro(x, S, theta, dtheta) -> (rates, d rates/dp)``."""
+    m = get_model(model_name)
+    nx, nth = m.nx, LAYOUT.size
+    x, sx = ca.SX.sym("x", nx), ca.SX.sym("S", nx, n_par)
+    th, dth = ca.SX.sym("theta", nth), ca.SX.sym("dtheta", nth, n_par)
+    rates = m.gyro(x, th)
+    d = ca.jacobian(rates, x) @ sx + ca.jacobian(rates, th) @ dth
+    gyro = ca.Function(f"street_gyro_{model_name}_{n_par}", [x, sx, th, dth], [rates, d])
+    return compile_if(gyro, True, COMPILE_OPTIONS)
 
 
 def fit_trick(
@@ -517,10 +672,12 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     stderr = {n: 0.0 for n in names}
     for k, i in enumerate(free):
         stderr[names[i]] = float(se[k])
-    i_j, i_d = names.index("flick.impulse_Ns"), names.index("flick.duration_s")
-    peak = 2.0 * params[i_j] / params[i_d]
+    i_j, i_d, i_a = (names.index(f"flick.{n}") for n in ("impulse_Ns", "duration_s", "shape"))
+    share = peak_share(params[i_a])
+    peak = share * params[i_j] / params[i_d]
     d_peak = np.zeros((1, len(names)))
-    d_peak[0, i_j], d_peak[0, i_d] = 2.0 / params[i_d], -peak / params[i_d]
+    d_peak[0, i_j], d_peak[0, i_d] = share / params[i_d], -peak / params[i_d]
+    d_peak[0, i_a] = (2.0 - 0.5 * np.pi) * params[i_j] / params[i_d]
     der = np.concatenate([ev["impulse"], [peak]])
     dj = np.vstack([ev["impulse_jac"], d_peak])[:, free]
     der_cov = dj @ cov @ dj.T
@@ -595,7 +752,7 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         stderr_scale=scale,
         derived=derived,
         derived_stderr=derived_se,
-        direction_world=tuple(float(x) for x in np.asarray(prob._direction(params)).ravel()),  # type: ignore[arg-type]
+        direction_world=tuple(float(x) for x in prob.direction_world(params)),  # type: ignore[arg-type]
         roll_inertia_kgm2=ix,
         solve_time_s=elapsed,
         warnings=tuple(warnings),

@@ -36,6 +36,9 @@ SHOW_LEAD_S = 0.15
 SHOW_TAIL_S = 0.15
 #: the roll rate's rise starts where it first leaves this share of its change across the flick
 RISE_SHARE = 0.03
+#: the model starts before the takeoff only when the roll rate there has changed by more than this
+#: share of its change across the flick
+EARLY_SHARE = 0.15
 #: the fit ends this long (at least one sample period) before the detected landing impact, s
 LANDING_GUARD_S = 0.002
 #: smallest gyro standard deviation used as a weight: a 16-bit reading's quantisation at the range
@@ -128,16 +131,21 @@ def in_flight_noise_rps(time_s: np.ndarray, gyro_rps: np.ndarray, floor_rps: flo
 
 
 def model_start_s(time_s: np.ndarray, roll_rate_dps: np.ndarray, trick: Trick, period_s: float) -> float:
-    """Where the model starts: the takeoff, or earlier when the roll rate already rises before it
-    (the toe can flick while the tail still touches): a sample period before the rise's start
-    (where the roll rate last stood within `RISE_SHARE` of its change from its value at the pop),
-    never before the pop."""
+    """Where the model starts: the takeoff, or earlier when the flick already rolls the board before
+    it (the toe can flick while the tail still touches: the roll rate at the takeoff has changed by
+    more than `EARLY_SHARE` of its change from the pop across the flick): then a sample period
+    before the rise's start (where the roll rate last stood within `RISE_SHARE` of that change),
+    never before the pop.  The pop itself rolls the board a little (the tail's scoop), which is no
+    flick: from the pop to the takeoff the tail is on the ground, which the model does not describe."""
     seg = (time_s >= trick.pop_s) & (time_s <= max(trick.free_fall_s, trick.takeoff_s) + 0.05)
     ts, wx = time_s[seg], roll_rate_dps[seg]
     if len(ts) < 4:
         return float(trick.takeoff_s)
     change = wx - wx[0]
     k_end = int(np.argmax(np.abs(change)))
+    at_takeoff = float(np.interp(trick.takeoff_s, ts, change))
+    if abs(at_takeoff) <= EARLY_SHARE * abs(change[k_end]):
+        return float(trick.takeoff_s)
     big = np.abs(change[: k_end + 1]) > RISE_SHARE * abs(change[k_end])
     k_rise = int(np.argmax(big)) if big.any() else 0
     rise = float(ts[max(k_rise - 1, 0)]) - period_s
