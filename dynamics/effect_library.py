@@ -410,18 +410,29 @@ class TailContact(Effect):
 
 
 class FootDrag(Effect):
-    """The front foot's drag while the feet are on: a levelling torque opposing pitch until feet-off.
+    """The front foot's drag while the feet are on: a levelling torque until feet-off.
 
     After the pop the front foot slides up the deck and levels the board: it resists the deck's
-    pitching motion under it.  The tool's form is a viscous pitch torque switched off smoothly at
-    feet-off (``release_s``, switch width `FEET_OFF_SWITCH_WIDTH_S`)::
+    motion under it.  The tool's form is a viscous foot at a point on the deck, its push normal to
+    the deck one-sided (a foot pushes, never pulls) and its shear two-sided, while the feet are on
+    (a smooth envelope ``e(t)`` from ``press_s`` to ``release_s``, both edges of width
+    ``switch_s``)::
 
-        tau_y = -c w_y * (1 - tanh((t - release_s) / w)) / 2
+        s = rho w_x - w_y                        the deck's closing speed under the foot, per lever
+        push = c (s + sqrt(s^2 + eps^2)) / 2    (eps = `PUSH_SMOOTHING_RPS`)
+        g = g_s (mu w_x - w_z)                  the shear across the deck, per lever
+        tau = e(t) (-rho push - mu g, push, g)
+        e(t) = (1 + tanh((t - press_s) / switch_s)) (1 - tanh((t - release_s) / switch_s)) / 4
 
-    so the pitch rate decays at ``c / I_y`` while the feet are on and is untouched after.
+    ``c`` is the normal damping times the foot's lever along the board squared, ``rho`` the foot's
+    offset across the deck over that lever (its roll arm), ``g_s`` the shear damping times the lever
+    squared and ``mu`` the deck's height above the centre of mass over the lever.  With
+    ``rho = g_s = 0`` and the deck closing on the foot (``w_y < 0``, nose-up) the pitch rate decays
+    at ``c / I_y`` while the feet are on and is untouched after.
 
-    Bounds: ``c`` 0-5 N m s (at 5 a street board's pitch rate decays in 18 ms).  Typical:
-    0.3 N m s (a decay time of 0.3 s on a street board).
+    Bounds: ``c`` 0-5 N m s (at 5 a street board's pitch rate decays in 18 ms), ``|rho|`` up to
+    0.3, ``g_s`` 0-1 N m s, ``mu`` 0-0.5, the switch 1-20 ms.  Typical: 0.3 N m s (a decay time of
+    0.3 s on a street board).
 
     Separating measurement: the pitch rate before and after feet-off (the free fall the
     accelerometer reads dates it): the foot's drag stops there, while air drag goes on through the
@@ -433,9 +444,11 @@ class FootDrag(Effect):
     channel = "torque"
     summary = "the front foot's drag while the feet are on: a levelling torque opposing pitch"
     description = (
-        "the front foot's drag while the feet are on: a levelling pitch torque until feet-off, "
-        "tau_y = -c w_y (1 - tanh((t - release_s)/w))/2"
+        "the front foot's drag while the feet are on: a viscous foot on the deck, its push one-sided, "
+        "tau = e(t) (-rho push - mu g, push, g), push = c smax(rho w_x - w_y), g = g_s (mu w_x - w_z)"
     )
+    #: smoothing of the one-sided push (rad/s of closing speed per lever)
+    PUSH_SMOOTHING_RPS = 0.1
     params = (
         Param("foot_drag.c_Nms", "N m s", 0.0, 0.0, 5.0, 0.1, "pitch damping by the front foot", typical=0.3),
         Param(
@@ -449,6 +462,28 @@ class FootDrag(Effect):
             within_fit_window=True,
             start_scan_s=(0.0, 0.12),
         ),
+        Param("foot_drag.rho", "1", 0.0, -0.3, 0.3, 0.05, "the foot's offset across over its lever"),
+        Param("foot_drag.shear_Nms", "N m s", 0.0, 0.0, 1.0, 0.02, "shear damping by the front foot"),
+        Param("foot_drag.mu", "1", 0.1, 0.0, 0.5, 0.05, "the deck's height over the foot's lever"),
+        Param(
+            "foot_drag.press_s",
+            "s",
+            -1.0,
+            -1.0,
+            STREET_TIME_MAX_S,
+            0.01,
+            "time the feet press on the board (the takeoff)",
+            within_fit_window=True,
+        ),
+        Param(
+            "foot_drag.switch_s",
+            "s",
+            FEET_OFF_SWITCH_WIDTH_S,
+            1e-3,
+            0.02,
+            2e-3,
+            "how long the feet take to press on and leave",
+        ),
     )
     models = ("rigid",)
     applies_to = ("street",)
@@ -461,13 +496,25 @@ class FootDrag(Effect):
     }
 
     def typical_values(self, flick_end_s: float) -> dict[str, float]:
-        """The feet leave the board 60 ms after the flick ends."""
-        return {"foot_drag.c_Nms": 0.3, "foot_drag.release_s": float(flick_end_s) + 0.06}
+        """The feet press at the takeoff, about 70 ms before the flick ends, and leave 60 ms after it."""
+        return {
+            "foot_drag.c_Nms": 0.3,
+            "foot_drag.release_s": float(flick_end_s) + 0.06,
+            "foot_drag.press_s": float(flick_end_s) - 0.07,
+        }
 
     def torque_Nm(self, ctx: DynamicsContext) -> ca.SX:
         th = ctx.theta
-        on = 0.5 * (1 - ca.tanh((ctx.t_s - th["foot_drag.release_s"]) / FEET_OFF_SWITCH_WIDTH_S))
-        return ca.vertcat(0, -th["foot_drag.c_Nms"] * ctx.omega_rps[1] * on, 0)
+        w = th["foot_drag.switch_s"]
+        on = (1 + ca.tanh((ctx.t_s - th["foot_drag.press_s"]) / w)) * (
+            1 - ca.tanh((ctx.t_s - th["foot_drag.release_s"]) / w)
+        )
+        om = ctx.omega_rps
+        rho, mu = th["foot_drag.rho"], th["foot_drag.mu"]
+        s = rho * om[0] - om[1]
+        push = th["foot_drag.c_Nms"] * 0.5 * (s + ca.sqrt(s**2 + self.PUSH_SMOOTHING_RPS**2))
+        g = th["foot_drag.shear_Nms"] * (mu * om[0] - om[2])
+        return 0.25 * on * ca.vertcat(-rho * push - mu * g, push, g)
 
 
 class TruckInertia(Effect):

@@ -80,8 +80,9 @@ def test_foot_drag_decays_the_pitch_rate_while_the_feet_are_on_and_stops_at_feet
     c, release, q0 = 0.4, 0.08, -6.0
     t, w = _pitching({"foot_drag.c_Nms": c, "foot_drag.release_s": release}, q0, 0.15)
     on = t < release - 0.02  # well before the 3 ms feet-off switch
-    # closed form of I_y dq/dt = -c q: exponential decay at c / I_y (RK4 at 0.5 ms: 1e-9)
-    np.testing.assert_allclose(w[on, 1], q0 * np.exp(-c * t[on] / IY), rtol=1e-8)
+    # closed form of I_y dq/dt = -c q: exponential decay at c / I_y (RK4 at 0.5 ms: 1e-9; the
+    # one-sided push's smoothing adds eps^2 / (4 q^2) of the torque, below 1e-4 here)
+    np.testing.assert_allclose(w[on, 1], q0 * np.exp(-c * t[on] / IY), rtol=2e-4)
     off = t > release + 0.03
     assert np.ptp(w[off, 1]) < 1e-9 * abs(q0)  # untouched once the feet are off
     assert abs(w[off, 1][0]) < abs(q0) * np.exp(-c * (release - 0.01) / IY)  # it did decay

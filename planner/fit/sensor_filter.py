@@ -10,14 +10,13 @@ to second order in frequency only).
 Each axis's filter state ``z = (y, y')`` follows ``z' = A z + B u`` with the board's body rate ``u``
 as input.  Over one step of the model's grid the input is the cubic Hermite interpolant of the
 rates and their derivatives at the step's ends (both from the model), for which the update is
-exact: ``z1 = Phi z0 + Gamma [u0, u0', u1, u1']`` (`step_matrices`, from matrix exponentials).  It
+exact: ``z1 = Phi z0 + Gamma [u0, u0', u1, u1']`` (`step_matrices`, in closed form).  It
 is linear, so the parameter sensitivities go through the same recurrence (`run`).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
 
 #: the filter's damping ratio (second-order Butterworth)
 ZETA = 1.0 / np.sqrt(2.0)
@@ -36,41 +35,35 @@ def _state_matrices(omega_c: float) -> tuple[np.ndarray, np.ndarray]:
 
 def step_matrices(omega_c: float, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``Phi`` (N, 2, 2) and ``Gamma`` (N, 2, 4) of the exact update over steps of lengths ``h``
-    (N,), the input a cubic Hermite interpolant of ``(u0, u0', u1, u1')``."""
+    (N,), the input a cubic Hermite interpolant of ``(u0, u0', u1, u1')``.
+
+    In the eigenbasis of ``A`` (poles ``lambda = omega_c (-zeta +- i sqrt(1 - zeta^2))``) the
+    response to the input ``tau^k / k!`` over a step is
+    ``int_0^h exp(lambda (h - tau)) tau^k / k! dtau = (exp(lambda h) - sum_(j <= k) (lambda h)^j / j!)
+    / lambda^(k + 1)``."""
     a, b = _state_matrices(omega_c)
     h = np.asarray(h, float)
-    phis, gammas = np.empty((len(h), 2, 2)), np.empty((len(h), 2, 4))
-    cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-    for k, hk in enumerate(h):
-        key = round(float(hk), 12)
-        if key not in cache:
-            cache[key] = _one_step(a, b, float(hk))
-        phis[k], gammas[k] = cache[key]
-    return phis, gammas
-
-
-def _one_step(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    # the input as a cubic in tau, u = sum_k c_k tau^k / k!: an augmented state (z, m_0..m_3) with
-    # m_k = tau^k / k! (m_k' = m_(k-1)) and z' = A z + B sum_k c_k m_k
-    mono = np.empty((2, 4))
+    lam, v = np.linalg.eig(a)
+    vinv = np.linalg.inv(v)
+    lh = lam[None, :] * h[:, None]  # (N, 2)
+    e = np.exp(lh)
+    phi = np.real(np.einsum("ij,nj,jk->nik", v, e, vinv))
+    vb = vinv @ b  # (2,)
+    mono = np.empty((len(h), 2, 4))
+    partial = np.ones_like(lh)
+    term = np.ones_like(lh)
     for k in range(4):
-        m = np.zeros((6, 6))
-        m[:2, :2] = a
-        m[:2, 2 + k] = b
-        for j in range(1, 4):
-            m[2 + j, 1 + j] = 1.0
-        e = expm(m * h)
-        mono[:, k] = e[:2, 2]  # m_0 starts at 1, the others at 0
-        phi = e[:2, :2]
+        if k:
+            term = term * lh / k
+            partial = partial + term
+        ik = (e - partial) / lam[None, :] ** (k + 1)  # (N, 2)
+        mono[:, :, k] = np.real(np.einsum("ij,nj,j->ni", v, ik, vb))
     # Hermite inputs (u0, u0', u1, u1') to the coefficients c_k of tau^k / k!
-    to_mono = np.array(
-        [
-            [1.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 0.0],
-            [-6.0 / h**2, -4.0 / h, 6.0 / h**2, -2.0 / h],
-            [12.0 / h**3, 6.0 / h**2, -12.0 / h**3, 6.0 / h**2],
-        ]
-    )
+    to_mono = np.zeros((len(h), 4, 4))
+    to_mono[:, 0, 0] = 1.0
+    to_mono[:, 1, 1] = 1.0
+    to_mono[:, 2] = np.stack([-6.0 / h**2, -4.0 / h, 6.0 / h**2, -2.0 / h], axis=1)
+    to_mono[:, 3] = np.stack([12.0 / h**3, 6.0 / h**2, -12.0 / h**3, 6.0 / h**2], axis=1)
     return phi, mono @ to_mono
 
 

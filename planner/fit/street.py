@@ -45,10 +45,12 @@ from kickflip.dynamics.compiled import compile_if
 from kickflip.dynamics.effects import EFFECTS, LAYOUT, effect_param_names, parse_effects, registry_cache
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
-from kickflip.dynamics.model import get_model, quat_to_rotmat, rk4_step
+from kickflip.dynamics.model import ONE_SIDED_EPS, get_model, quat_to_rotmat
 from kickflip.planner.fit import sensor_filter
+from kickflip.planner.fit.blas_threads import single_threaded_blas
 from kickflip.planner.fit.shooting import COMPILE_OPTIONS
-from kickflip.sensing.sessions.window import TrickWindow
+from kickflip.sensing.recording import gyro_full_scale_dps
+from kickflip.sensing.sessions.window import QUANTISATION_SHARE, TrickWindow, in_flight_noise_rps
 
 #: largest RK4 substep, s (a 10 ms pulse spans 4 or more; in free flight RK4's error at this step is
 #: far below the gyro noise)
@@ -72,10 +74,15 @@ SATURATED_SHARE = 0.25
 #: a parameter within this share of its range from a bound is at the bound
 AT_BOUND_SHARE = 1e-4
 EDGES = ("heel", "toe")
-#: relative change of the cost (and step) at which the least squares stop
-FTOL = 1e-6
+#: relative change of the cost at which the least squares stop: at a weighted SSR of about the number
+#: of readings (hundreds to thousands) a change far below one, which no statistic can tell apart
+FTOL = 1e-4
+#: relative change of the step at which they stop
+XTOL = 1e-6
 #: evaluations of each edge's start before the better is solved to convergence
-SCREEN_EVALUATIONS = 12
+SCREEN_EVALUATIONS = 6
+#: the fit is solved again with the weights from its residuals when one moved by more than this share
+REWEIGHT_SHARE = 0.2
 #: most evaluations of the solve to convergence (a fit that stops there says so in its warnings)
 MAX_EVALUATIONS = 100
 
@@ -161,6 +168,17 @@ class StreetFit:
     roll_inertia_kgm2: float
     solve_time_s: float
     warnings: tuple[str, ...] = field(default=())
+    #: (K, 3) each reading's weight as a standard deviation: the in-flight noise and, with time stamps
+    #: rounded to whole milliseconds, the rate's change over the unknown instant within one
+    sample_sigma_dps: np.ndarray | None = None
+
+    @property
+    def noise_ratio(self) -> float:
+        """The fit's rms residual over the readings fitted, in units of each reading's noise
+        (`sample_sigma_dps`): 1 for a model that explains the readings to within their noise."""
+        sig = self.sigma_dps[None, :] if self.sample_sigma_dps is None else self.sample_sigma_dps
+        r = np.where(self.used, (self.fitted_dps - self.measured_dps) / sig, np.nan)
+        return _rms(r)
 
     def force_N(self, t_s: np.ndarray) -> np.ndarray:
         """The fitted pulse at times ``t_s``, N."""
@@ -249,6 +267,12 @@ class StreetFitProblem:
         # with the filter modelled the readings are compared where they were logged (the filter
         # delays them), else the window's clock (already moved back by the delay) is the model's
         self.sample_time_s = w.time_s + (self.delay_s if self.filtered else 0.0)
+        # a logger that writes its time stamps rounded down to whole milliseconds took each reading
+        # somewhere in the millisecond after its stamp: compared at the middle, the reading's
+        # uncertainty grows by the rate's change over that spread (uniform: res^2 / 12)
+        self.stamp_resolution_s = stamp_resolution_s(w.time_s + self.delay_s)
+        self.sample_time_s = self.sample_time_s + 0.5 * self.stamp_resolution_s
+        self._set_weights(w.sigma_rps, w.gyro_rps)
         knots = np.concatenate([[w.start_s], self.sample_time_s[self.sample_time_s > w.start_s + 1e-9]])
         self._sample_node = np.searchsorted(knots, self.sample_time_s - 1e-9)  # node index of each sample
         dt = np.diff(knots)
@@ -327,16 +351,72 @@ class StreetFitProblem:
         assert self._acc.n_out() == 2
         self._slope = slope.map(len(t0) + 1)
         self._gyro = reading_function(m.name, self._n_pad_all).map(len(self.window.time_s))
-        self._torque = torque.map(len(t0))
-        x0 = np.zeros(m.nx)
-        x0[m.layout.attitude] = self.window.quat0
-        self._x0 = x0
-        self._rate_slice = m.layout.rates
+        self._torque = torque
+        self._rate_slice = slice(0, 3)  # the state the fit integrates: the body rates
+        self._check_frame_free()
         #: the step index (states before each step, the last the end) of each sample
         self._sample_step = self._sample_node * self.nsub
         if self.filtered:
             self._filter_cols = np.array([self.names.index(n) for n in FILTER_NAMES]).reshape(2, 3)
         self._last: tuple[bytes, dict] | None = None
+
+    def _set_weights(self, noise_rps: np.ndarray, rates_rps: np.ndarray) -> None:
+        """Each reading's standard deviation (`sigma_rps`, (K, 3)): the noise ``noise_rps`` (3,) and
+        the stamps' spread times the rates' change (``rates_rps`` (K, 3) at the samples)."""
+        t = self.window.time_s
+        slope = np.gradient(rates_rps, t, axis=0) if len(t) > 2 else np.zeros_like(rates_rps)
+        self.noise_rps = np.asarray(noise_rps, float)
+        #: the weights' standard deviation of each reading (K, 3), rad/s
+        self.sigma_rps = np.sqrt(self.noise_rps[None, :] ** 2 + self.stamp_resolution_s**2 / 12.0 * slope**2)
+        self._last = None
+
+    @property
+    def noise_dps(self) -> np.ndarray:
+        return np.degrees(self.noise_rps)
+
+    def reweight(self, params: np.ndarray) -> bool:
+        """The weights from the fit at ``params``: the noise from the fourth differences of its
+        residuals over the free flight (the rates' own smooth motion, which the raw readings'
+        fourth differences hold at a low sample rate, is gone from them), the stamps' spread from
+        its rates' change.  True when a weight moved by more than `REWEIGHT_SHARE`."""
+        w = self.window
+        ev = self.evaluate(params)
+        fitted = ev["rates"]
+        ff = (w.time_s >= w.free_fall_s) & self.used.all(axis=1)
+        if ff.sum() < 12:
+            return False
+        floor = np.radians(gyro_full_scale_dps(self.exp.sensor) * 2 * QUANTISATION_SHARE)
+        noise = in_flight_noise_rps(w.time_s[ff], (w.gyro_rps - fitted)[ff], float(floor))
+        # less the stamps' spread, which the fourth differences hold as well (uncorrelated from
+        # reading to reading), and which the weights count on their own
+        slope = np.gradient(fitted, w.time_s, axis=0)[ff]
+        spread = self.stamp_resolution_s**2 / 12.0 * np.median(slope**2, axis=0)
+        noise = np.sqrt(np.maximum(noise**2 - spread, float(floor) ** 2))
+        old = self.sigma_rps
+        self._set_weights(noise, fitted)
+        return bool(np.max(np.abs(self.sigma_rps / old - 1.0)) > REWEIGHT_SHARE)
+
+    def _check_frame_free(self) -> None:
+        """Refuse an effect whose torque depends on the board's attitude (the fit integrates the
+        rates alone, `rates_ode`): the rates' equation at two attitudes, from a fitted start."""
+        m = self.model
+        p0 = self.box(EDGES[0]).start
+        theta_num = np.asarray(self._theta(p0)[0]).ravel()
+        rng = np.random.default_rng(0)
+        w = rng.normal(0.0, 10.0, 3)
+        t = float(p0[self.names.index("flick.onset_s")] + 0.5 * p0[self.names.index("flick.duration_s")])
+        ode = body_flick_ode(m.name)
+        level = np.asarray(_frame_free_state(m.name, ca.DM(w))).ravel()
+        tilted = level.copy()
+        q = rng.normal(size=4)
+        tilted[m.layout.attitude] = q / np.linalg.norm(q)
+        a = np.asarray(ode(level, 10.0, t, theta_num)).ravel()[m.layout.rates]
+        b = np.asarray(ode(tilted, 10.0, t, theta_num)).ravel()[m.layout.rates]
+        if not np.allclose(a, b, rtol=1e-9, atol=1e-9 * (1.0 + np.abs(a).max())):
+            raise InputError(
+                f"the street fit integrates the body rates alone; among {', '.join(self.effects)} an "
+                "effect's torque depends on the board's attitude"
+            )
 
     def evaluate(self, params: np.ndarray) -> dict[str, np.ndarray]:
         """Rates (K, 3) at the samples, the weighted residuals and their Jacobian (saturated samples
@@ -344,7 +424,7 @@ class StreetFitProblem:
         key = np.asarray(params, float).tobytes()
         if self._last is not None and self._last[0] == key:
             return self._last[1]
-        w, nx, npad, n, ns = self.window, self.model.nx, self._n_pad, len(self.names), self.n_steps
+        w, nx, npad, n, ns = self.window, 3, self._n_pad, len(self.names), self.n_steps
         nd = len(self._dyn_cols)
         theta, dth_all = (np.asarray(a) for a in self._theta(params))
         dth = np.hstack([dth_all[:, :nd], np.zeros((len(theta), npad - nd))])
@@ -353,44 +433,37 @@ class StreetFitProblem:
         f = np.asarray(f).reshape(3, ns)  # [RK4 point, step]
         d = np.zeros((3, ns, npad))
         d[:, :, self._pulse_cols] = np.asarray(df).reshape(3, ns, 4)
-        x0 = self._x0.copy()
-        x0[self._rate_slice] = [params[i] for i in self._omega_cols]
+        x0 = np.array([params[i] for i in self._omega_cols])
         s0 = np.zeros((nx, npad))
-        for r, c in zip(range(self._rate_slice.start, self._rate_slice.stop), self._omega_cols, strict=True):
+        for r, c in enumerate(self._omega_cols):
             s0[r, c] = 1.0
-        th_rep = np.repeat(theta, ns, axis=1)
-        dth_rep = np.tile(dth, (1, ns))
         xs, ss = self._acc(
-            x0, s0, f, d.reshape(3, ns * npad), self._t_points[0], self._h[None, :], th_rep, dth_rep
+            x0, s0, f, d.reshape(3, ns * npad), self._t_points[0], self._h[None, :], theta, dth
         )
         xs = np.hstack([x0[:, None], np.asarray(xs)])  # (nx, ns + 1): before every step, and the end
         ss = np.concatenate([s0[:, None, :], np.asarray(ss).reshape(nx, ns, npad)], axis=1)
         rates, drates = self._body_rates(params, theta, dth, xs, ss, f, d)
         idx = self._sample_step
         k = len(idx)
-        xk = xs[:, idx].copy()
-        xk[self._rate_slice] = rates[idx].T
+        xk = rates[idx].T
         sk = np.zeros((nx, k, self._n_pad_all))
-        sk[self._rate_slice, :, :n] = drates[idx].transpose(1, 0, 2)
+        sk[:, :, :n] = drates[idx].transpose(1, 0, 2)
         dth_full = np.hstack([dth_all, np.zeros((len(theta), self._n_pad_all - n))])
-        readings, dread = self._gyro(
-            xk, sk.reshape(nx, k * self._n_pad_all), np.repeat(theta, k, axis=1), np.tile(dth_full, (1, k))
-        )
+        readings, dread = self._gyro(xk, sk.reshape(nx, k * self._n_pad_all), theta, dth_full)
         readings = np.asarray(readings).T
         dread = np.asarray(dread).reshape(3, k, self._n_pad_all)[:, :, :n]
-        sig = w.sigma_rps
+        sig = self.sigma_rps  # (K, 3)
         mask = self.used.ravel()
-        resid = ((readings - w.gyro_rps) / sig[None, :]).ravel()[mask]
-        jac = (dread / sig[:, None, None]).transpose(1, 0, 2).reshape(k * 3, n)[mask]
-        # the flick's angular impulse: the torque per newton r x (R^T u) at each substep's start
-        # times the substep's middle force and length
-        tq, dtq = self._torque(xs[:, :-1], ss[:, :-1, :].reshape(nx, ns * npad), th_rep, dth_rep)
-        tq = np.asarray(tq)
-        dtq = np.asarray(dtq).reshape(3, ns, npad)[:, :, :nd]
-        wgt = f[1] * self._h
-        imp = tq @ wgt
+        resid = ((readings - w.gyro_rps) / sig).ravel()[mask]
+        jac = (dread / sig.T[:, :, None]).transpose(1, 0, 2).reshape(k * 3, n)[mask]
+        # the flick's angular impulse: the torque per newton r x u (in the board's frame, the same
+        # throughout) times the force's integral (each substep's middle force times its length)
+        tq, dtq = (np.asarray(a) for a in self._torque(x0, s0, theta, dth))
+        tq, dtq = tq.ravel(), dtq[:, :nd]
+        impulse = float(f[1] @ self._h)
+        imp = tq * impulse
         dimp = np.zeros((3, n))
-        dimp[:, :nd] = np.einsum("akp,k->ap", dtq, wgt) + tq @ (d[1, :, :nd] * self._h[:, None])
+        dimp[:, :nd] = dtq * impulse + np.outer(tq, d[1, :, :nd].T @ self._h)
         out = {"rates": readings, "resid": resid, "jac": jac, "impulse": imp, "impulse_jac": dimp}
         self._last = (key, out)
         return out
@@ -417,8 +490,8 @@ class StreetFitProblem:
             f_node[None, :],
             d_node.reshape(1, (ns + 1) * npad),
             t_node[None, :],
-            np.repeat(theta, ns + 1, axis=1),
-            np.tile(dth, (1, ns + 1)),
+            theta,
+            dth,
         )
         dslope_all = np.zeros((ns + 1, 3, n))
         dslope_all[:, :, :nd] = np.asarray(dslope).reshape(3, ns + 1, npad)[:, :, :nd].transpose(1, 0, 2)
@@ -478,6 +551,11 @@ class StreetFitProblem:
                     LAYOUT.upper[i],
                     LAYOUT.scale[i],
                 )
+        for n in self.names:
+            if n in LAYOUT.index and LAYOUT.params[LAYOUT.index[n]].within_fit_window:
+                # a time of the trick: within its window
+                lo, hi = w.start_s - 0.05, w.end_s + 0.05
+                rows[n] = (float(np.clip(rows[n][0], w.start_s, w.end_s)), lo, hi, rows[n][3])
         if self.filtered:
             # the filter's output at the start is what the first readings show, its slope theirs
             t, g = w.time_s[:4], w.gyro_rps[:4]
@@ -516,7 +594,7 @@ class StreetFitProblem:
             method="trf",
             x_scale="jac",
             ftol=FTOL,
-            xtol=FTOL,
+            xtol=XTOL,
             max_nfev=max_nfev,
         )
 
@@ -526,18 +604,46 @@ class StreetFitProblem:
         return tuple(n for n, a in zip(self.names, near, strict=True) if a)
 
 
+def _frame_free_state(model_name: str, rates: ca.SX) -> ca.SX:
+    """The model's state with the body rates ``rates``, level and at rest otherwise: what the rates'
+    equation needs when nothing it holds depends on the attitude (`rates_ode`)."""
+    m = get_model(model_name)
+    attitude = np.zeros(m.layout.attitude.stop - m.layout.attitude.start)
+    attitude[0] = 1.0  # the unit quaternion (w, x, y, z)
+    return ca.vertcat(
+        ca.DM.zeros(m.layout.attitude.start),
+        ca.DM(attitude),
+        ca.DM.zeros(m.layout.rates.start - m.layout.attitude.stop),
+        rates,
+        ca.DM.zeros(m.nx - m.layout.rates.stop),
+    )
+
+
+@registry_cache(maxsize=8)
+def rates_ode(model_name: str) -> ca.Function:
+    """The body rates' equation ``dw/dt = f(w, F, t, theta)`` of the shared model with the flick in
+    the board's frame (`body_flick_ode`).  The flick, the street effects and the torque-free motion
+    act in the board's frame, so the rates do not depend on the attitude: the street fit integrates
+    the three rates alone (`StreetFitProblem` checks that the fitted effects keep it so)."""
+    m = get_model(model_name)
+    w, f, t = ca.SX.sym("w", 3), ca.SX.sym("F"), ca.SX.sym("t")
+    th = ca.SX.sym("theta", LAYOUT.size)
+    xdot = body_flick_ode(model_name)(_frame_free_state(model_name, w), f, t, th)
+    return ca.Function(f"street_rates_{model_name}", [w, f, t, th], [xdot[m.layout.rates]])
+
+
 @registry_cache(maxsize=8)
 def sensitivity_functions(model_name: str, n_par: int) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """The model's RK4 step, its body rates' time derivative and the flick torque per newton, each
-    with its forward sensitivities to ``n_par`` parameters, compiled through the disk cache
-    (`dynamics.compiled`):
+    """The RK4 step of the body rates (`rates_ode`), their time derivative and the flick torque per
+    newton, each with its forward sensitivities to ``n_par`` parameters, compiled through the disk
+    cache (`dynamics.compiled`):
 
-    ``step(x, S, F (3), dF (3 x n_par), t0, h, theta, dtheta (ntheta x n_par)) -> (x_next, S_next)``
-    with ``S = dx/dp``; ``slope(x, S, F, dF (1 x n_par), t, theta, dtheta) -> (dw/dt, its d/dp)``;
-    ``torque(x, S, theta, dtheta) -> (r x (R^T u), its d/dp)``."""
-    m = get_model(model_name)
-    nx, nth = m.nx, LAYOUT.size
-    x, sx = ca.SX.sym("x", nx), ca.SX.sym("S", nx, n_par)
+    ``step(w, S, F (3), dF (3 x n_par), t0, h, theta, dtheta (ntheta x n_par)) -> (w_next, S_next)``
+    with ``S = dw/dp`` and the force at the step's start, middle and end (evaluated one-sided at
+    the ends, as the model's own step); ``slope(w, S, F, dF (1 x n_par), t, theta, dtheta) ->
+    (dw/dt, its d/dp)``; ``torque(w, S, theta, dtheta) -> (r x u, its d/dp)``."""
+    nth = LAYOUT.size
+    x, sx = ca.SX.sym("w", 3), ca.SX.sym("S", 3, n_par)
     f, df = ca.SX.sym("F", 3), ca.SX.sym("dF", 3, n_par)
     t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
     th, dth = ca.SX.sym("theta", nth), ca.SX.sym("dtheta", nth, n_par)
@@ -545,11 +651,16 @@ def sensitivity_functions(model_name: str, n_par: int) -> tuple[ca.Function, ca.
     def forward(expr):
         return ca.jacobian(expr, x) @ sx + ca.jacobian(expr, th) @ dth
 
-    ode = body_flick_ode(model_name)
-    xn = rk4_step(ode, m.layout)(x, f[0], f[1], f[2], t0, h, th)
+    ode = rates_ode(model_name)
+    eps = ONE_SIDED_EPS * h
+    k1 = ode(x, f[0], t0 + eps, th)
+    k2 = ode(x + h / 2 * k1, f[1], t0 + h / 2, th)
+    k3 = ode(x + h / 2 * k2, f[1], t0 + h / 2, th)
+    k4 = ode(x + h * k3, f[2], t0 + h - eps, th)
+    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     sn = forward(xn) + ca.jacobian(xn, f) @ df
     step = ca.Function(f"street_step_{model_name}_{n_par}", [x, sx, f, df, t0, h, th, dth], [xn, sn])
-    wdot = ode(x, f[0], t0, th)[m.layout.rates]
+    wdot = ode(x, f[0], t0, th)
     slope = ca.Function(
         f"street_slope_{model_name}_{n_par}",
         [x, sx, f[0], df[0, :], t0, th, dth],
@@ -582,13 +693,13 @@ def body_flick_ode(model_name: str) -> ca.Function:
 
 @registry_cache(maxsize=8)
 def reading_function(model_name: str, n_par: int) -> ca.Function:
-    """The gyro's reading of a state with its sensitivities to ``n_par`` parameters (the sensor
-    effects in ``theta``): ``gyro(x, S, theta, dtheta) -> (rates, d rates/dp)``."""
+    """The gyro's reading of body rates with its sensitivities to ``n_par`` parameters (the sensor
+    effects in ``theta``): ``gyro(w, S, theta, dtheta) -> (rates, d rates/dp)``."""
     m = get_model(model_name)
-    nx, nth = m.nx, LAYOUT.size
-    x, sx = ca.SX.sym("x", nx), ca.SX.sym("S", nx, n_par)
+    nth = LAYOUT.size
+    x, sx = ca.SX.sym("w", 3), ca.SX.sym("S", 3, n_par)
     th, dth = ca.SX.sym("theta", nth), ca.SX.sym("dtheta", nth, n_par)
-    rates = m.gyro(x, th)
+    rates = m.gyro(_frame_free_state(model_name, x), th)
     d = ca.jacobian(rates, x) @ sx + ca.jacobian(rates, th) @ dth
     gyro = ca.Function(f"street_gyro_{model_name}_{n_par}", [x, sx, th, dth], [rates, d])
     return compile_if(gyro, True, COMPILE_OPTIONS)
@@ -605,6 +716,11 @@ def fit_trick(
 ) -> StreetFit:
     """Fit one trick from its measured state with the flick a nuisance pulse, from a start on each
     of ``edges``; keep the better fit (`StreetFit`), report both.  ``fixed`` holds named parameters."""
+    with single_threaded_blas():
+        return _fit_trick(window, exp, effects, model, edges, fixed, progress)
+
+
+def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit:
     t_all = time.perf_counter()
     prob = StreetFitProblem(window, exp, effects, model)
     fixed = dict(fixed or {})
@@ -648,6 +764,18 @@ def fit_trick(
         raise SolverError(f"{window.source}: trick {window.index}: the street fit failed from every start")
     best = min(ok, key=lambda r: r[4])
     edge, box, sol, params, cost, bound = best
+    if prob.reweight(params):
+        # the noise and the stamps' spread from the fit's residuals: solved again from there
+        sol = prob.solve(box, MAX_EVALUATIONS, start=params)
+        params = sol.x * box.scale
+        cost = 2.0 * float(sol.cost)
+        bound = tuple(n for n in prob.at_bound(box, params) if n not in fixed)
+        runs = [(edge, box, sol, params, cost, bound) if r[0] == edge else r for r in runs]
+        if progress is not None:
+            progress(
+                f"fit: the noise from the residuals ({', '.join(f'{v:.3g}' for v in prob.noise_dps)} deg/s): "
+                f"weighted SSR {cost:.4g} after {sol.nfev} more evaluations"
+            )
     return _result(prob, box, sol, params, edge, runs, fixed, time.perf_counter() - t_all)
 
 
@@ -743,7 +871,8 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         time_s=w.time_s.copy(),
         measured_dps=meas,
         fitted_dps=fitted,
-        sigma_dps=np.degrees(w.sigma_rps),
+        sigma_dps=prob.noise_dps,
+        sample_sigma_dps=np.degrees(prob.sigma_rps),
         used=used,
         rms_dps=_rms(res),
         rms_flight_dps=_rms(res_f),
@@ -757,6 +886,23 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         solve_time_s=elapsed,
         warnings=tuple(warnings),
     )
+
+
+#: time-stamp resolutions a logger may round to, s
+STAMP_RESOLUTIONS_S = (1e-2, 1e-3)
+
+
+def stamp_resolution_s(time_s: np.ndarray) -> float:
+    """The resolution the time stamps were rounded to (every stamp a whole multiple of it, and the
+    sample period at least twice it), else 0 (stamps as taken)."""
+    t = np.asarray(time_s, float)
+    if len(t) < 10:
+        return 0.0
+    period = float(np.median(np.diff(t)))
+    for res in STAMP_RESOLUTIONS_S:
+        if period >= 2.0 * res and np.all(np.abs(t / res - np.round(t / res)) < 1e-6):
+            return res
+    return 0.0
 
 
 def _rms(res: np.ndarray) -> float:

@@ -5,8 +5,9 @@
 
 - the samples in board axes (``[sensor] axes``, then the residual tilt the detector estimated from
   gravity), the gyro bias of the session removed, rad/s;
-- the model's start ``start_s``: the takeoff (the tail leaves the ground), or a little before the
-  flick's onset when the roll rate rises earlier (`model_start_s`); from the pop to the takeoff the
+- the model's start ``start_s``: the takeoff (the tail leaves the ground), or later when the flick's
+  rise leaves room, or a little before the flick's onset when the flick has rolled the board before
+  the takeoff (`model_start_s`); from the pop to the takeoff the
   tail is on the ground, which the base model does not describe; the window shown around the trick
   (``show_*``) starts a little before the pop;
 - the fit's end ``end_s``: just before the landing impact (the impact is never fitted);
@@ -39,6 +40,14 @@ RISE_SHARE = 0.03
 #: the model starts before the takeoff only when the roll rate there has changed by more than this
 #: share of its change across the flick
 EARLY_SHARE = 0.15
+#: the flick's rise is dated where the roll rate has changed by this share of its change ...
+FLICK_SHARE = 0.1
+#: ... and the model starts this many times the rise from there to half the change (and a sample
+#: period) before it: a half-sine push reaches a tenth of its roll-rate change at 0.2 of its
+#: duration and half at 0.5, a raised cosine at 0.31 and 0.5, so the start is before the onset for both
+FLICK_LEAD = 2.0
+#: the model starts at most this long after the takeoff
+MAX_LATE_S = 0.03
 #: the fit ends this long (at least one sample period) before the detected landing impact, s
 LANDING_GUARD_S = 0.002
 #: smallest gyro standard deviation used as a weight: a 16-bit reading's quantisation at the range
@@ -130,8 +139,17 @@ def in_flight_noise_rps(time_s: np.ndarray, gyro_rps: np.ndarray, floor_rps: flo
     return np.maximum(mad / np.sqrt(_FOURTH_DIFF_VAR), floor_rps)
 
 
+def _rising(size: np.ndarray, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``size`` made non-decreasing (its running maximum) against ``time_s``, for interpolating the
+    time a share is first reached."""
+    run = np.maximum.accumulate(size)
+    keep = np.concatenate([[True], np.diff(run) > 0])
+    return run[keep], time_s[: len(run)][keep]
+
+
 def model_start_s(time_s: np.ndarray, roll_rate_dps: np.ndarray, trick: Trick, period_s: float) -> float:
-    """Where the model starts: the takeoff, or earlier when the flick already rolls the board before
+    """Where the model starts: the takeoff, or up to `MAX_LATE_S` later while that stays before the
+    flick's onset (`FLICK_LEAD`); or earlier when the flick already rolls the board before
     it (the toe can flick while the tail still touches: the roll rate at the takeoff has changed by
     more than `EARLY_SHARE` of its change from the pop across the flick): then a sample period
     before the rise's start (where the roll rate last stood within `RISE_SHARE` of that change),
@@ -145,7 +163,14 @@ def model_start_s(time_s: np.ndarray, roll_rate_dps: np.ndarray, trick: Trick, p
     k_end = int(np.argmax(np.abs(change)))
     at_takeoff = float(np.interp(trick.takeoff_s, ts, change))
     if abs(at_takeoff) <= EARLY_SHARE * abs(change[k_end]):
-        return float(trick.takeoff_s)
+        # the takeoff, or later when the flick's rise leaves room: the takeoff the accelerometer dates
+        # can be early by a few samples at a low rate (the tail strike's spike smeared by the
+        # low-pass filter), and the samples before the tail leaves the ground are the pop's
+        size = np.abs(change[: k_end + 1]) / abs(change[k_end])
+        t_10 = float(np.interp(FLICK_SHARE, *_rising(size, ts)))
+        t_50 = float(np.interp(0.5, *_rising(size, ts)))
+        latest = t_10 - FLICK_LEAD * (t_50 - t_10) - period_s
+        return float(max(trick.takeoff_s, min(latest, trick.takeoff_s + MAX_LATE_S)))
     big = np.abs(change[: k_end + 1]) > RISE_SHARE * abs(change[k_end])
     k_rise = int(np.argmax(big)) if big.any() else 0
     rise = float(ts[max(k_rise - 1, 0)]) - period_s
