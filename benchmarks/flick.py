@@ -209,10 +209,174 @@ def report(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool) -> str:
+# ----------------------------------------------------------------------------- the right effects
+#
+# Single street flips with hidden street effects (``kickflip.testing.street_flip``: its own truth
+# forms, a quarter of the seeds nulls) fitted WITH the hidden effect named to the fit (the lever
+# arm acts on the accelerometer only: none for the gyro fit).  Scored: the residual in units of each
+# reading's noise (`StreetFit.noise_ratio`: the noise from the fit's residuals, and the time
+# stamps' rounding), coverage of the flick's roll-rate change, roll impulse, onset and duration
+# within 3 SE, the edge, the CPU time of the fit.
+
+RIGHT_FIRST_SEED = 80_000
+#: the effect named to the fit for each hidden one (the lever arm is not seen by the gyro)
+RIGHT = {"tail_contact": ("tail_contact",), "foot_drag": ("foot_drag",), "truck_inertia": ("truck_inertia",)}
+
+
+def right_effects(hidden) -> tuple[str, ...]:
+    return tuple(e for h in hidden for e in RIGHT.get(h, ()))
+
+
+def flip_truth(f) -> dict:
+    """The generated flip's flick: roll impulse (the toe's push normal to the deck at ``(x, y)``:
+    ``-y J``), the roll-rate change with the board's true roll inertia, onset, duration, edge."""
+    fl = f.flip["flick"]
+    roll = -fl["point_m"][1] * fl["impulse_Ns"]
+    return {
+        "hidden": f.flip["effects"],
+        "kind": f.flip["kind"],
+        "rate_hz": f.truth["sample_rate_hz"],
+        "roll_impulse_Nms": roll,
+        "roll_rate_change_dps": math.degrees(roll / f.flip["board"]["inertia_kgm2"][0]),
+        "onset_s": fl["start_s"],
+        "duration_s": fl["duration_s"],
+        "edge": fl["edge"],
+    }
+
+
+def right_one(seed: int, folder: Path) -> dict:
+    import kickflip
+    from kickflip.street_fit import trick_window
+    from kickflip.testing.street_flip import generate_street_flip
+
+    f = generate_street_flip(seed)
+    truth = flip_truth(f)
+    csv, toml = f.write(folder, f"flip-{seed}")
+    rec = kickflip.load_recording(csv, toml)
+    effects = right_effects(truth["hidden"])
+    try:
+        kickflip.find_tricks(rec)
+        trick_window(rec, 1)  # the detection and the attitude estimate (cached), timed apart
+        t0 = time.process_time()
+        inf = kickflip.flick(rec, trick=1, effects=effects)
+        cpu = time.process_time() - t0
+    except Exception as exc:  # a failed fit is a result of the study, with its reason
+        return {"seed": seed, **truth, "effects": effects, "error": f"{type(exc).__name__}: {exc}"}
+    fit = inf.fit
+    d, se = fit.derived, fit.derived_stderr
+    p, pse = fit.params, fit.stderr
+
+    def z(value, sd, true):
+        return (value - true) / sd if sd > 0 else math.inf
+
+    return {
+        "seed": seed,
+        **truth,
+        "effects": effects,
+        "noise_ratio": fit.noise_ratio,
+        "chi2": fit.chi2,
+        "fit_rate_change_dps": d["roll_rate_change_dps"],
+        "fit_rate_change_se_dps": se["roll_rate_change_dps"],
+        "z_rate": z(d["roll_rate_change_dps"], se["roll_rate_change_dps"], truth["roll_rate_change_dps"]),
+        "z_impulse": z(d["roll_impulse_Nms"], se["roll_impulse_Nms"], truth["roll_impulse_Nms"]),
+        "z_onset": z(p["flick.onset_s"], pse["flick.onset_s"], truth["onset_s"]),
+        "z_duration": z(p["flick.duration_s"], pse["flick.duration_s"], truth["duration_s"]),
+        "edge_fit": fit.edge,
+        "warnings": list(fit.warnings),
+        "cpu_s": cpu,
+    }
+
+
+def right_study(seeds: list[int], progress: bool = True) -> list[dict]:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in seeds:
+            r = right_one(s, Path(tmp))
+            rows.append(r)
+            if progress:
+                hidden = ",".join(r["hidden"]) or "none"
+                if "error" in r:
+                    print(f"[flick-right] seed {s} ({hidden}): {r['error']}", file=sys.stderr, flush=True)
+                else:
+                    print(
+                        f"[flick-right] seed {s} {r['kind']} {r['rate_hz']:.0f} Hz hidden {hidden}: "
+                        f"residual {r['noise_ratio']:.2f} x noise; "
+                        f"rate change {r['fit_rate_change_dps']:.1f} "
+                        f"+- {r['fit_rate_change_se_dps']:.1f} vs {r['roll_rate_change_dps']:.1f} deg/s "
+                        f"(z {r['z_rate']:+.2f}); edge {r['edge_fit']} ({r['edge']}); {r['cpu_s']:.1f} s CPU",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+    return rows
+
+
+def right_report(rows: list[dict]) -> str:
+    done = [r for r in rows if "error" not in r]
+    failed = [r for r in rows if "error" in r]
+    if not done:
+        return "No draw could be fitted."
+    ratio = np.array([r["noise_ratio"] for r in done])
+    cpu = np.array([r["cpu_s"] for r in done])
+
+    def cover(key: str) -> str:
+        zz = np.array([r[key] for r in done])
+        return f"{100 * float(np.mean(np.abs(zz) <= 3)):.0f} % ({int(np.sum(np.abs(zz) <= 3))}/{len(zz)})"
+
+    by: dict[str, list[float]] = {}
+    for r in done:
+        by.setdefault(",".join(r["hidden"]) or "none", []).append(r["noise_ratio"])
+    lines = [
+        f"{len(done)} generated street flips (`kickflip.testing.street_flip`, seeds {rows[0]['seed']}-"
+        f"{rows[-1]['seed']}, effects drawn: a quarter nulls, else one of tail_contact, foot_drag, "
+        "truck_inertia, lever_arm; kickflips and heelflips, 100-400 Hz, no force sensor, the IMU off-centre "
+        "and misoriented), each fitted by `kickflip.flick(rec, trick=1, effects=...)` with the hidden "
+        "effect named (none for a null or the lever arm, which the gyro does not see)"
+        + (f"; {len(failed)} failed (" + "; ".join(f"{r['seed']}: {r['error']}" for r in failed) + ")")
+        + ".",
+        "",
+        "| measure | result |",
+        "|---|---|",
+        f"| residual / noise, median (max) | {np.median(ratio):.2f} ({ratio.max():.2f}) |",
+        f"| fits within 2x the noise | {100 * float(np.mean(ratio <= 2)):.0f} % "
+        f"({int(np.sum(ratio <= 2))}/{len(ratio)}) |",
+        "| residual / noise by hidden effect, median (max) | "
+        + "; ".join(f"{k} {np.median(v):.2f} ({max(v):.2f}, n={len(v)})" for k, v in sorted(by.items()))
+        + " |",
+        f"| roll-rate change within 3 SE | {cover('z_rate')} |",
+        f"| roll impulse within 3 SE | {cover('z_impulse')} |",
+        f"| flick onset within 3 SE | {cover('z_onset')} |",
+        f"| flick duration within 3 SE | {cover('z_duration')} |",
+        f"| edge right | {100 * float(np.mean([r['edge_fit'] == r['edge'] for r in done])):.0f} % |",
+        f"| CPU time of the fit, median (max) | {np.median(cpu):.1f} s ({cpu.max():.1f} s) |",
+        "",
+        "The residual is the rms over the fitted readings of (fitted - measured) / each reading's standard "
+        "deviation: the gyro noise estimated from the fourth differences of the fit's residuals over the "
+        "free flight, and, where the logger rounded its time stamps to whole milliseconds, the rate's "
+        "change over the unknown instant within that millisecond.",
+        "",
+        "| seed | kind | Hz | hidden | residual / noise | rate change fitted (deg/s) | SE | true | z | "
+        "z impulse | z onset | z duration | edge | CPU s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in done:
+        lines.append(
+            f"| {r['seed']} | {r['kind']} | {r['rate_hz']:.0f} | {','.join(r['hidden']) or 'none'} | "
+            f"{r['noise_ratio']:.2f} | {r['fit_rate_change_dps']:.1f} | {r['fit_rate_change_se_dps']:.1f} | "
+            f"{r['roll_rate_change_dps']:.1f} | {r['z_rate']:+.2f} | {r['z_impulse']:+.2f} | "
+            f"{r['z_onset']:+.2f} | {r['z_duration']:+.2f} | {r['edge_fit']} ({r['edge']}) | "
+            f"{r['cpu_s']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def run(quick: bool, right_only: bool = False) -> str:
     n = N_QUICK if quick else N_FULL
-    return report(study(list(range(FIRST_SEED, FIRST_SEED + n))))
+    right = right_report(right_study(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
+    if right_only:
+        return right
+    base = report(study(list(range(FIRST_SEED, FIRST_SEED + n))))
+    return base + "\n\n### With the right effects (street flips with hidden street effects)\n\n" + right
 
 
 if __name__ == "__main__":
-    print(run("--quick" in sys.argv))
+    print(run("--quick" in sys.argv, "--right-only" in sys.argv))

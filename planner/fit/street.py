@@ -42,7 +42,15 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from kickflip.dynamics.compiled import compile_if
-from kickflip.dynamics.effects import EFFECTS, LAYOUT, effect_param_names, parse_effects, registry_cache
+from kickflip.dynamics.effect import DynamicsContext
+from kickflip.dynamics.effects import (
+    EFFECTS,
+    LAYOUT,
+    effect_param_names,
+    parse_effects,
+    registry,
+    registry_cache,
+)
 from kickflip.dynamics.errors import InputError, SolverError
 from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.model import ONE_SIDED_EPS, get_model, quat_to_rotmat
@@ -333,6 +341,8 @@ class StreetFitProblem:
                 th[LAYOUT.index[name]] = v[name]
         theta = ca.vertcat(*th)
         self._theta = ca.Function("street_theta", [p], [theta, ca.jacobian(theta, p)])
+        ix = _roll_inertia(theta)
+        self._roll_inertia = ca.Function("street_roll_inertia", [p], [ix, ca.jacobian(ix, p)])
         self._direction = ca.Function("street_dir", [p], [u])
         jod = ca.SX.sym("jod", 4)
         tt = ca.SX.sym("t")
@@ -806,10 +816,14 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     d_peak = np.zeros((1, len(names)))
     d_peak[0, i_j], d_peak[0, i_d] = share / params[i_d], -peak / params[i_d]
     d_peak[0, i_a] = (2.0 - 0.5 * np.pi) * params[i_j] / params[i_d]
-    der = np.concatenate([ev["impulse"], [peak]])
-    dj = np.vstack([ev["impulse_jac"], d_peak])[:, free]
+    # the roll-rate change the flick's roll impulse gives the board (its roll inertia with the
+    # fitted effects: the trucks and wheels add to it)
+    ix, d_ix = (np.asarray(a, float) for a in prob._roll_inertia(params))
+    ix = float(ix.ravel()[0])
+    d_rate = (ev["impulse_jac"][0] - ev["impulse"][0] / ix * d_ix.ravel()) / ix
+    der = np.concatenate([ev["impulse"], [peak], [ev["impulse"][0] / ix]])
+    dj = np.vstack([ev["impulse_jac"], d_peak, d_rate[None, :]])[:, free]
     der_cov = dj @ cov @ dj.T
-    ix = float(prob.exp.board.inertia[0])
     derived = {
         "roll_impulse_Nms": float(der[0]),
         "pitch_impulse_Nms": float(der[1]),
@@ -824,7 +838,7 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         "pitch_impulse_Nms": float(np.sqrt(max(der_cov[1, 1], 0.0) + (rel * der[1]) ** 2)),
         "yaw_impulse_Nms": float(np.sqrt(max(der_cov[2, 2], 0.0) + (rel * der[2]) ** 2)),
         "peak_force_N": float(np.sqrt(max(der_cov[3, 3], 0.0))),
-        "roll_rate_change_dps": float(np.degrees(se_roll / ix)),
+        "roll_rate_change_dps": float(np.degrees(np.sqrt(max(der_cov[4, 4], 0.0) + (rel * der[4]) ** 2))),
     }
     fitted = np.degrees(ev["rates"])
     meas = np.degrees(w.gyro_rps)
@@ -903,6 +917,17 @@ def stamp_resolution_s(time_s: np.ndarray) -> float:
         if period >= 2.0 * res and np.all(np.abs(t / res - np.round(t / res)) < 1e-6):
             return res
     return 0.0
+
+
+def _roll_inertia(theta: ca.SX) -> ca.SX:
+    """The board's roll inertia with the effects' inertia terms (`Effect.inertia_kgm2`), kg m^2."""
+    th = LAYOUT.view(theta)
+    inertia = th.vector("inertia_x_kgm2", "inertia_y_kgm2", "inertia_z_kgm2")
+    zero3 = ca.SX.zeros(3)
+    ctx = DynamicsContext(ca.SX(0), ca.SX(0), zero3, ca.SX.eye(3), zero3, zero3, inertia, th)
+    for e in registry().for_model("rigid"):
+        inertia = e.inertia_kgm2(ctx, inertia)
+    return inertia[0]
 
 
 def _rms(res: np.ndarray) -> float:
