@@ -179,14 +179,9 @@ class StreetFit:
     #: (K, 3) each reading's weight as a standard deviation: the in-flight noise and, with time stamps
     #: rounded to whole milliseconds, the rate's change over the unknown instant within one
     sample_sigma_dps: np.ndarray | None = None
-
-    @property
-    def noise_ratio(self) -> float:
-        """The fit's rms residual over the readings fitted, in units of each reading's noise
-        (`sample_sigma_dps`): 1 for a model that explains the readings to within their noise."""
-        sig = self.sigma_dps[None, :] if self.sample_sigma_dps is None else self.sample_sigma_dps
-        r = np.where(self.used, (self.fitted_dps - self.measured_dps) / sig, np.nan)
-        return _rms(r)
+    #: the fit's rms residual over the readings fitted (the logged axes), in units of each reading's
+    #: standard deviation (`sample_sigma_dps`): 1 for a model that explains them to within their noise
+    noise_ratio: float = float("nan")
 
     def force_N(self, t_s: np.ndarray) -> np.ndarray:
         """The fitted pulse at times ``t_s``, N."""
@@ -261,14 +256,26 @@ class StreetFitProblem:
         with_mount = self.effects + tuple(e for e in (MOUNT_EFFECT,) if e not in self.effects)
         self.effect_names = tuple(effect_param_names(self.effects))
         sensor = tuple(effect_param_names(e for e in with_mount if EFFECTS[e].channel == "sensor"))
-        self.delay_s = float(exp.sensor.delay_ms) * 1e-3
-        self.filtered = self.delay_s > 0.0
+        self.filtered = float(exp.sensor.delay_ms) > 0.0
         dyn = FLICK_NAMES + OMEGA_NAMES + tuple(n for n in self.effect_names if n not in sensor)
         self.names = dyn + sensor + (FILTER_NAMES if self.filtered else ())
         self._dyn_cols = np.arange(len(dyn))
         w = window
-        self.used = ~w.saturated  # (K, 3): a saturated axis is left out, its sample's other axes kept
-        if self.used.any(axis=1).sum() < 10:
+        self.delay_s = float(exp.sensor.delay_ms) * 1e-3
+        # the readings are compared in the logged axes (``[sensor] axes``, before the detector's
+        # tilt ``c``): an axis at full scale is left out there alone, the others of its sample kept,
+        # with the samples around it that the low-pass filter's memory holds
+        self._c = np.eye(3) if w.tilt_rotation is None else np.asarray(w.tilt_rotation, float)
+        if w.sensor_saturated is None:
+            self._c = np.eye(3)
+            sat_sensor = np.asarray(w.saturated, bool)
+        else:
+            sat_sensor = _dilate(np.asarray(w.sensor_saturated, bool), w.time_s, self.delay_s, w.period_s)
+        self.used_sensor = ~sat_sensor
+        #: (K, 3) board axes free of every left-out logged axis (for the figures and the statistics)
+        self.used = ~((sat_sensor.astype(float) @ (np.abs(self._c) > 0.1).T) > 0)
+        self.measured_sensor_rps = w.gyro_rps @ self._c
+        if self.used_sensor.any(axis=1).sum() < 10:
             raise InputError(
                 f"{w.source}: trick {w.index}: fewer than 10 unsaturated gyro samples in its window"
             )
@@ -280,7 +287,7 @@ class StreetFitProblem:
         # uncertainty grows by the rate's change over that spread (uniform: res^2 / 12)
         self.stamp_resolution_s = stamp_resolution_s(w.time_s + self.delay_s)
         self.sample_time_s = self.sample_time_s + 0.5 * self.stamp_resolution_s
-        self._set_weights(w.sigma_rps, w.gyro_rps)
+        self._set_weights(w.sigma_rps, self.measured_sensor_rps)
         knots = np.concatenate([[w.start_s], self.sample_time_s[self.sample_time_s > w.start_s + 1e-9]])
         self._sample_node = np.searchsorted(knots, self.sample_time_s - 1e-9)  # node index of each sample
         dt = np.diff(knots)
@@ -391,12 +398,12 @@ class StreetFitProblem:
         its rates' change.  True when a weight moved by more than `REWEIGHT_SHARE`."""
         w = self.window
         ev = self.evaluate(params)
-        fitted = ev["rates"]
-        ff = (w.time_s >= w.free_fall_s) & self.used.all(axis=1)
+        fitted = ev["sensor_rates"]
+        ff = (w.time_s >= w.free_fall_s) & self.used_sensor.all(axis=1)
         if ff.sum() < 12:
             return False
         floor = np.radians(gyro_full_scale_dps(self.exp.sensor) * 2 * QUANTISATION_SHARE)
-        noise = in_flight_noise_rps(w.time_s[ff], (w.gyro_rps - fitted)[ff], float(floor))
+        noise = in_flight_noise_rps(w.time_s[ff], (self.measured_sensor_rps - fitted)[ff], float(floor))
         # less the stamps' spread, which the fourth differences hold as well (uncorrelated from
         # reading to reading), and which the weights count on their own
         slope = np.gradient(fitted, w.time_s, axis=0)[ff]
@@ -434,7 +441,7 @@ class StreetFitProblem:
         key = np.asarray(params, float).tobytes()
         if self._last is not None and self._last[0] == key:
             return self._last[1]
-        w, nx, npad, n, ns = self.window, 3, self._n_pad, len(self.names), self.n_steps
+        nx, npad, n, ns = 3, self._n_pad, len(self.names), self.n_steps
         nd = len(self._dyn_cols)
         theta, dth_all = (np.asarray(a) for a in self._theta(params))
         dth = np.hstack([dth_all[:, :nd], np.zeros((len(theta), npad - nd))])
@@ -460,11 +467,12 @@ class StreetFitProblem:
         sk[:, :, :n] = drates[idx].transpose(1, 0, 2)
         dth_full = np.hstack([dth_all, np.zeros((len(theta), self._n_pad_all - n))])
         readings, dread = self._gyro(xk, sk.reshape(nx, k * self._n_pad_all), theta, dth_full)
-        readings = np.asarray(readings).T
-        dread = np.asarray(dread).reshape(3, k, self._n_pad_all)[:, :, :n]
+        readings_board = np.asarray(readings).T
+        readings = readings_board @ self._c  # the logged axes
+        dread = np.einsum("ij,ikn->jkn", self._c, np.asarray(dread).reshape(3, k, self._n_pad_all)[:, :, :n])
         sig = self.sigma_rps  # (K, 3)
-        mask = self.used.ravel()
-        resid = ((readings - w.gyro_rps) / sig).ravel()[mask]
+        mask = self.used_sensor.ravel()
+        resid = ((readings - self.measured_sensor_rps) / sig).ravel()[mask]
         jac = (dread / sig.T[:, :, None]).transpose(1, 0, 2).reshape(k * 3, n)[mask]
         # the flick's angular impulse: the torque per newton r x u (in the board's frame, the same
         # throughout) times the force's integral (each substep's middle force times its length)
@@ -474,7 +482,14 @@ class StreetFitProblem:
         imp = tq * impulse
         dimp = np.zeros((3, n))
         dimp[:, :nd] = dtq * impulse + np.outer(tq, d[1, :, :nd].T @ self._h)
-        out = {"rates": readings, "resid": resid, "jac": jac, "impulse": imp, "impulse_jac": dimp}
+        out = {
+            "rates": readings_board,
+            "sensor_rates": readings,
+            "resid": resid,
+            "jac": jac,
+            "impulse": imp,
+            "impulse_jac": dimp,
+        }
         self._last = (key, out)
         return out
 
@@ -887,6 +902,7 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         fitted_dps=fitted,
         sigma_dps=prob.noise_dps,
         sample_sigma_dps=np.degrees(prob.sigma_rps),
+        noise_ratio=float(np.sqrt(np.mean(resid**2))),
         used=used,
         rms_dps=_rms(res),
         rms_flight_dps=_rms(res_f),
@@ -917,6 +933,24 @@ def stamp_resolution_s(time_s: np.ndarray) -> float:
         if period >= 2.0 * res and np.all(np.abs(t / res - np.round(t / res)) < 1e-6):
             return res
     return 0.0
+
+
+def _dilate(sat: np.ndarray, time_s: np.ndarray, delay_s: float, period_s: float) -> np.ndarray:
+    """``sat`` (K, 3) widened by a sample period before each marked sample and by the filter's memory
+    after it (four of its time constants, ``delay_s`` for the second-order filter of `sensor_filter`,
+    and a period)."""
+    out = sat.copy()
+    for k in range(3):
+        t_sat = time_s[sat[:, k]]
+        if not len(t_sat):
+            continue
+        i = np.searchsorted(t_sat, time_s)
+        after = time_s - t_sat[np.clip(i - 1, 0, len(t_sat) - 1)]
+        before = t_sat[np.clip(i, 0, len(t_sat) - 1)] - time_s
+        near_after = (i > 0) & (after <= 4.0 * delay_s + period_s * 1.01)
+        near_before = (i < len(t_sat)) & (before <= period_s * 1.01)
+        out[:, k] |= near_after | near_before
+    return out
 
 
 def _roll_inertia(theta: ca.SX) -> ca.SX:

@@ -39,7 +39,7 @@ SHOW_TAIL_S = 0.15
 RISE_SHARE = 0.03
 #: the model starts before the takeoff only when the roll rate there has changed by more than this
 #: share of its change across the flick
-EARLY_SHARE = 0.15
+EARLY_SHARE = 0.3
 #: the flick's rise is dated where the roll rate has changed by this share of its change ...
 FLICK_SHARE = 0.1
 #: ... and the model starts this many times the rise from there to half the change (and a sample
@@ -86,6 +86,10 @@ class TrickWindow:
     show_gyro_dps: np.ndarray
     tilt_deg: tuple[float, float]
     bias_from: str
+    #: (K, 3) the logged axes (after ``[sensor] axes``, before the tilt) at full scale, and the tilt
+    #: ``c`` (board = c sensor) that turns them into board axes
+    sensor_saturated: np.ndarray | None = None
+    tilt_rotation: np.ndarray | None = None
 
     @property
     def pop_s(self) -> float:
@@ -245,6 +249,8 @@ def trick_window(
         show_gyro_dps=gyro_dps[show],
         tilt_deg=tilt_deg,  # type: ignore[arg-type]
         bias_from=str(report.gyro_bias.get("from", "none")),
+        sensor_saturated=board.gyro_saturated[keep][sel],
+        tilt_rotation=c,
     )
 
 
