@@ -89,6 +89,11 @@ FTOL = 1e-4
 XTOL = 1e-6
 #: evaluations of each edge's start before the better is solved to convergence
 SCREEN_EVALUATIONS = 6
+#: a time of the trick starts at least this long after the window's start, s
+WINDOW_TIME_MARGIN_S = 0.004
+#: a board axis (figures, statistics) counts as saturated where it takes more than this share from a
+#: logged axis at full scale (the fit itself compares the logged axes)
+BOARD_MIX_SHARE = 1e-3
 #: the fit is solved again with the weights from its residuals when one moved by more than this share
 REWEIGHT_SHARE = 0.2
 #: most evaluations of the solve to convergence (a fit that stops there says so in its warnings)
@@ -273,7 +278,7 @@ class StreetFitProblem:
             sat_sensor = _dilate(np.asarray(w.sensor_saturated, bool), w.time_s, self.delay_s, w.period_s)
         self.used_sensor = ~sat_sensor
         #: (K, 3) board axes free of every left-out logged axis (for the figures and the statistics)
-        self.used = ~((sat_sensor.astype(float) @ (np.abs(self._c) > 0.1).T) > 0)
+        self.used = ~((sat_sensor.astype(float) @ (np.abs(self._c) > BOARD_MIX_SHARE).T) > 0)
         self.measured_sensor_rps = w.gyro_rps @ self._c
         if self.used_sensor.any(axis=1).sum() < 10:
             raise InputError(
@@ -580,7 +585,10 @@ class StreetFitProblem:
             if n in LAYOUT.index and LAYOUT.params[LAYOUT.index[n]].within_fit_window:
                 # a time of the trick: within its window
                 lo, hi = w.start_s - 0.05, w.end_s + 0.05
-                rows[n] = (float(np.clip(rows[n][0], w.start_s, w.end_s)), lo, hi, rows[n][3])
+                # (a start at the window's very start would put a pulse ending there outside it,
+                # where nothing depends on it: a few milliseconds in)
+                first = w.start_s + WINDOW_TIME_MARGIN_S
+                rows[n] = (float(np.clip(rows[n][0], first, w.end_s)), lo, hi, rows[n][3])
         if self.filtered:
             # the filter's output at the start is what the first readings show, its slope theirs
             t, g = w.time_s[:4], w.gyro_rps[:4]
