@@ -88,6 +88,21 @@ def test_foot_drag_decays_the_pitch_rate_while_the_feet_are_on_and_stops_at_feet
     assert abs(w[off, 1][0]) < abs(q0) * np.exp(-c * (release - 0.01) / IY)  # it did decay
 
 
+def test_the_front_foot_pushes_but_never_pulls():
+    # the deck pitching nose-down (w_y > 0) moves away from the front foot: no torque, the rate stays
+    values = {"foot_drag.c_Nms": 0.4, "foot_drag.release_s": 0.08}
+    _, w = _pitching(values, 6.0, 0.05)
+    # the push's smoothing leaves c eps^2 / (4 |s|) at a closing speed s of -6 rad/s: 2e-4 N m
+    assert np.ptp(w[:, 1]) < 1e-3 * 6.0
+    # a foot off the board's centre line rolls it as it levels the pitch: tau_x = -rho tau_y
+    rho = 0.1
+    _, w = _pitching({**values, "foot_drag.rho": rho}, -6.0, 0.02)
+    dq, dp = w[-1, 1] - w[0, 1], w[-1, 0] - w[0, 0]
+    assert dq > 0.0  # nose-up rate taken out
+    # closed form over the first 20 ms, while the roll rate it makes is small: I_x dp = -rho I_y dq
+    assert dp * IX == pytest.approx(-rho * IY * dq, rel=0.05)
+
+
 def test_truck_inertia_lowers_the_roll_rate_of_the_same_flick_by_the_inertia_ratio():
     mass, height = 1.1, 0.07
     values = {"truck_inertia.mass_kg": mass, "truck_inertia.height_m": height}

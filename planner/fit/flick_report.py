@@ -104,7 +104,9 @@ def flick_json(fit: StreetFit, stance: str) -> dict[str, Any]:
             "direction_from_normal_deg": _tilt_deg(p),
             "edge": fit.edge,
             "edge_y_sign": edge_sign(fit.edge, stance),
-            "shape": "raised cosine",
+            "shape": "half-sine to raised cosine blend",
+            "shape_value": p.get("flick.shape", 1.0),
+            "shape_se": se.get("flick.shape", 0.0),
         },
         "determined": {
             "roll_impulse_Nms": d["roll_impulse_Nms"],
@@ -136,6 +138,7 @@ def flick_json(fit: StreetFit, stance: str) -> dict[str, Any]:
         "rms_flight_dps": fit.rms_flight_dps,
         "rms_flight_per_axis_dps": list(fit.rms_flight_per_axis_dps),
         "noise_dps": [float(x) for x in fit.sigma_dps],
+        "noise_ratio": fit.noise_ratio,
         "chi2": fit.chi2,
         "stderr_scale": fit.stderr_scale,
         "solve_time_s": fit.solve_time_s,
