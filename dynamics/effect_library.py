@@ -517,13 +517,17 @@ class FootDrag(Effect):
         return 0.25 * on * ca.vertcat(-rho * push - mu * g, push, g)
 
 
+#: effective half track of a street board's trucks and wheels' mass across the board, m
+HALF_TRACK_M = 0.04
+
+
 class TruckInertia(Effect):
     """The trucks and wheels of a street board: an added inertia, their mass at a height below.
 
     Trucks and wheels hang below the deck: roll inertia well above a plate's.  The tool's form adds
     their mass ``m`` as point masses at the two axles, ``x = +-a`` (half the wheelbase,
     `HALF_WHEELBASE_M`), spread across by ``b`` (the wheels' effective half track,
-    `HALF_TRACK_M`), at ``h`` below the centre of mass::
+    ``truck_inertia.track_m``, typically `HALF_TRACK_M`), at ``h`` below the centre of mass::
 
         dI_x = m (h^2 + b^2),  dI_y = m (h^2 + a^2),  dI_z = m (a^2 + b^2)
 
@@ -550,10 +554,13 @@ class TruckInertia(Effect):
     #: half the wheelbase of a street board, m (axles 0.36 m apart)
     HALF_WHEELBASE_M = 0.18
     #: effective half track of the wheels' mass across the board, m
-    HALF_TRACK_M = 0.04
+    HALF_TRACK_M = HALF_TRACK_M
     params = (
         Param("truck_inertia.mass_kg", "kg", 0.0, -1.0, 3.0, 0.3, "trucks and wheels' mass", typical=1.0),
         Param("truck_inertia.height_m", "m", 0.06, 0.0, 0.15, 0.03, "their depth below the centre of mass"),
+        Param(
+            "truck_inertia.track_m", "m", HALF_TRACK_M, 0.0, 0.15, 0.02, "their effective half track across"
+        ),
     )
     models = ("rigid",)
     applies_to = ("street",)
@@ -568,7 +575,7 @@ class TruckInertia(Effect):
 
     def inertia_kgm2(self, ctx: DynamicsContext, inertia_kgm2: ca.SX) -> ca.SX:
         m, h = ctx.theta["truck_inertia.mass_kg"], ctx.theta["truck_inertia.height_m"]
-        a2, b2 = self.HALF_WHEELBASE_M**2, self.HALF_TRACK_M**2
+        a2, b2 = self.HALF_WHEELBASE_M**2, ctx.theta["truck_inertia.track_m"] ** 2
         return inertia_kgm2 + m * ca.vertcat(h**2 + b2, h**2 + a2, a2 + b2)
 
 

@@ -404,16 +404,20 @@ class StreetFitProblem:
         w = self.window
         ev = self.evaluate(params)
         fitted = ev["sensor_rates"]
-        ff = (w.time_s >= w.free_fall_s) & self.used_sensor.all(axis=1)
-        if ff.sum() < 12:
-            return False
         floor = np.radians(gyro_full_scale_dps(self.exp.sensor) * 2 * QUANTISATION_SHARE)
-        noise = in_flight_noise_rps(w.time_s[ff], (self.measured_sensor_rps - fitted)[ff], float(floor))
-        # less the stamps' spread, which the fourth differences hold as well (uncorrelated from
-        # reading to reading), and which the weights count on their own
-        slope = np.gradient(fitted, w.time_s, axis=0)[ff]
-        spread = self.stamp_resolution_s**2 / 12.0 * np.median(slope**2, axis=0)
-        noise = np.sqrt(np.maximum(noise**2 - spread, float(floor) ** 2))
+        resid = self.measured_sensor_rps - fitted
+        slope = np.gradient(fitted, w.time_s, axis=0)
+        noise = self.noise_rps.copy()
+        for k in range(3):  # each logged axis over its own readings of the free flight
+            ff = (w.time_s >= w.free_fall_s) & self.used_sensor[:, k]
+            if ff.sum() < 12:
+                continue
+            axis = np.repeat(resid[ff, k : k + 1], 3, axis=1)
+            level = in_flight_noise_rps(w.time_s[ff], axis, float(floor))
+            # less the stamps' spread, which the fourth differences hold as well (uncorrelated from
+            # reading to reading), and which the weights count on their own
+            spread = self.stamp_resolution_s**2 / 12.0 * float(np.median(slope[ff, k] ** 2))
+            noise[k] = np.sqrt(max(float(level[0]) ** 2 - spread, float(floor) ** 2))
         old = self.sigma_rps
         self._set_weights(noise, fitted)
         return bool(np.max(np.abs(self.sigma_rps / old - 1.0)) > REWEIGHT_SHARE)
