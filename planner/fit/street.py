@@ -948,9 +948,10 @@ def stamp_resolution_s(time_s: np.ndarray) -> float:
 
 
 def _dilate(sat: np.ndarray, time_s: np.ndarray, delay_s: float, period_s: float) -> np.ndarray:
-    """``sat`` (K, 3) widened by a sample period before each marked sample and by the filter's memory
-    after it (four of its time constants, ``delay_s`` for the second-order filter of `sensor_filter`,
-    and a period)."""
+    """``sat`` (K, 3) widened by the filter's lag and a sample period before each marked sample (the
+    rate clipped before the filter reaches full scale in the readings that much later) and by the
+    filter's memory after it (four of its time constants, ``delay_s`` for the second-order filter of
+    `sensor_filter`, and a period)."""
     out = sat.copy()
     for k in range(3):
         t_sat = time_s[sat[:, k]]
@@ -960,7 +961,7 @@ def _dilate(sat: np.ndarray, time_s: np.ndarray, delay_s: float, period_s: float
         after = time_s - t_sat[np.clip(i - 1, 0, len(t_sat) - 1)]
         before = t_sat[np.clip(i, 0, len(t_sat) - 1)] - time_s
         near_after = (i > 0) & (after <= 4.0 * delay_s + period_s * 1.01)
-        near_before = (i < len(t_sat)) & (before <= period_s * 1.01)
+        near_before = (i < len(t_sat)) & (before <= delay_s + period_s * 1.01)
         out[:, k] |= near_after | near_before
     return out
 

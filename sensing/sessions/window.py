@@ -48,6 +48,9 @@ FLICK_SHARE = 0.1
 FLICK_LEAD = 2.0
 #: the model starts at most this long after the takeoff
 MAX_LATE_S = 0.03
+#: the flick's rise is looked for until this long after the later of the takeoff and the feet leaving
+#: (a free fall dated early must not cut the rise short)
+FLICK_SPAN_S = 0.1
 #: the fit ends this long (at least one sample period) before the detected landing impact, s
 LANDING_GUARD_S = 0.002
 #: smallest gyro standard deviation used as a weight: a 16-bit reading's quantisation at the range
@@ -159,7 +162,7 @@ def model_start_s(time_s: np.ndarray, roll_rate_dps: np.ndarray, trick: Trick, p
     before the rise's start (where the roll rate last stood within `RISE_SHARE` of that change),
     never before the pop.  The pop itself rolls the board a little (the tail's scoop), which is no
     flick: from the pop to the takeoff the tail is on the ground, which the model does not describe."""
-    seg = (time_s >= trick.pop_s) & (time_s <= max(trick.free_fall_s, trick.takeoff_s) + 0.05)
+    seg = (time_s >= trick.pop_s) & (time_s <= max(trick.free_fall_s, trick.takeoff_s) + FLICK_SPAN_S)
     ts, wx = time_s[seg], roll_rate_dps[seg]
     if len(ts) < 4:
         return float(trick.takeoff_s)
