@@ -58,7 +58,7 @@ from kickflip.planner.fit import sensor_filter
 from kickflip.planner.fit.blas_threads import single_threaded_blas
 from kickflip.planner.fit.shooting import COMPILE_OPTIONS
 from kickflip.sensing.recording import gyro_full_scale_dps
-from kickflip.sensing.sessions.window import QUANTISATION_SHARE, TrickWindow, in_flight_noise_rps
+from kickflip.sensing.sessions.window import QUANTISATION_SHARE, TrickWindow, fourth_difference_sigma
 
 #: largest RK4 substep, s (a 10 ms pulse spans 4 or more; in free flight RK4's error at this step is
 #: far below the gyro noise)
@@ -410,10 +410,11 @@ class StreetFitProblem:
         noise = self.noise_rps.copy()
         for k in range(3):  # each logged axis over its own readings of the free flight
             ff = (w.time_s >= w.free_fall_s) & self.used_sensor[:, k]
-            if ff.sum() < 12:
+            # fourth differences over five consecutive readings fitted, never across a left-out one
+            run = np.convolve(ff.astype(int), np.ones(5, int), mode="valid") == 5
+            if run.sum() < 8:
                 continue
-            axis = np.repeat(resid[ff, k : k + 1], 3, axis=1)
-            level = in_flight_noise_rps(w.time_s[ff], axis, float(floor))
+            level = [max(float(fourth_difference_sigma(np.diff(resid[:, k], n=4)[run])), float(floor))]
             # less the stamps' spread, which the fourth differences hold as well (uncorrelated from
             # reading to reading), and which the weights count on their own
             spread = self.stamp_resolution_s**2 / 12.0 * float(np.median(slope[ff, k] ** 2))

@@ -141,9 +141,14 @@ def in_flight_noise_rps(time_s: np.ndarray, gyro_rps: np.ndarray, floor_rps: flo
     fourth difference), never below ``floor_rps``."""
     if len(time_s) < 8:
         return np.full(3, floor_rps)
-    d4 = np.diff(gyro_rps, n=4, axis=0)
+    return np.maximum(fourth_difference_sigma(np.diff(gyro_rps, n=4, axis=0)), floor_rps)
+
+
+def fourth_difference_sigma(d4: np.ndarray) -> np.ndarray:
+    """The white-noise level behind fourth differences ``d4`` (along axis 0; robust: the median
+    absolute deviation)."""
     mad = np.median(np.abs(d4 - np.median(d4, axis=0)), axis=0) * 1.4826
-    return np.maximum(mad / np.sqrt(_FOURTH_DIFF_VAR), floor_rps)
+    return mad / np.sqrt(_FOURTH_DIFF_VAR)
 
 
 def _rising(size: np.ndarray, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
