@@ -15,6 +15,10 @@ inertia) and reports the roll impulse's error beside (it carries the preset's in
 
 Scored: coverage (|fit - truth| <= 3 SE of the roll-rate change), the edge (heel/toe) right, the
 residual over the free flight against the in-flight noise, the fit's time.
+
+``--right-only`` runs only the study with the right effects (single street flips with hidden street
+effects, fitted with the hidden one named: see `right_one`); ``--diagnose`` runs ``kickflip.diagnose``
+on the same flips; ``--quick`` takes `N_QUICK` draws.
 """
 
 from __future__ import annotations
@@ -369,6 +373,55 @@ def right_report(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+GYRO_SEEN = ("tail_contact", "foot_drag", "truck_inertia")
+
+
+def diagnose_one(seed: int, folder: Path) -> dict:
+    """``kickflip.diagnose(rec, trick=1)`` on the flip of ``seed``: the hidden effect the gyro can see
+    (none for a null or the lever arm) and what the diagnosis named."""
+    import kickflip
+    from kickflip.testing.street_flip import generate_street_flip
+
+    f = generate_street_flip(seed)
+    csv, toml = f.write(folder, f"flip-{seed}")
+    rec = kickflip.load_recording(csv, toml)
+    truth = next((e for e in f.flip["effects"] if e in GYRO_SEEN), "none")
+    t0 = time.process_time()
+    try:
+        d = kickflip.diagnose(rec, trick=1)
+    except Exception as exc:  # a failed diagnosis is a result of the study, with its reason
+        return {"seed": seed, "truth": truth, "named": f"error: {type(exc).__name__}: {exc}", "cpu_s": 0.0}
+    named = ",".join(d.causes) or "none"
+    return {"seed": seed, "truth": truth, "named": named, "cpu_s": time.process_time() - t0, "fits": d.n_fits}
+
+
+def diagnose_report(seeds: list[int]) -> str:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in seeds:
+            rows.append(diagnose_one(s, Path(tmp)))
+            r = rows[-1]
+            line = f"[flick-diagnose] seed {s}: hidden {r['truth']}, named {r['named']}"
+            print(line, file=sys.stderr, flush=True)
+    by: dict[str, list[int]] = {}
+    for r in rows:
+        t = by.setdefault(r["truth"], [0, 0])
+        t[0] += 1
+        t[1] += r["named"] == r["truth"]
+    cpu = np.array([r["cpu_s"] for r in rows])
+    lines = [
+        f"`kickflip.diagnose(rec, trick=1)` on {len(rows)} of the same flips (seeds {seeds[0]}-{seeds[-1]}): "
+        "named exactly the hidden effect the gyro can see (none for a null or the lever arm): "
+        + ", ".join(f"{k} {v[1]}/{v[0]}" for k, v in sorted(by.items()))
+        + f"; CPU per diagnosis median {np.median(cpu):.1f} s (max {cpu.max():.1f} s).",
+        "",
+        "| seed | hidden (gyro) | named |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {r['seed']} | {r['truth']} | {r['named']} |" for r in rows]
+    return "\n".join(lines)
+
+
 def run(quick: bool, right_only: bool = False) -> str:
     n = N_QUICK if quick else N_FULL
     right = right_report(right_study(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
@@ -379,4 +432,8 @@ def run(quick: bool, right_only: bool = False) -> str:
 
 
 if __name__ == "__main__":
-    print(run("--quick" in sys.argv, "--right-only" in sys.argv))
+    if "--diagnose" in sys.argv:
+        n = N_QUICK if "--quick" in sys.argv else N_FULL
+        print(diagnose_report(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
+    else:
+        print(run("--quick" in sys.argv, "--right-only" in sys.argv))

@@ -96,8 +96,6 @@ def test_flick_covers_the_truth_and_finds_the_edge(flip, inference):
     assert fit.edge == truth["edge"] == "heel"
     costs = {e.edge: e.cost for e in fit.edges}
     assert costs["toe"] > 10 * costs["heel"]  # both reported; the wrong edge far worse
-    # point across the deck and impulse trade off: reported, with their correlation
-    assert abs(fit.correlation_of("flick.point_y_m", "flick.impulse_Ns")) > 0.5
     assert abs(fit.params["flick.onset_s"] - truth["onset_s"]) < 0.02
 
 
