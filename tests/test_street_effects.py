@@ -80,11 +80,27 @@ def test_foot_drag_decays_the_pitch_rate_while_the_feet_are_on_and_stops_at_feet
     c, release, q0 = 0.4, 0.08, -6.0
     t, w = _pitching({"foot_drag.c_Nms": c, "foot_drag.release_s": release}, q0, 0.15)
     on = t < release - 0.02  # well before the 3 ms feet-off switch
-    # closed form of I_y dq/dt = -c q: exponential decay at c / I_y (RK4 at 0.5 ms: 1e-9)
-    np.testing.assert_allclose(w[on, 1], q0 * np.exp(-c * t[on] / IY), rtol=1e-8)
+    # closed form of I_y dq/dt = -c q: exponential decay at c / I_y (RK4 at 0.5 ms: 1e-9; the
+    # one-sided push's smoothing adds eps^2 / (4 q^2) of the torque, below 1e-4 here)
+    np.testing.assert_allclose(w[on, 1], q0 * np.exp(-c * t[on] / IY), rtol=2e-4)
     off = t > release + 0.03
     assert np.ptp(w[off, 1]) < 1e-9 * abs(q0)  # untouched once the feet are off
     assert abs(w[off, 1][0]) < abs(q0) * np.exp(-c * (release - 0.01) / IY)  # it did decay
+
+
+def test_the_front_foot_pushes_but_never_pulls():
+    # the deck pitching nose-down (w_y > 0) moves away from the front foot: no torque, the rate stays
+    values = {"foot_drag.c_Nms": 0.4, "foot_drag.release_s": 0.08}
+    _, w = _pitching(values, 6.0, 0.05)
+    # the push's smoothing leaves c eps^2 / (4 |s|) at a closing speed s of -6 rad/s: 2e-4 N m
+    assert np.ptp(w[:, 1]) < 1e-3 * 6.0
+    # a foot off the board's centre line rolls it as it levels the pitch: tau_x = -rho tau_y
+    rho = 0.1
+    _, w = _pitching({**values, "foot_drag.rho": rho}, -6.0, 0.02)
+    dq, dp = w[-1, 1] - w[0, 1], w[-1, 0] - w[0, 0]
+    assert dq > 0.0  # nose-up rate taken out
+    # closed form over the first 20 ms, while the roll rate it makes is small: I_x dp = -rho I_y dq
+    assert dp * IX == pytest.approx(-rho * IY * dq, rel=0.05)
 
 
 def test_truck_inertia_lowers_the_roll_rate_of_the_same_flick_by_the_inertia_ratio():
