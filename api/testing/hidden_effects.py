@@ -30,7 +30,14 @@ import numpy as np
 from kickflip.dynamics.board import Board
 from kickflip.dynamics.experiment import Experiment, Flick, Initial, Sensor
 from kickflip.dynamics.rotations import euler_to_quat, quat_multiply, quat_to_matrix
-from kickflip.testing.hidden_truth import PULSE_SHAPES, TruthBoard, TruthEffects, TruthFlick, simulate_truth
+from kickflip.testing.hidden_truth import (
+    PULSE_SHAPES,
+    SMOOTH_PULSE_SHAPES,
+    TruthBoard,
+    TruthEffects,
+    TruthFlick,
+    simulate_truth,
+)
 
 #: effects the generator can hide (baseline "rigid"; gyroscopic_coupling is in every rigid truth)
 HIDEABLE: tuple[str, ...] = (
@@ -274,8 +281,9 @@ def _draw(
     flight_s: tuple[float, float] = FLIGHT_S,
     form_rng: np.random.Generator | None = None,
     ringing: bool = False,
+    shapes: Sequence[str] = PULSE_SHAPES,
 ) -> _Draw:
-    shape = PULSE_SHAPES[int(rng.integers(len(PULSE_SHAPES)))]
+    shape = shapes[int(rng.integers(len(shapes)))]
     start = float(rng.uniform(*REST_S))
     duration = float(rng.uniform(0.022, 0.045))
     flick = TruthFlick(
@@ -316,13 +324,17 @@ def _draw(
     return _Draw(flick, fs, t_end, noise, bias, shape_rng)
 
 
-#: variants of a case (see `draw_case`): confounded on purpose, or a ringing deck
-VARIANTS = ("roll_drag", "ringing_rebound")
+#: variants of a case (see `draw_case`): confounded on purpose, a ringing deck, a late table release
+VARIANTS = ("roll_drag", "ringing_rebound", "late_release")
 #: the ringing deck of ``variant="ringing_rebound"``: frequency (Hz), cycles per decay time and the
 #: power of its stretched-exponential damping law
 RINGING_FREQ_HZ = (12.0, 50.0)
 RINGING_CYCLES = (1.0, 4.0)
 RINGING_DAMPING_POWER = (0.7, 1.4)
+#: the late table release: the board leaves the table this long after the flick ends, s
+LATE_RELEASE_S = (0.010, 0.050)
+#: pulse families of `draw_case`: the default shapes, or only those with a smooth onset
+PULSES: dict[str, tuple[str, ...]] = {"any": PULSE_SHAPES, "smooth": SMOOTH_PULSE_SHAPES}
 #: the free flight of the confounded variant: a low flick that lands early, s
 SHORT_FLIGHT_S = (0.10, 0.14)
 
@@ -335,6 +347,7 @@ def draw_case(
     max_tries: int = 20,
     variant: str | None = None,
     size_x_noise: tuple[float, float] | None = None,
+    pulse: str = "any",
 ) -> HiddenCase:
     """A reproducible case: ``effects`` hidden (``()`` for a null recording), or drawn
     at random (``n_effects`` of them, default 0-2) when ``effects`` is None.
@@ -347,7 +360,11 @@ def draw_case(
     ``variant="ringing_rebound"``: the rebound (when hidden) is a ringing deck, a damped
     oscillation of `RINGING_FREQ_HZ` lasting `RINGING_CYCLES` cycles per decay time, with a
     stretched-exponential damping law and a random phase at the flick end.
-    ``size_x_noise`` overrides `SIZE_RANGE_X_NOISE` for the draw of the sizes."""
+    ``variant="late_release"`` (needs table_contact): the table edge holds the pitch through the
+    flick and releases the board `LATE_RELEASE_S` after the flick ends (drawn, not sized).
+    ``size_x_noise`` overrides `SIZE_RANGE_X_NOISE` for the draw of the sizes.
+    ``pulse="smooth"`` draws the flick pulse from `SMOOTH_PULSE_SHAPES` (a smooth onset) instead
+    of `PULSE_SHAPES`."""
     if variant is not None and variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
     size_range = SIZE_RANGE_X_NOISE if size_x_noise is None else size_x_noise
@@ -359,6 +376,8 @@ def draw_case(
     for e in effects:
         if e not in HIDEABLE:
             raise ValueError(f"cannot hide {e!r}; choose from {', '.join(HIDEABLE)}")
+    if variant == "late_release" and "table_contact" not in effects:
+        raise ValueError("variant 'late_release' needs table_contact among the hidden effects")
     form_rng = np.random.default_rng([seed, 1616])
     for _ in range(max_tries):
         d = _draw(
@@ -366,6 +385,7 @@ def draw_case(
             SHORT_FLIGHT_S if variant == "roll_drag" else FLIGHT_S,
             form_rng,
             variant == "ringing_rebound",
+            PULSES[pulse],
         )
         if variant == "roll_drag":
             d.shape_rng["air_drag"]["ratios"] = (1.0, 0.0, 0.0)
@@ -378,7 +398,12 @@ def draw_case(
             ok = True
             for e in effects:
                 target = float(rng.uniform(*size_range))
-                solved = _solve_amount(sig, e, target, size_range)
+                if variant == "late_release" and e == "table_contact":
+                    f = d.flick
+                    late = 1.0 + float(rng.uniform(*LATE_RELEASE_S)) / f.duration_s
+                    solved = late, sig.effect(e, late)
+                else:
+                    solved = _solve_amount(sig, e, target, size_range)
                 if solved is None:
                     ok = False
                     break

@@ -20,7 +20,8 @@ physical shapes (see `TruthEffects`), deliberately NOT the fitting model's:
   from static to kinetic during the flick (the candidate: a constant ``mu``);
 * inertia: two point masses (trucks / electronics) added to the plate, at
   ``(+-x, 0, -z)`` (the candidate: scale factors on the plate's inertias);
-* flick: smooth pulse shapes (half-sine, raised cosine, trapezoid, skewed),
+* flick: smooth pulse shapes (half-sine, raised cosine, trapezoid, skewed, and
+  the gamma-shaped pulse of `SMOOTH_PULSE_SHAPES` with a smooth onset),
   not the rectangular pulse or linear interpolation of the force record.
 
 Frames and units as spec section 1: body x to the nose, z up; SI inside.
@@ -35,13 +36,19 @@ from scipy.integrate import solve_ivp
 
 GRAVITY_MPS2 = 9.80665
 PULSE_SHAPES = ("half_sine", "raised_cosine", "trapezoid", "skewed")
+#: pulses whose force rises from zero with zero slope (no corner at the toe's touch-down or lift-off):
+#: the raised cosine and a gamma-shaped pulse ``s^k exp(-k s/p)``, peak at ``p``, tapered to zero by a
+#: cosine window over its last fifth (drawn on request: `PULSE_SHAPES` keeps the default draws)
+SMOOTH_PULSE_SHAPES = ("raised_cosine", "gamma")
+#: the gamma pulse: onset exponent and peak position (fraction of the duration)
+GAMMA_ORDER, GAMMA_PEAK = 3.0, 0.35
 
 
 @dataclass(frozen=True)
 class TruthFlick:
     """The true flick: peak force ``force_N`` along the world unit vector
     ``direction``, at body point ``point_m``, from ``start_s`` for ``duration_s``,
-    with a smooth pulse ``shape`` (one of `PULSE_SHAPES`)."""
+    with a smooth pulse ``shape`` (one of `PULSE_SHAPES` or `SMOOTH_PULSE_SHAPES`)."""
 
     force_N: float
     point_m: tuple[float, float, float]
@@ -69,6 +76,10 @@ class TruthFlick:
         elif self.shape == "skewed":  # fast rise, slow release (a toe rolling off)
             g = (sc / 0.3) ** 1.5 * np.exp(1.5 * (1 - sc / 0.3))  # peak 1 at 30 %
             g = np.where(sc > 0.92, g * (1 - sc) / 0.08, g)  # toe off: taper to zero
+        elif self.shape == "gamma":  # smooth onset (s^3), long release, tapered over the last fifth
+            x = sc / GAMMA_PEAK
+            g = x**GAMMA_ORDER * np.exp(GAMMA_ORDER * (1 - x))
+            g = g * np.where(sc > 0.8, 0.5 * (1 + np.cos(np.pi * (sc - 0.8) / 0.2)), 1.0)
         else:
             raise ValueError(f"unknown pulse shape {self.shape!r}")
         return np.where(inside, self.force_N * g, 0.0)
