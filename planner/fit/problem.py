@@ -60,13 +60,14 @@ from kickflip.dynamics.simulate import initial_state, theta_for
 from kickflip.planner.fit.budget import MAX_COMPILED_SUBSTEPS, check_fit_work, substeps_per_interval
 from kickflip.planner.fit.covariance import gauss_newton_covariance
 from kickflip.planner.fit.data import FitData, prepare
+from kickflip.planner.fit.profile import profile_grid
 from kickflip.planner.fit.result import FitResult
 from kickflip.planner.fit.shooting import compiled_interval_jacobian, theta_columns, z_size
 
 BASE_SIZE = len(BASE_PARAMS)
 #: extra random starts when no start converged
 RETRY_STARTS = 2
-#: release times scanned for the table-contact start value
+#: grid points of the profile of a switch time (table_contact's release) for its start value
 SCAN_POINTS = 36
 #: largest RK4 substep, s: resolves the 1.5 ms table-contact switch (at 2.5 ms the cost ripples with
 #: the switch time and IPOPT cycles); the RK4 error is far below the gyro noise
@@ -341,8 +342,8 @@ class FitSession:
         self._simulate = ca.Function("fit_simulate", [zth, znu], [rates_ss, nodes_ss[:, 1:]])
         self._jacobian = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid_ss, z), resid_ss])
         self._residual = ca.Function("fit_residual", [zth, znu], [resid_ss])
-        cost_ss = ca.sumsqr(resid_ss)
-        self._cost_batch = ca.Function("fit_cost", [zth, znu], [cost_ss]).map(SCAN_POINTS, "serial")
+        #: the equation-error profile's batched gaps (`_gap_batch`), built when first needed
+        self._gaps: ca.Function | None = None
         # the explicit constraint Jacobian (`planner.fit.shooting`): the compiled interval function
         # and the sensitivities of its inputs to z (rows padded to `z_size`)
         self._interval_jac = (
@@ -522,17 +523,25 @@ class FitSession:
             return self._base_run.nodes.copy()
         return self._initial_nodes(z)
 
-    def _effect_starts(self, effects: Sequence[str], starts: int, fixed: Mapping[str, float]):
-        """Starting values of the effect parameters: typical sizes, then random draws."""
+    def _effect_starts(
+        self, effects: Sequence[str], starts: int, fixed: Mapping[str, float], free: set[str]
+    ) -> list[dict[str, float]]:
+        """Starting values of the effect parameters: typical sizes, then random draws.
+
+        A time with `Param.start_scan_s` (table_contact's release) is profiled first
+        (`_profile_start`): the first start takes the profile's best time and the values fitted
+        there of the other free parameters, nuisances included."""
         end = self.data.force.record_end_s
         typical: dict[str, float] = {}
         for e in effects:
             typical.update(EFFECTS[e].typical_values(float(end)))
         typical = {k: v for k, v in typical.items() if k not in fixed}
+        first = dict(typical)
         for name in list(typical):
             if LAYOUT.params[LAYOUT.index[name]].start_scan_s is not None:
-                typical[name] = self._scan_start(name, typical, fixed)
-        out = [typical]
+                first = self._profile_start(name, free, first, fixed)
+                typical[name] = first[name]
+        out = [first]
         rng = np.random.default_rng(20240531)
         for _ in range(max(starts, 1) - 1):
             draw = {}
@@ -544,27 +553,86 @@ class FitSession:
             out.append(draw)
         return out
 
-    def _scan_start(self, name: str, values: dict[str, float], fixed: Mapping[str, float]) -> float:
-        """The start value of a time parameter with `Param.start_scan_s` (table_contact's release
-        time): the best of a scan of that span after the flick end, within the fit window.
-
-        The cost is multimodal in such a time (the release's signature is a short hold of the
-        pitch acceleration), so a start at the flick end often ends in the wrong minimum;
-        a scan of single-shooting costs (one batched call) picks the basin."""
+    def _profile_start(
+        self, name: str, free: set[str], values: dict[str, float], fixed: Mapping[str, float]
+    ) -> dict[str, float]:
+        """The start of a fit with a time parameter with `Param.start_scan_s` (table_contact's
+        release): its profile (`planner.fit.profile`) over that span after the flick end, within
+        the fit window; the time and the other free parameters at the grid point of least cost."""
         i_th = LAYOUT.index[name]
         before, after = LAYOUT.params[i_th].start_scan_s
-        lo, hi = self._window_bounds.get(name, (-np.inf, np.inf))
+        lo_t, hi_t = self._window_bounds.get(name, (-np.inf, np.inf))
         t_end = self.data.force.record_end_s
-        grid = np.linspace(max(lo, t_end + before), min(hi, t_end + after), SCAN_POINTS)
-        z0 = self._z_bounds(set(), {**values, **fixed}).start
-        nu = self.z_layout["nuisances"]
+        grid = np.linspace(max(lo_t, t_end + before), min(hi_t, t_end + after), SCAN_POINTS)
+        z0, lo, hi = self._z_bounds(free - set(fixed), {**values, **fixed})
         if self._base_run is not None:
-            z0[nu] = self._base_run.z[nu]
-        zs = np.tile(z0[:, None], (1, SCAN_POINTS))
+            nu = self.z_layout["nuisances"]
+            keep = [k for k in range(nu.start, nu.stop) if self.z_layout.labels()[k] not in values]
+            z0[keep] = np.clip(self._base_run.z[keep], lo[keep], hi[keep])
         i = self.z_layout.index(name)
+        zs = np.tile(z0[:, None], (1, SCAN_POINTS))
         zs[i, :] = grid / self._z_scale[i]
-        cost = np.asarray(self._cost_batch(*self._split(zs))).ravel()
-        return float(grid[int(np.nanargmin(cost))])
+        other = np.array([k for k in np.flatnonzero(hi > lo) if k != i], int)
+        cost, zbest = profile_grid(self._gap_batch, zs, other, lo, hi)
+        g = int(np.nanargmin(cost)) if np.any(np.isfinite(cost)) else 0
+        labels = self.z_layout.labels()
+        out = dict(values)
+        for k in [i, *other]:
+            out[labels[k]] = float(zbest[k, g] * self._z_scale[k])
+        return out
+
+    def _gap_batch(self, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The weighted rate gaps of the NLP at the measured nodes, (m, G), and their Jacobians
+        to ``z``, (G, m, nz), for the ``G = SCAN_POINTS`` columns of ``zs``."""
+        if self._gaps is None:
+            self._gaps = self._gap_function().map(SCAN_POINTS, "serial")
+        r, jac = self._gaps(*self._split(zs))
+        r = np.asarray(r)
+        jac = np.asarray(jac).reshape(r.shape[0], SCAN_POINTS, -1).transpose(1, 0, 2)
+        return r, jac
+
+    def _gap_function(self) -> ca.Function:
+        """``(z_effects, z_nuisances) -> (weighted rate gaps, their Jacobian to z)`` with every node at
+        the measured state (`_initial_nodes`): the equation error that `_profile_start` profiles.
+        A gap's weight is the noise of the two measured rates it joins (zero at a saturated sample)."""
+        d, m = self.data, self.model
+        nr, n_int, nz = self._n_rot, self._n_int, self.z_layout.size
+        zth = ca.MX.sym("ztheta", self.z_layout.shape("effects")[0])
+        znu = ca.MX.sym("znu", self.z_layout.shape("nuisances")[0])
+        z = ca.vertcat(zth, znu)
+        z_ref = self._z_bounds(set(), {}).start
+        nodes = self._initial_nodes(z_ref).reshape(nr, n_int, order="F")
+        x_all = ca.DM(np.vstack([np.column_stack([self.x0[:nr], nodes]), np.zeros((m.nx - nr, n_int + 1))]))
+        if self._interval_jac is not None:
+            u_all, theta_used, ju_t, jth_t = self._interval_inputs(zth, znu)
+            x_end, _, gz_t = self._interval_jac_all(x_all[:, :-1], u_all, theta_used, ju_t, jth_t)
+            d_end = -gz_t[:nz, :].T
+        else:
+            theta_used, forces, t0_row, h_row = self._inputs(zth, znu)
+            x_end = self._shoot_all(
+                x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used
+            )[:nr, :]
+            d_end = ca.jacobian(ca.vec(x_end), z)
+        sigma = np.tile(np.radians(d.noise_dps), (n_int + 1, 1))
+        sigma[1 + np.arange(n_int)] = np.inf  # unmeasured (saturated) nodes carry no weight
+        sigma[0] = np.radians(d.noise_dps)
+        measured = np.zeros(n_int + 1, bool)
+        measured[d.residual_nodes] = True
+        sigma[measured] = d.sigma_rps
+        before = np.arange(n_int + 1) < int(d.residual_nodes[0])
+        sigma[before] = np.radians(d.noise_dps)  # at rest before the fit window
+        weight = 1.0 / np.sqrt(sigma[:-1] ** 2 + sigma[1:] ** 2)  # (n_int, 3)
+        rates = np.arange(nr)[m.layout.rates]
+        rows = (np.arange(n_int)[:, None] * nr + rates[None, :]).ravel()
+        w = ca.DM(weight.ravel())
+        gaps = ca.vec(ca.DM(nodes) - x_end)
+        return ca.Function(
+            "fit_gaps",
+            [zth, znu],
+            [w * gaps[rows], -w * d_end[rows, :]],
+            ["z_effects", "z_nuisances"],
+            ["r", "J"],
+        )
 
     # ------------------------------------------------------------------ solving
     def _solve(
@@ -655,7 +723,7 @@ class FitSession:
             if n != "force.end_s" or (self._fit_end and any(EFFECTS[e].onset_at_flick_end for e in effects))
         ]
         free = (set(names) | set(nuisances)) - set(fixed)
-        starts_list = self._effect_starts(effects, starts, fixed) if effects else [{}]
+        starts_list = self._effect_starts(effects, starts, fixed, free) if effects else [{}]
         starts_list[0] = {
             **starts_list[0],
             **{k: float(v) for k, v in (start or {}).items() if k not in fixed},
@@ -670,7 +738,9 @@ class FitSession:
                 )
         if effects and not any(r.status in _OK_STATUS for r in runs):
             # no start converged: two more random starts before giving up
-            extra = self._effect_starts(effects, len(starts_list) + RETRY_STARTS, fixed)[len(starts_list) :]
+            extra = self._effect_starts(effects, len(starts_list) + RETRY_STARTS, fixed, free)[
+                len(starts_list) :
+            ]
             for v in extra:
                 runs.append(self._run(free, {**v, **fixed}, fixed))
                 if self.progress is not None:
@@ -725,8 +795,10 @@ class FitSession:
         if self._base_run is not None:
             # warm start: the base fit's nodes and nuisances, effect parameters at their start values
             zb = self._base_run.z
-            nu_part = self.z_layout["nuisances"]
-            z0[nu_part] = np.clip(zb[nu_part], lo[nu_part], hi[nu_part])
+            nu = self.z_layout["nuisances"]
+            labels = self.z_layout.labels()
+            keep = [k for k in range(nu.start, nu.stop) if labels[k] not in values]
+            z0[keep] = np.clip(zb[keep], lo[keep], hi[keep])
             for n in fixed:
                 if n in self.nu_names:
                     i = self.z_layout.index(n)
