@@ -8,7 +8,8 @@ nuisance parameters of the base model (never effects):
 
 * with a ``force_N`` column: ``F(t) = force.scale * record(t - force.shift_s - lag)``, ``lag``
   the delay of the input effects (``force_lag``),
-  the record interpolated piecewise linearly; ``force.shift_s`` is bounded by
+  the record a cubic spline through its samples (`RECORD_UPSAMPLING` points per sample
+  interval, linear between them); ``force.shift_s`` is bounded by
   one median sample period (a larger shift is the effect ``force_lag``);
 * without one: the experiment's rectangular pulse from the flick start to
   the flick end detected in the recording, its magnitude a nuisance
@@ -31,6 +32,11 @@ import numpy as np
 
 #: width over which the force record's corners are rounded, s (see `ForceModel._record_at`)
 SMOOTHING_S = 1.0e-3
+#: points per sample interval at which the cubic spline through the force samples is evaluated
+#: (the record is linear between them).  A flick lasts 5-15 samples: linear interpolation of the
+#: samples themselves misplaces the impulse of a smooth pulse within the flick by enough to leave
+#: the yaw rate (the impulse weighted by the roll angle reached) measurably off
+RECORD_UPSAMPLING = 4
 #: RK4 evaluation points inside a step: just after the start, middle, just before the end
 _POINT_FRACTIONS = (1e-7, 0.5, 1.0 - 1e-7)
 
@@ -186,12 +192,30 @@ def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
     if fk[j - 1] > fk[j] > 0:
         slope = (fk[j] - fk[j - 1]) / (tk[j] - tk[j - 1])
         end = float(np.clip(t_last - fk[j] / slope, t_last, t_zero))
+    tk, fk = _spline_through(tk, fk)
     nu = (
         Nuisance("force.scale", "1", 1.0, 0.5, 2.0, 0.1, "force-record magnitude scale"),
         Nuisance("force.shift_s", "s", 0.0, -dt, dt, 1e-3, "sub-sample shift of the force record"),
         Nuisance("force.end_s", "s", end, t_last, t_zero, 1e-3, "time the flick ends (rebound onset)"),
     )
     return ForceModel(tk, fk, nu, end)
+
+
+def _spline_through(tk: np.ndarray, fk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The record ``(tk, fk)`` (zero at both ends) resampled from the cubic spline through it,
+    `RECORD_UPSAMPLING` points per interval: zero outside the flick (from the last zero sample
+    before it to the first one after it, where the spline would ring) and where the spline dips
+    below zero."""
+    from scipy.interpolate import CubicSpline
+
+    n = RECORD_UPSAMPLING
+    frac = np.arange(n) / n
+    fine = np.concatenate([(tk[:-1, None] + np.diff(tk)[:, None] * frac[None, :]).ravel(), tk[-1:]])
+    on = np.flatnonzero(fk > 0)
+    first, last = tk[on[0] - 1], tk[on[-1] + 1]
+    values = np.clip(CubicSpline(tk, fk)(fine), 0.0, None)
+    values[(fine <= first) | (fine >= last)] = 0.0
+    return fine, values
 
 
 def pulse_force_model(force_N: float, start_s: float, duration_s: float) -> ForceModel:
