@@ -99,12 +99,33 @@ class ForceModel:
         end = next(n for n in self.nuisances if n.name == "force.end_s")
         return end.lower, end.upper
 
-    def step_forces(self, t0_s, h_s, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
+    def step_forces(
+        self, t0_s, h_s, nu: dict[str, ca.MX], lag: ca.MX, reach: tuple[np.ndarray, float] | None = None
+    ) -> ca.MX:
         """Force at each step's three RK4 points: MX (3, N) for steps starting at ``t0_s``
-        (row vectors, numbers or MX when the grid moves with a nuisance)."""
+        (row vectors, numbers or MX when the grid moves with a nuisance).
+
+        ``reach = (nominal step starts (N,), most time shift s)``: the record is evaluated only on
+        the steps that it can reach with a shift (``force.shift_s`` plus the input delay) of at most
+        that much; the others carry structural zeros (the same forces, fewer operations)."""
         if self.has_record:
+            a, b = 0, _row(t0_s).shape[1]
+            if reach is not None:
+                starts, most = np.asarray(reach[0], float), float(reach[1]) + SMOOTHING_S
+                near = np.flatnonzero(
+                    (starts >= self.record_t_s[0] - most - np.max(np.diff(starts), initial=0.0))
+                    & (starts <= self.record_t_s[-1] + most)
+                )
+                if len(near):
+                    a, b = int(near[0]), int(near[-1]) + 1
+            n = _row(t0_s).shape[1]
+            t0w, hw = _row(t0_s)[:, a:b], _row(h_s)[:, a:b]
             rows = [
-                self._record_at(t0_s + frac * h_s, nu["force.shift_s"] + lag) * nu["force.scale"]
+                ca.horzcat(
+                    ca.MX(1, a),
+                    self._record_at(t0w + frac * hw, nu["force.shift_s"] + lag) * nu["force.scale"],
+                    ca.MX(1, n - b),
+                )
                 for frac in _POINT_FRACTIONS
             ]
             return ca.vertcat(*rows)

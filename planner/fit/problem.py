@@ -472,8 +472,23 @@ class FitSession:
                 a, b = j * nsub, (j + 1) * nsub
                 t0_row = ca.horzcat(ca.DM(t0[:a]).T, kn_row[:, :-1], ca.DM(t0[b:]).T)
                 h_row = ca.horzcat(ca.DM(h[:a]).T, kn_row[:, 1:] - kn_row[:, :-1], ca.DM(h[b:]).T)
-        forces = self.data.force.step_forces(t0_row, h_row, nu, lag)
+        forces = self.data.force.step_forces(t0_row, h_row, nu, lag, (t0, self._most_shift_s()))
         return theta_used, forces, t0_row, h_row
+
+    def _most_shift_s(self) -> float:
+        """The largest time shift of the force record any admissible fit can make, s: the nuisance
+        ``force.shift_s`` and every input effect's delay at its bounds."""
+        shift = max(
+            (max(abs(n.lower), abs(n.upper)) for n in self.data.force.nuisances if n.name == "force.shift_s"),
+            default=0.0,
+        )
+        delay = sum(
+            max(abs(LAYOUT.lower[LAYOUT.index[p]]), abs(LAYOUT.upper[LAYOUT.index[p]]))
+            for e in registry().effects()
+            if e.channel == "input"
+            for p in e.param_names
+        )
+        return float(shift + delay)
 
     # ------------------------------------------------------------------ helpers
     def _theta_full(self, fit_values: np.ndarray) -> np.ndarray:
@@ -613,14 +628,9 @@ class FitSession:
                 x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used
             )[:nr, :]
             d_end = ca.jacobian(ca.vec(x_end), z)
-        sigma = np.tile(np.radians(d.noise_dps), (n_int + 1, 1))
-        sigma[1 + np.arange(n_int)] = np.inf  # unmeasured (saturated) nodes carry no weight
-        sigma[0] = np.radians(d.noise_dps)
-        measured = np.zeros(n_int + 1, bool)
-        measured[d.residual_nodes] = True
-        sigma[measured] = d.sigma_rps
-        before = np.arange(n_int + 1) < int(d.residual_nodes[0])
-        sigma[before] = np.radians(d.noise_dps)  # at rest before the fit window
+        sigma = np.full((n_int + 1, 3), np.inf)  # a saturated sample in the window carries no weight
+        sigma[: int(d.residual_nodes[0])] = np.radians(d.noise_dps)  # the rest state, the lead at rest
+        sigma[d.residual_nodes] = d.sigma_rps
         weight = 1.0 / np.sqrt(sigma[:-1] ** 2 + sigma[1:] ** 2)  # (n_int, 3)
         rates = np.arange(nr)[m.layout.rates]
         rows = (np.arange(n_int)[:, None] * nr + rates[None, :]).ravel()
