@@ -22,6 +22,7 @@ STUDIES = (
     "attitude",
     "calibration",
     "joint",
+    "fitting",
     "diagnosis",
     "ringing",
     "design",

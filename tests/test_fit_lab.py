@@ -55,6 +55,15 @@ def test_paper_story_base_model_misses_then_two_extensions_reach_the_noise(sessi
         assert name in both.fixed or (np.isfinite(se) and se > 0), name
 
 
+def test_the_three_effects_of_flip_5n_fit_it_to_the_noise(session):
+    """The table edge, the rebound and the air drag explain flip-5N (a simulated recording whose
+    simulator shares no code or forms with the tool: a smooth flick, drag as |w|^1.85): the fit
+    with all three reaches the gyro noise, weighted (reduced chi-square) and in deg/s."""
+    r = session.fit(("rebound", "table_contact", "air_drag"))
+    assert np.sqrt(r.chi2) <= 1.5
+    assert r.rms_dps <= 1.5 * max(r.noise_dps)
+
+
 def test_adding_an_effect_never_fits_worse_than_the_base(session):
     """Nested models: the effect at its neutral value is the base model, so the extended fit itself
     must reach a cost no higher than the base fit's.  `FitSession.fit` would report the base solution
