@@ -54,11 +54,11 @@ class Outcome:
     time_s: float
 
 
-def plan_cases(n: int) -> list[tuple[int, tuple[str, ...], str | None, str]]:
-    """(seed, hidden effects, variant, pulse family) of ``n`` cases, drawn from `SEED0`."""
+def plan_cases(n: int, seed0: int = SEED0) -> list[tuple[int, tuple[str, ...], str | None, str]]:
+    """(seed, hidden effects, variant, pulse family) of ``n`` cases, drawn from ``seed0``."""
     from kickflip.testing.hidden_effects import HIDEABLE
 
-    rng = np.random.default_rng(SEED0)
+    rng = np.random.default_rng(seed0)
     kinds = list(SHARES)
     out = []
     for i in range(n):
@@ -71,7 +71,7 @@ def plan_cases(n: int) -> list[tuple[int, tuple[str, ...], str | None, str]]:
         else:
             k = 1 if kind == "single" else 2
             effects, variant = tuple(sorted(str(e) for e in rng.choice(HIDEABLE, k, replace=False))), None
-        out.append((SEED0 + 1 + i, effects, variant, pulse))
+        out.append((seed0 + 1 + i, effects, variant, pulse))
     return out
 
 

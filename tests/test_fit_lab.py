@@ -112,7 +112,14 @@ def test_cli_fit_writes_the_spec_json_and_a_plot(lab, tmp_path, capsys):
         assert key in data
     assert data["effects"] == ["rebound", "table_contact"]
     effect_params = [k for k in data["params"] if not k.startswith("force.")]
-    assert sorted(effect_params) == ["rebound.decay_s", "rebound.torque_Nm", "table_contact.release_s"]
+    # every parameter of the named effects, the rebound's ringing ones too (held in its decaying form)
+    assert sorted(effect_params) == [
+        "rebound.decay_s",
+        "rebound.freq_hz",
+        "rebound.sine_Nm",
+        "rebound.torque_Nm",
+        "table_contact.release_s",
+    ]
     assert all(k in LAYOUT.index for k in effect_params)
     assert set(data["stderr"]) == set(data["params"])
     assert data["rms_dps"] < data["baseline_rms_dps"] / 10

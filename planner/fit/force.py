@@ -107,23 +107,27 @@ class ForceModel:
 
         ``reach = (nominal step starts (N,), most time shift s)``: the record is evaluated only on
         the steps that it can reach with a shift (``force.shift_s`` plus the input delay) of at most
-        that much; the others carry structural zeros (the same forces, fewer operations)."""
+        that much; the others carry structural zeros (the same forces, fewer operations), and each
+        of its pieces only on the steps it can reach (`_integral`)."""
         if self.has_record:
-            a, b = 0, _row(t0_s).shape[1]
+            n = _row(t0_s).shape[1]
+            a, b = 0, n
+            bounds = None
             if reach is not None:
                 starts, most = np.asarray(reach[0], float), float(reach[1]) + SMOOTHING_S
+                longest = float(np.max(np.diff(starts), initial=0.0))
                 near = np.flatnonzero(
-                    (starts >= self.record_t_s[0] - most - np.max(np.diff(starts), initial=0.0))
-                    & (starts <= self.record_t_s[-1] + most)
+                    (starts >= self.record_t_s[0] - most - longest) & (starts <= self.record_t_s[-1] + most)
                 )
                 if len(near):
                     a, b = int(near[0]), int(near[-1]) + 1
-            n = _row(t0_s).shape[1]
+                # where each step's points can be: within [start, start + longest step], shifted
+                bounds = (starts[a:b] - most, starts[a:b] + longest + most)
             t0w, hw = _row(t0_s)[:, a:b], _row(h_s)[:, a:b]
             rows = [
                 ca.horzcat(
                     ca.MX(1, a),
-                    self._record_at(t0w + frac * hw, nu["force.shift_s"] + lag) * nu["force.scale"],
+                    self._record_at(t0w + frac * hw, nu["force.shift_s"] + lag, bounds) * nu["force.scale"],
                     ca.MX(1, n - b),
                 )
                 for frac in _POINT_FRACTIONS
@@ -137,9 +141,12 @@ class ForceModel:
         mean = nu["pulse.force_N"] * overlap / h
         return ca.vertcat(mean, mean, mean)
 
-    def _record_at(self, t_s: np.ndarray, shift: ca.MX) -> ca.MX:
+    def _record_at(
+        self, t_s: np.ndarray, shift: ca.MX, bounds: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> ca.MX:
         """The record at ``t_s - shift`` (row MX), zero outside its support, with its corners
         rounded: the mean of the piecewise-linear record over a window of ``SMOOTHING_S``.
+        ``bounds``: numeric rows between which ``t_s - shift`` stays (None: anywhere).
 
         The rounding keeps the fit's cost continuously differentiable in the shift (a kink
         of the linear record crossing an RK4 point would give the gradient jumps that make
@@ -147,23 +154,47 @@ class ForceModel:
         part (a fifth of a 200 Hz sample period)."""
         w = SMOOTHING_S
         t = _row(t_s)
-        hi = self._integral(t - shift + w / 2)
-        lo = self._integral(t - shift - w / 2)
+        n = t.shape[1]
+        if bounds is None:
+            bounds = (np.full(n, -np.inf), np.full(n, np.inf))
+        lo_b, hi_b = np.asarray(bounds[0], float) - w / 2, np.asarray(bounds[1], float) + w / 2
+        hi = self._integral(t - shift + w / 2, (lo_b, hi_b))
+        lo = self._integral(t - shift - w / 2, (lo_b, hi_b))
         return (hi - lo) / w
 
-    def _integral(self, tau: ca.MX) -> ca.MX:
-        """Antiderivative of the piecewise-linear record (N s), elementwise in ``tau``."""
+    def _integral(self, tau: ca.MX, bounds: tuple[np.ndarray, np.ndarray]) -> ca.MX:
+        """Antiderivative of the piecewise-linear record (N s), elementwise in ``tau`` (a row whose
+        entries stay within the numeric rows ``bounds``): each entry sums only the hats of the record
+        it can reach (a matrix of them, a row per hat: a few MX operations whatever the record's
+        length), plus the areas of the hats it is past."""
         tk = np.asarray(self.record_t_s, float)
         fk = np.asarray(self.record_N, float)
-        total = ca.MX.zeros(tau.shape)
+        lo_b, hi_b = bounds
+        n = tau.shape[1]
+        past = np.zeros(n)
+        reach: list[list[int]] = [[] for _ in range(n)]
         for j in range(1, len(tk) - 1):
             if fk[j] == 0.0:
                 continue
-            a, b = tk[j] - tk[j - 1], tk[j + 1] - tk[j]
-            u = ca.fmin(ca.fmax(tau - tk[j - 1], 0), a)
-            v = ca.fmin(ca.fmax(tau - tk[j], 0), b)
-            total = total + fk[j] * (u * u / (2 * a) + v - v * v / (2 * b))
-        return total
+            past[lo_b >= tk[j + 1]] += fk[j] * (tk[j + 1] - tk[j - 1]) / 2
+            for c in np.flatnonzero((hi_b > tk[j - 1]) & (lo_b < tk[j + 1])):
+                reach[c].append(j)
+        k = max((len(r) for r in reach), default=0)
+        if k == 0:
+            return ca.MX(ca.DM(past).T)
+        # the hats' knots and values (k, n); an unused row is a zero hat of unit width
+        left, mid, right, value = np.full((k, n), -1.0), np.zeros((k, n)), np.ones((k, n)), np.zeros((k, n))
+        for c, js in enumerate(reach):
+            if js:
+                j = np.asarray(js)
+                m = len(j)
+                left[:m, c], mid[:m, c], right[:m, c], value[:m, c] = tk[j - 1], tk[j], tk[j + 1], fk[j]
+        a, b = mid - left, right - mid
+        x = ca.repmat(tau, k, 1)
+        u = ca.fmin(ca.fmax(x - ca.DM(left), 0), ca.DM(a))
+        v = ca.fmin(ca.fmax(x - ca.DM(mid), 0), ca.DM(b))
+        piece = ca.DM(value) * (u * u / ca.DM(2 * a) + v - v * v / ca.DM(2 * b))
+        return ca.sum1(piece) + ca.DM(past).T
 
     def numeric(self, values: dict[str, float], lag_s: float = 0.0):
         """A numpy force function ``F(t)`` for the given nuisance values (plots, checks)."""
@@ -227,16 +258,43 @@ def _spline_through(tk: np.ndarray, fk: np.ndarray) -> tuple[np.ndarray, np.ndar
     `RECORD_UPSAMPLING` points per interval: zero outside the flick (from the last zero sample
     before it to the first one after it, where the spline would ring) and where the spline dips
     below zero."""
-    from scipy.interpolate import CubicSpline
-
     n = RECORD_UPSAMPLING
     frac = np.arange(n) / n
     fine = np.concatenate([(tk[:-1, None] + np.diff(tk)[:, None] * frac[None, :]).ravel(), tk[-1:]])
     on = np.flatnonzero(fk > 0)
     first, last = tk[on[0] - 1], tk[on[-1] + 1]
-    values = np.clip(CubicSpline(tk, fk)(fine), 0.0, None)
+    values = np.clip(_cubic_spline(tk, fk, fine), 0.0, None)
     values[(fine <= first) | (fine >= last)] = 0.0
     return fine, values
+
+
+def _cubic_spline(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The not-a-knot cubic spline through ``(x, y)`` (as `scipy.interpolate.CubicSpline`'s
+    default) at the points ``at`` within ``[x[0], x[-1]]``: its second derivatives from the
+    tridiagonal system, solved densely (a record holds a few dozen samples); linear with fewer
+    than four samples."""
+    n = len(x)
+    if n < 4:
+        return np.interp(at, x, y)
+    h = np.diff(x)
+    slope = np.diff(y) / h
+    a = np.zeros((n, n))
+    rhs = np.zeros(n)
+    for i in range(1, n - 1):
+        a[i, i - 1 : i + 2] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
+        rhs[i] = 6 * (slope[i] - slope[i - 1])
+    # not-a-knot: the third derivative continuous at the second and the last-but-one sample
+    a[0, :3] = h[1], -(h[0] + h[1]), h[0]
+    a[-1, -3:] = h[-1], -(h[-2] + h[-1]), h[-2]
+    m = np.linalg.solve(a, rhs)
+    i = np.clip(np.searchsorted(x, at, side="right") - 1, 0, n - 2)
+    hi, left, right = h[i], at - x[i], x[i + 1] - at
+    return (
+        m[i] * right**3 / (6 * hi)
+        + m[i + 1] * left**3 / (6 * hi)
+        + (y[i] / hi - m[i] * hi / 6) * right
+        + (y[i + 1] / hi - m[i + 1] * hi / 6) * left
+    )
 
 
 def pulse_force_model(force_N: float, start_s: float, duration_s: float) -> ForceModel:

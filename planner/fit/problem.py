@@ -342,8 +342,9 @@ class FitSession:
         self._simulate = ca.Function("fit_simulate", [zth, znu], [rates_ss, nodes_ss[:, 1:]])
         self._jacobian = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid_ss, z), resid_ss])
         self._residual = ca.Function("fit_residual", [zth, znu], [resid_ss])
-        #: the equation-error profile's batched gaps (`_gap_batch`), built when first needed
-        self._gaps: ca.Function | None = None
+        #: the equation-error profile's batched gaps (`_gap_batch`) and the time they end at, built
+        #: when first needed
+        self._gaps: tuple[float, ca.Function] | None = None
         # the explicit constraint Jacobian (`planner.fit.shooting`): the compiled interval function
         # and the sensitivities of its inputs to z (rows padded to `z_size`)
         self._interval_jac = (
@@ -539,13 +540,19 @@ class FitSession:
         return self._initial_nodes(z)
 
     def _effect_starts(
-        self, effects: Sequence[str], starts: int, fixed: Mapping[str, float], free: set[str]
+        self,
+        effects: Sequence[str],
+        starts: int,
+        fixed: Mapping[str, float],
+        free: set[str],
+        given: Mapping[str, float] | None = None,
     ) -> list[dict[str, float]]:
         """Starting values of the effect parameters: typical sizes, then random draws.
 
         A time with `Param.start_scan_s` (table_contact's release) is profiled first
-        (`_profile_start`): the first start takes the profile's best time and the values fitted
-        there of the other free parameters, nuisances included."""
+        (`_profile_start`), unless ``given`` (the caller's start) holds it: the first start takes
+        the profile's best time and the values fitted there of the other free parameters,
+        nuisances included."""
         end = self.data.force.record_end_s
         typical: dict[str, float] = {}
         for e in effects:
@@ -553,7 +560,9 @@ class FitSession:
         typical = {k: v for k, v in typical.items() if k not in fixed}
         first = dict(typical)
         for name in list(typical):
-            if LAYOUT.params[LAYOUT.index[name]].start_scan_s is not None:
+            if name in (given or {}):
+                typical[name] = float(given[name])
+            elif LAYOUT.params[LAYOUT.index[name]].start_scan_s is not None:
                 first = self._profile_start(name, free, first, fixed)
                 typical[name] = first[name]
         out = [first]
@@ -588,7 +597,7 @@ class FitSession:
         zs = np.tile(z0[:, None], (1, SCAN_POINTS))
         zs[i, :] = grid / self._z_scale[i]
         other = np.array([k for k in np.flatnonzero(hi > lo) if k != i], int)
-        cost, zbest = profile_grid(self._gap_batch, zs, other, lo, hi)
+        cost, zbest = profile_grid(lambda zg: self._gap_batch(zg, float(grid[-1])), zs, other, lo, hi)
         g = int(np.nanargmin(cost)) if np.any(np.isfinite(cost)) else 0
         labels = self.z_layout.labels()
         out = dict(values)
@@ -596,42 +605,69 @@ class FitSession:
             out[labels[k]] = float(zbest[k, g] * self._z_scale[k])
         return out
 
-    def _gap_batch(self, zs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _gap_batch(self, zs: np.ndarray, until_s: float) -> tuple[np.ndarray, np.ndarray]:
         """The weighted rate gaps of the NLP at the measured nodes, (m, G), and their Jacobians
-        to ``z``, (G, m, nz), for the ``G = SCAN_POINTS`` columns of ``zs``."""
-        if self._gaps is None:
-            self._gaps = self._gap_function().map(SCAN_POINTS, "serial")
-        r, jac = self._gaps(*self._split(zs))
+        to ``z``, (G, m, nz), for the ``G = SCAN_POINTS`` columns of ``zs``: the intervals from
+        the force record's start to ``until_s`` (`_gap_function`)."""
+        if self._gaps is None or self._gaps[0] != until_s:
+            self._gaps = (until_s, self._gap_function(until_s).map(SCAN_POINTS, "serial"))
+        r, jac = self._gaps[1](*self._split(zs))
         r = np.asarray(r)
         jac = np.asarray(jac).reshape(r.shape[0], SCAN_POINTS, -1).transpose(1, 0, 2)
         return r, jac
 
-    def _gap_function(self) -> ca.Function:
+    def _gap_function(self, until_s: float) -> ca.Function:
         """``(z_effects, z_nuisances) -> (weighted rate gaps, their Jacobian to z)`` with every node at
         the measured state (`_initial_nodes`): the equation error that `_profile_start` profiles.
-        A gap's weight is the noise of the two measured rates it joins (zero at a saturated sample)."""
+        A gap's weight is the noise of the two measured rates it joins (zero at a saturated sample).
+
+        Only the intervals from a sample before the force record to ``until_s`` (and a sample
+        more) enter: each gap is one interval's integration from measured data, so a switch time
+        on the profile's grid moves only those gaps; the rest would cost the profile its time."""
         d, m = self.data, self.model
-        nr, n_int, nz = self._n_rot, self._n_int, self.z_layout.size
+        nr, nz, nsub = self._n_rot, self.z_layout.size, self._nsub
         zth = ca.MX.sym("ztheta", self.z_layout.shape("effects")[0])
         znu = ca.MX.sym("znu", self.z_layout.shape("nuisances")[0])
         z = ca.vertcat(zth, znu)
         z_ref = self._z_bounds(set(), {}).start
-        nodes = self._initial_nodes(z_ref).reshape(nr, n_int, order="F")
-        x_all = ca.DM(np.vstack([np.column_stack([self.x0[:nr], nodes]), np.zeros((m.nx - nr, n_int + 1))]))
+        tn = d.node_time_s
+        n_all = self._n_int
+        dt = float(np.median(np.diff(tn)))
+        t_lo = float(self.data.force.record_t_s[0]) if self.data.force.has_record else tn[0]
+        k0 = int(np.clip(np.searchsorted(tn, t_lo - 2 * dt) - 1, 0, n_all - 1))
+        k1 = int(np.clip(np.searchsorted(tn, until_s + 2 * dt), k0 + 1, n_all))
+        n_int = k1 - k0
+        nodes_all = self._initial_nodes(z_ref).reshape(nr, n_all, order="F")
+        x_all = ca.DM(
+            np.vstack([np.column_stack([self.x0[:nr], nodes_all]), np.zeros((m.nx - nr, n_all + 1))])
+        )[:, k0 : k1 + 1]
+        nodes = nodes_all[:, k0:k1]
         if self._interval_jac is not None:
             u_all, theta_used, ju_t, jth_t = self._interval_inputs(zth, znu)
-            x_end, _, gz_t = self._interval_jac_all(x_all[:, :-1], u_all, theta_used, ju_t, jth_t)
+            nu_rows = u_all.size1()
+            u_w = u_all[:, k0 * nsub : k1 * nsub]
+            ju_w = ju_t[:, k0 * nsub * nu_rows : k1 * nsub * nu_rows]
+            jac_w = self._interval_jac.map("intervals", "serial", n_int, [2, 4], [])
+            x_end, _, gz_t = jac_w(x_all[:, :-1], u_w, theta_used, ju_w, jth_t)
             d_end = -gz_t[:nz, :].T
         else:
             theta_used, forces, t0_row, h_row = self._inputs(zth, znu)
             x_end = self._shoot_all(
-                x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used
-            )[:nr, :]
+                ca.DM(
+                    np.vstack([np.column_stack([self.x0[:nr], nodes_all]), np.zeros((m.nx - nr, n_all + 1))])
+                )[:, :-1],
+                forces[0, :],
+                forces[1, :],
+                forces[2, :],
+                t0_row,
+                h_row,
+                theta_used,
+            )[:nr, k0:k1]
             d_end = ca.jacobian(ca.vec(x_end), z)
-        sigma = np.full((n_int + 1, 3), np.inf)  # a saturated sample in the window carries no weight
+        sigma = np.full((n_all + 1, 3), np.inf)  # a saturated sample in the window carries no weight
         sigma[: int(d.residual_nodes[0])] = np.radians(d.noise_dps)  # the rest state, the lead at rest
         sigma[d.residual_nodes] = d.sigma_rps
-        weight = 1.0 / np.sqrt(sigma[:-1] ** 2 + sigma[1:] ** 2)  # (n_int, 3)
+        weight = (1.0 / np.sqrt(sigma[:-1] ** 2 + sigma[1:] ** 2))[k0:k1]  # (n_int, 3)
         rates = np.arange(nr)[m.layout.rates]
         rows = (np.arange(n_int)[:, None] * nr + rates[None, :]).ravel()
         w = ca.DM(weight.ravel())
@@ -733,7 +769,7 @@ class FitSession:
             if n != "force.end_s" or (self._fit_end and any(EFFECTS[e].onset_at_flick_end for e in effects))
         ]
         free = (set(names) | set(nuisances)) - set(fixed)
-        starts_list = self._effect_starts(effects, starts, fixed, free) if effects else [{}]
+        starts_list = self._effect_starts(effects, starts, fixed, free, start) if effects else [{}]
         starts_list[0] = {
             **starts_list[0],
             **{k: float(v) for k, v in (start or {}).items() if k not in fixed},
