@@ -25,8 +25,11 @@ import numpy as np
 
 TITLE = "Fitting: hidden cases with the right effects reach the noise floor (kickflip fit)"
 
-#: first seed of the study's cases (tests use seeds below 1000, the diagnosis study 100 000 on)
-SEED0 = 300_000
+#: first seed of the study's cases (tests use seeds below 1000, the diagnosis study 100 000 on;
+#: the fit was developed on the cases from 300 000, so the study draws fresh ones)
+SEED0 = 310_000
+#: the misfit's phases: the flick, the first 50 ms after it (a table's late release), the flight
+PHASES = ("flick", "50 ms after", "flight")
 #: cases of a full run and of a quick one
 N_FULL, N_QUICK = 80, 6
 #: a fit reaches the noise floor when its weighted residual is at most this many times the noise
@@ -52,6 +55,9 @@ class Outcome:
     release_after_end_ms: tuple[float, float] | None
     status: str
     time_s: float
+    #: share of the weighted misfit (chi-square) on the x, y, z rates and in each of `PHASES`
+    share_axis: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    share_phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def plan_cases(n: int, seed0: int = SEED0) -> list[tuple[int, tuple[str, ...], str | None, str]]:
@@ -94,6 +100,10 @@ def measure(seed: int, effects: tuple[str, ...], variant: str | None, pulse: str
             1e3 * (case.truth.table_release_s - end),
             1e3 * (fit.params["table_contact.release_s"] - end),
         )
+    r2 = np.square((fit.fitted_dps - fit.measured_dps) / fit.sigma_dps)
+    t, f = fit.time_s, case.flick
+    phase = np.select([t <= f.end_s, t <= f.end_s + 0.05], [0, 1], 2)
+    total = max(float(r2.sum()), 1e-300)
     return Outcome(
         seed=seed,
         effects=case.effects,
@@ -105,6 +115,8 @@ def measure(seed: int, effects: tuple[str, ...], variant: str | None, pulse: str
         release_after_end_ms=release,
         status=fit.status,
         time_s=elapsed,
+        share_axis=tuple(float(v) / total for v in r2.sum(axis=0)),
+        share_phase=tuple(float(r2[phase == k].sum()) / total for k in range(len(PHASES))),
     )
 
 
@@ -157,14 +169,17 @@ def summarise(outcomes: list[Outcome]) -> str:
         "",
         "Worst cases:",
         "",
-        "| seed | effects | pulse | Hz | residual / noise | release after end truth / fit (ms) | status |",
-        "|---|---|---|---|---|---|---|",
+        "| seed | effects | pulse | Hz | residual / noise | release after end truth / fit (ms) "
+        "| misfit on x / y / z | in flick / 50 ms after / flight | status |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for o in worst:
         rel = "" if o.release_after_end_ms is None else "{:+.1f} / {:+.1f}".format(*o.release_after_end_ms)
+        axes = " / ".join(f"{100 * v:.0f} %" for v in o.share_axis)
+        phases = " / ".join(f"{100 * v:.0f} %" for v in o.share_phase)
         lines.append(
             f"| {o.seed} | {', '.join(o.effects)} | {o.shape} | {o.fs_hz:.0f} | {o.ratio:.2f} | {rel} "
-            f"| {o.status} |"
+            f"| {axes} | {phases} | {o.status} |"
         )
     return "\n".join(lines)
 

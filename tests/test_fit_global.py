@@ -20,7 +20,7 @@ FLOOR_X_NOISE = 1.5
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [13])
+@pytest.mark.parametrize("seed", [11])
 def test_a_late_table_release_after_a_smooth_flick_fits_to_the_noise(seed):
     case = draw_case(seed, ("table_contact",), variant="late_release", pulse="smooth")
     after = case.truth.table_release_s - case.flick.end_s

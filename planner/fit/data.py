@@ -34,6 +34,8 @@ from kickflip.planner.fit.force import ForceModel, pulse_force_model, record_for
 LEAD_S = 0.05
 #: smallest gyro standard deviation used as weight: the MPU6050's quantisation (1/16.4 deg/s)/sqrt(12)
 MIN_SIGMA_DPS = (1 / 16.4) / np.sqrt(12.0)
+#: the sample just before a detected landing is left out of a fit window longer than this (samples)
+LANDING_GUARD_MIN = 8
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,10 @@ def prepare(rec, exp: Experiment, rest, events, timing_sigma_s: float | None = N
     i_fit0, i_fit1 = int(events.fit_start_index), int(events.fit_end_index)
     if not 0 <= i_fit0 < i_fit1 <= len(t) or i_fit1 - i_fit0 < 5:
         raise InputError(f"{rec.source}: fit window [{i_fit0}, {i_fit1}) too short to fit")
+    if getattr(events, "landing_s", None) is not None and i_fit1 - i_fit0 > LANDING_GUARD_MIN:
+        # the impact began between the last sample before the detected landing and it: its first
+        # fraction of a millisecond (below the detector's thresholds) may already be in that sample
+        i_fit1 -= 1
     i_a = int(np.searchsorted(t, t[i_fit0] - LEAD_S))
     i_a = max(0, min(i_a, i_fit0))
     nodes = np.arange(i_a, i_fit1)

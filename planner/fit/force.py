@@ -6,8 +6,10 @@ shape of a 25-45 ms flick between samples is unknown.  The fit therefore
 treats the force's magnitude and its timing within about one sample period as
 nuisance parameters of the base model (never effects):
 
-* with a ``force_N`` column: ``F(t) = force.scale * record(t - force.shift_s - lag)``, ``lag``
-  the delay of the input effects (``force_lag``),
+* with a ``force_N`` column:
+  ``F(t) = force.scale / s * record(c + (t - force.shift_s - lag - c) / s)``, ``lag`` the delay
+  of the input effects (``force_lag``), ``s = force.stretch`` a time scale about the record's
+  centroid ``c`` (`STRETCH`: the pulse's width, its impulse kept),
   the record a cubic spline through its samples (`RECORD_UPSAMPLING` points per sample
   interval, linear between them); ``force.shift_s`` is bounded by
   one median sample period (a larger shift is the effect ``force_lag``);
@@ -37,6 +39,10 @@ SMOOTHING_S = 1.0e-3
 #: samples themselves misplaces the impulse of a smooth pulse within the flick by enough to leave
 #: the yaw rate (the impulse weighted by the roll angle reached) measurably off
 RECORD_UPSAMPLING = 4
+#: most relative change of the force record's time scale (``force.stretch``): the pulse's shape
+#: between its samples is unknown, and where within the flick its impulse falls sets the yaw and
+#: pitch the roll's turning of the force direction gives (a shift moves it, a stretch widens it)
+STRETCH = 0.05
 #: RK4 evaluation points inside a step: just after the start, middle, just before the end
 _POINT_FRACTIONS = (1e-7, 0.5, 1.0 - 1e-7)
 
@@ -70,6 +76,8 @@ class ForceModel:
     record_end_s: float
     #: start of the rectangular pulse (no force record), s
     pulse_start_s: float = 0.0
+    #: the record's centroid (its impulse's mean time), s: ``force.stretch`` scales time about it
+    record_centre_s: float = 0.0
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -113,21 +121,33 @@ class ForceModel:
             n = _row(t0_s).shape[1]
             a, b = 0, n
             bounds = None
+            c = self.record_centre_s
+            lo_s, hi_s = self.stretch_bounds
             if reach is not None:
                 starts, most = np.asarray(reach[0], float), float(reach[1]) + SMOOTHING_S
                 longest = float(np.max(np.diff(starts), initial=0.0))
+                # a point at t reads the record at c + (t - shift - c) / stretch: the steps whose
+                # points can read its support [t_0, t_N] at the largest stretch and shift
                 near = np.flatnonzero(
-                    (starts >= self.record_t_s[0] - most - longest) & (starts <= self.record_t_s[-1] + most)
+                    (starts >= c + hi_s * (self.record_t_s[0] - c) - most - longest)
+                    & (starts <= c + hi_s * (self.record_t_s[-1] - c) + most)
                 )
                 if len(near):
                     a, b = int(near[0]), int(near[-1]) + 1
-                # where each step's points can be: within [start, start + longest step], shifted
-                bounds = (starts[a:b] - most, starts[a:b] + longest + most)
+                # where each step's points read the record: [start, start + longest step], shifted
+                # and stretched at the bounds
+                x_lo, x_hi = starts[a:b] - most - c, starts[a:b] + longest + most - c
+                corners = [x / st for x in (x_lo, x_hi) for st in (lo_s, hi_s)]
+                bounds = (c + np.min(corners, axis=0), c + np.max(corners, axis=0))
             t0w, hw = _row(t0_s)[:, a:b], _row(h_s)[:, a:b]
+            stretch = nu["force.stretch"]
+            shift = nu["force.shift_s"] + lag
             rows = [
                 ca.horzcat(
                     ca.MX(1, a),
-                    self._record_at(t0w + frac * hw, nu["force.shift_s"] + lag, bounds) * nu["force.scale"],
+                    # scale / stretch: the stretch changes the pulse's width, not its impulse
+                    self._record_at(c + (t0w + frac * hw - shift - c) / stretch, 0.0, bounds)
+                    * (nu["force.scale"] / stretch),
                     ca.MX(1, n - b),
                 )
                 for frac in _POINT_FRACTIONS
@@ -140,6 +160,12 @@ class ForceModel:
         overlap = ca.fmax(0, ca.fmin(b, end) - ca.fmax(a, start))
         mean = nu["pulse.force_N"] * overlap / h
         return ca.vertcat(mean, mean, mean)
+
+    @property
+    def stretch_bounds(self) -> tuple[float, float]:
+        """Bounds of ``force.stretch`` (record only)."""
+        n = next(n for n in self.nuisances if n.name == "force.stretch")
+        return n.lower, n.upper
 
     def _record_at(
         self, t_s: np.ndarray, shift: ca.MX, bounds: tuple[np.ndarray, np.ndarray] | None = None
@@ -200,11 +226,13 @@ class ForceModel:
         """A numpy force function ``F(t)`` for the given nuisance values (plots, checks)."""
         if self.has_record:
             scale, shift = values["force.scale"], values["force.shift_s"] + lag_s
+            stretch, c = values.get("force.stretch", 1.0), self.record_centre_s
 
             def rounded(t):
                 t = np.atleast_1d(np.asarray(t, float))
-                out = self._record_at(t, ca.MX(shift))
-                return scale * np.asarray(ca.evalf(out)).ravel()
+                at = c + (t - shift - c) / stretch
+                out = self._record_at(at, ca.MX(0.0), (at, at))
+                return scale / stretch * np.asarray(ca.evalf(out)).ravel()
 
             return rounded
         start = self.pulse_start_s + lag_s
@@ -249,8 +277,18 @@ def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
         Nuisance("force.scale", "1", 1.0, 0.5, 2.0, 0.1, "force-record magnitude scale"),
         Nuisance("force.shift_s", "s", 0.0, -dt, dt, 1e-3, "sub-sample shift of the force record"),
         Nuisance("force.end_s", "s", end, t_last, t_zero, 1e-3, "time the flick ends (rebound onset)"),
+        Nuisance(
+            "force.stretch",
+            "1",
+            1.0,
+            1.0 - STRETCH,
+            1.0 + STRETCH,
+            0.05,
+            "time scale of the force record about its centroid (its width, the impulse kept)",
+        ),
     )
-    return ForceModel(tk, fk, nu, end)
+    centre = float(np.sum(tk * fk) / np.sum(fk))
+    return ForceModel(tk, fk, nu, end, record_centre_s=centre)
 
 
 def _spline_through(tk: np.ndarray, fk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -103,14 +103,11 @@ def fit_forms(session, effects: Sequence[str], starts: int, fixed: Mapping[str, 
             RING_MIN_EXPLAINED, 4 * np.log(residual.ring.n) + 10
         ):
             continue
-        # the richer form starts where the simpler one ended in the switch times (profiled once)
-        switches = {
-            n: v
-            for n, v in best.params.items()
-            if n in LAYOUT.index and LAYOUT.params[LAYOUT.index[n]].start_scan_s is not None
-        }
+        # the richer form starts where the simpler one ended (its other parameters and nuisances:
+        # the switch times are not profiled again), with the form's own parameters from the residual
+        ended = {n: v for n, v in best.params.items() if n not in best.fixed and n not in fixed}
         for form, form_held in forms[1:]:
-            starts_e = [{**switches, **st} for st in EFFECTS[e].form_starts(form, best.params, residual)]
+            starts_e = [{**ended, **st} for st in EFFECTS[e].form_starts(form, best.params, residual)]
             if not starts_e:
                 continue
             keep = {n: v for n, v in held.items() if n not in EFFECTS[e].param_names or n in form_held}

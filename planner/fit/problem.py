@@ -67,6 +67,10 @@ from kickflip.planner.fit.shooting import compiled_interval_jacobian, theta_colu
 BASE_SIZE = len(BASE_PARAMS)
 #: extra random starts when no start converged
 RETRY_STARTS = 2
+#: nuisances of the force's shape: every fit with effects starts them at their neutral values, not at
+#: the base fit's (the base model's misfit drives them to a bound), and a switch time's profile holds
+#: them there (`FitSession._profile_start`)
+SHAPE_NUISANCES = ("force.stretch",)
 #: grid points of the profile of a switch time (table_contact's release) for its start value
 SCAN_POINTS = 36
 #: largest RK4 substep, s: resolves the 1.5 ms table-contact switch (at 2.5 ms the cost ripples with
@@ -591,12 +595,20 @@ class FitSession:
         z0, lo, hi = self._z_bounds(free - set(fixed), {**values, **fixed})
         if self._base_run is not None:
             nu = self.z_layout["nuisances"]
-            keep = [k for k in range(nu.start, nu.stop) if self.z_layout.labels()[k] not in values]
+            keep = [
+                k
+                for k in range(nu.start, nu.stop)
+                if self.z_layout.labels()[k] not in values
+                and self.z_layout.labels()[k] not in SHAPE_NUISANCES
+            ]
             z0[keep] = np.clip(self._base_run.z[keep], lo[keep], hi[keep])
         i = self.z_layout.index(name)
         zs = np.tile(z0[:, None], (1, SCAN_POINTS))
         zs[i, :] = grid / self._z_scale[i]
-        other = np.array([k for k in np.flatnonzero(hi > lo) if k != i], int)
+        # the record's stretch stays at its start: the equation error of a sample interval is too
+        # short a look at the pulse's width (the local NLP frees it with the whole flight)
+        held = {i} | {k for k, n in enumerate(self.z_layout.labels()) if n in SHAPE_NUISANCES}
+        other = np.array([k for k in np.flatnonzero(hi > lo) if k not in held], int)
         cost, zbest = profile_grid(lambda zg: self._gap_batch(zg, float(grid[-1])), zs, other, lo, hi)
         g = int(np.nanargmin(cost)) if np.any(np.isfinite(cost)) else 0
         labels = self.z_layout.labels()
@@ -843,7 +855,11 @@ class FitSession:
             zb = self._base_run.z
             nu = self.z_layout["nuisances"]
             labels = self.z_layout.labels()
-            keep = [k for k in range(nu.start, nu.stop) if labels[k] not in values]
+            keep = [
+                k
+                for k in range(nu.start, nu.stop)
+                if labels[k] not in values and labels[k] not in SHAPE_NUISANCES
+            ]
             z0[keep] = np.clip(zb[keep], lo[keep], hi[keep])
             for n in fixed:
                 if n in self.nu_names:

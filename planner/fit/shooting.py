@@ -41,8 +41,8 @@ from kickflip.dynamics.model import get_model
 #: (moved by the force nuisances and the force lag) and every effect parameter; the other base
 #: parameters are constants of the NLP
 _FLICK_END = LAYOUT.index["flick_end_s"]
-#: most force nuisances of any force model (record: scale, shift, end)
-MAX_NUISANCES = 3
+#: most force nuisances of any force model (record: scale, shift, end, stretch)
+MAX_NUISANCES = 4
 
 
 def theta_columns() -> tuple[int, ...]:
