@@ -22,7 +22,7 @@ def _pulse(t, start=0.1, duration=0.035, peak=6.0):
 def test_the_stretch_widens_the_pulse_about_its_centroid_and_keeps_its_impulse(stretch):
     t = np.arange(0.0, 0.3, 1 / 200)
     model = record_force_model(t, _pulse(t))
-    fine = np.linspace(0.0, 0.3, 30001)
+    fine = np.linspace(0.0, 0.3, 6001)
     f1 = model.numeric({"force.scale": 1.0, "force.shift_s": 0.0})(fine)
     fs = model.numeric({"force.scale": 1.0, "force.shift_s": 0.0, "force.stretch": stretch})(fine)
     impulse = [np.trapezoid(f, fine) for f in (f1, fs)]
@@ -38,10 +38,11 @@ def test_the_stretch_widens_the_pulse_about_its_centroid_and_keeps_its_impulse(s
 
 def test_the_record_between_samples_follows_a_smooth_pulse():
     """A cubic spline through 200 Hz samples of a smooth 35 ms pulse: the impulse's time and width
-    within a tenth of a millisecond of the pulse's (linear interpolation misplaces them)."""
+    within a tenth of a millisecond of the pulse's (linear interpolation of the samples widens it
+    by 0.3 ms)."""
     t = np.arange(0.0, 0.3, 1 / 200) + 0.0013
     model = record_force_model(t, _pulse(t))
-    fine = np.linspace(0.0, 0.3, 30001)
+    fine = np.linspace(0.0, 0.3, 6001)
     f = model.numeric({"force.scale": 1.0, "force.shift_s": 0.0})(fine)
     g = _pulse(fine)
     for w in (f, g):
