@@ -30,6 +30,7 @@ STUDIES = (
     "plan_kinds",
     "tricks",
     "flick",
+    "plan_from",
 )
 
 
