@@ -6,9 +6,12 @@ shape of a 25-45 ms flick between samples is unknown.  The fit therefore
 treats the force's magnitude and its timing within about one sample period as
 nuisance parameters of the base model (never effects):
 
-* with a ``force_N`` column: ``F(t) = force.scale * record(t - force.shift_s - lag)``, ``lag``
-  the delay of the input effects (``force_lag``),
-  the record interpolated piecewise linearly; ``force.shift_s`` is bounded by
+* with a ``force_N`` column:
+  ``F(t) = force.scale / s * record(c + (t - force.shift_s - lag - c) / s)``, ``lag`` the delay
+  of the input effects (``force_lag``), ``s = force.stretch`` a time scale about the record's
+  centroid ``c`` (`STRETCH`: the pulse's width, its impulse kept),
+  the record a cubic spline through its samples (`RECORD_UPSAMPLING` points per sample
+  interval, linear between them); ``force.shift_s`` is bounded by
   one median sample period (a larger shift is the effect ``force_lag``);
 * without one: the experiment's rectangular pulse from the flick start to
   the flick end detected in the recording, its magnitude a nuisance
@@ -31,6 +34,15 @@ import numpy as np
 
 #: width over which the force record's corners are rounded, s (see `ForceModel._record_at`)
 SMOOTHING_S = 1.0e-3
+#: points per sample interval at which the cubic spline through the force samples is evaluated
+#: (the record is linear between them).  A flick lasts 5-15 samples: linear interpolation of the
+#: samples themselves misplaces the impulse of a smooth pulse within the flick by enough to leave
+#: the yaw rate (the impulse weighted by the roll angle reached) measurably off
+RECORD_UPSAMPLING = 4
+#: most relative change of the force record's time scale (``force.stretch``): the pulse's shape
+#: between its samples is unknown, and where within the flick its impulse falls sets the yaw and
+#: pitch the roll's turning of the force direction gives (a shift moves it, a stretch widens it)
+STRETCH = 0.05
 #: RK4 evaluation points inside a step: just after the start, middle, just before the end
 _POINT_FRACTIONS = (1e-7, 0.5, 1.0 - 1e-7)
 
@@ -64,6 +76,8 @@ class ForceModel:
     record_end_s: float
     #: start of the rectangular pulse (no force record), s
     pulse_start_s: float = 0.0
+    #: the record's centroid (its impulse's mean time), s: ``force.stretch`` scales time about it
+    record_centre_s: float = 0.0
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -93,12 +107,49 @@ class ForceModel:
         end = next(n for n in self.nuisances if n.name == "force.end_s")
         return end.lower, end.upper
 
-    def step_forces(self, t0_s, h_s, nu: dict[str, ca.MX], lag: ca.MX) -> ca.MX:
+    def step_forces(
+        self, t0_s, h_s, nu: dict[str, ca.MX], lag: ca.MX, reach: tuple[np.ndarray, float] | None = None
+    ) -> ca.MX:
         """Force at each step's three RK4 points: MX (3, N) for steps starting at ``t0_s``
-        (row vectors, numbers or MX when the grid moves with a nuisance)."""
+        (row vectors, numbers or MX when the grid moves with a nuisance).
+
+        ``reach = (nominal step starts (N,), most time shift s)``: the record is evaluated only on
+        the steps that it can reach with a shift (``force.shift_s`` plus the input delay) of at most
+        that much; the others carry structural zeros (the same forces, fewer operations), and each
+        of its pieces only on the steps it can reach (`_integral`)."""
         if self.has_record:
+            n = _row(t0_s).shape[1]
+            a, b = 0, n
+            bounds = None
+            c = self.record_centre_s
+            lo_s, hi_s = self.stretch_bounds
+            if reach is not None:
+                starts, most = np.asarray(reach[0], float), float(reach[1]) + SMOOTHING_S
+                longest = float(np.max(np.diff(starts), initial=0.0))
+                # a point at t reads the record at c + (t - shift - c) / stretch: the steps whose
+                # points can read its support [t_0, t_N] at the largest stretch and shift
+                near = np.flatnonzero(
+                    (starts >= c + hi_s * (self.record_t_s[0] - c) - most - longest)
+                    & (starts <= c + hi_s * (self.record_t_s[-1] - c) + most)
+                )
+                if len(near):
+                    a, b = int(near[0]), int(near[-1]) + 1
+                # where each step's points read the record: [start, start + longest step], shifted
+                # and stretched at the bounds
+                x_lo, x_hi = starts[a:b] - most - c, starts[a:b] + longest + most - c
+                corners = [x / st for x in (x_lo, x_hi) for st in (lo_s, hi_s)]
+                bounds = (c + np.min(corners, axis=0), c + np.max(corners, axis=0))
+            t0w, hw = _row(t0_s)[:, a:b], _row(h_s)[:, a:b]
+            stretch = nu["force.stretch"]
+            shift = nu["force.shift_s"] + lag
             rows = [
-                self._record_at(t0_s + frac * h_s, nu["force.shift_s"] + lag) * nu["force.scale"]
+                ca.horzcat(
+                    ca.MX(1, a),
+                    # scale / stretch: the stretch changes the pulse's width, not its impulse
+                    self._record_at(c + (t0w + frac * hw - shift - c) / stretch, 0.0, bounds)
+                    * (nu["force.scale"] / stretch),
+                    ca.MX(1, n - b),
+                )
                 for frac in _POINT_FRACTIONS
             ]
             return ca.vertcat(*rows)
@@ -110,9 +161,18 @@ class ForceModel:
         mean = nu["pulse.force_N"] * overlap / h
         return ca.vertcat(mean, mean, mean)
 
-    def _record_at(self, t_s: np.ndarray, shift: ca.MX) -> ca.MX:
+    @property
+    def stretch_bounds(self) -> tuple[float, float]:
+        """Bounds of ``force.stretch`` (record only)."""
+        n = next(n for n in self.nuisances if n.name == "force.stretch")
+        return n.lower, n.upper
+
+    def _record_at(
+        self, t_s: np.ndarray, shift: ca.MX, bounds: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> ca.MX:
         """The record at ``t_s - shift`` (row MX), zero outside its support, with its corners
         rounded: the mean of the piecewise-linear record over a window of ``SMOOTHING_S``.
+        ``bounds``: numeric rows between which ``t_s - shift`` stays (None: anywhere).
 
         The rounding keeps the fit's cost continuously differentiable in the shift (a kink
         of the linear record crossing an RK4 point would give the gradient jumps that make
@@ -120,33 +180,59 @@ class ForceModel:
         part (a fifth of a 200 Hz sample period)."""
         w = SMOOTHING_S
         t = _row(t_s)
-        hi = self._integral(t - shift + w / 2)
-        lo = self._integral(t - shift - w / 2)
+        n = t.shape[1]
+        if bounds is None:
+            bounds = (np.full(n, -np.inf), np.full(n, np.inf))
+        lo_b, hi_b = np.asarray(bounds[0], float) - w / 2, np.asarray(bounds[1], float) + w / 2
+        hi = self._integral(t - shift + w / 2, (lo_b, hi_b))
+        lo = self._integral(t - shift - w / 2, (lo_b, hi_b))
         return (hi - lo) / w
 
-    def _integral(self, tau: ca.MX) -> ca.MX:
-        """Antiderivative of the piecewise-linear record (N s), elementwise in ``tau``."""
+    def _integral(self, tau: ca.MX, bounds: tuple[np.ndarray, np.ndarray]) -> ca.MX:
+        """Antiderivative of the piecewise-linear record (N s), elementwise in ``tau`` (a row whose
+        entries stay within the numeric rows ``bounds``): each entry sums only the hats of the record
+        it can reach (a matrix of them, a row per hat: a few MX operations whatever the record's
+        length), plus the areas of the hats it is past."""
         tk = np.asarray(self.record_t_s, float)
         fk = np.asarray(self.record_N, float)
-        total = ca.MX.zeros(tau.shape)
+        lo_b, hi_b = bounds
+        n = tau.shape[1]
+        past = np.zeros(n)
+        reach: list[list[int]] = [[] for _ in range(n)]
         for j in range(1, len(tk) - 1):
             if fk[j] == 0.0:
                 continue
-            a, b = tk[j] - tk[j - 1], tk[j + 1] - tk[j]
-            u = ca.fmin(ca.fmax(tau - tk[j - 1], 0), a)
-            v = ca.fmin(ca.fmax(tau - tk[j], 0), b)
-            total = total + fk[j] * (u * u / (2 * a) + v - v * v / (2 * b))
-        return total
+            past[lo_b >= tk[j + 1]] += fk[j] * (tk[j + 1] - tk[j - 1]) / 2
+            for c in np.flatnonzero((hi_b > tk[j - 1]) & (lo_b < tk[j + 1])):
+                reach[c].append(j)
+        k = max((len(r) for r in reach), default=0)
+        if k == 0:
+            return ca.MX(ca.DM(past).T)
+        # the hats' knots and values (k, n); an unused row is a zero hat of unit width
+        left, mid, right, value = np.full((k, n), -1.0), np.zeros((k, n)), np.ones((k, n)), np.zeros((k, n))
+        for c, js in enumerate(reach):
+            if js:
+                j = np.asarray(js)
+                m = len(j)
+                left[:m, c], mid[:m, c], right[:m, c], value[:m, c] = tk[j - 1], tk[j], tk[j + 1], fk[j]
+        a, b = mid - left, right - mid
+        x = ca.repmat(tau, k, 1)
+        u = ca.fmin(ca.fmax(x - ca.DM(left), 0), ca.DM(a))
+        v = ca.fmin(ca.fmax(x - ca.DM(mid), 0), ca.DM(b))
+        piece = ca.DM(value) * (u * u / ca.DM(2 * a) + v - v * v / ca.DM(2 * b))
+        return ca.sum1(piece) + ca.DM(past).T
 
     def numeric(self, values: dict[str, float], lag_s: float = 0.0):
         """A numpy force function ``F(t)`` for the given nuisance values (plots, checks)."""
         if self.has_record:
             scale, shift = values["force.scale"], values["force.shift_s"] + lag_s
+            stretch, c = values.get("force.stretch", 1.0), self.record_centre_s
 
             def rounded(t):
                 t = np.atleast_1d(np.asarray(t, float))
-                out = self._record_at(t, ca.MX(shift))
-                return scale * np.asarray(ca.evalf(out)).ravel()
+                at = c + (t - shift - c) / stretch
+                out = self._record_at(at, ca.MX(0.0), (at, at))
+                return scale / stretch * np.asarray(ca.evalf(out)).ravel()
 
             return rounded
         start = self.pulse_start_s + lag_s
@@ -186,12 +272,67 @@ def record_force_model(time_s: np.ndarray, force_N: np.ndarray) -> ForceModel:
     if fk[j - 1] > fk[j] > 0:
         slope = (fk[j] - fk[j - 1]) / (tk[j] - tk[j - 1])
         end = float(np.clip(t_last - fk[j] / slope, t_last, t_zero))
+    tk, fk = _spline_through(tk, fk)
     nu = (
         Nuisance("force.scale", "1", 1.0, 0.5, 2.0, 0.1, "force-record magnitude scale"),
         Nuisance("force.shift_s", "s", 0.0, -dt, dt, 1e-3, "sub-sample shift of the force record"),
         Nuisance("force.end_s", "s", end, t_last, t_zero, 1e-3, "time the flick ends (rebound onset)"),
+        Nuisance(
+            "force.stretch",
+            "1",
+            1.0,
+            1.0 - STRETCH,
+            1.0 + STRETCH,
+            0.05,
+            "time scale of the force record about its centroid (its width, the impulse kept)",
+        ),
     )
-    return ForceModel(tk, fk, nu, end)
+    centre = float(np.sum(tk * fk) / np.sum(fk))
+    return ForceModel(tk, fk, nu, end, record_centre_s=centre)
+
+
+def _spline_through(tk: np.ndarray, fk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The record ``(tk, fk)`` (zero at both ends) resampled from the cubic spline through it,
+    `RECORD_UPSAMPLING` points per interval: zero outside the flick (from the last zero sample
+    before it to the first one after it, where the spline would ring) and where the spline dips
+    below zero."""
+    n = RECORD_UPSAMPLING
+    frac = np.arange(n) / n
+    fine = np.concatenate([(tk[:-1, None] + np.diff(tk)[:, None] * frac[None, :]).ravel(), tk[-1:]])
+    on = np.flatnonzero(fk > 0)
+    first, last = tk[on[0] - 1], tk[on[-1] + 1]
+    values = np.clip(_cubic_spline(tk, fk, fine), 0.0, None)
+    values[(fine <= first) | (fine >= last)] = 0.0
+    return fine, values
+
+
+def _cubic_spline(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The not-a-knot cubic spline through ``(x, y)`` (as `scipy.interpolate.CubicSpline`'s
+    default) at the points ``at`` within ``[x[0], x[-1]]``: its second derivatives from the
+    tridiagonal system, solved densely (a record holds a few dozen samples); linear with fewer
+    than four samples."""
+    n = len(x)
+    if n < 4:
+        return np.interp(at, x, y)
+    h = np.diff(x)
+    slope = np.diff(y) / h
+    a = np.zeros((n, n))
+    rhs = np.zeros(n)
+    for i in range(1, n - 1):
+        a[i, i - 1 : i + 2] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
+        rhs[i] = 6 * (slope[i] - slope[i - 1])
+    # not-a-knot: the third derivative continuous at the second and the last-but-one sample
+    a[0, :3] = h[1], -(h[0] + h[1]), h[0]
+    a[-1, -3:] = h[-1], -(h[-2] + h[-1]), h[-2]
+    m = np.linalg.solve(a, rhs)
+    i = np.clip(np.searchsorted(x, at, side="right") - 1, 0, n - 2)
+    hi, left, right = h[i], at - x[i], x[i + 1] - at
+    return (
+        m[i] * right**3 / (6 * hi)
+        + m[i + 1] * left**3 / (6 * hi)
+        + (y[i] / hi - m[i] * hi / 6) * right
+        + (y[i + 1] / hi - m[i + 1] * hi / 6) * left
+    )
 
 
 def pulse_force_model(force_N: float, start_s: float, duration_s: float) -> ForceModel:
