@@ -222,9 +222,11 @@ def test_estimate_and_diagnose_take_a_path_or_a_loaded_recording(tmp_path):
     att2 = kickflip.estimate(str(csv_path), "ekf-rts")  # the experiment beside it
     np.testing.assert_allclose(att.euler_deg, att2.euler_deg)
     assert att.euler_deg.shape == (len(att.time_s), 3)
-    d = kickflip.diagnose(csv_path, candidates=["toe_friction"])
-    assert d.causes == ("toe_friction",)
-    assert d.extended_rms_dps < d.baseline_rms_dps / 5
+    # the simulated scuff flip holds toe friction and air drag: with both as candidates, both are
+    # named and the extended model reaches the noise floor
+    d = kickflip.diagnose(csv_path, candidates=["toe_friction", "air_drag"])
+    assert set(d.causes) == {"toe_friction", "air_drag"}
+    assert d.extended_chi2 <= d.rule.floor_chi2
 
 
 @pytest.mark.parametrize(
