@@ -129,5 +129,4 @@ def fit_forms(session, effects: Sequence[str], starts: int, fixed: Mapping[str, 
             sb, sr = fit_stats(best, best.sigma_dps), fit_stats(rich, rich.sigma_dps)
             if score(sb, sr, rule) > rule.decisive_score:
                 best, held = rich, keep
-    described = {e: EFFECTS[e].describe_form(best.params) for e in effects if EFFECTS[e].forms}
-    return replace(best, forms=described)
+    return best  # its ``forms`` named by the fit (`FitSession.fit` describes every effect's form)
