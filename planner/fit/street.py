@@ -96,6 +96,11 @@ WINDOW_TIME_MARGIN_S = 0.004
 BOARD_MIX_SHARE = 1e-3
 #: the fit is solved again with the weights from its residuals when one moved by more than this share
 REWEIGHT_SHARE = 0.2
+#: MPU6050 register map (rev. 4.2, register 25, SMPLRT_DIV): the gyro output rate inside the sensor
+#: with its digital low-pass filter on, and off, Hz (`timing_sd_s`)
+INTERNAL_RATE_HZ = (1000.0, 8000.0)
+#: the flick's times on the readings' clock (with every effect time `within_fit_window`)
+TIMES_OF_THE_TRICK = ("flick.onset_s",)
 #: most evaluations of the solve to convergence (a fit that stops there says so in its warnings)
 MAX_EVALUATIONS = 100
 
@@ -817,6 +822,41 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
     return _result(prob, box, sol, params, edge, runs, fixed, time.perf_counter() - t_all)
 
 
+def timing_sd_s(exp: Experiment) -> float:
+    """The standard uncertainty of an instant of the board's motion read off the gyro's clock, s:
+    the MPU6050 samples its gyro inside at `INTERNAL_RATE_HZ` and a reading holds the latest
+    internal sample, so the instant it shows is anywhere in one internal period before it (a
+    uniform spread).  With ``[sensor] delay_ms`` the low-pass filter is on (the slower rate)."""
+    on, off = INTERNAL_RATE_HZ
+    rate = on if float(exp.sensor.delay_ms) > 0.0 else off
+    return 1.0 / rate / np.sqrt(12.0)
+
+
+def street_covariance(jac: np.ndarray, scale: float, prior_sd: np.ndarray) -> np.ndarray:
+    """The parameters' covariance from the weighted residuals' Jacobian ``jac`` (n x p): the
+    Gauss-Newton information ``J^T J / scale^2`` (``scale`` the widening of a misfit beyond the
+    noise) with each parameter's prior, a uniform spread over its bounds (``prior_sd`` (p,), the
+    bounds' span over sqrt 12), added to it.
+
+    A combination the readings do not determine (the flick's impulse against its lever: only their
+    product turns the board; the board's absolute inertia with the trucks' mass free: the rates fix
+    only its ratios) keeps the spread its bounds allow instead of none: a pseudo-inverse drops such
+    a direction, and its parameters would report a standard error too small.  Where the readings do
+    determine a parameter the prior adds nothing.  Solved on columns scaled to unit norm (the
+    parameters' units span many decades)."""
+    jac = np.asarray(jac, float)
+    prior_sd = np.asarray(prior_sd, float)
+    if jac.shape[1] == 0:
+        return np.zeros((0, 0))
+    norm = np.sqrt(np.sum(jac**2, axis=0))
+    unit = np.where(norm > 0, norm, 1.0 / prior_sd)
+    js = jac / unit[None, :]
+    info = js.T @ js / scale**2 + np.diag(1.0 / (prior_sd * unit) ** 2)
+    w, v = np.linalg.eigh(0.5 * (info + info.T))
+    cov_scaled = (v / w[None, :]) @ v.T
+    return cov_scaled / np.outer(unit, unit)
+
+
 def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, elapsed) -> StreetFit:
     w = prob.window
     names = prob.names
@@ -828,8 +868,8 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     dof = max(n_res - len(free), 1)
     chi2 = ssr / dof
     scale = max(1.0, float(np.sqrt(chi2)))  # a misfit beyond the noise widens the standard errors
-    jtj = jac.T @ jac
-    cov = np.linalg.pinv(jtj, rcond=1e-12) * scale**2
+    span = (box.upper - box.lower)[free]
+    cov = street_covariance(jac, scale, span / np.sqrt(12.0))
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     denom = np.outer(se, se)
     corr = np.divide(cov, denom, out=np.zeros_like(cov), where=denom > 0)
@@ -838,6 +878,13 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     stderr = {n: 0.0 for n in names}
     for k, i in enumerate(free):
         stderr[names[i]] = float(se[k])
+    # a time of the trick is measured on the readings' clock, which knows the board's motion only to
+    # within the sensor's internal sample period (`timing_sd_s`): added to its statistical error
+    clock = timing_sd_s(prob.exp)
+    for n in free_names:
+        of_window = n in LAYOUT.index and LAYOUT.params[LAYOUT.index[n]].within_fit_window
+        if n in TIMES_OF_THE_TRICK or of_window:
+            stderr[n] = float(np.hypot(stderr[n], clock))
     i_j, i_d, i_a = (names.index(f"flick.{n}") for n in ("impulse_Ns", "duration_s", "shape"))
     share = peak_share(params[i_a])
     peak = share * params[i_j] / params[i_d]
