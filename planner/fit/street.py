@@ -101,6 +101,15 @@ REWEIGHT_SHARE = 0.2
 INTERNAL_RATE_HZ = (1000.0, 8000.0)
 #: the flick's times on the readings' clock (with every effect time `within_fit_window`)
 TIMES_OF_THE_TRICK = ("flick.onset_s",)
+#: other starts of an effect's parameters, each solved from the converged fit with them moved there
+#: (`_other_starts`): the trucks' mass, depth and half track fix the board's inertia ratios, which
+#: is all the rates see, and their valley holds a second minimum at a shallower, heavier truck than
+#: the typical start's (measured on the street-flip generator's truck draws: RESULTS.md "Street flicks")
+OTHER_STARTS = {
+    "truck_inertia": (
+        {"truck_inertia.mass_kg": 1.5, "truck_inertia.height_m": 0.03, "truck_inertia.track_m": 0.035},
+    ),
+}
 #: most evaluations of the solve to convergence (a fit that stops there says so in its warnings)
 MAX_EVALUATIONS = 100
 
@@ -792,6 +801,8 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
     for i, (edge, box, sol) in enumerate(screened):
         if i == lead and len(edges) > 1:  # a single edge was solved to convergence already
             sol = prob.solve(box, start=sol.x * box.scale)
+        if i == lead:
+            sol = _other_starts(prob, box, sol, fixed, progress)
         params = sol.x * box.scale
         cost = 2.0 * float(sol.cost)
         bound = tuple(n for n in prob.at_bound(box, params) if n not in fixed)
@@ -855,6 +866,26 @@ def street_covariance(jac: np.ndarray, scale: float, prior_sd: np.ndarray) -> np
     w, v = np.linalg.eigh(0.5 * (info + info.T))
     cov_scaled = (v / w[None, :]) @ v.T
     return cov_scaled / np.outer(unit, unit)
+
+
+def _other_starts(prob: StreetFitProblem, box: _Box, sol, fixed, progress):
+    """The better of ``sol`` and the solves from it with an effect's parameters moved to each of its
+    `OTHER_STARTS` (the rest of the fit kept): a valley of a parameter the readings fix only in
+    combination holds more than one minimum."""
+    best = sol
+    for effect in prob.effects:
+        for values in OTHER_STARTS.get(effect, ()):
+            start = sol.x * box.scale
+            for name, value in values.items():
+                if name in prob.names and name not in fixed:
+                    start[prob.names.index(name)] = value
+            other = prob.solve(box, start=start)
+            if progress is not None:
+                moved = ", ".join(f"{k} = {v:g}" for k, v in values.items())
+                progress(f"fit: from {moved}: weighted SSR {2.0 * float(other.cost):.4g}")
+            if np.isfinite(other.cost) and other.cost < best.cost:
+                best = other
+    return best
 
 
 def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, elapsed) -> StreetFit:
