@@ -390,9 +390,25 @@ def diagnose_one(seed: int, folder: Path) -> dict:
     try:
         d = kickflip.diagnose(rec, trick=1)
     except Exception as exc:  # a failed diagnosis is a result of the study, with its reason
-        return {"seed": seed, "truth": truth, "named": f"error: {type(exc).__name__}: {exc}", "cpu_s": 0.0}
+        return {
+            "seed": seed,
+            "truth": truth,
+            "named": f"error: {type(exc).__name__}: {exc}",
+            "not_identifiable": "-",
+            "implausible": "-",
+            "cpu_s": 0.0,
+        }
     named = ",".join(d.causes) or "none"
-    return {"seed": seed, "truth": truth, "named": named, "cpu_s": time.process_time() - t0, "fits": d.n_fits}
+    undecided = "; ".join(" or ".join(c["effects"]) for c in d.not_identifiable) or "-"
+    return {
+        "seed": seed,
+        "truth": truth,
+        "named": named,
+        "not_identifiable": undecided,
+        "implausible": ",".join(d.implausible or {}) or "-",
+        "cpu_s": time.process_time() - t0,
+        "fits": d.n_fits,
+    }
 
 
 def diagnose_report(seeds: list[int]) -> str:
@@ -413,12 +429,22 @@ def diagnose_report(seeds: list[int]) -> str:
         f"`kickflip.diagnose(rec, trick=1)` on {len(rows)} of the same flips (seeds {seeds[0]}-{seeds[-1]}): "
         "named exactly the hidden effect the gyro can see (none for a null or the lever arm): "
         + ", ".join(f"{k} {v[1]}/{v[0]}" for k, v in sorted(by.items()))
-        + f"; CPU per diagnosis median {np.median(cpu):.1f} s (max {cpu.max():.1f} s).",
+        + f"; CPU per diagnosis median {np.median(cpu):.1f} s (max {cpu.max():.1f} s); "
+        + "a hidden effect reported as not identifiable (not named): "
+        + ", ".join(
+            f"{k} {sum(r['truth'] == k and k in r['not_identifiable'] for r in rows)}/{v[0]}"
+            for k, v in sorted(by.items())
+            if k != "none"
+        )
+        + ".",
         "",
-        "| seed | hidden (gyro) | named |",
-        "|---|---|---|",
+        "| seed | hidden (gyro) | named | not identifiable | left out as implausible |",
+        "|---|---|---|---|---|",
     ]
-    lines += [f"| {r['seed']} | {r['truth']} | {r['named']} |" for r in rows]
+    lines += [
+        f"| {r['seed']} | {r['truth']} | {r['named']} | {r['not_identifiable']} | {r['implausible']} |"
+        for r in rows
+    ]
     return "\n".join(lines)
 
 
