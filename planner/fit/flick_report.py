@@ -19,6 +19,9 @@ from kickflip.planner.fit.street import FLICK_NAMES, GYRO_SCALE_TOLERANCE, Stree
 
 #: a parameter whose standard error is beyond this share of its plausible span is not pinned down
 LOOSE_SHARE = 0.25
+#: the roll impulse's relative standard error beyond this many times the roll-rate change's: the
+#: board's absolute inertia is not fixed by the rates (an inertia effect fitted), and the summary says so
+INERTIA_SHARE = 2.0
 #: correlations beyond this are reported as a trade-off
 TIGHT_CORRELATION = 0.95
 #: plausible span of each flick parameter (for `LOOSE_SHARE`)
@@ -155,16 +158,32 @@ def _tilt_deg(p: dict[str, float]) -> float:
 def flick_sentences(fit: StreetFit) -> list[str]:
     """The flick in words and numbers: what the recording determines and what it does not."""
     p, se, d, dse = fit.params, fit.stderr, fit.derived, fit.derived_stderr
+    rel_impulse = dse["roll_impulse_Nms"] / max(abs(d["roll_impulse_Nms"]), 1e-12)
+    rel_rate = dse["roll_rate_change_dps"] / max(abs(d["roll_rate_change_dps"]), 1e-12)
+    if rel_impulse > INERTIA_SHARE * rel_rate:
+        # the board's absolute inertia is free (an inertia effect fitted): the rate change is what is left
+        determined = (
+            f"determined: the roll rate changed by {d['roll_rate_change_dps']:.0f} +- "
+            f"{dse['roll_rate_change_dps']:.0f} deg/s; the roll impulse {d['roll_impulse_Nms']:.4f} +- "
+            f"{dse['roll_impulse_Nms']:.4f} N m s carries the board's roll inertia "
+            f"({fit.roll_inertia_kgm2:.4g} kg m^2 as fitted), which the rates do not fix with "
+            f"{', '.join(fit.effects)} fitted (a free board's rates show only the inertias' ratios): its "
+            "standard error holds the spread the inertia's bounds allow"
+        )
+    else:
+        determined = (
+            f"determined: the roll impulse (the torque about the long axis over the flick, y x impulse) "
+            f"{d['roll_impulse_Nms']:.4f} +- {dse['roll_impulse_Nms']:.4f} N m s: the roll rate changed by "
+            f"{d['roll_rate_change_dps']:.0f} +- {dse['roll_rate_change_dps']:.0f} deg/s with the board's "
+            f"roll inertia {fit.roll_inertia_kgm2:.4g} kg m^2 (an error in that inertia scales the impulse, "
+            "not the rate change; the standard errors include the gyro's "
+            f"+-{100 * GYRO_SCALE_TOLERANCE:.0f} % sensitivity tolerance)"
+        )
     lines = [
         f"the toe pushed on the {fit.edge}-side edge (weighted SSR "
         + ", ".join(f"{e.edge} {e.cost:.4g}" for e in fit.edges)
         + ")",
-        f"determined: the roll impulse (the torque about the long axis over the flick, y x impulse) "
-        f"{d['roll_impulse_Nms']:.4f} +- {dse['roll_impulse_Nms']:.4f} N m s: the roll rate changed by "
-        f"{d['roll_rate_change_dps']:.0f} +- {dse['roll_rate_change_dps']:.0f} deg/s with the board's "
-        f"roll inertia {fit.roll_inertia_kgm2:.4g} kg m^2 (an error in that inertia scales the impulse, "
-        "not the rate change; the standard errors include the gyro's "
-        f"+-{100 * GYRO_SCALE_TOLERANCE:.0f} % sensitivity tolerance)",
+        determined,
         f"the push: impulse {p['flick.impulse_Ns']:.3f} +- {se['flick.impulse_Ns']:.3f} N s (peak "
         f"{d['peak_force_N']:.0f} +- {dse['peak_force_N']:.0f} N), from {p['flick.onset_s']:.4f} +- "
         f"{se['flick.onset_s']:.4f} s for {1e3 * p['flick.duration_s']:.1f} +- "
