@@ -2,7 +2,8 @@
 
 The candidate search of `kickflip diagnose` runs dozens of fits per recording; their constraint
 Jacobian is assembled from one compiled shooting-interval function instead of CasADi's automatic
-differentiation of the mapped integrator.  A wrong block (a missed chain-rule term through the
+differentiation of the mapped integrator (and its gaps, objective gradient and Gauss-Newton Hessian
+from compiled interval and gyro functions).  A wrong block (a missed chain-rule term through the
 force nuisances or the moving knots of the flick end) would silently change every fit, so it is
 compared entry by entry with CasADi's Jacobian of the same NLP at random points.
 """
@@ -59,6 +60,15 @@ def _compare(fast: FitSession, ref: FitSession, free_names: list[str], seed: int
     scale = np.abs(j_r).max()
     assert np.abs(j_f - j_r).max() <= 1e-9 * scale
     assert np.abs(g_f - g_r).max() <= 1e-9 * max(1.0, np.abs(g_r).max())
+    # the compiled gaps, objective gradient and Gauss-Newton Hessian equal CasADi's own too
+    ref_nlp = ref._solver_for(n_free).solver
+    assert fast.has_native_terms and not ref.has_native_terms
+    for name, args in (("nlp_g", (w, p)), ("nlp_grad_f", (w, p)), ("nlp_hess_l", (w, p, 1.0, 0.0 * g_r))):
+        out_f = nlp.solver.get_function(name).call(list(args))
+        out_r = ref_nlp.get_function(name).call(list(args))
+        for a, b in zip(out_f, out_r, strict=True):
+            a, b = np.asarray(ca.densify(a)), np.asarray(ca.densify(b))
+            assert np.abs(a - b).max() <= 1e-9 * max(1.0, np.abs(b).max()), name
 
 
 @pytest.mark.slow

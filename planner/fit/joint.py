@@ -352,7 +352,8 @@ class JointFitSession:
             fixed.append(ca.MX.sym(f"z_fixed{r}", s.z_layout.size))
             selects.append(ca.MX.sym(f"select{r}", s.z_layout.size, n_free))
             zs.append(fixed[-1] + selects[-1] @ zf)
-        terms = [s.shooting_terms(x, z) for s, x, z in zip(ss, xs, zs, strict=True)]
+        native = all(s.has_native_terms for s in ss)
+        terms = [s.shooting_terms(x, z, native_gaps=native) for s, x, z in zip(ss, xs, zs, strict=True)]
         gaps = ca.vertcat(*[t[0] for t in terms])
         resid = ca.vertcat(*[t[1] for t in terms])
         w = variables.join(**{f"nodes{r}": ca.vec(x) for r, x in enumerate(xs)}, free=zf)
@@ -362,7 +363,17 @@ class JointFitSession:
             **{f"select{r}": v for r, v in enumerate(selects)},
         )
         objective = scale * 0.5 * ca.sumsqr(resid)
-        opts = nlp_options(self._ipopt, resid, w, p, gaps, scale)
+        jr = None
+        if native:
+            parts = [s.residual_jacobian_terms(z, t[2]) for s, z, t in zip(ss, zs, terms, strict=True)]
+            jr = ca.horzcat(
+                ca.diagcat(*[jx for jx, _ in parts]),
+                ca.vertcat(*[jz @ sel for (_, jz), sel in zip(parts, selects, strict=True)]),
+            )
+        opts = nlp_options(self._ipopt, resid, w, p, gaps, scale, jr=jr)
+        if native:
+            # the compiled gaps have no derivatives (`FitSession._solver_for`)
+            opts.update(calc_lam_p=False, calc_lam_x=False, no_nlp_grad=True)
         if all(s.has_compiled_jacobian for s in ss):
             blocks = [
                 s.shooting_jacobian_terms(x, z, t[2]) for s, x, z, t in zip(ss, xs, zs, terms, strict=True)

@@ -62,7 +62,13 @@ from kickflip.planner.fit.covariance import gauss_newton_covariance
 from kickflip.planner.fit.data import FitData, prepare
 from kickflip.planner.fit.profile import profile_grid
 from kickflip.planner.fit.result import FitResult
-from kickflip.planner.fit.shooting import compiled_interval_jacobian, theta_columns, z_size
+from kickflip.planner.fit.shooting import (
+    compiled_gyro_jacobian,
+    compiled_interval,
+    compiled_interval_jacobian,
+    theta_columns,
+    z_size,
+)
 
 BASE_SIZE = len(BASE_PARAMS)
 #: extra random starts when no start converged
@@ -149,18 +155,30 @@ def more_starts_hint(starts: int) -> str:
     return f"--starts {min(MAX_STARTS, max(5, 4 * starts))}, " if starts < MAX_STARTS else ""
 
 
-def nlp_options(ipopt: Mapping[str, object], resid, w, p, gaps, scale, gauss_newton: bool = True) -> dict:
+def nlp_options(
+    ipopt: Mapping[str, object], resid, w, p, gaps, scale, gauss_newton: bool = True, jr=None
+) -> dict:
     """``nlpsol`` options of a calibration NLP (objective ``scale/2 |resid|^2``, variables ``w``,
     parameters ``p``, constraints ``gaps``): IPOPT's, quiet, and the Gauss-Newton Hessian
-    ``scale J_r^T J_r`` as the Lagrangian Hessian (module docstring) unless ``gauss_newton`` is off."""
+    ``scale J_r^T J_r`` as the Lagrangian Hessian (module docstring) unless ``gauss_newton`` is off.
+    ``jr``: ``d resid / d w`` as an expression (then also the objective's gradient ``scale J_r^T r``),
+    else CasADi's automatic derivative."""
     opts: dict = {
         "print_time": False,
         "ipopt": dict(ipopt),
         "error_on_fail": False,
         "show_eval_warnings": False,
     }
+    if jr is not None:
+        opts["grad_f"] = ca.Function(
+            "nlp_grad_f",
+            [w, p],
+            [scale * 0.5 * ca.sumsqr(resid), ca.densify(scale * (jr.T @ resid))],
+            ["x", "p"],
+            ["f", "grad_f_x"],
+        )
     if gauss_newton:
-        jr = ca.jacobian(resid, w)
+        jr = ca.jacobian(resid, w) if jr is None else jr
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", gaps.numel())
         opts["hess_lag"] = ca.Function(
@@ -364,6 +382,20 @@ class FitSession:
                 "fit_interval_inputs", [zth, znu], [u_all, theta_used, ca.densify(ju_t), ca.densify(jth_t)]
             )
             self._interval_jac_all = self._interval_jac.map("intervals", "serial", n_int, [2, 4], [])
+            self._theta_inputs = ca.Function("fit_theta_inputs", [zth, znu], [theta_used, ca.densify(jth_t)])
+        # the gaps and the residual Jacobian in native code too, for an NLP whose constraint Jacobian
+        # is the compiled one
+        end = compiled_interval(m.name, nsub) if self._interval_jac is not None else None
+        self._interval_end_all = None if end is None else end.map("intervals", "serial", n_int, [2], [])
+        gjac = compiled_gyro_jacobian(m.name) if self._interval_jac is not None else None
+        self._gyro_jac_all = None if gjac is None else gjac.map("samples", "serial", k, [1], [])
+        # the residual's rows of node c (column c of x_all; 0 is the fixed rest state) pick the
+        # decision variables of node c - 1
+        nr = self._n_rot
+        rows = [j * nr + i for j, c in enumerate(sel) if c >= 1 for i in range(nr)]
+        cols = [(c - 1) * nr + i for c in sel if c >= 1 for i in range(nr)]
+        self._residual_pick = ca.DM(ca.Sparsity.triplet(nr * k, self._n_x, rows, cols), 1.0)
+        self._residual_weight = ca.DM(ca.Sparsity.diag(3 * k), (1.0 / d.sigma_rps).ravel())
 
     def _split(self, z):
         """``(z_effects, z_nuisances)`` of a parameter vector ``z`` (numpy or CasADi)."""
@@ -388,15 +420,24 @@ class FitSession:
         select = ca.MX.sym("select", nz, n_free)
         scale = ca.MX.sym("objective_scale")
         z = z_fixed + select @ zf
-        gaps, resid, x_all = self.shooting_terms(xn, z)
+        native = self.has_native_terms and self._hessian == "gauss-newton"
+        gaps, resid, x_all = self.shooting_terms(xn, z, native_gaps=native)
         w = variables.join(nodes=ca.vec(xn), free=zf)
         p = params.join(objective_scale=scale, z_fixed=z_fixed, select=select)
         # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
         # infeasibility test is relative: fits far from the noise still terminate cleanly
         objective = scale * 0.5 * ca.sumsqr(resid)
-        opts = nlp_options(self._ipopt, resid, w, p, gaps, scale, self._hessian == "gauss-newton")
+        jr = None
+        if native:
+            jr_x, jr_z = self.residual_jacobian_terms(z, x_all)
+            jr = ca.horzcat(jr_x, jr_z @ select)
+        opts = nlp_options(self._ipopt, resid, w, p, gaps, scale, self._hessian == "gauss-newton", jr)
         if self._interval_jac is not None:
             opts["jac_g"] = self._constraint_jacobian(xn, zf, z, select, w, p, x_all)
+        if native:
+            # the multipliers of the bounds and parameters need the gaps' derivatives by AD, which
+            # the compiled gaps do not have; no fit uses them
+            opts.update(calc_lam_p=False, calc_lam_x=False, no_nlp_grad=True)
         solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
         self._solvers[n_free] = _FitNlp(solver, variables, params)
         return self._solvers[n_free]
@@ -415,23 +456,49 @@ class FitSession:
         """Whether `shooting_jacobian_terms` is available (the interval Jacobian compiled)."""
         return self._interval_jac is not None
 
-    def shooting_terms(self, xn: ca.MX, z: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
+    @property
+    def has_native_terms(self) -> bool:
+        """Whether the gaps and the residual Jacobian are compiled too (`shooting_terms` with
+        ``native_gaps``, `residual_jacobian_terms`), beside the constraint Jacobian."""
+        return self._interval_end_all is not None and self._gyro_jac_all is not None
+
+    def shooting_terms(self, xn: ca.MX, z: ca.MX, native_gaps: bool = False) -> tuple[ca.MX, ca.MX, ca.MX]:
         """``(gaps, resid, x_all)`` for symbolic nodes ``xn`` (rotational state, ``n_rot x n_int``)
         and parameter vector ``z`` (`z_layout`, scaled): the continuity gaps, the weighted gyro
-        residuals and every node's full state (the fixed rest state first)."""
+        residuals and every node's full state (the fixed rest state first).
+
+        ``native_gaps``: the gaps from the compiled interval function (`planner.fit.shooting`),
+        which has no derivatives: only for an NLP given the constraint Jacobian
+        (`shooting_jacobian_terms`) and a Hessian without the constraints' (Gauss-Newton)."""
         d, m = self.data, self.model
         nr, n_int = self._n_rot, self._n_int
-        theta_used, forces, t0_row, h_row = self._inputs(*self._split(z))
         x_rot = ca.horzcat(ca.DM(self.x0[:nr]), xn)
         x_all = ca.vertcat(x_rot, ca.DM.zeros(m.nx - nr, n_int + 1))
-        x_next = self._shoot_all(
-            x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used
-        )
-        gaps = ca.vec(xn - x_next[:nr, :])
+        theta_used, forces, t0_row, h_row = self._inputs(*self._split(z))
+        if native_gaps and self.has_native_terms:
+            u_all = ca.vertcat(forces, t0_row, h_row)
+            gaps = ca.vec(xn - self._interval_end_all(x_all[:, :-1], u_all, theta_used))
+        else:
+            x_next = self._shoot_all(
+                x_all[:, :-1], forces[0, :], forces[1, :], forces[2, :], t0_row, h_row, theta_used
+            )
+            gaps = ca.vec(xn - x_next[:nr, :])
         k = d.n_samples
         rates = m.gyro.map(k)(x_all[:, self._sel], ca.repmat(theta_used, 1, k))
         resid = ca.vec((rates - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
         return gaps, resid, x_all
+
+    def residual_jacobian_terms(self, z: ca.MX, x_all: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """``(d resid / d nodes, d resid / d z)`` of `shooting_terms`' residual from the compiled gyro
+        Jacobian (`planner.fit.shooting`), assembled with sparse products (only when compiled)."""
+        k, nr = self.data.n_samples, self._n_rot
+        theta_used, jth_t = self._theta_inputs(*self._split(z))
+        _, d_x, d_th = self._gyro_jac_all(x_all[:, self._sel], theta_used)
+        blocks = ca.diagcat(*ca.horzsplit(d_x, nr))
+        jac_x = self._residual_weight @ (blocks @ self._residual_pick)
+        d_th_rows = ca.vertcat(*ca.horzsplit(d_th, d_th.size2() // k))
+        jac_z = self._residual_weight @ (d_th_rows @ jth_t[: z.numel(), :].T)
+        return jac_x, jac_z
 
     def shooting_jacobian_terms(self, xn: ca.MX, z: ca.MX, x_all: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
         """``(gaps, d gaps / d nodes, d gaps / d z)`` from the compiled interval Jacobian
@@ -794,8 +861,11 @@ class FitSession:
                     f"fit: {', '.join(effects) or 'base model'}: start {i + 1}/{len(starts_list)}: "
                     f"{runs[-1].status}, {runs[-1].iterations} iterations"
                 )
-        if effects and not any(r.status in _OK_STATUS for r in runs):
-            # no start converged: two more random starts before giving up
+        usable = any(np.isfinite(r.cost) for r in runs)
+        if effects and not any(r.status in _OK_STATUS for r in runs) and (strict or not usable):
+            # no start converged: two more random starts before giving up (a fit that need not be
+            # proven optimal, ``strict=False``, takes them only when no start has a usable cost:
+            # a diagnosis's candidate fits, whose scores need a consistent cost, not a proof)
             extra = self._effect_starts(effects, len(starts_list) + RETRY_STARTS, fixed, free)[
                 len(starts_list) :
             ]

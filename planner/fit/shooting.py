@@ -96,6 +96,61 @@ def interval_jacobian_function(model_name: str, nsub: int) -> ca.Function:
     )
 
 
+@registry_cache(maxsize=16)
+def interval_function(model_name: str, nsub: int) -> ca.Function:
+    """``(x (nx), U (5 x nsub), theta) -> x_end`` (rotational part): one sample interval's ``nsub``
+    RK4 steps, the continuity gaps' own term, with the inputs of `interval_jacobian_function`."""
+    m = get_model(model_name)
+    x = ca.SX.sym("x", m.nx)
+    u = ca.SX.sym("U", 5, nsub)
+    th = ca.SX.sym("theta", LAYOUT.size)
+    xe = x
+    step = fit_step(model_name)
+    for s in range(nsub):
+        xe = step(xe, u[0, s], u[1, s], u[2, s], u[3, s], u[4, s], th)
+    return ca.Function(
+        f"fit_interval_{model_name}_{nsub}",
+        [x, u, th],
+        [xe[m.layout.rotational]],
+        ["x", "U", "theta"],
+        ["x_end"],
+    )
+
+
+def compiled_interval(model_name: str, nsub: int) -> ca.Function | None:
+    """`interval_function` as native code, or None when compiling is off or fails.  It has no
+    derivatives: an NLP evaluates its gaps with it only when the constraint Jacobian comes from
+    `compiled_interval_jacobian` and the Hessian ignores the constraints (Gauss-Newton)."""
+    fn = interval_function(model_name, nsub)
+    out = compile_if(fn, True, COMPILE_OPTIONS)
+    return None if out is fn else out
+
+
+@registry_cache(maxsize=8)
+def gyro_jacobian_function(model_name: str) -> ca.Function:
+    """``(x (nx), theta) -> (rates, d rates / d x (rotational), d rates / d theta[theta_columns()])``:
+    one gyro reading and its derivatives, the blocks of the fit's residual Jacobian."""
+    m = get_model(model_name)
+    x = ca.SX.sym("x", m.nx)
+    th = ca.SX.sym("theta", LAYOUT.size)
+    rates = m.gyro(x, th)
+    cols = ca.vertcat(*[th[i] for i in theta_columns()])
+    return ca.Function(
+        f"fit_gyro_jac_{model_name}",
+        [x, th],
+        [rates, ca.jacobian(rates, x[m.layout.rotational]), ca.jacobian(rates, cols)],
+        ["x", "theta"],
+        ["rates", "D_x", "D_theta"],
+    )
+
+
+def compiled_gyro_jacobian(model_name: str) -> ca.Function | None:
+    """`gyro_jacobian_function` as native code, or None when compiling is off or fails."""
+    fn = gyro_jacobian_function(model_name)
+    out = compile_if(fn, True, COMPILE_OPTIONS)
+    return None if out is fn else out
+
+
 def compiled_interval_jacobian(model_name: str, nsub: int) -> ca.Function | None:
     """`interval_jacobian_function` as native code, or None when compiling is off or fails
     (the NLP then keeps CasADi's own Jacobian: same numbers, slower).  Asked afresh on every call
