@@ -13,14 +13,6 @@ from kickflip.planner.plan.sweep import sweep
 from kickflip.planner.plan.variables import PLAN, with_values
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cold_compile_cache(tmp_path_factory):
-    # CI starts with no compiled planning libraries: compile into a fresh folder, never the user's cache
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("KICKFLIP_CACHE_DIR", str(tmp_path_factory.mktemp("kickflip-cache")))
-        yield
-
-
 @pytest.mark.slow
 def test_pitch_at_target_hides_a_large_sway_that_peak_pitch_avoids():
     exp = default_experiment()

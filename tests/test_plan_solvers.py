@@ -19,14 +19,6 @@ from kickflip.planner.plan.screening import screen
 from kickflip.planner.plan.solve import solve_plan
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cold_compile_cache(tmp_path_factory):
-    # CI starts with no compiled planning libraries: compile into a fresh folder, never the user's cache
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("KICKFLIP_CACHE_DIR", str(tmp_path_factory.mktemp("kickflip-cache")))
-        yield
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("model", ["rigid", "paper"])
 def test_sqp_and_ipopt_find_the_same_optimum(model):
