@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from kickflip.sensing.cubic_spline import not_a_knot_spline
+
 #: width over which the force record's corners are rounded, s (see `ForceModel._record_at`)
 SMOOTHING_S = 1.0e-3
 #: points per sample interval at which the cubic spline through the force samples is evaluated
@@ -301,38 +303,9 @@ def _spline_through(tk: np.ndarray, fk: np.ndarray) -> tuple[np.ndarray, np.ndar
     fine = np.concatenate([(tk[:-1, None] + np.diff(tk)[:, None] * frac[None, :]).ravel(), tk[-1:]])
     on = np.flatnonzero(fk > 0)
     first, last = tk[on[0] - 1], tk[on[-1] + 1]
-    values = np.clip(_cubic_spline(tk, fk, fine), 0.0, None)
+    values = np.clip(not_a_knot_spline(tk, fk, fine), 0.0, None)
     values[(fine <= first) | (fine >= last)] = 0.0
     return fine, values
-
-
-def _cubic_spline(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """The not-a-knot cubic spline through ``(x, y)`` (as `scipy.interpolate.CubicSpline`'s
-    default) at the points ``at`` within ``[x[0], x[-1]]``: its second derivatives from the
-    tridiagonal system, solved densely (a record holds a few dozen samples); linear with fewer
-    than four samples."""
-    n = len(x)
-    if n < 4:
-        return np.interp(at, x, y)
-    h = np.diff(x)
-    slope = np.diff(y) / h
-    a = np.zeros((n, n))
-    rhs = np.zeros(n)
-    for i in range(1, n - 1):
-        a[i, i - 1 : i + 2] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
-        rhs[i] = 6 * (slope[i] - slope[i - 1])
-    # not-a-knot: the third derivative continuous at the second and the last-but-one sample
-    a[0, :3] = h[1], -(h[0] + h[1]), h[0]
-    a[-1, -3:] = h[-1], -(h[-2] + h[-1]), h[-2]
-    m = np.linalg.solve(a, rhs)
-    i = np.clip(np.searchsorted(x, at, side="right") - 1, 0, n - 2)
-    hi, left, right = h[i], at - x[i], x[i + 1] - at
-    return (
-        m[i] * right**3 / (6 * hi)
-        + m[i + 1] * left**3 / (6 * hi)
-        + (y[i] / hi - m[i] * hi / 6) * right
-        + (y[i + 1] / hi - m[i + 1] * hi / 6) * left
-    )
 
 
 def pulse_force_model(force_N: float, start_s: float, duration_s: float) -> ForceModel:

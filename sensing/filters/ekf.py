@@ -40,8 +40,10 @@ import numpy as np
 
 from kickflip.dynamics.experiment import Sensor
 from kickflip.dynamics.model import GRAVITY_MPS2
+from kickflip.sensing.cubic_spline import not_a_knot_spline
 from kickflip.sensing.events import Events
 from kickflip.sensing.filters import ekf_kernel
+from kickflip.sensing.filters.butterworth import butterworth2, filtfilt
 from kickflip.sensing.filters.common import Attitude, initial_quat
 from kickflip.sensing.recording import Recording, gyro_full_scale_dps
 from kickflip.sensing.rest import RestCalibration, calibrate_rest
@@ -167,13 +169,10 @@ def repair_saturation(
         ok = ~saturated[:, axis]
         if not todo.any() or ok.sum() < 4:
             continue
-        from scipy.interpolate import CubicSpline
-
-        spline = CubicSpline(time_s[ok], out[ok, axis])
         for a, b in _runs(todo):
             if time_s[min(b, len(time_s) - 1)] - time_s[max(a - 1, 0)] > max_spline_s:
                 continue
-            guess = spline(time_s[a:b])
+            guess = not_a_knot_spline(time_s[ok], out[ok, axis], time_s[a:b])
             sign = np.sign(out[a:b, axis])
             out[a:b, axis] = sign * np.maximum(np.abs(guess) * (np.sign(guess) == sign), full_scale_dps)
     refill = np.abs(out - clipped)
@@ -308,13 +307,11 @@ def _rotate_back(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 def inertial_lowpass(q: np.ndarray, a_frame: np.ndarray, tau_s: float, fs_hz: float) -> np.ndarray:
     """Low-pass the accelerometer given in the frame of ``q`` (zero-phase 2nd-order Butterworth with
     time constant ``tau_s``) and rotate it back to the sensor frame, g."""
-    from scipy.signal import butter, sosfiltfilt
-
     fc = 1.0 / (2 * np.pi * tau_s)
     if len(a_frame) < 16 or fc >= 0.45 * fs_hz:
         return _rotate_back(q, a_frame)
-    sos = butter(2, fc, fs=fs_hz, output="sos")
-    return _rotate_back(q, sosfiltfilt(sos, a_frame, axis=0))
+    b, a = butterworth2(fc, fs_hz)
+    return _rotate_back(q, filtfilt(b, a, a_frame))
 
 
 def ekf_attitude(
