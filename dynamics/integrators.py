@@ -156,7 +156,12 @@ def neutral_step(model_name: str, keep: tuple[str, ...] = ()) -> ca.Function:
     the same numbers as ``step`` (x * 1, x + 0 and saturated switches are exact); the theta
     entries of the effects are still inputs, and ignored.
     """
-    step = get_model(model_name).step
+    return with_neutral_effects(get_model(model_name).step, keep)
+
+
+def with_neutral_effects(step: ca.Function, keep: tuple[str, ...] = ()) -> ca.Function:
+    """``step`` (any RK4 step of the model's signature, `dynamics.model.rk4_step`) with every effect
+    parameter of its ``theta`` fixed at its neutral value but those of ``keep`` (`neutral_step`)."""
     args = step.sx_in()
     theta = args[6]
     fixed = ca.SX(theta)

@@ -3,8 +3,9 @@
 The sessions come from ``kickflip.testing.street`` (its own truth model), drawn from fixed seeds;
 each plan is re-simulated by ``kickflip.testing.street_plan_resim`` (NumPy + SciPy DOP853, no code
 of ``kickflip.dynamics``): the target roll within the issue's +-2 deg, the report's roll and peak
-pitch within 0.5 deg of the re-simulation (the planner's RK4 differs from DOP853 by far less, so a
-failure is a wrong model, a wrong start state or a wrong report).
+pitch within 0.02 deg of the re-simulation and its push's world direction at the pulse's middle
+within 0.01 deg (the planner's RK4 differs from DOP853 by about 1e-4 deg, so a failure is a wrong
+model, a wrong start state, a wrong report or a flick the JSON does not describe fully).
 
 The street fit and the planning NLP compile once per process into the suite's private cache (tens of
 seconds each, more than this file's whole run uncompiled); the tests in the default run therefore
@@ -60,13 +61,23 @@ def test_the_plan_lands_its_trick_in_an_independent_integrator(problem):
     data = StreetPlan(problem, sol, None, (1,)).to_json()
     err = street_plan_errors(data)
     assert abs(err["roll_error_deg"]) <= 2.0, err
-    assert abs(err["plan_report_roll_deg"]) <= 0.5 and abs(err["plan_report_pitch_deg"]) <= 0.5, err
-    # the rider's own flick is reported as the same model flies it (the comparison is like for like)
-    assert abs(err["inferred_report_roll_deg"]) <= 0.5 and abs(err["inferred_report_pitch_deg"]) <= 0.5, err
-    # the rider's flick in the plan's model has the roll impulse the street fit inferred
-    fit = problem.fit
-    roll = data["inferred"]["angular_impulse_Nms"][0]
-    assert abs(roll - fit.derived["roll_impulse_Nms"]) <= 2 * fit.derived_stderr["roll_impulse_Nms"]
+    for which in ("plan", "inferred"):  # the rider's own flick too: the comparison is like for like
+        assert abs(err[f"{which}_report_roll_deg"]) <= 0.02, err
+        assert abs(err[f"{which}_report_pitch_deg"]) <= 0.02, err
+        assert err[f"{which}_report_direction_deg"] <= 0.01, err
+    # the rider's flick is the street fit's, in its form: the push fixed in the deck (its tilts in the
+    # board's frame), the fitted shape, the same point, impulse and timing
+    fit, inf = problem.fit, data["inferred"]
+    p = fit.params
+    assert inf["direction_board_tilt"] == pytest.approx([p["flick.dir_p"], p["flick.dir_q"]], abs=1e-12)
+    assert inf["shape"] == data["plan"]["shape"] == pytest.approx(p["flick.shape"], abs=1e-12)
+    assert inf["point_m"] == pytest.approx([p["flick.point_x_m"], p["flick.point_y_m"]], abs=1e-12)
+    assert inf["impulse_Ns"] == pytest.approx(p["flick.impulse_Ns"], rel=1e-12)
+    assert inf["onset_s"] == pytest.approx(p["flick.onset_s"], abs=1e-12)
+    # ... so in the plan's model it has the roll impulse the street fit inferred (to the fit's own
+    # quadrature of the pulse over its RK4 substeps)
+    roll = inf["angular_impulse_Nms"][0]
+    assert abs(roll - fit.derived["roll_impulse_Nms"]) <= 0.05 * abs(fit.derived["roll_impulse_Nms"])
     assert data["change"]["roll_impulse"]["rider_Nms"] == pytest.approx(roll)
     # the plan starts from the measured state at the window's start, not from rest
     assert data["start"]["model_start_s"] == pytest.approx(problem.window.start_s)
@@ -97,7 +108,8 @@ def test_the_change_is_said_in_words_and_numbers(problem):
     c = change(problem, z)
     n = c["numbers"]
     assert n["point_x_mm"] == pytest.approx(12.0) and n["impulse_pct"] == pytest.approx(15.0)
-    assert n["tilt_out_deg"] == pytest.approx(10.0) and n["onset_ms"] == pytest.approx(-6.0)
+    assert n["tilt_out_board_deg"] == pytest.approx(10.0) and n["onset_ms"] == pytest.approx(-6.0)
+    assert n["tilt_nose_board_deg"] == pytest.approx(0.0, abs=1e-9)
     words = " ".join(c["words"])
     for phrase in ("12 mm nearer the nose", "15 % harder", "10 deg further out", "6 ms earlier"):
         assert phrase in words and phrase in c["sentence"]

@@ -3,8 +3,11 @@
 A street fit (`planner.fit.street.StreetFit`) gives the trick's measured start state (the attitude
 estimate at the window's start and the fitted body rates there) and the rider's inferred flick.
 The plan starts from that state, on the recording's clock, and chooses a flick of the street
-fit's own form, a raised-cosine pulse ``(J / d) (1 - cos(2 pi (t - onset) / d))`` along a world
-direction ``u = R_ref normalise(p, q, -1)`` at the body point ``(x, y, 0)``:
+fit's own form (`planner.fit.street`: the same CasADi terms): the toe's push on the deck, its pulse
+``(J / d) ((1 - a) (pi/2) sin(pi s) + 2 a sin^2(pi s))``, ``s = (t - onset) / d``, of the rider's
+fitted shape ``a`` (`planner.fit.street._pulse`), along the board-frame direction
+``u = normalise(p, q, -1)`` (fixed in the deck: it turns with the board, `body_flick_ode`) at the
+body point ``(x, y, 0)``:
 
 ``impulse_Ns``   J, the push's impulse (N s)
 ``onset_s``      when it starts (s, recording clock)
@@ -12,23 +15,27 @@ direction ``u = R_ref normalise(p, q, -1)`` at the body point ``(x, y, 0)``:
 ``point_x_m``    where on the deck, along the board ...
 ``point_y_m``    ... and across it (m, body frame)
 ``dir_p``        the direction's tilt from the deck's downward normal towards the nose ...
-``dir_q``        ... and towards +y (``R_ref``: the attitude estimate at the rider's inferred
-                 pulse's middle, so the rider's flick and the plan's are tilts of one frame)
+``dir_q``        ... and towards +y (the board's frame, as the street fit's ``flick.dir_p``,
+                 ``flick.dir_q``: the rider's flick and the plan's are tilts of one frame)
+
+The shape is the rider's (the street fit's ``flick.shape``), not a decision: the plan says where,
+which way, how hard, when and how long to push, as the rider pushes.
 
 Bounds (`StreetPlanProblem.bounds`): the experiment's ``[plan]`` box (``x_range_m``, ``y_range_m``,
-the peak force ``2 J / d <= force_max_N``, the direction within ``cone_deg`` of the deck normal), the
-duration in `planner.plan.problem.DURATION_RANGE_S`, the onset from the model's start to when the
-feet leave the board (the detector's free fall, or the rider's own onset when later): the toe
-flicks while it is on the deck.
+the peak force ``peak_share(a) J / d <= force_max_N``, the direction within ``cone_deg`` of the deck
+normal), the duration in `planner.plan.problem.DURATION_RANGE_S`, the onset from the model's start to
+when the feet leave the board (the detector's free fall, or the rider's own onset when later): the
+toe flicks while it is on the deck.
 
-The flight is the one model's RK4 step (`dynamics.integrators.neutral_step`: the effects the fit
-had stay inputs, every other one folded away at its neutral value) from the start state, on a grid
-of ``n_pre`` steps to the onset, ``n_flick`` over the pulse and ``n_post`` to the target time, the
-step sizes functions of the onset and duration (so both are decisions and the pulse's ends are
-knots).  The pulse's shape at each flick step's start, middle and end is a constant (the fractions
-of the pulse are fixed), so the force is exact at RK4's points.  The target time is the rider's
-landing (the pop set the airtime); the target the trick's roll (`dynamics.trick_kinds`: the
-unwrapped ZYX roll, -360 for a regular rider's kickflip), landing with the deck level.
+The flight is an RK4 step of the street fit's model (`body_flick_ode`: the shared model with the
+push fixed in the deck; `dynamics.integrators.with_neutral_effects`: the effects the fit had stay
+inputs, every other one folded away at its neutral value) from the start state, on a grid of
+``n_pre`` steps to the onset, ``n_flick`` over the pulse and ``n_post`` to the target time, the step
+sizes functions of the onset and duration (so both are decisions and the pulse's ends are knots).
+The pulse at each flick step's start, middle and end is the fit's pulse at fixed fractions of it, so
+the force is exact at RK4's points.  The target time is the rider's landing (the pop set the
+airtime); the target the trick's roll (`dynamics.trick_kinds`: the unwrapped ZYX roll, -360 for a
+regular rider's kickflip), landing with the deck level.
 """
 
 from __future__ import annotations
@@ -43,12 +50,13 @@ import numpy as np
 from kickflip.dynamics.effects import LAYOUT, registry_cache
 from kickflip.dynamics.errors import InputError
 from kickflip.dynamics.experiment import Experiment
-from kickflip.dynamics.integrators import neutral_step
+from kickflip.dynamics.integrators import with_neutral_effects
 from kickflip.dynamics.layout import VariableLayout
-from kickflip.dynamics.model import get_model
+from kickflip.dynamics.model import get_model, rk4_step
 from kickflip.dynamics.rotations import quat_to_matrix
 from kickflip.dynamics.simulate import theta_for
 from kickflip.dynamics.trick_kinds import TrickTarget, parse_kind, trick_target
+from kickflip.planner.fit.street import _pulse, body_flick_ode, peak_share
 from kickflip.planner.plan.problem import DURATION_RANGE_S
 
 #: the decisions of a street plan (the street fit's flick names without ``flick.``)
@@ -172,7 +180,7 @@ class StreetPlanProblem:
     @cached_property
     def r_ref(self) -> np.ndarray:
         """Body to world at the rider's inferred pulse's middle (the attitude estimate): the frame of
-        the direction's tilts."""
+        the world directions' tilts (`tilts_of`; the JSON's ``direction_tilt``)."""
         w, p = self.window, self.fit.params
         mid = p["flick.onset_s"] + 0.5 * p["flick.duration_s"]
         q = np.array([np.interp(mid, w.time_s, w.quat[:, k]) for k in range(4)])
@@ -185,18 +193,27 @@ class StreetPlanProblem:
             return float("nan"), float("nan")
         return float(-d[0] / d[2]), float(-d[1] / d[2])
 
-    def direction_of(self, p: float, q: float) -> np.ndarray:
+    @staticmethod
+    def direction_body(p: float, q: float) -> np.ndarray:
+        """The push's unit direction in the board's frame, ``normalise(p, q, -1)``."""
         v = np.array([p, q, -1.0])
-        return self.r_ref @ (v / np.linalg.norm(v))
+        return v / np.linalg.norm(v)
+
+    @cached_property
+    def shape(self) -> float:
+        """The pulse's shape (`planner.fit.street._pulse`): the rider's fitted ``flick.shape``."""
+        return float(self.fit.params.get("flick.shape", 1.0))
+
+    @property
+    def peak_share(self) -> float:
+        """The pulse's peak over its mean force for `shape` (`planner.fit.street.peak_share`)."""
+        return float(peak_share(self.shape))
 
     @cached_property
     def rider(self) -> np.ndarray:
-        """The rider's inferred flick as a decision vector, its direction in `r_ref`'s tilts."""
-        z = fit_flick_values(self.fit.params)
-        tp, tq = self.tilts_of(self.fit.direction_world)
-        if np.isfinite(tp) and np.isfinite(tq):  # (else the fit's own tilts: a push not downwards)
-            z[FLICK.index("dir_p")], z[FLICK.index("dir_q")] = tp, tq
-        return z
+        """The rider's inferred flick as a decision vector (the street fit's values, its direction's
+        tilts in the board's frame)."""
+        return fit_flick_values(self.fit.params)
 
     @cached_property
     def values(self) -> dict[str, float]:
@@ -228,7 +245,7 @@ class StreetPlanProblem:
         pb = self.experiment.plan
         o_lo, o_hi = self.onset_bounds()
         tc = self.tan_cone
-        j_hi = self.force_max_N * DURATION_RANGE_S[1] / 2.0
+        j_hi = self.force_max_N * DURATION_RANGE_S[1] / self.peak_share
         lo = FLICK.pack(
             impulse_Ns=0.0,
             onset_s=o_lo,
@@ -269,7 +286,7 @@ class StreetPlanProblem:
         return _params(get_model("rigid").nx).pack(
             x0=self.x0,
             theta=self.theta_base,
-            r_ref=self.r_ref.T.ravel(),  # column-major, as CasADi reshapes
+            shape=self.shape,
             start_s=self.start_s,
             target_s=self.target_s,
         )
@@ -281,56 +298,57 @@ class StreetPlanProblem:
 
     def evaluate(self, z: np.ndarray) -> dict[str, np.ndarray | float]:
         """The numeric flight of decisions ``z``: time, roll and pitch (deg) at every knot, and the
-        summary numbers (roll at the target, peak |pitch| after the start)."""
+        summary numbers (roll at the target, peak |pitch| after the start), the push's world direction
+        at the pulse's middle and its angular impulse."""
         roll, measure, t, quat = (np.asarray(a) for a in self.flight(np.asarray(z, float), self.flight_p))
         roll, measure, t = roll.ravel(), measure.ravel(), t.ravel()
         pitch = np.degrees(np.arcsin(np.clip(measure, -1, 1)))
+        v = FLICK.unpack(np.asarray(z, float))
+        u = self.direction_body(v["dir_p"], v["dir_q"])
+        mid = self.steps[0] + self.steps[1] // 2  # the knot at the pulse's middle (N_FLICK even)
         return {
             "time_s": t,
             "roll_deg": np.degrees(roll),
             "pitch_deg": pitch,
             "roll_target_deg": float(np.degrees(roll[-1])),
             "max_abs_pitch_deg": float(np.max(np.abs(pitch[1:]))),
-            "angular_impulse_Nms": self._angular_impulse(z, quat.T),
+            "direction_world": np.asarray(quat_to_matrix(quat[:, mid]), float) @ u,
+            # the torque r x (R^T F u) = r x (F u) of a push fixed in the deck, over the pulse: the
+            # street fit's ``roll_impulse_Nms`` (x) of the same flick
+            "angular_impulse_Nms": np.cross([v["point_x_m"], v["point_y_m"], 0.0], u) * v["impulse_Ns"],
         }
-
-    def _angular_impulse(self, z: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        """The flick's angular impulse (body x, y, z; N m s): the torque ``r x (R^T F u)`` over the
-        pulse's knots (the trapezoid rule on the periodic raised cosine: exact to rounding for the
-        force, to the step's attitude change for the torque) -- the street fit's ``roll_impulse_Nms``
-        of the same flick."""
-        v = FLICK.unpack(np.asarray(z, float))
-        n0, n = self.steps[0], self.steps[1]
-        k = np.arange(n + 1)
-        force = v["impulse_Ns"] / v["duration_s"] * (1.0 - np.cos(2 * np.pi * k / n))
-        u_body = np.einsum(
-            "kji,j->ki", quat_to_matrix(quat[n0 : n0 + n + 1]), self.direction_of(v["dir_p"], v["dir_q"])
-        )
-        torque = np.cross(np.array([v["point_x_m"], v["point_y_m"], 0.0]), u_body) * force[:, None]
-        w = np.full(n + 1, v["duration_s"] / n)
-        w[[0, -1]] *= 0.5
-        return w @ torque
 
 
 @registry_cache(maxsize=4)
 def _params(nx: int) -> VariableLayout:
     return VariableLayout.of(
-        ("x0", nx), ("theta", LAYOUT.size), ("r_ref", 9), ("start_s", ()), ("target_s", ())
+        ("x0", nx), ("theta", LAYOUT.size), ("shape", ()), ("start_s", ()), ("target_s", ())
     )
 
 
-def _shape_pattern(n_flick: int) -> np.ndarray:
-    """(3, n_flick): the raised cosine ``1 - cos(2 pi s)`` at each flick step's start, middle and end."""
+def _pulse_points(n_flick: int) -> np.ndarray:
+    """(3, n_flick): the fractions ``s`` of the pulse at each flick step's start, middle and end."""
     k = np.arange(n_flick)
-    s = np.stack([k, k + 0.5, k + 1.0]) / n_flick
-    return 1.0 - np.cos(2.0 * np.pi * s)
+    return np.stack([k, k + 0.5, k + 1.0]) / n_flick
 
 
-def flick_theta(z: dict, th, r_ref):
+@registry_cache(maxsize=4)
+def _unit_pulse(n_flick: int) -> ca.Function:
+    """``unit(shape) -> (3, n_flick)``: the street fit's pulse of unit impulse and unit duration
+    (`planner.fit.street._pulse`) at `_pulse_points`."""
+    shape = ca.SX.sym("shape")
+    s = ca.DM(_pulse_points(n_flick).ravel(order="F"))  # column-major, as CasADi reshapes
+    return ca.Function(
+        "street_plan_unit_pulse", [shape], [ca.reshape(_pulse(1.0, 0.0, 1.0, shape, s), 3, n_flick)]
+    )
+
+
+def flick_theta(z: dict, th):
     """The model parameters of the named decisions ``z`` on the nominal ``th`` (SX or MX): the point,
-    the world direction ``R_ref normalise(p, q, -1)``, the flick's end."""
+    the board-frame direction ``normalise(p, q, -1)`` (`body_flick_ode` turns it with the deck), the
+    flick's end."""
     v = ca.vertcat(z["dir_p"], z["dir_q"], -1.0)
-    u = ca.mtimes(r_ref, v / ca.norm_2(v))
+    u = v / ca.norm_2(v)
     parts = [th[k] for k in range(LAYOUT.size)]
     updates = {
         "point_x_m": z["point_x_m"],
@@ -346,15 +364,23 @@ def flick_theta(z: dict, th, r_ref):
     return ca.vertcat(*parts)
 
 
+@registry_cache(maxsize=8)
+def street_step(keep: tuple[str, ...] = ()) -> ca.Function:
+    """The RK4 step of the street fit's model (`body_flick_ode`: the push fixed in the deck), the
+    effects but ``keep`` folded away at their neutral values."""
+    model = get_model("rigid")
+    return with_neutral_effects(rk4_step(body_flick_ode("rigid"), model.layout), keep)
+
+
 @registry_cache(maxsize=16)
 def street_flight_function(steps: tuple[int, int, int], keep: tuple[str, ...] = ()) -> ca.Function:
     """``flight(z (FLICK), p) -> (roll (1 x N+1) rad unwrapped, measure (1 x N+1) sin pitch, time
     (1 x N+1) s, quat (4 x N+1) body to world)`` from the start state ``p.x0`` at ``p.start_s`` to
-    ``p.target_s``, the effects ``keep`` acting (the others folded away); MX (callable symbolically
-    inside the NLP)."""
+    ``p.target_s``, the push of shape ``p.shape`` fixed in the deck, the effects ``keep`` acting (the
+    others folded away); MX (callable symbolically inside the NLP)."""
     model = get_model("rigid")
     form = model.layout.form
-    step = neutral_step("rigid", keep)
+    step = street_step(keep)
     n_pre, n_flick, n_post = steps
     z = FLICK.symbol("z")
     pl = _params(model.nx)
@@ -363,8 +389,7 @@ def street_flight_function(steps: tuple[int, int, int], keep: tuple[str, ...] = 
     start, target = pv["start_s"], pv["target_s"]
     onset, dur = zv["onset_s"], zv["duration_s"]
     end = onset + dur
-    r_ref = ca.reshape(pv["r_ref"], 3, 3)
-    theta = flick_theta(zv, pv["theta"], r_ref)
+    theta = flick_theta(zv, pv["theta"])
     frac = [ca.DM(np.arange(n) / n).T for n in steps]
     t0 = ca.horzcat(start + (onset - start) * frac[0], onset + dur * frac[1], end + (target - end) * frac[2])
     h = ca.horzcat(
@@ -373,9 +398,11 @@ def street_flight_function(steps: tuple[int, int, int], keep: tuple[str, ...] = 
         ca.repmat((target - end) / n_post, 1, n_post),
     )
     n = sum(steps)
-    shape = np.zeros((3, n))
-    shape[:, n_pre : n_pre + n_flick] = _shape_pattern(n_flick)
-    force = (zv["impulse_Ns"] / dur) * ca.DM(shape)
+    force = ca.horzcat(
+        ca.DM.zeros(3, n_pre),
+        (zv["impulse_Ns"] / dur) * _unit_pulse(n_flick)(pv["shape"]),
+        ca.DM.zeros(3, n_post),
+    )
     acc = step.mapaccum("acc", n)
     x0 = pv["x0"]
     xs = ca.horzcat(x0, acc(x0, force[0, :], force[1, :], force[2, :], t0, h, ca.repmat(theta, 1, n)))

@@ -33,10 +33,10 @@ ASPECTS = (
     ),
     ("point_y", "point_out_mm", "mm", "further out", "further in", "point across the deck", "point_y_m"),
     ("impulse", "impulse_pct", "pct", "harder", "softer", "push", "impulse_Ns"),
-    ("tilt_out", "tilt_out_deg", "deg", "further out", "further in", "direction across", "dir_q"),
+    ("tilt_out", "tilt_out_board_deg", "deg", "further out", "further in", "direction across", "dir_q"),
     (
         "tilt_nose",
-        "tilt_nose_deg",
+        "tilt_nose_board_deg",
         "deg",
         "more towards the nose",
         "more towards the tail",
@@ -54,17 +54,20 @@ def flick_numbers(problem: StreetPlanProblem, z: np.ndarray) -> dict[str, Any]:
     """A flick (`FLICK` decisions) in the JSON's terms, with its flight from the trick's start."""
     v = FLICK.unpack(np.asarray(z, float))
     ev = problem.evaluate(z)
-    u = problem.direction_of(v["dir_p"], v["dir_q"])
+    u_world = ev["direction_world"]
     tilt = math.degrees(math.atan(math.hypot(v["dir_p"], v["dir_q"])))
     return {
         "impulse_Ns": float(v["impulse_Ns"]),
-        "peak_force_N": float(2.0 * v["impulse_Ns"] / v["duration_s"]),
+        "peak_force_N": float(problem.peak_share * v["impulse_Ns"] / v["duration_s"]),
         "onset_s": float(v["onset_s"]),
         "onset_after_start_s": float(v["onset_s"] - problem.start_s),
         "duration_s": float(v["duration_s"]),
+        "shape": problem.shape,
         "point_m": [float(v["point_x_m"]), float(v["point_y_m"])],
-        "direction_world": [float(c) for c in u],
-        "direction_tilt": [float(v["dir_p"]), float(v["dir_q"])],
+        "direction_body": [float(c) for c in problem.direction_body(v["dir_p"], v["dir_q"])],
+        "direction_board_tilt": [float(v["dir_p"]), float(v["dir_q"])],
+        "direction_world": [float(c) for c in u_world],
+        "direction_tilt": list(problem.tilts_of(u_world)),
         "direction_from_normal_deg": tilt,
         "angular_impulse_Nms": [float(c) for c in ev["angular_impulse_Nms"]],
         "roll_deg": ev["roll_target_deg"],
@@ -87,7 +90,13 @@ def change(problem: StreetPlanProblem, plan_z: np.ndarray) -> dict[str, Any]:
     r, p = FLICK.unpack(problem.rider), FLICK.unpack(np.asarray(plan_z, float))
     se = {n: float(fit.stderr.get(f"flick.{n}", 0.0)) for n in FLICK.names}
     out_sign = 1.0 if r["point_y_m"] >= 0 else -1.0  # "out": towards the edge the rider pushed on
+    # the push's tilts from the deck's normal: in the board's frame, where the push is fixed (the
+    # street fit's and the plan's one form)
     tilt = {k: math.degrees(math.atan(p[k]) - math.atan(r[k])) for k in ("dir_p", "dir_q")}
+    # (and, as before the push turned with the deck, the world directions at each pulse's middle as
+    # tilts of one frame, `r_ref`)
+    world = [problem.tilts_of(problem.evaluate(z)["direction_world"]) for z in (problem.rider, plan_z)]
+    tilt_ref = [math.degrees(math.atan(world[1][k]) - math.atan(world[0][k])) for k in range(2)]
     numbers = {
         "point_x_mm": 1e3 * (p["point_x_m"] - r["point_x_m"]),
         "point_out_mm": 1e3 * out_sign * (p["point_y_m"] - r["point_y_m"]),
@@ -96,8 +105,10 @@ def change(problem: StreetPlanProblem, plan_z: np.ndarray) -> dict[str, Any]:
         * ((p["impulse_Ns"] / p["duration_s"]) / (r["impulse_Ns"] / r["duration_s"]) - 1.0)
         if r["impulse_Ns"] > 0
         else math.inf,
-        "tilt_nose_deg": tilt["dir_p"],
-        "tilt_out_deg": out_sign * tilt["dir_q"],
+        "tilt_nose_deg": tilt_ref[0],
+        "tilt_out_deg": out_sign * tilt_ref[1],
+        "tilt_nose_board_deg": tilt["dir_p"],
+        "tilt_out_board_deg": out_sign * tilt["dir_q"],
         "onset_ms": 1e3 * ((p["onset_s"] - problem.start_s) - (r["onset_s"] - problem.start_s)),
         "duration_ms": 1e3 * (p["duration_s"] - r["duration_s"]),
     }
@@ -169,7 +180,7 @@ def at_bound(problem: StreetPlanProblem, z: np.ndarray) -> list[str]:
         elif hi[k] - z[k] <= 1e-6 * span:
             words.append(f"{name} at its upper bound {hi[k]:.4g}")
     v = FLICK.unpack(z)
-    peak = 2.0 * v["impulse_Ns"] / v["duration_s"]
+    peak = problem.peak_share * v["impulse_Ns"] / v["duration_s"]
     if peak >= problem.force_max_N * (1 - 1e-4):
         words.append(f"peak force at [plan] force_max_N ({problem.force_max_N:g} N)")
     if math.hypot(v["dir_p"], v["dir_q"]) >= problem.tan_cone * (1 - 1e-4):

@@ -2,13 +2,13 @@
 
 Every other trick of the same kind in the session is fitted (`planner.fit.street.fit_trick`); each
 inferred flick is a deviation from the rider's mean flick: the impulse as a ratio to the mean (its
-log), the onset after its window's start, the duration, the point, and the direction's tilts in its
-own trick's frame (the deck at its pulse's middle).  The Monte Carlo draws deviations from a normal
-distribution with the sample mean and covariance of those deviations (a covariance of rank at most
-``n - 1`` for ``n`` tricks: the scatter the rider showed, no more), applies each draw to the plan
-(and, for comparison, to the rider's own flick of the planned trick) and flies it from the trick's
-start state in the plan's model, all draws in one batched call.  Landed: the roll at the target
-within ``roll_tol_deg`` of the trick's.
+log), the onset after its window's start, the duration, the point, and the direction's tilts in the
+board's frame (the push is fixed in the deck; its shape stays this trick's). The Monte Carlo draws
+deviations from a normal distribution with the sample mean and covariance of those deviations (a
+covariance of rank at most ``n - 1`` for ``n`` tricks: the scatter the rider showed, no more),
+applies each draw to the plan (and, for comparison, to the rider's own flick of the planned trick)
+and flies it from the trick's start state in the plan's model, all draws in one batched call.
+Landed: the roll at the target within ``roll_tol_deg`` of the trick's.
 
 The spread of inferred flicks holds the inference's own errors too (each flick's standard errors):
 it is the scatter as the recording shows it, an upper bound on the rider's.

@@ -6,7 +6,8 @@ Minimise ``zeta + REGULARISATION * |(z - z_rider) / scale|^2`` subject to
 - the unwrapped roll at the target time equal to the trick's (``roll(T) = target``);
 - ``-zeta <= sin(pitch_k) <= zeta`` at every knot after the start (the peak |pitch|, a smooth
   epigraph; the start's pitch is the pop's, no flick changes it);
-- the peak force ``2 J / d <= force_max_N`` and the direction in the cone ``p^2 + q^2 <= tan^2``;
+- the peak force ``peak_share(a) J / d <= force_max_N`` (the rider's pulse shape ``a``) and the
+  direction in the cone ``p^2 + q^2 <= tan^2`` (tilts in the board's frame);
 - the box of `StreetPlanProblem.bounds`.
 
 The small pull towards the rider's own flick picks, among flicks of (nearly) the same peak pitch,
@@ -32,6 +33,7 @@ from kickflip.dynamics.effects import registry_cache
 from kickflip.dynamics.errors import SolverError
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
+from kickflip.planner.fit.street import peak_share
 from kickflip.planner.plan.functions import SQP_QPSOLVER, sqp_available, use_compiled
 from kickflip.planner.plan.street_problem import (
     FLICK,
@@ -97,6 +99,7 @@ def _nlp(steps: tuple[int, int, int], keep: tuple[str, ...]):
     z = x[: FLICK.size] * scale
     zeta = x[FLICK.size]
     zv = FLICK.unpack(z)
+    share = peak_share(_params(nx).unpack(pv["flight"])["shape"])
     roll, measure, *_ = street_flight_function(steps, keep)(z, pv["flight"])
     m = measure[0, 1:].T
     dz = (z - pv["rider"]) / scale
@@ -105,7 +108,7 @@ def _nlp(steps: tuple[int, int, int], keep: tuple[str, ...]):
         roll[0, -1] - pv["target_rad"],
         m + zeta,
         zeta - m,
-        zv["impulse_Ns"] - 0.5 * pv["fmax"] * zv["duration_s"],
+        share * zv["impulse_Ns"] - pv["fmax"] * zv["duration_s"],
         zv["dir_p"] ** 2 + zv["dir_q"] ** 2 - pv["tan2"],
     )
     nm = m.shape[0]
@@ -265,7 +268,7 @@ def _feasible_start(w: np.ndarray, lo: np.ndarray, hi: np.ndarray, pr: StreetPla
     """``w`` with its peak force and direction moved inside their limits (the solver starts inside)."""
     w = np.array(w, float)
     ij, idur = FLICK.index("impulse_Ns"), FLICK.index("duration_s")
-    w[ij] = min(w[ij], 0.95 * 0.5 * pr.force_max_N * w[idur])
+    w[ij] = min(w[ij], 0.95 * pr.force_max_N * w[idur] / pr.peak_share)
     ip, iq = FLICK.index("dir_p"), FLICK.index("dir_q")
     r = math.hypot(w[ip], w[iq])
     if r > 0.95 * pr.tan_cone:

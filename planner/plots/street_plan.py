@@ -52,7 +52,7 @@ def street_plan_figure(result, title: str | None = None):
     t = np.linspace(pr.start_s, min(pr.target_s, pr.start_s + 0.2), 1500)
     for name, z, col, ls in runs:
         v = FLICK.unpack(z)
-        f = pulse_numeric(v["impulse_Ns"], v["onset_s"], v["duration_s"], t)
+        f = pulse_numeric(v["impulse_Ns"], v["onset_s"], v["duration_s"], t, pr.shape)
         ax[2].plot(t, f, ls, color=col, lw=1.6, label=f"{name.split(',')[0]}: {v['impulse_Ns']:.2f} N s")
     ax[2].set_ylabel("push (N)")
     ax[2].set_xlabel("time (s, recording clock)")
