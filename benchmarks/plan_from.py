@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -38,10 +39,15 @@ CLI = [
 ]
 
 
-def _run(args: list[str], env: dict) -> tuple[float, int, str]:
+def _run(args: list[str], env: dict) -> tuple[float, float, int, str]:
+    """Wall and CPU time (user + system of the child) of one command, its exit code and stderr."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     p = subprocess.run(CLI + args, capture_output=True, text=True, env=env)
-    return time.perf_counter() - t, p.returncode, p.stderr
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, p.returncode, p.stderr
 
 
 def session_of(seed: int, folder: Path):
@@ -82,9 +88,10 @@ def study(seeds: list[int], progress: bool = True) -> list[dict]:
                     if not scatter:
                         args.append("--no-scatter")
                     cold = not (folder / "cache").exists()
-                    wall, rc, err = _run(args, env)
+                    load = os.getloadavg()[0]
+                    wall, cpu, rc, err = _run(args, env)
                     row = {"seed": seed, "trick": n, "kind": kind, "rate_hz": rate, "stance": stance}
-                    row.update(scatter=scatter, cold=cold, wall_s=wall, rc=rc)
+                    row.update(scatter=scatter, cold=cold, wall_s=wall, cpu_s=cpu, rc=rc, load=load)
                     if rc != 0:
                         row["error"] = err.strip().splitlines()[-1] if err.strip() else f"exit {rc}"
                     else:
@@ -114,7 +121,7 @@ def study(seeds: list[int], progress: bool = True) -> list[dict]:
                         print(
                             f"[plan_from] seed {seed} trick {n} {kind} {rate:.0f} Hz"
                             f"{' scatter' if scatter else ''}{' (cold)' if cold else ''}: "
-                            f"{wall:.1f} s; {what}",
+                            f"{wall:.1f} s wall, {cpu:.1f} s CPU (load {load:.1f}); {what}",
                             file=sys.stderr,
                             flush=True,
                         )
@@ -138,9 +145,9 @@ def report(rows: list[dict]) -> str:
         return "No plan was made: " + "; ".join(r.get("error", "") for r in bad)
     err = np.array([abs(r["roll_error_deg"]) for r in ok])
 
-    def med(rs, f):
+    def med(rs, f, unit=" s"):
         v = np.array([f(r) for r in rs])
-        return f"{np.median(v):.1f} s ({v.min():.1f}-{v.max():.1f})" if len(v) else "-"
+        return f"{np.median(v):.1f}{unit} ({v.min():.1f}-{v.max():.1f})" if len(v) else "-"
 
     lines = [
         f"{len({r['seed'] for r in rows})} generated sessions (seeds {rows[0]['seed']}-"
@@ -162,28 +169,34 @@ def report(rows: list[dict]) -> str:
         f"| within +-2 deg | {int(np.sum(err <= 2.0))}/{len(err)} |",
         "| wall time, `plan --from ... --trick N --no-scatter` (one trick: window, street fit, plan; warm "
         f"cache), median (range) over {len(one)} | {med(one, lambda r: r['wall_s'])} |",
+        f"| CPU time of that command (user + system) | {med(one, lambda r: r['cpu_s'])} |",
+        f"| of those within 5 s wall | {sum(r['wall_s'] <= 5.0 for r in one)}/{len(one)} |",
+        "| load average (1 min) when those commands started, median (range) | "
+        f"{med(one, lambda r: r['load'], '')} |",
         f"| of which the street fit (in the command) | {med(one, lambda r: r['times']['fit'])} |",
         f"| of which the plan (NLP: two starts) | {med(one, lambda r: r['times']['plan'])} |",
         f"| wall time with the rider's scatter (both tricks fitted, 2000 draws), over {len(sc)} | "
         f"{med(sc, lambda r: r['wall_s'])} |",
+        f"| CPU time of that command | {med(sc, lambda r: r['cpu_s'])} |",
         f"| of which the scatter (the other trick's fit and the Monte Carlo) | "
         f"{med(sc, lambda r: r['times']['scatter'])} |",
         "| the first command, empty compile cache (cold) | "
-        + (", ".join(f"{r['wall_s']:.1f} s" for r in cold) or "-")
+        + (", ".join(f"{r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU" for r in cold) or "-")
         + " |",
         "| peak pitch of the plan over the rider's flick (both in the model from the trick's start), "
         "median | "
         f"{np.median([r['peak_deg'] / r['rider_peak_deg'] for r in ok]):.2f} |",
         "",
-        "| seed | trick | kind (stance) | Hz | scatter | wall (s) | fit / plan / scatter (s) | "
+        "| seed | trick | kind (stance) | Hz | scatter | wall (s) | CPU (s) | fit / plan / scatter (s) | "
         "roll err (deg) | peak pitch plan / rider (deg) | lands: plan / rider | change |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if r["rc"] != 0:
             lines.append(
                 f"| {r['seed']} | {r['trick']} | {r['kind']} ({r['stance']}) | {r['rate_hz']:.0f} | "
-                f"{'yes' if r['scatter'] else 'no'} | {r['wall_s']:.1f} | - | - | - | - | {r['error']} |"
+                f"{'yes' if r['scatter'] else 'no'} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | - | - | - | - | "
+                f"{r['error']} |"
             )
             continue
         t = r["times"]
@@ -191,6 +204,7 @@ def report(rows: list[dict]) -> str:
         lines.append(
             f"| {r['seed']} | {r['trick']} | {r['kind']} ({r['stance']}) | {r['rate_hz']:.0f} | "
             f"{'yes' if r['scatter'] else 'no'} | {r['wall_s']:.1f}{' (cold)' if r['cold'] else ''} | "
+            f"{r['cpu_s']:.1f} | "
             f"{t['fit']:.1f} / {t['plan']:.1f} / {t['scatter']:.1f} | {r['roll_error_deg']:+.1e} | "
             f"{r['peak_deg']:.1f} / {r['rider_peak_deg']:.1f} | {lands} | {r['sentence']} |"
         )
