@@ -8,7 +8,7 @@ trick goes through the command as a user runs it (a fresh process running ``kick
 --meta TOML --trick N --json J``), with ``--no-scatter`` (the one trick: its street
 fit and its plan) and, for the session's first trick, with the rider's scatter (both tricks fitted,
 the Monte Carlo of 2000 draws).  The first command of the study runs on an empty compile cache (cold:
-every CasADi function of the path compiled), the rest on the warm cache.
+every CasADi function of the path compiled, and Python's bytecode written), the rest on the warm caches.
 
 Scored: the wall time of each command, the steps' times from its JSON (fit, plan, scatter), and the
 plan re-simulated by ``kickflip.testing.street_plan_resim`` (DOP853) against its target roll.
@@ -69,6 +69,10 @@ def study(seeds: list[int], progress: bool = True) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         env = {**os.environ, "KICKFLIP_CACHE_DIR": str(folder / "cache")}  # cold for the first command
+        # Python's bytecode cache as a user's Python keeps it (an environment that turns it off would
+        # compile every module of the tool in every command): in the study's folder
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(folder / "pycache")
         for seed in seeds:
             _, csv, toml, kind, rate, stance = session_of(seed, folder)
             for n in (1, 2):

@@ -62,7 +62,8 @@ def resimulate_street_plan(data: dict, which: str = "plan", dt_s: float = 5e-4) 
     y0 = np.concatenate([start["initial_quat"], np.radians(start["initial_rate_dps"])])
     ts, ys, u_mid = [], [], None
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        t_eval = np.append(np.arange(lo, hi, dt_s), hi)
+        grid = np.arange(lo, hi, dt_s)
+        t_eval = np.append(grid[grid < hi], hi)  # (arange's last point may round past hi)
         sol = solve_ivp(rhs, (lo, hi), y0, "DOP853", t_eval=t_eval, rtol=1e-10, atol=1e-12)
         ts.append(sol.t[:-1])
         ys.append(sol.y[:, :-1])
