@@ -22,14 +22,16 @@ import numpy as np
 import pytest
 
 import kickflip
+from kickflip.dynamics.simulate import theta_for
 from kickflip.planner.cli import main
-from kickflip.planner.plan.street_problem import FLICK, StreetPlanProblem
+from kickflip.planner.plan.street_problem import FLICK, StreetPlanProblem, _params, street_flight_function
 from kickflip.planner.plan.street_report import change
 from kickflip.planner.plan.street_scatter import RiderScatter, draws
 from kickflip.planner.plan.street_solve import solve_street_plan
+from kickflip.sensing.sessions import session_experiment
 from kickflip.street_plan import StreetPlan
 from kickflip.testing.street import generate_session
-from kickflip.testing.street_plan_resim import street_plan_errors
+from kickflip.testing.street_plan_resim import resimulate_street_plan, street_plan_errors
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -53,6 +55,58 @@ def session(tmp_path_factory):
 def problem(session):
     rec = session[2]
     return StreetPlanProblem(kickflip.fit(rec, trick=1), rec.experiment)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_plans_flight_is_the_independent_integrators_board_fixed_push(seed):
+    # the plan's flight (its one model, the street fit's push fixed in the deck, of any shape) against the
+    # re-simulator's own equations, from a tilted spinning start: a push of random shape, point and tilt
+    rng = np.random.default_rng(seed)
+    exp = session_experiment()
+    q = rng.normal(size=4) * [4.0, 1.0, 1.0, 1.0]
+    q /= np.linalg.norm(q)
+    rates = rng.normal(0.0, 6.0, 3)  # rad/s, as after a pop
+    start, target = 2.0, 2.0 + rng.uniform(0.3, 0.45)
+    z = FLICK.pack(
+        impulse_Ns=rng.uniform(0.5, 2.5),
+        onset_s=start + rng.uniform(0.0, 0.03),
+        duration_s=rng.uniform(0.006, 0.04),
+        point_x_m=rng.uniform(0.05, 0.33),
+        point_y_m=rng.uniform(-0.1, 0.1),
+        dir_p=rng.uniform(-0.5, 0.5),
+        dir_q=rng.uniform(-0.5, 0.5),
+    )
+    shape = rng.uniform(-0.5, 1.0)
+    x0 = np.zeros(13)
+    x0[:4], x0[4:7] = q, rates
+    p = _params(13).pack(
+        x0=x0, theta=theta_for(exp, (), None, "rigid"), shape=shape, start_s=start, target_s=target
+    )
+    roll, measure, _, _ = (np.asarray(a).ravel() for a in street_flight_function((8, 24, 160))(z, p))
+    v = FLICK.unpack(z)
+    u = np.array([v["dir_p"], v["dir_q"], -1.0])
+    flick = {
+        "impulse_Ns": v["impulse_Ns"],
+        "onset_s": v["onset_s"],
+        "duration_s": v["duration_s"],
+        "shape": shape,
+        "point_m": [v["point_x_m"], v["point_y_m"]],
+        "direction_body": list(u / np.linalg.norm(u)),
+    }
+    data = {
+        "start": {
+            "model_start_s": start,
+            "initial_quat": list(q),
+            "initial_rate_dps": list(np.degrees(rates)),
+            "inertia_kgm2": list(exp.board.inertia),
+        },
+        "target_time_s": target,
+        "plan": flick,
+    }
+    ref = resimulate_street_plan(data)
+    # (the same unwrapped branch from the same start: the rolls at the target agree as numbers)
+    assert np.degrees(roll[-1]) == pytest.approx(ref["roll_deg"][-1], abs=1e-3)
+    assert np.degrees(np.arcsin(measure[-1])) == pytest.approx(ref["pitch_deg"][-1], abs=1e-3)
 
 
 @pytest.mark.slow
