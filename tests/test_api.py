@@ -87,30 +87,6 @@ def test_every_public_name_is_documented():
         assert obj.__doc__ and len(obj.__doc__.strip()) > 20, name
 
 
-@pytest.mark.slow
-def test_acceptance_fit_then_plan_writes_no_file(tmp_path):
-    """The issue's acceptance script, as a user runs it: calibrate the board on flip-5N with the
-    paper's corrections and air drag, plan for it, and no file appears in the folder or the
-    temporary folder; the plan lands the kickflip (roll within 2 deg of -360)."""
-    cwd, tmp = tmp_path / "cwd", tmp_path / "tmp"
-    cwd.mkdir()
-    tmp.mkdir()
-    code = """
-        import kickflip
-        rec = kickflip.lab_recording("flip-5N")
-        cal = kickflip.fit(rec, effects=["table_contact", "rebound", "air_drag"])
-        p = kickflip.plan(calibration=cal)
-        print(p.roll_deg, p.max_abs_pitch_deg, sorted(cal.values), sorted(cal.nuisances))
-    """
-    r = _python(code, cwd, TMPDIR=str(tmp))
-    assert r.returncode == 0, r.stderr
-    roll, peak, *_ = r.stdout.split(maxsplit=2)
-    assert abs(float(roll) - (-360.0)) <= 2.0
-    assert 0 <= float(peak) < 90
-    assert "force.scale" in r.stdout.split("] [")[1]  # the nuisances are kept, apart from the values
-    assert list(cwd.iterdir()) == [] and list(tmp.iterdir()) == []
-
-
 # ----------------------------------------------------------------------------- calibration -> plan
 
 
@@ -274,6 +250,9 @@ def test_wrong_arguments_are_one_clear_input_error(flip5n, call, message):
 
 @pytest.mark.slow
 def test_example_calibrate_then_plan_writes_no_file(tmp_path):
+    """The acceptance script of the API, as a user runs it (a fresh process outside the
+    repository): diagnose flip-5N, calibrate the board with the causes found, plan for it; no file
+    appears in the working folder or the temporary folder, and the plan lands the kickflip."""
     r = _python([str(EXAMPLES / "calibrate_and_plan.py")], tmp_path, TMPDIR=str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert "the base model misses table_contact, rebound, air_drag" in r.stdout

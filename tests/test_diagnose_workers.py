@@ -36,11 +36,13 @@ def _summary(d):
 
 
 @pytest.mark.slow
-def test_two_workers_give_the_in_process_diagnosis(rebound_case):
-    cands = ("rebound", "air_drag", "inertia")
-    here = diagnose(rebound_case.recording, rebound_case.experiment, candidates=cands, workers=1)
-    there = diagnose(rebound_case.recording, rebound_case.experiment, candidates=cands, workers=2)
-    assert here.causes == ("rebound",)
+def test_two_workers_give_the_in_process_diagnosis():
+    # a hidden inertia among candidates of one form each: two rounds of fits, a cause found
+    case = draw_case(22, ("inertia",))
+    cands = ("inertia", "air_drag", "gyro_scale")
+    here = diagnose(case.recording, case.experiment, candidates=cands, workers=1)
+    there = diagnose(case.recording, case.experiment, candidates=cands, workers=2)
+    assert here.causes == ("inertia",)
     assert _summary(there) == _summary(here)  # the same fits, bit for bit
 
 
