@@ -3,8 +3,9 @@
 The sessions come from ``kickflip.testing.street`` (its own truth model), drawn from fixed seeds;
 each plan is re-simulated by ``kickflip.testing.street_plan_resim`` (NumPy + SciPy DOP853, no code
 of ``kickflip.dynamics``): the target roll within the issue's +-2 deg, the report's roll and peak
-pitch within 0.5 deg of the re-simulation (the planner's RK4 differs from DOP853 by far less, so a
-failure is a wrong model, a wrong start state or a wrong report).
+pitch within 0.02 deg of the re-simulation and its push's world direction at the pulse's middle
+within 0.01 deg (the planner's RK4 differs from DOP853 by about 1e-4 deg, so a failure is a wrong
+model, a wrong start state, a wrong report or a flick the JSON does not describe fully).
 
 The street fit and the planning NLP compile once per process into the suite's private cache (tens of
 seconds each, more than this file's whole run uncompiled); the tests in the default run therefore
@@ -21,14 +22,16 @@ import numpy as np
 import pytest
 
 import kickflip
+from kickflip.dynamics.simulate import theta_for
 from kickflip.planner.cli import main
-from kickflip.planner.plan.street_problem import FLICK, StreetPlanProblem
+from kickflip.planner.plan.street_problem import FLICK, StreetPlanProblem, _params, street_flight_function
 from kickflip.planner.plan.street_report import change
 from kickflip.planner.plan.street_scatter import RiderScatter, draws
 from kickflip.planner.plan.street_solve import solve_street_plan
+from kickflip.sensing.sessions import session_experiment
 from kickflip.street_plan import StreetPlan
 from kickflip.testing.street import generate_session
-from kickflip.testing.street_plan_resim import street_plan_errors
+from kickflip.testing.street_plan_resim import resimulate_street_plan, street_plan_errors
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -54,19 +57,81 @@ def problem(session):
     return StreetPlanProblem(kickflip.fit(rec, trick=1), rec.experiment)
 
 
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_plans_flight_is_the_independent_integrators_board_fixed_push(seed):
+    # the plan's flight (its one model, the street fit's push fixed in the deck, of any shape) against the
+    # re-simulator's own equations, from a tilted spinning start: a push of random shape, point and tilt
+    rng = np.random.default_rng(seed)
+    exp = session_experiment()
+    q = rng.normal(size=4) * [4.0, 1.0, 1.0, 1.0]
+    q /= np.linalg.norm(q)
+    rates = rng.normal(0.0, 6.0, 3)  # rad/s, as after a pop
+    start, target = 2.0, 2.0 + rng.uniform(0.3, 0.45)
+    z = FLICK.pack(
+        impulse_Ns=rng.uniform(0.5, 2.5),
+        onset_s=start + rng.uniform(0.0, 0.03),
+        duration_s=rng.uniform(0.006, 0.04),
+        point_x_m=rng.uniform(0.05, 0.33),
+        point_y_m=rng.uniform(-0.1, 0.1),
+        dir_p=rng.uniform(-0.5, 0.5),
+        dir_q=rng.uniform(-0.5, 0.5),
+    )
+    shape = rng.uniform(-0.5, 1.0)
+    x0 = np.zeros(13)
+    x0[:4], x0[4:7] = q, rates
+    p = _params(13).pack(
+        x0=x0, theta=theta_for(exp, (), None, "rigid"), shape=shape, start_s=start, target_s=target
+    )
+    roll, measure, _, _ = (np.asarray(a).ravel() for a in street_flight_function((8, 24, 160))(z, p))
+    v = FLICK.unpack(z)
+    u = np.array([v["dir_p"], v["dir_q"], -1.0])
+    flick = {
+        "impulse_Ns": v["impulse_Ns"],
+        "onset_s": v["onset_s"],
+        "duration_s": v["duration_s"],
+        "shape": shape,
+        "point_m": [v["point_x_m"], v["point_y_m"]],
+        "direction_body": list(u / np.linalg.norm(u)),
+    }
+    data = {
+        "start": {
+            "model_start_s": start,
+            "initial_quat": list(q),
+            "initial_rate_dps": list(np.degrees(rates)),
+            "inertia_kgm2": list(exp.board.inertia),
+        },
+        "target_time_s": target,
+        "plan": flick,
+    }
+    ref = resimulate_street_plan(data)
+    # (the same unwrapped branch from the same start: the rolls at the target agree as numbers)
+    assert np.degrees(roll[-1]) == pytest.approx(ref["roll_deg"][-1], abs=1e-3)
+    assert np.degrees(np.arcsin(measure[-1])) == pytest.approx(ref["pitch_deg"][-1], abs=1e-3)
+
+
 @pytest.mark.slow
 def test_the_plan_lands_its_trick_in_an_independent_integrator(problem):
     sol = solve_street_plan(problem, extra_starts=0)
     data = StreetPlan(problem, sol, None, (1,)).to_json()
     err = street_plan_errors(data)
     assert abs(err["roll_error_deg"]) <= 2.0, err
-    assert abs(err["plan_report_roll_deg"]) <= 0.5 and abs(err["plan_report_pitch_deg"]) <= 0.5, err
-    # the rider's own flick is reported as the same model flies it (the comparison is like for like)
-    assert abs(err["inferred_report_roll_deg"]) <= 0.5 and abs(err["inferred_report_pitch_deg"]) <= 0.5, err
-    # the rider's flick in the plan's model has the roll impulse the street fit inferred
-    fit = problem.fit
-    roll = data["inferred"]["angular_impulse_Nms"][0]
-    assert abs(roll - fit.derived["roll_impulse_Nms"]) <= 2 * fit.derived_stderr["roll_impulse_Nms"]
+    for which in ("plan", "inferred"):  # the rider's own flick too: the comparison is like for like
+        assert abs(err[f"{which}_report_roll_deg"]) <= 0.02, err
+        assert abs(err[f"{which}_report_pitch_deg"]) <= 0.02, err
+        assert err[f"{which}_report_direction_deg"] <= 0.01, err
+    # the rider's flick is the street fit's, in its form: the push fixed in the deck (its tilts in the
+    # board's frame), the fitted shape, the same point, impulse and timing
+    fit, inf = problem.fit, data["inferred"]
+    p = fit.params
+    assert inf["direction_board_tilt"] == pytest.approx([p["flick.dir_p"], p["flick.dir_q"]], abs=1e-12)
+    assert inf["shape"] == data["plan"]["shape"] == pytest.approx(p["flick.shape"], abs=1e-12)
+    assert inf["point_m"] == pytest.approx([p["flick.point_x_m"], p["flick.point_y_m"]], abs=1e-12)
+    assert inf["impulse_Ns"] == pytest.approx(p["flick.impulse_Ns"], rel=1e-12)
+    assert inf["onset_s"] == pytest.approx(p["flick.onset_s"], abs=1e-12)
+    # ... so in the plan's model it has the roll impulse the street fit inferred (to the fit's own
+    # quadrature of the pulse over its RK4 substeps)
+    roll = inf["angular_impulse_Nms"][0]
+    assert abs(roll - fit.derived["roll_impulse_Nms"]) <= 0.05 * abs(fit.derived["roll_impulse_Nms"])
     assert data["change"]["roll_impulse"]["rider_Nms"] == pytest.approx(roll)
     # the plan starts from the measured state at the window's start, not from rest
     assert data["start"]["model_start_s"] == pytest.approx(problem.window.start_s)
@@ -97,7 +162,8 @@ def test_the_change_is_said_in_words_and_numbers(problem):
     c = change(problem, z)
     n = c["numbers"]
     assert n["point_x_mm"] == pytest.approx(12.0) and n["impulse_pct"] == pytest.approx(15.0)
-    assert n["tilt_out_deg"] == pytest.approx(10.0) and n["onset_ms"] == pytest.approx(-6.0)
+    assert n["tilt_out_board_deg"] == pytest.approx(10.0) and n["onset_ms"] == pytest.approx(-6.0)
+    assert n["tilt_nose_board_deg"] == pytest.approx(0.0, abs=1e-9)
     words = " ".join(c["words"])
     for phrase in ("12 mm nearer the nose", "15 % harder", "10 deg further out", "6 ms earlier"):
         assert phrase in words and phrase in c["sentence"]
