@@ -148,6 +148,11 @@ class TruthSolution:
     force_N: np.ndarray
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of two 3-vectors (``np.cross`` costs more than the whole right-hand side here)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _rotmat(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q / np.linalg.norm(q)
     return np.array(
@@ -190,7 +195,7 @@ class _Dynamics:
         F = float(self.flick.force(t))
         f_body = R.T @ (F * self.u)
         f_fric = self.mu(t) * F * self.t_hat if F > 0 else np.zeros(3)
-        tau = np.cross(self.r, f_body + f_fric)
+        tau = _cross(self.r, f_body + f_fric)
         e = self.e
         if e.rebound_torque_Nm != 0.0 and t >= self.flick.end_s:
             s = t - self.flick.end_s
@@ -202,7 +207,7 @@ class _Dynamics:
         c = np.asarray(e.drag_c, float)
         if np.any(c):
             tau = tau - c * np.sign(w) * np.abs(w) ** e.drag_exponent
-        wdot = self.inv_inertia @ (tau - np.cross(w, self.inertia @ w))
+        wdot = self.inv_inertia @ (tau - _cross(w, self.inertia @ w))
         hold = self.contact(t)
         if hold > 0:
             wdot[1] *= 1.0 - hold
