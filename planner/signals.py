@@ -11,8 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
-from scipy.optimize import least_squares
+from scipy.special import chdtrc
 
 #: decay times of the damped-sine grid, s (log-spaced; the fit refines between them)
 DECAY_GRID_S = np.geomspace(0.004, 1.0, 18)
@@ -54,7 +53,7 @@ def ljung_box(x: np.ndarray, lags: int | None = None) -> Whiteness:
     r = autocorrelation(x, lags)
     k = np.arange(1, lags + 1)
     q = float(n * (n + 2) * np.sum(r**2 / np.maximum(n - k, 1)))
-    return Whiteness(q, lags, float(stats.chi2.sf(q, lags)), float(np.max(np.abs(r))), 1.96 / np.sqrt(n))
+    return Whiteness(q, lags, float(chdtrc(lags, q)), float(np.max(np.abs(r))), 1.96 / np.sqrt(n))
 
 
 def dominant_frequency(time_s: np.ndarray, y: np.ndarray, max_hz: float | None = None) -> float:
@@ -150,6 +149,10 @@ def damped_sine_fit(
     ``weight`` (1/sigma; default 1): a grid over frequency (0 to ``max_hz``, default 0.4 times the
     sample rate) and decay (`DECAY_GRID_S`), the amplitudes and offset linear at each grid point,
     then a local refinement of frequency and decay (the linear part solved at each step)."""
+    # imported here: ``scipy.optimize`` costs every process that imports this module (each diagnosis
+    # worker, through `planner.fit.forms`) a share of its start-up, and few of them fit a damped sine
+    from scipy.optimize import least_squares
+
     t = np.asarray(time_s, float)
     y = np.asarray(y, float)
     w = np.ones_like(y) if weight is None else np.asarray(weight, float)
