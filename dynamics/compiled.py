@@ -18,7 +18,14 @@ Usage::
 The library file is named by a SHA-256 of the generated C source, the CasADi
 version, the compiler command and flags and the CPU (``-march=native``), so any change of the model, the
 problem structure or CasADi compiles afresh and a stale library is never
-loaded.  A new library is written under a temporary name and renamed into
+loaded.  Generating the C only to hash it costs a process start-up more than
+the rest of a lookup, so that hash is remembered beside the libraries (a
+``.key`` file) under a hash of the functions' serialisation
+(`Function.serialize`, which fixes the graph and so the C) with the same
+version, compiler and CPU; a later process reads it instead of generating the
+C.  A memo is only followed to a library that exists: otherwise (no memo, a
+function that cannot be serialised, the library gone) the C is generated and
+hashed as before.  A new library is written under a temporary name and renamed into
 place (atomic: concurrent processes never see half a file); a lock file per
 library makes a second process that needs the same library wait for the
 first one's compile instead of compiling it again.
@@ -179,33 +186,103 @@ def _finish_compile(proc: subprocess.Popen, out: Path, target: Path, opts: Compi
             out.unlink()
 
 
-#: generated sources of this process, by the identities of the functions (kept alive here)
-_sources: dict[tuple[int, ...], tuple[list[ca.Function], str, str]] = {}
-_sources_by_target: dict[Path, str] = {}
+#: generated sources of this process, by the identities of the functions (kept alive here); the
+#: source is None until something needs it (a compile, or a key not memoised on disk)
+_sources: dict[tuple[int, ...], tuple[list[ca.Function], str | None, str]] = {}
+_source_keys_by_target: dict[Path, tuple[int, ...]] = {}
 _keys: dict[tuple[tuple[int, ...], str], str] = {}
+_HEX = frozenset("0123456789abcdef")
 
 
-def _source_and_target(fns: list[ca.Function], prefix: str, opts: CompileOptions) -> tuple[str, Path]:
+def _source(key: tuple[int, ...]) -> str:
+    """The C source of the functions ``key`` names (generated once per process)."""
+    fns, source, libname = _sources[key]
+    if source is None:
+        source = source_of(fns, libname)
+        if len(source) > MAX_SOURCE_BYTES:
+            raise ValueError(
+                f"generated C of {[f.name() for f in fns]} is {len(source) / 1e6:.0f} MB: an unrolled graph? "
+                "build it with map/mapaccum instead"
+            )
+        _sources[key] = (fns, source, libname)
+    return source
+
+
+def serial_key(
+    fns: Sequence[ca.Function], libname: str, opts: CompileOptions = DEFAULT_OPTIONS
+) -> str | None:
+    """SHA-256 (24 hex digits) of the functions' serialisation (`Function.serialize`, which fixes the
+    graph and so the generated C), the library name, CasADi version, compiler command and CPU; None
+    when a function cannot be serialised.  Cheaper than generating the C to hash it: the key under
+    which `library_key` of that C is remembered on disk (`_memo_path`)."""
+    h = hashlib.sha256()
+    try:
+        parts = [f.serialize() for f in fns]
+    except RuntimeError:
+        return None
+    for part in (*parts, libname, ca.__version__, " ".join(opts.command()), _machine_id()):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:24]
+
+
+def _memo_path(libname: str, serial: str) -> Path:
+    return cache_dir() / f".{libname}_{serial}.key"
+
+
+def _read_memo(path: Path) -> str | None:
+    """The library key a memo file holds, or None (absent, unreadable or not a key)."""
+    try:
+        text = path.read_text().strip()
+    except OSError:
+        return None
+    return text if len(text) == 24 and set(text) <= _HEX else None
+
+
+def _write_memo(path: Path, lib: str) -> None:
+    """Remember ``lib`` (written under a temporary name and renamed: never half a file); a cache
+    folder that cannot be written just keeps no memo."""
+    tmp = path.parent / f"{path.name}.{os.getpid()}.tmp"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(lib)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
+def _library_key_of(key: tuple[int, ...], libname: str, opts: CompileOptions) -> str:
+    """`library_key` of the functions ``key`` names: read from the memo of their `serial_key` when
+    it names a library in the cache folder, else from their generated C (then memoised).  A memo is
+    only a shortcut to a source hash: the same serialisation generates the same C, and when its
+    library is gone the C is generated (and hashed) again."""
+    fns = _sources[key][0]
+    serial = serial_key(fns, libname, opts)
+    memo = None if serial is None else _memo_path(libname, serial)
+    lib = None if memo is None else _read_memo(memo)
+    if lib is not None and (cache_dir() / f"{libname}_{lib}.so").is_file():
+        return lib
+    lib = library_key(_source(key), opts)
+    if memo is not None:
+        _write_memo(memo, lib)
+    return lib
+
+
+def _source_and_target(fns: list[ca.Function], prefix: str, opts: CompileOptions) -> Path:
+    """The library file of ``fns`` (named by the hash of their C, `library_key`)."""
     key = tuple(id(f) for f in fns)
     if key not in _sources:
         names = [f.name() for f in fns]
         if len(set(names)) != len(names):
             raise ValueError(f"function names must be distinct: {names}")
-        libname = f"{prefix}_{'_'.join(names)}"[:60]
-        source = source_of(fns, libname)
-        if len(source) > MAX_SOURCE_BYTES:
-            raise ValueError(
-                f"generated C of {names} is {len(source) / 1e6:.0f} MB: an unrolled graph? "
-                "build it with map/mapaccum instead"
-            )
-        _sources[key] = (fns, source, libname)
-    _, source, libname = _sources[key]
+        _sources[key] = (fns, None, f"{prefix}_{'_'.join(names)}"[:60])
+    libname = _sources[key][2]
     lib_key = (key, " ".join(opts.command()))
-    if lib_key not in _keys:  # hashing megabytes of C once per function and compiler
-        _keys[lib_key] = library_key(source, opts)
+    if lib_key not in _keys:  # hashing megabytes of C (or of a serialisation) once per function and compiler
+        _keys[lib_key] = _library_key_of(key, libname, opts)
     target = cache_dir() / f"{libname}_{_keys[lib_key]}.so"
-    _sources_by_target[target] = source
-    return source, target
+    _source_keys_by_target[target] = key
+    return target
 
 
 #: libraries whose compile failed in this process (the path is the source, compiler and folder:
@@ -271,7 +348,8 @@ def _compile(targets: list[Path], ks: list[int], opts: CompileOptions, failed: s
         running: dict[int, tuple[subprocess.Popen, Path]] = {}
         for k in ks:
             try:
-                running[k] = _start_compile(_sources_by_target[targets[k]], targets[k], opts, tmp)
+                source = _source(_source_keys_by_target[targets[k]])
+                running[k] = _start_compile(source, targets[k], opts, tmp)
             except OSError as exc:
                 failed.add(k)
                 _failed.add(targets[k])
@@ -304,7 +382,7 @@ def cached_compile_groups(
         LAST.update(status="uncompiled", seconds=0.0, path=None)
         return groups
     t = time.perf_counter()
-    targets = [_source_and_target(g, pre, opts)[1] for g, pre in zip(groups, prefixes, strict=True)]
+    targets = [_source_and_target(g, pre, opts) for g, pre in zip(groups, prefixes, strict=True)]
     status = ["hit" if target.is_file() else "compiled" for target in targets]
     failed = {k for k, target in enumerate(targets) if status[k] == "compiled" and target in _failed}
     todo = [k for k, target in enumerate(targets) if status[k] == "compiled" and k not in failed]

@@ -164,3 +164,47 @@ def test_two_processes_needing_one_library_compile_it_once(tmp_path):
     # one compiled it, the other waited for its lock and loaded the library (both native)
     assert outs == [["compiled", "True"], ["hit", "True"]]
     assert len(list(tmp_path.glob("*.so"))) == 1
+
+
+def _probe_function():
+    import casadi as ca
+
+    x = ca.SX.sym("x")
+    return ca.Function("memo_probe", [x], [3.0 * ca.sin(x) + x**2])
+
+
+@needs_cc
+def test_a_new_process_finds_the_library_from_the_key_memo_and_a_memo_never_names_a_missing_one(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setenv("KICKFLIP_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("KICKFLIP_COMPILE", "1")
+    compiled.cached_compile(_probe_function())
+    libs, memos = sorted(tmp_path.glob("*.so")), sorted(tmp_path.glob(".*.key"))
+    assert len(libs) == 1 and len(memos) == 1
+    generate = compiled.source_of
+
+    def fresh_process(source_of):
+        # what a new process knows: no sources, no keys (the function is built anew there)
+        monkeypatch.setattr(compiled, "_keys", {})
+        monkeypatch.setattr(compiled, "_sources", {})
+        monkeypatch.setattr(compiled, "source_of", source_of)
+        fn = compiled.cached_compile(_probe_function())
+        return fn, compiled.LAST["status"]
+
+    def no_source(*_args):
+        raise AssertionError("C generated although the memo names the library")
+
+    fn, status = fresh_process(no_source)
+    assert status == "hit" and compiled.LAST["path"] == str(libs[0])
+    assert float(fn(0.5)) == pytest.approx(3.0 * np.sin(0.5) + 0.25, rel=1e-15)
+    # a memo naming a library that is not there (cleaned, or another version's): the C decides
+    memos[0].write_text("0" * 24)
+    fn, status = fresh_process(generate)
+    assert status == "hit" and compiled.LAST["path"] == str(libs[0])
+    assert sorted(tmp_path.glob("*.so")) == libs and memos[0].read_text() == libs[0].stem[-24:]
+    # the library removed: compiled again from its C, under the same name
+    libs[0].unlink()
+    fn, status = fresh_process(generate)
+    assert status == "compiled" and sorted(tmp_path.glob("*.so")) == libs
+    assert float(fn(0.5)) == pytest.approx(3.0 * np.sin(0.5) + 0.25, rel=1e-15)
