@@ -362,7 +362,10 @@ class FitSession:
         resid_ss = ca.vec((rates_ss - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
         z = ca.vertcat(zth, znu)
         self._simulate = ca.Function("fit_simulate", [zth, znu], [rates_ss, nodes_ss[:, 1:]])
-        self._jacobian = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid_ss, z), resid_ss])
+        # the single-shooting residual Jacobian by CasADi's AD: built when first asked for
+        # (`_jacobian`), as the compiled interval Jacobian gives it too (`_shooting_jacobian`)
+        self._jacobian_fn: ca.Function | None = None
+        self._jacobian_graph = (zth, znu, resid_ss, z)
         self._residual = ca.Function("fit_residual", [zth, znu], [resid_ss])
         #: the equation-error profile's batched gaps (`_gap_batch`) and the time they end at, built
         #: when first needed
@@ -396,6 +399,39 @@ class FitSession:
         cols = [(c - 1) * nr + i for c in sel if c >= 1 for i in range(nr)]
         self._residual_pick = ca.DM(ca.Sparsity.triplet(nr * k, self._n_x, rows, cols), 1.0)
         self._residual_weight = ca.DM(ca.Sparsity.diag(3 * k), (1.0 / d.sigma_rps).ravel())
+
+    @property
+    def _jacobian(self) -> ca.Function:
+        """``(z_effects, z_nuisances) -> (d resid / d z, resid)`` of single shooting, by CasADi's AD
+        (built on first use)."""
+        if self._jacobian_fn is None:
+            zth, znu, resid, z = self._jacobian_graph
+            self._jacobian_fn = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid, z), resid])
+        return self._jacobian_fn
+
+    def _shooting_jacobian(self, z: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+        """``d resid / d z`` of single shooting at ``z`` whose node states (after the rest state) are
+        ``nodes`` (`_simulate`): with the compiled interval and gyro Jacobians, the chain rule along
+        the intervals (the sensitivity of node k + 1 is ``A_k S_k + d x_end / d z``); else `_jacobian`.
+        The same derivatives as `_jacobian` to rounding, without its forward sweep through every
+        substep in CasADi's virtual machine."""
+        if not self.has_native_terms:
+            return np.asarray(self._jacobian(*self._split(z))[0])
+        nr, n_int, nz, k = self._n_rot, self._n_int, len(z), self.data.n_samples
+        x_all = np.column_stack([self.x0, nodes])
+        u_all, theta_used, ju_t, jth_t = self._interval_inputs(*self._split(z))
+        _, a_all, gz_t = self._interval_jac_all(x_all[:, :-1], u_all, theta_used, ju_t, jth_t)
+        a = np.asarray(a_all).reshape(nr, n_int, nr).transpose(1, 0, 2)
+        g = -np.asarray(gz_t)[:nz].reshape(nz, n_int, nr).transpose(1, 2, 0)
+        sens = np.zeros((n_int + 1, nr, nz))
+        for i in range(n_int):
+            sens[i + 1] = a[i] @ sens[i] + g[i]
+        _, d_x, d_th = self._gyro_jac_all(x_all[:, self._sel], theta_used)
+        d_x = np.asarray(d_x).reshape(3, k, nr).transpose(1, 0, 2)
+        d_th = np.asarray(d_th).reshape(3, k, -1).transpose(1, 0, 2)
+        jth = np.asarray(jth_t)[:nz].T
+        jac = d_x @ sens[self._sel] + d_th @ jth
+        return (jac / self.data.sigma_rps[:, :, None]).reshape(3 * k, nz)
 
     def _split(self, z):
         """``(z_effects, z_nuisances)`` of a parameter vector ``z`` (numpy or CasADi)."""
@@ -970,10 +1006,10 @@ class FitSession:
         ``solve_time_s`` seconds, ``fixed`` parameters held, ``notes`` for its warnings)."""
         d = self.data
         z, lo, hi = run.z, run.lo, run.hi
-        rates, _ = self._simulate(*self._split(z))
+        rates, nodes = self._simulate(*self._split(z))
         fitted = np.degrees(np.asarray(rates).T)
-        jac, resid = self._jacobian(*self._split(z))
-        jac, resid = np.asarray(jac), np.asarray(resid).ravel()
+        resid = ((np.asarray(rates).T - d.measured_rps) / d.sigma_rps).ravel()
+        jac = self._shooting_jacobian(z, np.asarray(nodes))
         ssr = float(resid @ resid)
         all_names = list(self.z_layout.labels())
         scales = self._z_scale
