@@ -3,7 +3,8 @@
 The candidate search of `kickflip diagnose` runs dozens of fits per recording; their constraint
 Jacobian is assembled from one compiled shooting-interval function instead of CasADi's automatic
 differentiation of the mapped integrator (and its gaps, objective gradient and Gauss-Newton Hessian
-from compiled interval and gyro functions).  A wrong block (a missed chain-rule term through the
+from compiled interval and gyro functions; each fit's residual Jacobian from the same compiled
+functions).  A wrong block (a missed chain-rule term through the
 force nuisances or the moving knots of the flick end) would silently change every fit, so it is
 compared entry by entry with CasADi's Jacobian of the same NLP at random points.
 """
@@ -69,6 +70,13 @@ def _compare(fast: FitSession, ref: FitSession, free_names: list[str], seed: int
         for a, b in zip(out_f, out_r, strict=True):
             a, b = np.asarray(ca.densify(a)), np.asarray(ca.densify(b))
             assert np.abs(a - b).max() <= 1e-9 * max(1.0, np.abs(b).max()), name
+    # the single-shooting residual Jacobian of every fit's result (its standard errors), by the
+    # chain rule along the compiled intervals, equals CasADi's AD through every substep
+    z = z_fixed + select @ zf
+    _, states = fast._simulate(*fast._split(z))
+    j_chain = fast._shooting_jacobian(z, np.asarray(states))
+    j_ad = np.asarray(ref._jacobian(*ref._split(z))[0])
+    assert np.abs(j_ad).max() > 0 and np.abs(j_chain - j_ad).max() <= 1e-9 * np.abs(j_ad).max()
 
 
 @pytest.mark.slow
