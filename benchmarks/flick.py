@@ -16,6 +16,7 @@ inertia) and reports the roll impulse's error beside (it carries the preset's in
 Scored: coverage (|fit - truth| <= 3 SE of the roll-rate change), the edge (heel/toe) right, the
 residual over the free flight against the in-flight noise, the fit's time.
 
+``--base-only`` runs only the base-model study (generated sessions' flips, no effect named);
 ``--right-only`` runs only the study with the right effects (single street flips with hidden street
 effects, fitted with the hidden one named: see `right_one`); ``--diagnose`` runs ``kickflip.diagnose``
 on the same flips; ``--quick`` takes `N_QUICK` draws.
@@ -448,8 +449,10 @@ def diagnose_report(seeds: list[int]) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool, right_only: bool = False) -> str:
+def run(quick: bool, right_only: bool = False, base_only: bool = False) -> str:
     n = N_QUICK if quick else N_FULL
+    if base_only:
+        return report(study(list(range(FIRST_SEED, FIRST_SEED + n))))
     right = right_report(right_study(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
     if right_only:
         return right
@@ -462,4 +465,4 @@ if __name__ == "__main__":
         n = N_QUICK if "--quick" in sys.argv else N_FULL
         print(diagnose_report(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
     else:
-        print(run("--quick" in sys.argv, "--right-only" in sys.argv))
+        print(run("--quick" in sys.argv, "--right-only" in sys.argv, "--base-only" in sys.argv))
