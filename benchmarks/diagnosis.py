@@ -211,7 +211,12 @@ def run_case(
         case, rec, cosine = draw(seed, effects, variant)
     except RuntimeError as exc:  # no plausible draw of these effects from this seed
         return {**base, "skipped": str(exc)}
+    import os
+    import resource
+
+    load0 = os.getloadavg()[0]
     t0, c0 = time.perf_counter(), time.process_time()
+    k0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     collect_ = []
     try:
         flip = kickflip.RecordedFlip(rec, case.experiment, f"hidden-{seed}")
@@ -232,6 +237,7 @@ def run_case(
     except Exception as exc:  # a failure is a wrong answer, reported
         found, confounded, err, n_fits, chi2 = (), [], f"{type(exc).__name__}: {exc}", 0, (np.nan, np.nan)
     dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    k1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     hidden = base["hidden"]
     return {
         **base,
@@ -242,6 +248,10 @@ def run_case(
         "time_s": dt,
         # CPU time of this process (the fits run here: workers=1): the work itself, whatever the load
         "cpu_s": cpu,
+        # ... and of the worker processes it started and waited for (none with workers=1)
+        "cpu_children_s": (k1.ru_utime + k1.ru_stime) - (k0.ru_utime + k0.ru_stime),
+        # the machine's 1-minute load average before and after the diagnosis (the wall time's context)
+        "load": (load0, os.getloadavg()[0]),
         "n_fits": n_fits,
         "chi2": chi2,
         "error": err,
@@ -276,6 +286,7 @@ def collect(cases, jsonl: str | None = None, jobs: int = JOBS, extra_library: bo
     t0 = time.perf_counter()
 
     def finished(r: dict) -> None:
+        r["jobs"] = jobs
         rows.append(r)
         if jsonl:
             with open(jsonl, "a", encoding="utf-8") as f:
@@ -496,6 +507,7 @@ def summarize(rows: list[dict], lab: list[dict] | None = None) -> str:
     failed = [r for r in rows if r["error"]]
     fd = discoveries(rows)
     times = np.array([r["time_s"] for r in rows])
+    side = "/".join(str(j) for j in sorted({r.get("jobs", JOBS) for r in rows}))
     fits = np.array([r["n_fits"] for r in rows])
     wrong = [r for r in rows if not r["right"]]
     conf_rows = by_kind["confounded"]
@@ -544,16 +556,23 @@ def summarize(rows: list[dict], lab: list[dict] | None = None) -> str:
             )
     body += [
         f"| diagnoses that failed (counted wrong) | {len(failed)} |",
-        f"| time per recording, median / 90th percentile / max (one process each, {JOBS} side by side) | "
+        f"| wall time per recording, median / 90th percentile / max (one process each, {side} side by "
+        "side) | "
         f"{np.median(times):.1f} s / {np.percentile(times, 90):.1f} s / {times.max():.1f} s |",
         f"| fits per recording, median / max | {np.median(fits):.0f} / {fits.max():.0f} |",
     ]
-    cpu = np.array([r["cpu_s"] for r in rows if "cpu_s" in r])
+    cpu = np.array([r["cpu_s"] + r.get("cpu_children_s", 0.0) for r in rows if "cpu_s" in r])
     if cpu.size:
         body.append(
-            f"| CPU time per recording (the diagnosis's own process), median / 90th percentile / max "
-            f"({cpu.size} cases) | {np.median(cpu):.1f} s / {np.percentile(cpu, 90):.1f} s / "
-            f"{cpu.max():.1f} s |"
+            f"| CPU time per recording (the diagnosis's own process and any child process it waited for), "
+            f"median / 90th percentile / max ({cpu.size} cases) | {np.median(cpu):.1f} s / "
+            f"{np.percentile(cpu, 90):.1f} s / {cpu.max():.1f} s |"
+        )
+    load = np.array([x for r in rows for x in r.get("load", ())])
+    if load.size:
+        body.append(
+            f"| 1-minute load average of the machine at the cases' starts and ends, median (range) | "
+            f"{np.median(load):.1f} ({load.min():.1f}-{load.max():.1f}) |"
         )
     if lab:
         lt = np.array([r["time_s"] for r in lab])

@@ -25,12 +25,23 @@ SEED0 = 300_000
 
 
 def run_case(seed: int) -> dict:
+    import os
+    import resource
+
     from kickflip.planner.diagnosis import diagnose
     from kickflip.testing.hidden_effects import draw_case
 
+    def cpu_s(who: int) -> float:
+        u = resource.getrusage(who)
+        return u.ru_utime + u.ru_stime
+
     case = draw_case(seed, ("rebound",), variant="ringing_rebound")
-    t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    t0, c0, k0 = time.perf_counter(), cpu_s(resource.RUSAGE_SELF), cpu_s(resource.RUSAGE_CHILDREN)
     d = diagnose(case.recording, case.experiment, "rigid")
+    dt = time.perf_counter() - t0
+    # CPU of this process and of the worker processes the diagnosis started and waited for
+    cpu = cpu_s(resource.RUSAGE_SELF) - c0 + cpu_s(resource.RUSAGE_CHILDREN) - k0
     tr = case.truth
     freq = d.extended_params.get("rebound.freq_hz", float("nan"))
     return {
@@ -46,7 +57,10 @@ def run_case(seed: int) -> dict:
         "fitted_freq_hz": freq,
         "extended_chi2": d.extended_chi2,
         "fs_hz": case.fs_hz,
-        "time_s": time.perf_counter() - t0,
+        "time_s": dt,
+        "cpu_s": cpu,
+        # the machine's 1-minute load average before and after the diagnosis (the wall time's context)
+        "load": (load0, os.getloadavg()[0]),
     }
 
 
@@ -91,6 +105,19 @@ def summarize(rows: list[dict]) -> str:
         ),
         f"| extended reduced chi-square, median / max | {np.median(chi2):.2f} / {np.max(chi2):.2f} |",
         f"| time per recording, median / max | {np.median(times):.1f} s / {times.max():.1f} s |",
+    ]
+    cpu = np.array([r["cpu_s"] for r in rows if "cpu_s" in r])
+    if cpu.size:
+        load = np.array([x for r in rows if "load" in r for x in r["load"]])
+        lines.append(
+            f"| CPU time per recording (this process and its worker processes), median / max ({cpu.size} "
+            f"cases) | {np.median(cpu):.1f} s / {cpu.max():.1f} s |"
+        )
+        lines.append(
+            f"| 1-minute load average at the cases' starts and ends, median (range) | {np.median(load):.1f} "
+            f"({load.min():.1f}-{load.max():.1f}) |"
+        )
+    lines += [
         "",
         "| seed | truth f (Hz), decay (ms), power | size | named | form | right |",
         "|---|---|---|---|---|---|",
