@@ -16,6 +16,7 @@ inertia) and reports the roll impulse's error beside (it carries the preset's in
 Scored: coverage (|fit - truth| <= 3 SE of the roll-rate change), the edge (heel/toe) right, the
 residual over the free flight against the in-flight noise, the fit's time.
 
+``--base-only`` runs only the base-model study (generated sessions' flips, no effect named);
 ``--right-only`` runs only the study with the right effects (single street flips with hidden street
 effects, fitted with the hidden one named: see `right_one`); ``--diagnose`` runs ``kickflip.diagnose``
 on the same flips; ``--quick`` takes `N_QUICK` draws.
@@ -390,9 +391,25 @@ def diagnose_one(seed: int, folder: Path) -> dict:
     try:
         d = kickflip.diagnose(rec, trick=1)
     except Exception as exc:  # a failed diagnosis is a result of the study, with its reason
-        return {"seed": seed, "truth": truth, "named": f"error: {type(exc).__name__}: {exc}", "cpu_s": 0.0}
+        return {
+            "seed": seed,
+            "truth": truth,
+            "named": f"error: {type(exc).__name__}: {exc}",
+            "not_identifiable": "-",
+            "implausible": "-",
+            "cpu_s": 0.0,
+        }
     named = ",".join(d.causes) or "none"
-    return {"seed": seed, "truth": truth, "named": named, "cpu_s": time.process_time() - t0, "fits": d.n_fits}
+    undecided = "; ".join(" or ".join(c["effects"]) for c in d.not_identifiable) or "-"
+    return {
+        "seed": seed,
+        "truth": truth,
+        "named": named,
+        "not_identifiable": undecided,
+        "implausible": ",".join(d.implausible or {}) or "-",
+        "cpu_s": time.process_time() - t0,
+        "fits": d.n_fits,
+    }
 
 
 def diagnose_report(seeds: list[int]) -> str:
@@ -413,17 +430,29 @@ def diagnose_report(seeds: list[int]) -> str:
         f"`kickflip.diagnose(rec, trick=1)` on {len(rows)} of the same flips (seeds {seeds[0]}-{seeds[-1]}): "
         "named exactly the hidden effect the gyro can see (none for a null or the lever arm): "
         + ", ".join(f"{k} {v[1]}/{v[0]}" for k, v in sorted(by.items()))
-        + f"; CPU per diagnosis median {np.median(cpu):.1f} s (max {cpu.max():.1f} s).",
+        + f"; CPU per diagnosis median {np.median(cpu):.1f} s (max {cpu.max():.1f} s); "
+        + "a hidden effect reported as not identifiable (not named): "
+        + ", ".join(
+            f"{k} {sum(r['truth'] == k and k in r['not_identifiable'] for r in rows)}/{v[0]}"
+            for k, v in sorted(by.items())
+            if k != "none"
+        )
+        + ".",
         "",
-        "| seed | hidden (gyro) | named |",
-        "|---|---|---|",
+        "| seed | hidden (gyro) | named | not identifiable | left out as implausible |",
+        "|---|---|---|---|---|",
     ]
-    lines += [f"| {r['seed']} | {r['truth']} | {r['named']} |" for r in rows]
+    lines += [
+        f"| {r['seed']} | {r['truth']} | {r['named']} | {r['not_identifiable']} | {r['implausible']} |"
+        for r in rows
+    ]
     return "\n".join(lines)
 
 
-def run(quick: bool, right_only: bool = False) -> str:
+def run(quick: bool, right_only: bool = False, base_only: bool = False) -> str:
     n = N_QUICK if quick else N_FULL
+    if base_only:
+        return report(study(list(range(FIRST_SEED, FIRST_SEED + n))))
     right = right_report(right_study(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
     if right_only:
         return right
@@ -436,4 +465,4 @@ if __name__ == "__main__":
         n = N_QUICK if "--quick" in sys.argv else N_FULL
         print(diagnose_report(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
     else:
-        print(run("--quick" in sys.argv, "--right-only" in sys.argv))
+        print(run("--quick" in sys.argv, "--right-only" in sys.argv, "--base-only" in sys.argv))
