@@ -61,7 +61,7 @@ def friction_design(friction_case):
     )
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_designed_flick_separates_the_pair_more_than_the_recorded_flick(friction_design) -> None:
     case, d = friction_design
     cur, des = d.current_separation, d.designed_separation

@@ -8,8 +8,9 @@ smooth pulse), recorded through the MPU6050 model, sized 3-10x the per-sample
 noise in the effect's own signature.  Each test asserts the EXACT set of
 causes: a missing cause and a false one both fail.  The benchmark
 (`benchmarks/diagnosis.py`) runs 108 fresh cases, 9 seeds per effect; here,
-within the test budget: two nulls, every effect once, a pair, two confounded
-pairs (recordings that end 30 ms after the flick) and the paper baseline.
+within the test budget: a null, every effect once, a pair and a confounded pair
+(a recording that ends 30 ms after the flick); a second null, a second confounded pair and the
+paper baseline are `study` tests (``python -m pytest -m study``).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ def _diagnose(case, baseline: str = "rigid"):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [21, 22])
+@pytest.mark.parametrize("seed", [21, pytest.param(22, marks=pytest.mark.study)])
 def test_null_recording_names_no_cause(seed: int) -> None:
     case = draw_case(seed, ())
     d = _diagnose(case)
@@ -88,7 +89,7 @@ def _ends_after_flick(case, flight_s: float):
         # misalignment (the roll rate, which follows the same impulse, leaking into yaw)
         (31, "toe_friction", None, "gyro_misalignment", ("different point", "turntable")),
         # roll-only drag against a slowly decaying rebound: a near-constant roll deceleration
-        (33, "air_drag", "roll_drag", "rebound", ("strength", "flight")),
+        pytest.param(33, "air_drag", "roll_drag", "rebound", ("strength", "flight"), marks=pytest.mark.study),
     ],
 )
 def test_confounded_pair_is_reported_not_identifiable_with_what_to_collect(
@@ -108,7 +109,7 @@ def test_confounded_pair_is_reported_not_identifiable_with_what_to_collect(
     assert set(js["effects"]) == {effect, mimic} and js["collect"] == c.collect
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_paper_baseline_names_the_gyroscopic_coupling_on_rigid_body_data() -> None:
     case = draw_case(42, ())  # rigid-body truth, no effect: the paper model lacks only w x Iw
     d = _diagnose(case, "paper")

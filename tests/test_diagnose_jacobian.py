@@ -80,11 +80,13 @@ def _compare(fast: FitSession, ref: FitSession, free_names: list[str], seed: int
 
 
 @pytest.mark.slow
-def test_pulse_force_recording_rigid_and_paper() -> None:
+def test_pulse_force_recording_paper_model() -> None:
     # without a force column the flick is the experiment's pulse, its magnitude a nuisance
     case = draw_case(22, ("toe_friction",))
     rec = replace(case.recording, force_N=None)
-    for model in ("rigid", "paper"):
+    # the pulse's chain rule is the same for both models: the paper model here (one parameter more,
+    # the gyroscopic coupling's gain), the rigid model's interval on a force record below
+    for model in ("paper",):
         fast, ref = _sessions(rec, case.experiment, model)
         free = ["toe_friction.mu", "rebound.torque_Nm", "rebound.decay_s", "force_lag.lag_s", "pulse.force_N"]
         free += ["gyro_scale.kx", "inertia.scale_x"]

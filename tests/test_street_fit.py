@@ -136,7 +136,7 @@ def _cli(*args, cwd=None):
     return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_flick_command_contract(flip, tmp_path):
     _, csv, toml, _ = flip
     out_json, out_png = tmp_path / "f.json", tmp_path / "f.png"
