@@ -146,6 +146,24 @@ class _FitNlp:
     params: VariableLayout
 
 
+@dataclass(frozen=True)
+class _InputFunctions:
+    """The functions of ``(z_effects, z_nuisances)`` that the model's inputs (theta, the step
+    forces and grid) enter, built for a force record that moves by at most ``reach_s`` (its shift
+    plus the input delay; `FitSession._input_functions`): ``inputs`` (theta, forces, step starts
+    and lengths), single shooting's ``simulate`` (rates, node states) and ``residual``, the AD
+    graph of the residual Jacobian, and with a compiled interval Jacobian ``interval_inputs``
+    (the inputs and their sensitivities to z) and ``theta_inputs``."""
+
+    reach_s: float
+    inputs: ca.Function
+    simulate: ca.Function
+    residual: ca.Function
+    jacobian_graph: tuple
+    interval_inputs: ca.Function | None
+    theta_inputs: ca.Function | None
+
+
 #: most starts `fit` takes (``kickflip fit --starts``)
 MAX_STARTS = 50
 
@@ -308,7 +326,7 @@ class FitSession:
     # ------------------------------------------------------------------ building
     def _build(self) -> None:
         d, m = self.data, self.model
-        nx, nth, nnu = m.nx, LAYOUT.size, len(self.nu_names)
+        nx, nth = m.nx, LAYOUT.size
         tn = d.node_time_s
         n_int = len(tn) - 1
         dt = np.diff(tn)
@@ -320,9 +338,7 @@ class FitSession:
         self._nsub, self._n_int = nsub, n_int
         self._nu_scale = self.z_layout.unpack(self._z_scale)["nuisances"]
 
-        zth = ca.MX.sym("ztheta", self.z_layout.shape("effects")[0])
-        znu = ca.MX.sym("znu", nnu)
-        theta_used, forces, t0_row, h_row = self._symbolic_inputs(zth, znu, t0, h, nsub)
+        self._grid = (t0, h)
 
         # one shooting interval: nsub RK4 steps of the shared model
         xs = ca.MX.sym("x0", nx)
@@ -333,59 +349,25 @@ class FitSession:
         xend = acc(xs, f0, fm, f1, ts, hs, ca.repmat(th, 1, nsub))[:, -1]
         shoot = ca.Function("shoot", [xs, f0, fm, f1, ts, hs, th], [xend])
         self._shoot_all = shoot.map("intervals", "serial", n_int, [6], [])
-        # the model inputs as one Function of (z_theta, z_nu): reused by every NLP
-        self._inputs = ca.Function("fit_inputs", [zth, znu], [theta_used, forces, t0_row, h_row])
-        self._solvers: dict[int, _FitNlp] = {}
+        self._solvers: dict[tuple[int, float], _FitNlp] = {}
         # nodes hold the rotational state only (attitude and rates, `StateLayout.rotational`): the
         # rotation never depends on the position and velocity, so they are carried as zeros and
         # never enter the fit (fewer variables and Jacobian columns)
         self._n_rot = m.layout.n_rotational
         self._n_x = self._n_rot * n_int
         k = d.n_samples
-        gyro = m.gyro.map(k)
         sel = [int(i) for i in d.residual_nodes]
         self._sel = sel
-
-        # single shooting on the same grid: rates at the samples, all node states, residual Jacobian
-        traj = fit_step(m.name).mapaccum("trajectory", n_int * nsub)
-        x_ss = traj(
-            ca.DM(self.x0),
-            forces[0, :],
-            forces[1, :],
-            forces[2, :],
-            t0_row,
-            h_row,
-            ca.repmat(theta_used, 1, n_int * nsub),
-        )
-        nodes_ss = ca.horzcat(ca.DM(self.x0), x_ss[:, nsub - 1 :: nsub])
-        rates_ss = gyro(nodes_ss[:, sel], ca.repmat(theta_used, 1, k))
-        resid_ss = ca.vec((rates_ss - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
-        z = ca.vertcat(zth, znu)
-        self._simulate = ca.Function("fit_simulate", [zth, znu], [rates_ss, nodes_ss[:, 1:]])
-        # the single-shooting residual Jacobian by CasADi's AD: built when first asked for
-        # (`_jacobian`), as the compiled interval Jacobian gives it too (`_shooting_jacobian`)
-        self._jacobian_fn: ca.Function | None = None
-        self._jacobian_graph = (zth, znu, resid_ss, z)
-        self._residual = ca.Function("fit_residual", [zth, znu], [resid_ss])
-        #: the equation-error profile's batched gaps (`_gap_batch`) and the time they end at, built
-        #: when first needed
-        self._gaps: tuple[float, ca.Function] | None = None
+        #: the equation-error profile's batched gaps (`_gap_batch`) by the time they end at and the
+        #: reach of their inputs, built when first needed
+        self._gaps: dict[tuple[float, float], ca.Function] = {}
         # the explicit constraint Jacobian (`planner.fit.shooting`): the compiled interval function
         # and the sensitivities of its inputs to z (rows padded to `z_size`)
         self._interval_jac = (
             compiled_interval_jacobian(m.name, nsub) if nsub <= MAX_COMPILED_SUBSTEPS else None
         )
         if self._interval_jac is not None:
-            u_all = ca.vertcat(forces, t0_row, h_row)
-            th_cols = ca.vertcat(*[theta_used[i] for i in theta_columns()])
-            pad = z_size() - z.numel()
-            ju_t = ca.vertcat(ca.jacobian(ca.vec(u_all), z).T, ca.MX(pad, u_all.numel()))
-            jth_t = ca.vertcat(ca.jacobian(th_cols, z).T, ca.MX(pad, th_cols.numel()))
-            self._interval_inputs = ca.Function(
-                "fit_interval_inputs", [zth, znu], [u_all, theta_used, ca.densify(ju_t), ca.densify(jth_t)]
-            )
             self._interval_jac_all = self._interval_jac.map("intervals", "serial", n_int, [2, 4], [])
-            self._theta_inputs = ca.Function("fit_theta_inputs", [zth, znu], [theta_used, ca.densify(jth_t)])
         # the gaps and the residual Jacobian in native code too, for an NLP whose constraint Jacobian
         # is the compiled one
         end = compiled_interval(m.name, nsub) if self._interval_jac is not None else None
@@ -399,6 +381,90 @@ class FitSession:
         cols = [(c - 1) * nr + i for c in sel if c >= 1 for i in range(nr)]
         self._residual_pick = ca.DM(ca.Sparsity.triplet(nr * k, self._n_x, rows, cols), 1.0)
         self._residual_weight = ca.DM(ca.Sparsity.diag(3 * k), (1.0 / d.sigma_rps).ravel())
+        # the functions of z the inputs enter, for every admissible shift of the force record (the
+        # NLPs of the joint fit, `planner.fit.joint`, and the start nodes use these); a fit with the
+        # input delay held uses its own (`_inputs_for`)
+        self._variants: dict[float, _InputFunctions] = {}
+        full = self._input_functions(self._most_shift_s())
+        self._inputs, self._simulate, self._residual = full.inputs, full.simulate, full.residual
+        self._jacobian_graph = full.jacobian_graph
+        if full.interval_inputs is not None:
+            self._interval_inputs, self._theta_inputs = full.interval_inputs, full.theta_inputs
+        # the single-shooting residual Jacobian by CasADi's AD: built when first asked for
+        # (`_jacobian`), as the compiled interval Jacobian gives it too (`_shooting_jacobian`)
+        self._jacobian_fn: ca.Function | None = None
+
+    def _input_functions(self, most_shift_s: float) -> _InputFunctions:
+        """The functions of ``(z_effects, z_nuisances)`` that the model's inputs enter (`_InputFunctions`),
+        for fits whose force record moves by at most ``most_shift_s`` (its shift plus the input
+        delay; built once per value)."""
+        key = round(float(most_shift_s), 12)
+        if key in self._variants:
+            return self._variants[key]
+        d, m = self.data, self.model
+        n_int, nsub, k, sel = self._n_int, self._nsub, d.n_samples, self._sel
+        t0, h = self._grid
+        zth = ca.MX.sym("ztheta", self.z_layout.shape("effects")[0])
+        znu = ca.MX.sym("znu", len(self.nu_names))
+        theta_used, forces, t0_row, h_row = self._symbolic_inputs(zth, znu, t0, h, nsub, key)
+        # single shooting on the same grid: rates at the samples, all node states, residual
+        traj = fit_step(m.name).mapaccum("trajectory", n_int * nsub)
+        x_ss = traj(
+            ca.DM(self.x0),
+            forces[0, :],
+            forces[1, :],
+            forces[2, :],
+            t0_row,
+            h_row,
+            ca.repmat(theta_used, 1, n_int * nsub),
+        )
+        nodes_ss = ca.horzcat(ca.DM(self.x0), x_ss[:, nsub - 1 :: nsub])
+        rates_ss = m.gyro.map(k)(nodes_ss[:, sel], ca.repmat(theta_used, 1, k))
+        resid_ss = ca.vec((rates_ss - ca.DM(d.measured_rps.T)) / ca.DM(d.sigma_rps.T))
+        z = ca.vertcat(zth, znu)
+        interval_inputs = theta_inputs = None
+        if self._interval_jac is not None:
+            u_all = ca.vertcat(forces, t0_row, h_row)
+            th_cols = ca.vertcat(*[theta_used[i] for i in theta_columns()])
+            pad = z_size() - z.numel()
+            ju_t = ca.vertcat(ca.jacobian(ca.vec(u_all), z).T, ca.MX(pad, u_all.numel()))
+            jth_t = ca.vertcat(ca.jacobian(th_cols, z).T, ca.MX(pad, th_cols.numel()))
+            interval_inputs = ca.Function(
+                "fit_interval_inputs", [zth, znu], [u_all, theta_used, ca.densify(ju_t), ca.densify(jth_t)]
+            )
+            theta_inputs = ca.Function("fit_theta_inputs", [zth, znu], [theta_used, ca.densify(jth_t)])
+        out = _InputFunctions(
+            reach_s=key,
+            inputs=ca.Function("fit_inputs", [zth, znu], [theta_used, forces, t0_row, h_row]),
+            simulate=ca.Function("fit_simulate", [zth, znu], [rates_ss, nodes_ss[:, 1:]]),
+            residual=ca.Function("fit_residual", [zth, znu], [resid_ss]),
+            jacobian_graph=(zth, znu, resid_ss, z),
+            interval_inputs=interval_inputs,
+            theta_inputs=theta_inputs,
+        )
+        self._variants[key] = out
+        return out
+
+    def _inputs_for(self, lo: np.ndarray, hi: np.ndarray) -> _InputFunctions:
+        """The `_InputFunctions` of fits with ``z`` within ``lo``..``hi`` (`z_layout`, scaled): the
+        force record moves by at most its shift's bound plus the input delay those bounds allow.
+        With the delay held (no input effect fitted) the force at each step reads only the few
+        pieces of the record within a shift of it: the same numbers as with every delay admitted
+        (`_most_shift_s`), with far fewer operations."""
+        if not self.data.force.has_record:
+            return self._input_functions(self._most_shift_s())
+        labels = self.z_layout.labels()
+        delay = 0.0
+        for e in registry().effects():
+            if e.channel != "input":
+                continue
+            for p in e.param_names:
+                if p in labels:
+                    i = labels.index(p)
+                    delay += max(abs(lo[i]), abs(hi[i])) * self._z_scale[i]
+                else:  # not a parameter of the fit: at its neutral value
+                    delay += abs(LAYOUT.default[LAYOUT.index[p]])
+        return self._input_functions(self._shift_bound_s() + delay)
 
     @property
     def _jacobian(self) -> ca.Function:
@@ -409,17 +475,21 @@ class FitSession:
             self._jacobian_fn = ca.Function("fit_jacobian", [zth, znu], [ca.jacobian(resid, z), resid])
         return self._jacobian_fn
 
-    def _shooting_jacobian(self, z: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    def _shooting_jacobian(
+        self, z: np.ndarray, nodes: np.ndarray, inputs: _InputFunctions | None = None
+    ) -> np.ndarray:
         """``d resid / d z`` of single shooting at ``z`` whose node states (after the rest state) are
-        ``nodes`` (`_simulate`): with the compiled interval and gyro Jacobians, the chain rule along
+        ``nodes`` (``inputs.simulate``): with the compiled interval and gyro Jacobians, the chain rule along
         the intervals (the sensitivity of node k + 1 is ``A_k S_k + d x_end / d z``); else `_jacobian`.
         The same derivatives as `_jacobian` to rounding, without its forward sweep through every
-        substep in CasADi's virtual machine."""
+        substep in CasADi's virtual machine.  ``inputs``: the fit's `_InputFunctions` (default: every
+        admissible shift of the force record)."""
         if not self.has_native_terms:
             return np.asarray(self._jacobian(*self._split(z))[0])
         nr, n_int, nz, k = self._n_rot, self._n_int, len(z), self.data.n_samples
         x_all = np.column_stack([self.x0, nodes])
-        u_all, theta_used, ju_t, jth_t = self._interval_inputs(*self._split(z))
+        interval_inputs = inputs.interval_inputs if inputs else self._interval_inputs
+        u_all, theta_used, ju_t, jth_t = interval_inputs(*self._split(z))
         _, a_all, gz_t = self._interval_jac_all(x_all[:, :-1], u_all, theta_used, ju_t, jth_t)
         a = np.asarray(a_all).reshape(nr, n_int, nr).transpose(1, 0, 2)
         g = -np.asarray(gz_t)[:nz].reshape(nz, n_int, nr).transpose(1, 2, 0)
@@ -438,15 +508,18 @@ class FitSession:
         zv = self.z_layout.unpack(z)
         return zv["effects"], zv["nuisances"]
 
-    def _solver_for(self, n_free: int) -> _FitNlp:
-        """The NLP with ``n_free`` free parameters (built once per size, then cached).
+    def _solver_for(self, n_free: int, inputs: _InputFunctions | None = None) -> _FitNlp:
+        """The NLP with ``n_free`` free parameters whose model inputs are ``inputs``'s (default: every
+        admissible shift of the force record; built once per size and reach, then cached).
 
         Decision variables: the nodes and the free parameters ``zf``; the parameter vector
         is ``z = z_fixed + S zf`` with ``z_fixed`` and the selection ``S`` NLP parameters, so
         one NLP serves every effect set of that size and its derivatives carry only the free
         columns (the constraint Jacobian, the main cost per iteration, has nx + n_free columns)."""
-        if n_free in self._solvers:
-            return self._solvers[n_free]
+        inputs = inputs or self._input_functions(self._most_shift_s())
+        key = (n_free, inputs.reach_s)
+        if key in self._solvers:
+            return self._solvers[key]
         nr, n_int, nz = self._n_rot, self._n_int, self.z_layout.size
         variables = VariableLayout.of(("nodes", self._n_x), ("free", n_free))
         params = VariableLayout.of(("objective_scale", ()), ("z_fixed", nz), ("select", (nz, n_free)))
@@ -457,7 +530,7 @@ class FitSession:
         scale = ca.MX.sym("objective_scale")
         z = z_fixed + select @ zf
         native = self.has_native_terms and self._hessian == "gauss-newton"
-        gaps, resid, x_all = self.shooting_terms(xn, z, native_gaps=native)
+        gaps, resid, x_all = self.shooting_terms(xn, z, native_gaps=native, inputs=inputs)
         w = variables.join(nodes=ca.vec(xn), free=zf)
         p = params.join(objective_scale=scale, z_fixed=z_fixed, select=select)
         # the objective is scaled by a parameter (1 / the expected cost) so that IPOPT's dual
@@ -469,19 +542,19 @@ class FitSession:
             jr = ca.horzcat(jr_x, jr_z @ select)
         opts = nlp_options(self._ipopt, resid, w, p, gaps, scale, self._hessian == "gauss-newton", jr)
         if self._interval_jac is not None:
-            opts["jac_g"] = self._constraint_jacobian(xn, zf, z, select, w, p, x_all)
+            opts["jac_g"] = self._constraint_jacobian(xn, z, select, w, p, x_all, inputs)
         if native:
             # the multipliers of the bounds and parameters need the gaps' derivatives by AD, which
             # the compiled gaps do not have; no fit uses them
             opts.update(calc_lam_p=False, calc_lam_x=False, no_nlp_grad=True)
         solver = ca.nlpsol("kickflip_fit", "ipopt", {"x": w, "p": p, "f": objective, "g": gaps}, opts)
-        self._solvers[n_free] = _FitNlp(solver, variables, params)
-        return self._solvers[n_free]
+        self._solvers[key] = _FitNlp(solver, variables, params)
+        return self._solvers[key]
 
-    def _constraint_jacobian(self, xn, zf, z, select, w, p, x_all) -> ca.Function:
+    def _constraint_jacobian(self, xn, z, select, w, p, x_all, inputs: _InputFunctions) -> ca.Function:
         """``(w, p) -> (gaps, d gaps / d w)`` from `shooting_jacobian_terms`, the parameter
         block through the selection ``S`` of the free parameters."""
-        gaps, jac_x, jac_z = self.shooting_jacobian_terms(xn, z, x_all)
+        gaps, jac_x, jac_z = self.shooting_jacobian_terms(xn, z, x_all, inputs)
         return ca.Function(
             "nlp_jac_g", [w, p], [gaps, ca.horzcat(jac_x, jac_z @ select)], ["x", "p"], ["g", "jac_g_x"]
         )
@@ -498,19 +571,22 @@ class FitSession:
         ``native_gaps``, `residual_jacobian_terms`), beside the constraint Jacobian."""
         return self._interval_end_all is not None and self._gyro_jac_all is not None
 
-    def shooting_terms(self, xn: ca.MX, z: ca.MX, native_gaps: bool = False) -> tuple[ca.MX, ca.MX, ca.MX]:
+    def shooting_terms(
+        self, xn: ca.MX, z: ca.MX, native_gaps: bool = False, inputs: _InputFunctions | None = None
+    ) -> tuple[ca.MX, ca.MX, ca.MX]:
         """``(gaps, resid, x_all)`` for symbolic nodes ``xn`` (rotational state, ``n_rot x n_int``)
         and parameter vector ``z`` (`z_layout`, scaled): the continuity gaps, the weighted gyro
         residuals and every node's full state (the fixed rest state first).
 
         ``native_gaps``: the gaps from the compiled interval function (`planner.fit.shooting`),
         which has no derivatives: only for an NLP given the constraint Jacobian
-        (`shooting_jacobian_terms`) and a Hessian without the constraints' (Gauss-Newton)."""
+        (`shooting_jacobian_terms`) and a Hessian without the constraints' (Gauss-Newton).
+        ``inputs``: the `_InputFunctions` of the fit (default: every admissible shift)."""
         d, m = self.data, self.model
         nr, n_int = self._n_rot, self._n_int
         x_rot = ca.horzcat(ca.DM(self.x0[:nr]), xn)
         x_all = ca.vertcat(x_rot, ca.DM.zeros(m.nx - nr, n_int + 1))
-        theta_used, forces, t0_row, h_row = self._inputs(*self._split(z))
+        theta_used, forces, t0_row, h_row = (inputs.inputs if inputs else self._inputs)(*self._split(z))
         if native_gaps and self.has_native_terms:
             u_all = ca.vertcat(forces, t0_row, h_row)
             gaps = ca.vec(xn - self._interval_end_all(x_all[:, :-1], u_all, theta_used))
@@ -536,13 +612,17 @@ class FitSession:
         jac_z = self._residual_weight @ (d_th_rows @ jth_t[: z.numel(), :].T)
         return jac_x, jac_z
 
-    def shooting_jacobian_terms(self, xn: ca.MX, z: ca.MX, x_all: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
+    def shooting_jacobian_terms(
+        self, xn: ca.MX, z: ca.MX, x_all: ca.MX, inputs: _InputFunctions | None = None
+    ) -> tuple[ca.MX, ca.MX, ca.MX]:
         """``(gaps, d gaps / d nodes, d gaps / d z)`` from the compiled interval Jacobian
         (`planner.fit.shooting`): the gap of interval k depends on node k (identity), on node
         k - 1 (``-A_k``, the first node is the fixed rest state) and on ``z``
-        (``-(d x_end / d z)``); the blocks are assembled with sparse concatenations."""
+        (``-(d x_end / d z)``); the blocks are assembled with sparse concatenations.  ``inputs``: as
+        in `shooting_terms`."""
         nr, n_int = self._n_rot, self._n_int
-        u_all, theta_used, ju_t, jth_t = self._interval_inputs(*self._split(z))
+        interval_inputs = inputs.interval_inputs if inputs else self._interval_inputs
+        u_all, theta_used, ju_t, jth_t = interval_inputs(*self._split(z))
         x_end, a_all, gz_t = self._interval_jac_all(x_all[:, :-1], u_all, theta_used, ju_t, jth_t)
         gaps = ca.vec(xn - x_end)
         n = nr * n_int
@@ -551,8 +631,11 @@ class FitSession:
         jac_x = ca.MX(ca.DM.eye(n)) + lower
         return gaps, jac_x, gz_t[: z.numel(), :].T
 
-    def _symbolic_inputs(self, zth: ca.MX, znu: ca.MX, t0: np.ndarray, h: np.ndarray, nsub: int):
-        """theta as the model sees it, the step forces and the step grid (rows, MX).
+    def _symbolic_inputs(
+        self, zth: ca.MX, znu: ca.MX, t0: np.ndarray, h: np.ndarray, nsub: int, most_shift_s: float
+    ):
+        """theta as the model sees it, the step forces and the step grid (rows, MX), for a force
+        record that moves by at most ``most_shift_s`` (its shift plus the input delay).
 
         With a force record the flick end ``force.end_s`` is a nuisance inside one sample
         interval; that interval's substep knots move with it (half before, half after), so
@@ -580,23 +663,25 @@ class FitSession:
                 a, b = j * nsub, (j + 1) * nsub
                 t0_row = ca.horzcat(ca.DM(t0[:a]).T, kn_row[:, :-1], ca.DM(t0[b:]).T)
                 h_row = ca.horzcat(ca.DM(h[:a]).T, kn_row[:, 1:] - kn_row[:, :-1], ca.DM(h[b:]).T)
-        forces = self.data.force.step_forces(t0_row, h_row, nu, lag, (t0, self._most_shift_s()))
+        forces = self.data.force.step_forces(t0_row, h_row, nu, lag, (t0, most_shift_s))
         return theta_used, forces, t0_row, h_row
 
     def _most_shift_s(self) -> float:
         """The largest time shift of the force record any admissible fit can make, s: the nuisance
         ``force.shift_s`` and every input effect's delay at its bounds."""
-        shift = max(
-            (max(abs(n.lower), abs(n.upper)) for n in self.data.force.nuisances if n.name == "force.shift_s"),
-            default=0.0,
-        )
         delay = sum(
             max(abs(LAYOUT.lower[LAYOUT.index[p]]), abs(LAYOUT.upper[LAYOUT.index[p]]))
             for e in registry().effects()
             if e.channel == "input"
             for p in e.param_names
         )
-        return float(shift + delay)
+        return float(self._shift_bound_s() + delay)
+
+    def _shift_bound_s(self) -> float:
+        """The largest time shift of the force record by its nuisance ``force.shift_s``, s."""
+        nuisances = self.data.force.nuisances
+        shifts = [max(abs(n.lower), abs(n.upper)) for n in nuisances if n.name == "force.shift_s"]
+        return float(max(shifts, default=0.0))
 
     # ------------------------------------------------------------------ helpers
     def _theta_full(self, fit_values: np.ndarray) -> np.ndarray:
@@ -712,7 +797,8 @@ class FitSession:
         # short a look at the pulse's width (the local NLP frees it with the whole flight)
         held = {i} | {k for k, n in enumerate(self.z_layout.labels()) if n in SHAPE_NUISANCES}
         other = np.array([k for k in np.flatnonzero(hi > lo) if k not in held], int)
-        cost, zbest = profile_grid(lambda zg: self._gap_batch(zg, float(grid[-1])), zs, other, lo, hi)
+        inputs = self._inputs_for(lo, hi)
+        cost, zbest = profile_grid(lambda zg: self._gap_batch(zg, float(grid[-1]), inputs), zs, other, lo, hi)
         g = int(np.nanargmin(cost)) if np.any(np.isfinite(cost)) else 0
         labels = self.z_layout.labels()
         out = dict(values)
@@ -720,25 +806,29 @@ class FitSession:
             out[labels[k]] = float(zbest[k, g] * self._z_scale[k])
         return out
 
-    def _gap_batch(self, zs: np.ndarray, until_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def _gap_batch(
+        self, zs: np.ndarray, until_s: float, inputs: _InputFunctions
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The weighted rate gaps of the NLP at the measured nodes, (m, G), and their Jacobians
         to ``z``, (G, m, nz), for the ``G = SCAN_POINTS`` columns of ``zs``: the intervals from
-        the force record's start to ``until_s`` (`_gap_function`)."""
-        if self._gaps is None or self._gaps[0] != until_s:
-            self._gaps = (until_s, self._gap_function(until_s).map(SCAN_POINTS, "serial"))
-        r, jac = self._gaps[1](*self._split(zs))
+        the force record's start to ``until_s`` (`_gap_function`), the model inputs from ``inputs``."""
+        key = (until_s, inputs.reach_s)
+        if key not in self._gaps:
+            self._gaps[key] = self._gap_function(until_s, inputs).map(SCAN_POINTS, "serial")
+        r, jac = self._gaps[key](*self._split(zs))
         r = np.asarray(r)
         jac = np.asarray(jac).reshape(r.shape[0], SCAN_POINTS, -1).transpose(1, 0, 2)
         return r, jac
 
-    def _gap_function(self, until_s: float) -> ca.Function:
+    def _gap_function(self, until_s: float, inputs: _InputFunctions) -> ca.Function:
         """``(z_effects, z_nuisances) -> (weighted rate gaps, their Jacobian to z)`` with every node at
         the measured state (`_initial_nodes`): the equation error that `_profile_start` profiles.
         A gap's weight is the noise of the two measured rates it joins (zero at a saturated sample).
 
         Only the intervals from a sample before the force record to ``until_s`` (and a sample
         more) enter: each gap is one interval's integration from measured data, so a switch time
-        on the profile's grid moves only those gaps; the rest would cost the profile its time."""
+        on the profile's grid moves only those gaps; the rest would cost the profile its time.
+        The model inputs are ``inputs``'s (`_InputFunctions`)."""
         d, m = self.data, self.model
         nr, nz, nsub = self._n_rot, self.z_layout.size, self._nsub
         zth = ca.MX.sym("ztheta", self.z_layout.shape("effects")[0])
@@ -758,7 +848,7 @@ class FitSession:
         )[:, k0 : k1 + 1]
         nodes = nodes_all[:, k0:k1]
         if self._interval_jac is not None:
-            u_all, theta_used, ju_t, jth_t = self._interval_inputs(zth, znu)
+            u_all, theta_used, ju_t, jth_t = inputs.interval_inputs(zth, znu)
             nu_rows = u_all.size1()
             u_w = u_all[:, k0 * nsub : k1 * nsub]
             ju_w = ju_t[:, k0 * nsub * nu_rows : k1 * nsub * nu_rows]
@@ -766,7 +856,7 @@ class FitSession:
             x_end, _, gz_t = jac_w(x_all[:, :-1], u_w, theta_used, ju_w, jth_t)
             d_end = -gz_t[:nz, :].T
         else:
-            theta_used, forces, t0_row, h_row = self._inputs(zth, znu)
+            theta_used, forces, t0_row, h_row = inputs.inputs(zth, znu)
             x_end = self._shoot_all(
                 ca.DM(
                     np.vstack([np.column_stack([self.x0[:nr], nodes_all]), np.zeros((m.nx - nr, n_all + 1))])
@@ -801,7 +891,7 @@ class FitSession:
     ) -> _Solve:
         """IPOPT from ``nodes0`` and ``z0``; free parameters are those with ``hi > lo``."""
         free = np.flatnonzero(hi > lo)
-        nlp = self._solver_for(len(free))
+        nlp = self._solver_for(len(free), self._inputs_for(lo, hi))
         select = np.zeros((len(z0), len(free)))
         select[free, np.arange(len(free))] = 1.0
         z_fixed = z0.copy()
@@ -972,13 +1062,14 @@ class FitSession:
                     i = self.z_layout.index(n)
                     z0[i] = fixed[n] / self._z_scale[i]
         nodes0 = self._base_start(z0)
+        inputs = self._inputs_for(lo, hi)
         if self._base is not None:
             cost_ref = self._base.cost
         else:
-            resid = np.asarray(self._residual(*self._split(z0))).ravel()
+            resid = np.asarray(inputs.residual(*self._split(z0))).ravel()
             cost_ref = float(resid @ resid)
         sol = self._solve(nodes0, z0, lo, hi, cost_ref)
-        resid = np.asarray(self._residual(*self._split(sol.z))).ravel()
+        resid = np.asarray(inputs.residual(*self._split(sol.z))).ravel()
         cost = float(resid @ resid)
         return Run(
             sol.nodes, sol.z, cost if np.isfinite(cost) else np.inf, sol.status, sol.iterations, lo, hi
@@ -1006,10 +1097,11 @@ class FitSession:
         ``solve_time_s`` seconds, ``fixed`` parameters held, ``notes`` for its warnings)."""
         d = self.data
         z, lo, hi = run.z, run.lo, run.hi
-        rates, nodes = self._simulate(*self._split(z))
+        inputs = self._inputs_for(lo, hi)
+        rates, nodes = inputs.simulate(*self._split(z))
         fitted = np.degrees(np.asarray(rates).T)
         resid = ((np.asarray(rates).T - d.measured_rps) / d.sigma_rps).ravel()
-        jac = self._shooting_jacobian(z, np.asarray(nodes))
+        jac = self._shooting_jacobian(z, np.asarray(nodes), inputs)
         ssr = float(resid @ resid)
         all_names = list(self.z_layout.labels())
         scales = self._z_scale
