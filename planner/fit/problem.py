@@ -358,9 +358,9 @@ class FitSession:
         k = d.n_samples
         sel = [int(i) for i in d.residual_nodes]
         self._sel = sel
-        #: the equation-error profile's batched gaps (`_gap_batch`) by the time they end at and the
-        #: reach of their inputs, built when first needed
-        self._gaps: dict[tuple[float, float], ca.Function] = {}
+        #: the equation-error profile's batched gaps (`_gap_batch`) by the time they end at, the reach
+        #: of their inputs and whether with their Jacobian, built when first needed
+        self._gaps: dict[tuple[float, float, bool], ca.Function] = {}
         # the explicit constraint Jacobian (`planner.fit.shooting`): the compiled interval function
         # and the sensitivities of its inputs to z (rows padded to `z_size`)
         self._interval_jac = (
@@ -370,7 +370,8 @@ class FitSession:
             self._interval_jac_all = self._interval_jac.map("intervals", "serial", n_int, [2, 4], [])
         # the gaps and the residual Jacobian in native code too, for an NLP whose constraint Jacobian
         # is the compiled one
-        end = compiled_interval(m.name, nsub) if self._interval_jac is not None else None
+        self._interval_end = compiled_interval(m.name, nsub) if self._interval_jac is not None else None
+        end = self._interval_end
         self._interval_end_all = None if end is None else end.map("intervals", "serial", n_int, [2], [])
         gjac = compiled_gyro_jacobian(m.name) if self._interval_jac is not None else None
         self._gyro_jac_all = None if gjac is None else gjac.map("samples", "serial", k, [1], [])
@@ -798,7 +799,9 @@ class FitSession:
         held = {i} | {k for k, n in enumerate(self.z_layout.labels()) if n in SHAPE_NUISANCES}
         other = np.array([k for k in np.flatnonzero(hi > lo) if k not in held], int)
         inputs = self._inputs_for(lo, hi)
-        cost, zbest = profile_grid(lambda zg: self._gap_batch(zg, float(grid[-1]), inputs), zs, other, lo, hi)
+        cost, zbest = profile_grid(
+            lambda zg, jac: self._gap_batch(zg, float(grid[-1]), inputs, jac), zs, other, lo, hi
+        )
         g = int(np.nanargmin(cost)) if np.any(np.isfinite(cost)) else 0
         labels = self.z_layout.labels()
         out = dict(values)
@@ -807,22 +810,26 @@ class FitSession:
         return out
 
     def _gap_batch(
-        self, zs: np.ndarray, until_s: float, inputs: _InputFunctions
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The weighted rate gaps of the NLP at the measured nodes, (m, G), and their Jacobians
-        to ``z``, (G, m, nz), for the ``G = SCAN_POINTS`` columns of ``zs``: the intervals from
-        the force record's start to ``until_s`` (`_gap_function`), the model inputs from ``inputs``."""
-        key = (until_s, inputs.reach_s)
+        self, zs: np.ndarray, until_s: float, inputs: _InputFunctions, jacobian: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The weighted rate gaps of the NLP at the measured nodes, (m, G), and (with ``jacobian``,
+        else None) their Jacobians to ``z``, (G, m, nz), for the ``G = SCAN_POINTS`` columns of
+        ``zs``: the intervals from the force record's start to ``until_s`` (`_gap_function`), the
+        model inputs from ``inputs``."""
+        key = (until_s, inputs.reach_s, jacobian)
         if key not in self._gaps:
-            self._gaps[key] = self._gap_function(until_s, inputs).map(SCAN_POINTS, "serial")
-        r, jac = self._gaps[key](*self._split(zs))
-        r = np.asarray(r)
-        jac = np.asarray(jac).reshape(r.shape[0], SCAN_POINTS, -1).transpose(1, 0, 2)
+            self._gaps[key] = self._gap_function(until_s, inputs, jacobian).map(SCAN_POINTS, "serial")
+        out = self._gaps[key](*self._split(zs))
+        if not jacobian:
+            return np.asarray(out), None
+        r = np.asarray(out[0])
+        jac = np.asarray(out[1]).reshape(r.shape[0], SCAN_POINTS, -1).transpose(1, 0, 2)
         return r, jac
 
-    def _gap_function(self, until_s: float, inputs: _InputFunctions) -> ca.Function:
+    def _gap_function(self, until_s: float, inputs: _InputFunctions, jacobian: bool = True) -> ca.Function:
         """``(z_effects, z_nuisances) -> (weighted rate gaps, their Jacobian to z)`` with every node at
-        the measured state (`_initial_nodes`): the equation error that `_profile_start` profiles.
+        the measured state (`_initial_nodes`): the equation error that `_profile_start` profiles
+        (without ``jacobian``: the gaps alone, from the compiled interval without derivatives).
         A gap's weight is the noise of the two measured rates it joins (zero at a saturated sample).
 
         Only the intervals from a sample before the force record to ``until_s`` (and a sample
@@ -847,7 +854,13 @@ class FitSession:
             np.vstack([np.column_stack([self.x0[:nr], nodes_all]), np.zeros((m.nx - nr, n_all + 1))])
         )[:, k0 : k1 + 1]
         nodes = nodes_all[:, k0:k1]
-        if self._interval_jac is not None:
+        d_end = None
+        if self._interval_end is not None and not jacobian:
+            theta_used, forces, t0_row, h_row = inputs.inputs(zth, znu)
+            u_w = ca.vertcat(forces, t0_row, h_row)[:, k0 * nsub : k1 * nsub]
+            end_w = self._interval_end.map("intervals", "serial", n_int, [2], [])
+            x_end = end_w(x_all[:, :-1], u_w, theta_used)
+        elif self._interval_jac is not None:
             u_all, theta_used, ju_t, jth_t = inputs.interval_inputs(zth, znu)
             nu_rows = u_all.size1()
             u_w = u_all[:, k0 * nsub : k1 * nsub]
@@ -868,7 +881,7 @@ class FitSession:
                 h_row,
                 theta_used,
             )[:nr, k0:k1]
-            d_end = ca.jacobian(ca.vec(x_end), z)
+            d_end = ca.jacobian(ca.vec(x_end), z) if jacobian else None
         sigma = np.full((n_all + 1, 3), np.inf)  # a saturated sample in the window carries no weight
         sigma[: int(d.residual_nodes[0])] = np.radians(d.noise_dps)  # the rest state, the lead at rest
         sigma[d.residual_nodes] = d.sigma_rps
@@ -877,6 +890,9 @@ class FitSession:
         rows = (np.arange(n_int)[:, None] * nr + rates[None, :]).ravel()
         w = ca.DM(weight.ravel())
         gaps = ca.vec(ca.DM(nodes) - x_end)
+        if d_end is None:
+            names = ["z_effects", "z_nuisances"]
+            return ca.Function("fit_gap_values", [zth, znu], [w * gaps[rows]], names, ["r"])
         return ca.Function(
             "fit_gaps",
             [zth, znu],

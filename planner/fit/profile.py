@@ -31,7 +31,7 @@ DAMPING = 1e-3
 
 
 def profile_grid(
-    batch: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    batch: Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray | None]],
     z_grid: np.ndarray,
     other: np.ndarray,
     lo: np.ndarray,
@@ -39,15 +39,16 @@ def profile_grid(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The profiled cost at each grid point and its parameter vector.
 
-    ``batch(Z)`` returns the weighted gaps ``R`` (m, G) and their Jacobians ``J`` (G, m, nz) of
-    the columns of ``Z`` (nz, G); ``other`` are the rows of ``z`` fitted at each point (within
+    ``batch(Z, jacobian)`` returns the weighted gaps ``R`` (m, G) and their Jacobians ``J``
+    (G, m, nz) of the columns of ``Z`` (nz, G), ``J`` only when asked for (the last evaluation
+    needs the costs alone); ``other`` are the rows of ``z`` fitted at each point (within
     ``lo``/``hi``), the rest held at their values in ``z_grid``.  Returns ``(cost (G,), Z (nz, G))``:
     the lowest cost seen at each point and where it was seen."""
     z = np.array(z_grid, float)
     best_z = z.copy()
     best = np.full(z.shape[1], np.inf)
     for it in range(PROFILE_ITERATIONS + 1):
-        r, jac = batch(z)
+        r, jac = batch(z, it < PROFILE_ITERATIONS and len(other) > 0)
         cost = np.sum(r * r, axis=0)
         better = np.isfinite(cost) & (cost < best)
         best[better] = cost[better]
