@@ -45,7 +45,12 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         metavar="FIG.png",
         help="figure: both explanations' predicted rates under the own and the designed flick",
     )
-    p.add_argument("--workers", type=int, default=None, help="worker processes for the diagnosis's fits")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes for the diagnosis's fits (this one and N - 1 workers)",
+    )
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})
 
 

@@ -35,8 +35,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         "--workers",
         type=int,
         default=None,
-        help="worker processes for the candidate fits (default: one per available CPU, at most one "
-        "per candidate; 1 fits in this process)",
+        help="processes for the candidate fits, this one and N - 1 workers (default: one per available "
+        "CPU, at most one per candidate; 1 fits in this process alone)",
     )
     add_trick_arg(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})

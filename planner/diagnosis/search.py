@@ -251,8 +251,8 @@ class Diagnosis:
 
 
 def default_workers(n_candidates: int) -> int:
-    """Worker processes for the candidate fits: one per available CPU, at most one per candidate
-    (1: the fits run in this process)."""
+    """Processes fitting the candidates (this one and the rest worker processes): one per available
+    CPU, at most one per candidate (1: the fits run in this process alone)."""
     return max(1, min(available_cpus(), n_candidates))
 
 
@@ -716,7 +716,8 @@ def diagnose(
 ) -> Diagnosis:
     """Find which effects of the library the base model lacks on this recording (module doc).
 
-    ``workers``: processes for the fits (default `default_workers`; 1 fits in this process);
+    ``workers``: processes for the fits, this one among them (default `default_workers`; 1 fits in
+    this process alone);
     ``session``: a `FitSession` of this recording to fit with (else one is built, with the
     candidate fits' iteration cap `CANDIDATE_MAX_ITER`)."""
     t_start = time.perf_counter()
@@ -750,9 +751,9 @@ def run_search(
         # process (`register`, `extra_effects`) the fits are made here
         say("diagnose: effects registered in this process: the fits run here, not in worker processes")
         workers = 1
-    # the workers build their sessions from the recipe (or the given session's pickle); in this
-    # process the recipe is built here
-    fits = WorkerFits(session, workers) if workers > 1 else LocalFits(session)
+    # this process fits too, beside workers - 1 worker processes; the workers build their sessions
+    # from the recipe (or the given session's pickle), this process builds the recipe here
+    fits = WorkerFits(session, workers - 1, here=True) if workers > 1 else LocalFits(session)
     try:
         search = DiagnosisSearch(fits, rule, listed, say)
         search.fit_base()

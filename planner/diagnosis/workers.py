@@ -4,7 +4,9 @@
 worker processes once per diagnosis, each building its own session from what
 it is sent first (a `SessionRecipe`, or a pickled `FitSession`: its recording,
 experiment and options, never CasADi objects), and hands each worker the next
-effect set as soon as it answers.  A worker is a fresh interpreter
+effect set as soon as it answers; with ``here`` this process fits too, between
+handing out sets (n processes fitting cost one interpreter, its imports, its
+session and its base fit fewer than n workers).  A worker is a fresh interpreter
 (``python -c``, the current environment: ``KICKFLIP_COMPILE``, the cache
 folder, ``CC``) talking over two pipes: nothing is forked (unsafe with
 threads, and on macOS), and unlike multiprocessing's "spawn" and
@@ -194,13 +196,17 @@ class _Worker:
 
 class WorkerFits:
     """``n`` worker processes, each with its own session built from ``source`` (a `SessionRecipe` or
-    a `FitSession`); use as a context manager (the workers stop on exit)."""
+    a `FitSession`), and with ``here`` this process fitting too on its own (`LocalFits`); use as a
+    context manager (the workers stop on exit)."""
 
-    def __init__(self, source, n: int) -> None:
+    def __init__(self, source, n: int, here: bool = False) -> None:
         self._workers: list[_Worker] = []
+        self._local: LocalFits | None = None
         try:
             for _ in range(n):
                 self._workers.append(_Worker(source))
+            # built while the workers start
+            self._local = LocalFits(source) if here else None
         except BaseException:
             self.close()
             raise
@@ -212,32 +218,48 @@ class WorkerFits:
         self.close()
 
     def base(self):
-        """The base fit (every worker makes it, as each one's later fits start from it) and the
-        session's events."""
+        """The base fit (every worker makes it, and this process with ``here``, as each one's later
+        fits start from it) and the session's events."""
         for w in self._workers:
             w.send(("base", (), None))
-        return [w.receive() for w in self._workers][0]
+        here = self._local.base() if self._local is not None else None
+        answers = [w.receive() for w in self._workers]
+        return here if here is not None else answers[0]
 
     def fit_many(
         self, sets: Sequence[tuple[str, ...]], hints: Sequence[FormHint | None] | None = None
     ) -> list[FitOutcome]:
         """The outcome of every set (with its `FormHint`), in order; each worker gets the next set
-        when it answers."""
+        when it answers.  With ``here`` this process fits the next set itself whenever every worker
+        has one; while more sets wait than there are fitters, each worker holds a second one (it
+        starts it as soon as it answers, not when this process's own fit ends)."""
         out: list[FitOutcome | None] = [None] * len(sets)
         hints = hints or [None] * len(sets)
-        pending = list(enumerate(sets))
-        idle = list(self._workers)
-        busy: dict[Connection, tuple[_Worker, int]] = {}
-        while pending or busy:
-            while pending and idle:
-                w = idle.pop()
-                i, effects = pending.pop(0)
-                w.send(("fit", tuple(effects), hints[i]))
-                busy[w.answers] = (w, i)
-            for conn in wait(list(busy)):
-                w, i = busy.pop(conn)  # type: ignore[index]
-                out[i] = w.receive()
-                idle.append(w)
+        pending = list(range(len(sets)))
+        queued: dict[Connection, tuple[_Worker, list[int]]] = {w.answers: (w, []) for w in self._workers}
+
+        def collect(block: bool) -> None:
+            """Take every answer that is in (``block``: wait for one first)."""
+            waiting = [c for c, (_, q) in queued.items() if q]
+            for conn in wait(waiting, None if block else 0) if waiting else []:
+                w, q = queued[conn]  # type: ignore[index]
+                out[q.pop(0)] = w.receive()
+                while q and conn.poll():
+                    out[q.pop(0)] = w.receive()
+
+        while pending or any(q for _, q in queued.values()):
+            depth = 2 if self._local is not None and len(pending) > len(self._workers) + 1 else 1
+            for w, q in queued.values():
+                while pending and len(q) < depth:
+                    i = pending.pop(0)
+                    w.send(("fit", tuple(sets[i]), hints[i]))
+                    q.append(i)
+            if pending and self._local is not None:
+                i = pending.pop(0)
+                out[i] = fit_outcome(self._local.session, tuple(sets[i]), hints[i])
+                collect(block=False)
+            else:
+                collect(block=True)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:
