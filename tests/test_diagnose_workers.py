@@ -1,6 +1,6 @@
 """The diagnosis's fits in worker processes (`kickflip.planner.diagnosis.workers`).
 
-Users rely on: the same diagnosis whatever the number of workers, as many workers as the machine
+Users rely on: the same diagnosis whatever the number of workers, as many processes as the machine
 and the candidates allow, a script without a ``__main__`` guard working (no fork, no re-run of the
 script in the workers), a candidate whose fit fails being recorded with its reason while the
 search goes on, and an internal failure in a worker reported as an error instead of a hang.
@@ -49,8 +49,11 @@ def test_two_workers_give_the_in_process_diagnosis():
 def test_workers_follow_the_machine_and_the_candidates(monkeypatch):
     monkeypatch.setattr(search, "available_cpus", lambda: 64)
     assert search.default_workers(8) == 8
-    monkeypatch.setattr(search, "available_cpus", lambda: 1)
-    assert search.default_workers(8) == 1
+    monkeypatch.setattr(search, "available_cpus", lambda: 3)
+    assert search.default_workers(2) == 2
+    for cpus in (1, 2):  # a small machine: one process (a second one cost more than it saved)
+        monkeypatch.setattr(search, "available_cpus", lambda cpus=cpus: cpus)
+        assert search.default_workers(8) == 1
     assert 1 <= workers.available_cpus()
 
 
