@@ -56,6 +56,7 @@ from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.model import ONE_SIDED_EPS, get_model, quat_to_rotmat
 from kickflip.planner.fit import sensor_filter
 from kickflip.planner.fit.blas_threads import single_threaded_blas
+from kickflip.planner.fit.flick_pulse import flick_pulse, flick_pulse_integral, peak_share, pulse_numeric
 from kickflip.planner.fit.shooting import COMPILE_OPTIONS
 from kickflip.sensing.recording import gyro_full_scale_dps
 from kickflip.sensing.sessions.window import QUANTISATION_SHARE, TrickWindow, fourth_difference_sigma
@@ -69,7 +70,7 @@ GYRO_SCALE_TOLERANCE = 0.03
 GYRO_SCALE_SIGMA = GYRO_SCALE_TOLERANCE / np.sqrt(3.0)
 #: the pulse lasts between these, s
 DURATION_BOUNDS_S = (0.004, 0.15)
-#: the pulse's shape: 0 a half-sine, 1 a raised cosine (`_pulse`)
+#: the pulse's shape: 0 a half-sine, 1 a raised cosine (`flick_pulse`)
 SHAPE_BOUNDS = (-0.5, 1.0)
 #: the direction's tilt from the deck normal: |p|, |q| up to this (tan of about 56 deg)
 DIRECTION_BOUND = 1.5
@@ -217,31 +218,6 @@ class StreetFit:
         return float(self.correlation[i, j])
 
 
-def pulse_numeric(impulse: float, onset: float, duration: float, t_s, shape: float = 1.0) -> np.ndarray:
-    """The pulse of ``impulse`` N s from ``onset`` for ``duration`` s of ``shape`` (`_pulse`), N."""
-    s = (np.asarray(t_s, float) - onset) / duration
-    inside = (s > 0) & (s < 1)
-    sin = np.sin(np.pi * np.clip(s, 0.0, 1.0))
-    unit = (1.0 - shape) * 0.5 * np.pi * sin + 2.0 * shape * sin**2
-    return np.where(inside, impulse / duration * unit, 0.0)
-
-
-def peak_share(shape):
-    """The pulse's peak over its mean force: ``(1 - a) pi / 2 + 2 a`` for shape ``a``."""
-    return (1.0 - shape) * 0.5 * np.pi + 2.0 * shape
-
-
-def _pulse(impulse, onset, duration, shape, t):
-    """The flick's pulse: unit area over ``[onset, onset + duration]``, a blend of a half-sine
-    (``shape`` 0) and a raised cosine (``shape`` 1); a negative ``shape`` is flatter than a
-    half-sine, down to `SHAPE_BOUNDS`' lower end where it stays positive throughout."""
-    s = (t - onset) / duration
-    inside = ca.logic_and(s > 0, s < 1)
-    sin = ca.sin(np.pi * s)
-    unit = (1.0 - shape) * 0.5 * np.pi * sin + 2.0 * shape * sin**2
-    return ca.if_else(inside, impulse / duration * unit, 0.0)
-
-
 @dataclass(frozen=True)
 class _Box:
     names: tuple[str, ...]
@@ -372,7 +348,11 @@ class StreetFitProblem:
         self._direction = ca.Function("street_dir", [p], [u])
         jod = ca.SX.sym("jod", 4)
         tt = ca.SX.sym("t")
-        f = _pulse(jod[0], jod[1], jod[2], jod[3], tt)
+        f = flick_pulse(jod[0], jod[1], jod[2], jod[3], tt)
+        # the flick's impulse within the model's span (exact: the RK4 substeps' own quadrature of
+        # the pulse is not the derived impulse's)
+        span = flick_pulse_integral(jod[0], jod[1], jod[2], jod[3], float(t0[0]), float(t0[-1] + h[-1]))
+        self._impulse = ca.Function("street_pulse_integral", [jod], [span, ca.jacobian(span, jod)])
         eps = 1e-7
         self._t_points = np.stack([t0 + frac * h for frac in (eps, 0.5, 1.0 - eps)])  # (3, N)
         self._h = h
@@ -499,13 +479,16 @@ class StreetFitProblem:
         resid = ((readings - self.measured_sensor_rps) / sig).ravel()[mask]
         jac = (dread / sig.T[:, :, None]).transpose(1, 0, 2).reshape(k * 3, n)[mask]
         # the flick's angular impulse: the torque per newton r x u (in the board's frame, the same
-        # throughout) times the force's integral (each substep's middle force times its length)
+        # throughout) times the pulse's integral over the model's span
         tq, dtq = (np.asarray(a) for a in self._torque(x0, s0, theta, dth))
         tq, dtq = tq.ravel(), dtq[:, :nd]
-        impulse = float(f[1] @ self._h)
+        span, d_span = (np.asarray(a, float).ravel() for a in self._impulse(jod))
+        impulse = float(span[0])
+        d_impulse = np.zeros(n)
+        d_impulse[self._pulse_cols] = d_span
         imp = tq * impulse
         dimp = np.zeros((3, n))
-        dimp[:, :nd] = dtq * impulse + np.outer(tq, d[1, :, :nd].T @ self._h)
+        dimp[:, :nd] = dtq * impulse + np.outer(tq, d_impulse[:nd])
         out = {
             "rates": readings_board,
             "sensor_rates": readings,
@@ -824,7 +807,13 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
         params = sol.x * box.scale
         cost = 2.0 * float(sol.cost)
         bound = tuple(n for n in prob.at_bound(box, params) if n not in fixed)
-        runs = [(edge, box, sol, params, cost, bound) if r[0] == edge else r for r in runs]
+        # the other edges' costs in the same weights (else the comparison of the edges is of two scales)
+        runs = [
+            (edge, box, sol, params, cost, bound)
+            if r[0] == edge
+            else (*r[:4], float(np.sum(prob.evaluate(r[3])["resid"] ** 2)), r[5])
+            for r in runs
+        ]
         if progress is not None:
             progress(
                 f"fit: the noise from the residuals ({', '.join(f'{v:.3g}' for v in prob.noise_dps)} deg/s): "

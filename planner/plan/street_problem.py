@@ -5,7 +5,7 @@ estimate at the window's start and the fitted body rates there) and the rider's 
 The plan starts from that state, on the recording's clock, and chooses a flick of the street
 fit's own form (`planner.fit.street`: the same CasADi terms): the toe's push on the deck, its pulse
 ``(J / d) ((1 - a) (pi/2) sin(pi s) + 2 a sin^2(pi s))``, ``s = (t - onset) / d``, of the rider's
-fitted shape ``a`` (`planner.fit.street._pulse`), along the board-frame direction
+fitted shape ``a`` (`planner.fit.flick_pulse.flick_pulse`), along the board-frame direction
 ``u = normalise(p, q, -1)`` (fixed in the deck: it turns with the board, `body_flick_ode`) at the
 body point ``(x, y, 0)``:
 
@@ -56,7 +56,8 @@ from kickflip.dynamics.model import get_model, rk4_step
 from kickflip.dynamics.rotations import quat_to_matrix
 from kickflip.dynamics.simulate import theta_for
 from kickflip.dynamics.trick_kinds import TrickTarget, parse_kind, trick_target
-from kickflip.planner.fit.street import _pulse, body_flick_ode, peak_share
+from kickflip.planner.fit.flick_pulse import flick_pulse, peak_share
+from kickflip.planner.fit.street import body_flick_ode
 from kickflip.planner.plan.problem import DURATION_RANGE_S
 
 #: the decisions of a street plan (the street fit's flick names without ``flick.``)
@@ -201,7 +202,7 @@ class StreetPlanProblem:
 
     @cached_property
     def shape(self) -> float:
-        """The pulse's shape (`planner.fit.street._pulse`): the rider's fitted ``flick.shape``."""
+        """The pulse's shape (`planner.fit.flick_pulse.flick_pulse`): the rider's fitted ``flick.shape``."""
         return float(self.fit.params.get("flick.shape", 1.0))
 
     @property
@@ -335,11 +336,11 @@ def _pulse_points(n_flick: int) -> np.ndarray:
 @registry_cache(maxsize=4)
 def _unit_pulse(n_flick: int) -> ca.Function:
     """``unit(shape) -> (3, n_flick)``: the street fit's pulse of unit impulse and unit duration
-    (`planner.fit.street._pulse`) at `_pulse_points`."""
+    (`planner.fit.flick_pulse.flick_pulse`) at `_pulse_points`."""
     shape = ca.SX.sym("shape")
     s = ca.DM(_pulse_points(n_flick).ravel(order="F"))  # column-major, as CasADi reshapes
     return ca.Function(
-        "street_plan_unit_pulse", [shape], [ca.reshape(_pulse(1.0, 0.0, 1.0, shape, s), 3, n_flick)]
+        "street_plan_unit_pulse", [shape], [ca.reshape(flick_pulse(1.0, 0.0, 1.0, shape, s), 3, n_flick)]
     )
 
 

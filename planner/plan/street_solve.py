@@ -33,7 +33,7 @@ from kickflip.dynamics.effects import registry_cache
 from kickflip.dynamics.errors import SolverError
 from kickflip.dynamics.layout import VariableLayout
 from kickflip.dynamics.model import get_model
-from kickflip.planner.fit.street import peak_share
+from kickflip.planner.fit.flick_pulse import peak_share
 from kickflip.planner.plan.functions import SQP_QPSOLVER, sqp_available, use_compiled
 from kickflip.planner.plan.street_problem import (
     FLICK,

@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from kickflip.dynamics.rotations import quat_to_euler_unwrapped_deg
-from kickflip.planner.fit.street import pulse_numeric
+from kickflip.planner.fit.flick_pulse import pulse_numeric
 from kickflip.planner.plan.street_problem import FLICK
 
 
