@@ -19,7 +19,8 @@ residual over the free flight against the in-flight noise, the fit's time.
 ``--base-only`` runs only the base-model study (generated sessions' flips, no effect named);
 ``--right-only`` runs only the study with the right effects (single street flips with hidden street
 effects, fitted with the hidden one named: see `right_one`); ``--diagnose`` runs ``kickflip.diagnose``
-on the same flips; ``--quick`` takes `N_QUICK` draws.
+on the same flips; ``--quick`` takes `N_QUICK` draws; ``--first SEED`` and ``--count N`` take the
+seeds from ``SEED`` (default each study's own first seed) and ``N`` of them.
 """
 
 from __future__ import annotations
@@ -288,6 +289,7 @@ def right_one(seed: int, folder: Path) -> dict:
         "z_duration": z(p["flick.duration_s"], pse["flick.duration_s"], truth["duration_s"]),
         "edge_fit": fit.edge,
         "warnings": list(fit.warnings),
+        "clipped_share": float(np.mean(fit.window.saturated.any(axis=1))),
         "cpu_s": cpu,
     }
 
@@ -359,14 +361,19 @@ def right_report(rows: list[dict]) -> str:
         "free flight, and, where the logger rounded its time stamps to whole milliseconds, the rate's "
         "change over the unknown instant within that millisecond.",
         "",
-        "| seed | kind | Hz | hidden | residual / noise | rate change fitted (deg/s) | SE | true | z | "
-        "z impulse | z onset | z duration | edge | CPU s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "Clipped: the share of the fitted window's samples with a gyro axis at full scale (those readings "
+        "are left out of the fit, and the fit warns when one axis is at full scale on more than a quarter "
+        "of the window).",
+        "",
+        "| seed | kind | Hz | hidden | clipped | residual / noise | rate change fitted (deg/s) | SE | true | "
+        "z | z impulse | z onset | z duration | edge | CPU s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in done:
         lines.append(
             f"| {r['seed']} | {r['kind']} | {r['rate_hz']:.0f} | {','.join(r['hidden']) or 'none'} | "
-            f"{r['noise_ratio']:.2f} | {r['fit_rate_change_dps']:.1f} | {r['fit_rate_change_se_dps']:.1f} | "
+            f"{100 * r['clipped_share']:.0f} % | {r['noise_ratio']:.2f} | {r['fit_rate_change_dps']:.1f} | "
+            f"{r['fit_rate_change_se_dps']:.1f} | "
             f"{r['roll_rate_change_dps']:.1f} | {r['z_rate']:+.2f} | {r['z_impulse']:+.2f} | "
             f"{r['z_onset']:+.2f} | {r['z_duration']:+.2f} | {r['edge_fit']} ({r['edge']}) | "
             f"{r['cpu_s']:.1f} |"
@@ -449,20 +456,44 @@ def diagnose_report(seeds: list[int]) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool, right_only: bool = False, base_only: bool = False) -> str:
-    n = N_QUICK if quick else N_FULL
+def run(
+    quick: bool,
+    right_only: bool = False,
+    base_only: bool = False,
+    first: int | None = None,
+    count: int | None = None,
+) -> str:
+    """The studies; ``first``/``count`` move the seeds (each study's own first seed, `N_FULL` draws)."""
+    n = count or (N_QUICK if quick else N_FULL)
     if base_only:
-        return report(study(list(range(FIRST_SEED, FIRST_SEED + n))))
-    right = right_report(right_study(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
+        return report(study(list(range(first or FIRST_SEED, (first or FIRST_SEED) + n))))
+    r0 = first or RIGHT_FIRST_SEED
+    right = right_report(right_study(list(range(r0, r0 + n))))
     if right_only:
         return right
-    base = report(study(list(range(FIRST_SEED, FIRST_SEED + n))))
+    base = report(study(list(range(first or FIRST_SEED, (first or FIRST_SEED) + n))))
     return base + "\n\n### With the right effects (street flips with hidden street effects)\n\n" + right
+
+
+def _flag(name: str) -> int | None:
+    """The whole number after ``name`` on the command line (``--first 80100``), or None."""
+    if name not in sys.argv:
+        return None
+    return int(sys.argv[sys.argv.index(name) + 1])
 
 
 if __name__ == "__main__":
     if "--diagnose" in sys.argv:
-        n = N_QUICK if "--quick" in sys.argv else N_FULL
-        print(diagnose_report(list(range(RIGHT_FIRST_SEED, RIGHT_FIRST_SEED + n))))
+        n = _flag("--count") or (N_QUICK if "--quick" in sys.argv else N_FULL)
+        first = _flag("--first") or RIGHT_FIRST_SEED
+        print(diagnose_report(list(range(first, first + n))))
     else:
-        print(run("--quick" in sys.argv, "--right-only" in sys.argv, "--base-only" in sys.argv))
+        print(
+            run(
+                "--quick" in sys.argv,
+                "--right-only" in sys.argv,
+                "--base-only" in sys.argv,
+                _flag("--first"),
+                _flag("--count"),
+            )
+        )

@@ -98,6 +98,13 @@ def _merged_runs(
     return out
 
 
+def _end_without_torque(a: int, b: int, calm: np.ndarray) -> tuple[int, int]:
+    """The flight ``[a, b)`` up to its last ``calm`` sample (free and torque-free), or as it is
+    without one."""
+    last = np.flatnonzero(calm[a:b])
+    return (a, a + int(last[-1]) + 1) if len(last) else (a, b)
+
+
 def _span(time_s: np.ndarray, t0: float, t1: float) -> slice:
     """The samples with ``t0 <= t < t1`` of sorted times, as a slice (no full-length mask)."""
     return slice(int(np.searchsorted(time_s, t0)), int(np.searchsorted(time_s, t1)))
@@ -248,15 +255,26 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         (flight.smooth_force(t, acc, SMOOTH_SPACING_S) < SMOOTH_G) & ~asat.all(axis=1),
         (flight.free_fall_force(t, w, acc, r, asat) < FREE_FALL_G) | (score < CANDIDATE_G),
     )
+    # a flight ends at its last free sample without a torque (where the gyro is not clipped): in the
+    # landing impact the lever-arm terms of the impact's own angular acceleration (with an
+    # accelerometer at full scale, which only bounds the force) can pass the free-fall test for a
+    # sample or two, and a clipped gyro hides the impact between from `_merged_runs`; its angular
+    # acceleration is far from torque-free rotation
+    torqued = (flight.torque_free_residual(t, w @ tilt.T, exp.board.inertia) > 1.0) & ~clipped
     flights = [
         (a, b)
-        for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped, smooth < SMOOTH_G)
+        for a, b in (
+            _end_without_torque(a, b, free & ~torqued)
+            for a, b in _merged_runs(free, t, (fc_norm > IMPACT_G) & ~clipped, smooth < SMOOTH_G)
+        )
         if t[b - 1] - t[a] >= MIN_FREE_FALL_S
     ]
     normal = fc @ tilt[2]  # deck-normal component, board frame
     # a tail strike that drives the deck-normal axis to full scale reads as full scale, whatever
     # the lever-arm terms of the pop's angular acceleration leave of the clipped reading
-    clipped_up = asat[:, 2] & (acc[:, 2] > 0)
+    # (and so do the readings the sensor's low-pass filter fills with the clipped input after it)
+    delay_s = float(exp.sensor.delay_ms) * 1e-3
+    clipped_up = events.within_filter_memory(t, asat[:, 2] & (acc[:, 2] > 0), delay_s)
     normal = np.where(clipped_up, np.maximum(normal, acc_full_scale_g(exp.sensor)), normal)
 
     full_scale = gyro_full_scale_dps(exp.sensor) - float(np.max(np.abs(bias.bias_dps)))
@@ -269,7 +287,7 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
         p = events.pop_time(t, np.degrees(w[:, 1]), a)
         if p is None:
             continue  # free fall without a pop: a drop, not a trick
-        strike = events.tail_strike(t, normal, p[0], p[1], a)
+        strike = events.tail_strike(t, normal, p[0], p[1], a, delay_s)
         if strike is None or t[a] - strike[1] > SCOOP_MAX_S:
             continue  # nose up without a tail strike, or no free fall after it: not a pop
         pop_s, takeoff = strike

@@ -9,7 +9,12 @@
   where the spike crosses `POP_FORCE_G`.
 - Takeoff: the tail leaves the ground where the spike has fallen back below
   `TAKEOFF_LEVEL_G` for good; the falling edge through the samples either side,
-  extrapolated to 0 g (no push from the ground), gives the instant.
+  extrapolated to 0 g (no push from the ground), gives the instant.  "For good" holds for
+  `TAKEOFF_HOLD_S` beyond the memory of the sensor's low-pass filter (``[sensor] delay_ms``): the
+  tail strike can drive the accelerometer past its range before the filter (a sensor off the
+  centre of mass reads the deck's ringing in pitch times its lever arm), and the filtered
+  reading of a clipped input, below full scale and so not flagged, can dip below the level for
+  a reading or two while the ground still pushes.
 - Free fall and landing: from the free-flight mask (`sessions.flight`); the
   landing impact lies between the last free sample and the first that is not,
   taken at the midpoint.
@@ -30,6 +35,10 @@ POP_FORCE_G = 2.5
 #: the tail has left the ground once the spike is back below this, g, for this long, s
 TAKEOFF_LEVEL_G = 1.0
 TAKEOFF_HOLD_S = 0.015
+#: a second-order low-pass filter's response decays with a time constant of about its group delay
+#: (Butterworth damping: ``1 / (zeta omega_c)`` = the delay); after this many the input before is
+#: forgotten (e^-4, under 2 %)
+FILTER_MEMORY_DELAYS = 4.0
 #: ... after which it stays below this (the feet may press, the ground no longer pushes), g
 TAKEOFF_HOLD_G = 1.8
 #: the tail strike rises at least this far above the force before it, g
@@ -70,7 +79,12 @@ def pop_time(time_s: np.ndarray, pitch_dps: np.ndarray, before: int) -> tuple[fl
 
 
 def tail_strike(
-    time_s: np.ndarray, normal_g: np.ndarray, onset_s: float, k_pitch: int, before: int
+    time_s: np.ndarray,
+    normal_g: np.ndarray,
+    onset_s: float,
+    k_pitch: int,
+    before: int,
+    filter_delay_s: float = 0.0,
 ) -> tuple[float, float] | None:
     """``(pop_s, takeoff_s)`` of the tail strike's spike of the deck-normal specific force (g)
     around the nose-up peak ``k_pitch`` and before the free fall at ``before``; ``onset_s`` the
@@ -79,7 +93,8 @@ def tail_strike(
     The strike is a jump over the level before it (the board may already be lifting as it pivots
     on its rear wheels): it starts where the force first rises `STRIKE_RISE_G`, or a fifth of the
     jump, above that level; the tail has left the ground where the force falls below
-    `TAKEOFF_LEVEL_G` for good (for `TAKEOFF_HOLD_S`, or until the free fall)."""
+    `TAKEOFF_LEVEL_G` for good (for `TAKEOFF_HOLD_S` past the memory of a low-pass filter of group
+    delay ``filter_delay_s``, or until the free fall)."""
     lo = int(np.searchsorted(time_s, time_s[k_pitch] - POP_SEARCH_S / 2))
     hi = min(int(np.searchsorted(time_s, time_s[k_pitch] + POP_MAX_S / 2)) + 1, before)
     if hi - lo < 2:
@@ -109,23 +124,40 @@ def tail_strike(
         a, b = normal_g[k - 1], normal_g[k]
         pop_s = t0 + float(np.clip((level - a) / (b - a), 0.0, 1.0)) * (t1 - t0) if b > a else t0
     end = min(int(np.searchsorted(time_s, pop_s + POP_MAX_S)) + 1, before + 1, len(time_s))
-    takeoff = _spike_end(time_s, normal_g, k_peak, end, before)
+    hold_s = TAKEOFF_HOLD_S + FILTER_MEMORY_DELAYS * max(float(filter_delay_s), 0.0)
+    takeoff = _spike_end(time_s, normal_g, k_peak, end, before, hold_s)
     return None if takeoff is None else (pop_s, takeoff)
 
 
-def _spike_end(time_s: np.ndarray, normal_g: np.ndarray, k_peak: int, hi: int, before: int) -> float | None:
+def _spike_end(
+    time_s: np.ndarray, normal_g: np.ndarray, k_peak: int, hi: int, before: int, hold_s: float
+) -> float | None:
     """Where the spike peaking at ``k_peak`` falls below `TAKEOFF_LEVEL_G` and then stays below
-    `TAKEOFF_HOLD_G` for `TAKEOFF_HOLD_S` (or until the free fall at ``before``), crossing before
+    `TAKEOFF_HOLD_G` for ``hold_s`` (or until the free fall at ``before``), crossing before
     sample ``hi``."""
     for k in range(k_peak, hi - 1):
         if normal_g[k] >= TAKEOFF_LEVEL_G > normal_g[k + 1]:
-            stop = min(int(np.searchsorted(time_s, time_s[k + 1] + TAKEOFF_HOLD_S)), before)
+            stop = min(int(np.searchsorted(time_s, time_s[k + 1] + hold_s)), before)
             if np.all(normal_g[k + 1 : max(stop, k + 2)] < TAKEOFF_HOLD_G):
                 # the falling edge, extrapolated to where the ground's push is gone (0 g)
                 a, b = normal_g[k], normal_g[k + 1]
                 dt = time_s[k + 1] - time_s[k]
                 return float(time_s[k] + min(a / (a - b), 1.0) * dt)
     return None  # not back down within POP_MAX_S: no tail strike, something else pushes
+
+
+def within_filter_memory(time_s: np.ndarray, flagged: np.ndarray, filter_delay_s: float) -> np.ndarray:
+    """``flagged`` (N,) widened by the memory of a low-pass filter of group delay ``filter_delay_s``
+    after each flagged sample (`FILTER_MEMORY_DELAYS` of it): a reading at full scale means the input
+    was clipped, and the filtered readings after it still hold the clipped input (they read low)."""
+    out = np.asarray(flagged, bool).copy()
+    memory = FILTER_MEMORY_DELAYS * max(float(filter_delay_s), 0.0)
+    if memory <= 0.0 or not out.any():
+        return out
+    t_flag = time_s[out]
+    i = np.searchsorted(t_flag, time_s, side="right") - 1
+    since = time_s - t_flag[np.clip(i, 0, len(t_flag) - 1)]
+    return out | ((i >= 0) & (since <= memory))
 
 
 def midpoint(time_s: np.ndarray, k_last_free: int) -> float:

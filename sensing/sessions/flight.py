@@ -19,6 +19,11 @@ the board against gravity) and no ``r`` explains it.
   what fixes ``r`` along the board when every flight spins about x).
 - `centre_of_mass_force`: the specific force with the lever-arm terms of a
   given ``r`` removed.
+- `torque_free_residual`: free flight is torque-free as well: the angular
+  acceleration the gyro shows against Euler's torque-free one (the detector
+  ends a flight at its last torque-free sample: in a landing impact the
+  lever-arm terms of the impact's own angular acceleration can make the specific
+  force look free for a sample or two; the torque cannot).
 """
 
 from __future__ import annotations
@@ -44,6 +49,18 @@ ROBUST_ITERATIONS = 3
 HUBER_K = 2.0
 
 
+#: `torque_free_residual`'s allowance, a share of ``|w|^2``: finite differences over a sample spacing
+#: ``h`` of a torque-free precession at ``|w|`` are off by about ``(|w| h)^2 / 6`` of ``|w|^2``
+#: (central) and ``|w| h / 2`` (one-sided; the smallest of the three is taken), the low-pass filter's
+#: lag and a board inertia misstated by its trucks by a few hundredths; under 0.1 at 100 Hz and
+#: 2000 deg/s
+TORQUE_FREE_SHARE = 0.5
+#: ... and a floor, rad/s^2: well above the gyro noise differentiated over a sample spacing (a few
+#: rad/s^2 at 400 Hz), below what a landing impact gives (a torque of newton metres: RESULTS.md,
+#: "Street flicks", for the impacts of the street-flip generator)
+TORQUE_FREE_FLOOR_RPS2 = 50.0
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices (N, 3, 3) of vectors (N, 3)."""
     z = np.zeros(len(v))
@@ -67,6 +84,23 @@ def one_sided_accelerations(time_s: np.ndarray, omega_rps: np.ndarray) -> tuple[
     back = np.vstack([d[:1], d])
     ahead = np.vstack([d, d[-1:]])
     return back, ahead
+
+
+def torque_free_residual(time_s: np.ndarray, omega_rps: np.ndarray, inertia_kgm2) -> np.ndarray:
+    """How far the measured angular acceleration (board axes, rad/s^2) strays from torque-free
+    rotation, ``|dw/dt + I^-1 (w x I w)|`` (N,), relative to its allowance
+    ``TORQUE_FREE_SHARE |w|^2 + TORQUE_FREE_FLOOR_RPS2``: at most 1 in free flight.  The smallest
+    over the central and the two one-sided estimates of dw/dt (a flight's first and last samples
+    judged on their own), principal inertia ``inertia_kgm2`` (3,)."""
+    out = np.full(len(time_s), np.inf)
+    if len(time_s) < 2:
+        return out
+    inertia = np.asarray(inertia_kgm2, float)
+    free = -np.cross(omega_rps, inertia * omega_rps) / inertia
+    allowance = TORQUE_FREE_SHARE * np.einsum("ni,ni->n", omega_rps, omega_rps) + TORQUE_FREE_FLOOR_RPS2
+    for wd in (angular_acceleration(time_s, omega_rps), *one_sided_accelerations(time_s, omega_rps)):
+        out = np.minimum(out, np.linalg.norm(wd - free, axis=1) / allowance)
+    return out
 
 
 def free_fall_force(
