@@ -272,9 +272,8 @@ def find_tricks(recording: Recording, experiment: Experiment | None = None) -> T
     normal = fc @ tilt[2]  # deck-normal component, board frame
     # a tail strike that drives the deck-normal axis to full scale reads as full scale, whatever
     # the lever-arm terms of the pop's angular acceleration leave of the clipped reading
-    # (and so do the readings the sensor's low-pass filter fills with the clipped input after it)
+    clipped_up = asat[:, 2] & (acc[:, 2] > 0)
     delay_s = float(exp.sensor.delay_ms) * 1e-3
-    clipped_up = events.within_filter_memory(t, asat[:, 2] & (acc[:, 2] > 0), delay_s)
     normal = np.where(clipped_up, np.maximum(normal, acc_full_scale_g(exp.sensor)), normal)
 
     full_scale = gyro_full_scale_dps(exp.sensor) - float(np.max(np.abs(bias.bias_dps)))

@@ -146,20 +146,6 @@ def _spike_end(
     return None  # not back down within POP_MAX_S: no tail strike, something else pushes
 
 
-def within_filter_memory(time_s: np.ndarray, flagged: np.ndarray, filter_delay_s: float) -> np.ndarray:
-    """``flagged`` (N,) widened by the memory of a low-pass filter of group delay ``filter_delay_s``
-    after each flagged sample (`FILTER_MEMORY_DELAYS` of it): a reading at full scale means the input
-    was clipped, and the filtered readings after it still hold the clipped input (they read low)."""
-    out = np.asarray(flagged, bool).copy()
-    memory = FILTER_MEMORY_DELAYS * max(float(filter_delay_s), 0.0)
-    if memory <= 0.0 or not out.any():
-        return out
-    t_flag = time_s[out]
-    i = np.searchsorted(t_flag, time_s, side="right") - 1
-    since = time_s - t_flag[np.clip(i, 0, len(t_flag) - 1)]
-    return out | ((i >= 0) & (since <= memory))
-
-
 def midpoint(time_s: np.ndarray, k_last_free: int) -> float:
     """Halfway between the last free-flight sample and the next (the first impact sample)."""
     k = min(k_last_free + 1, len(time_s) - 1)
