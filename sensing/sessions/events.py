@@ -10,7 +10,7 @@
 - Takeoff: the tail leaves the ground where the spike has fallen back below
   `TAKEOFF_LEVEL_G` for good; the falling edge through the samples either side,
   extrapolated to 0 g (no push from the ground), gives the instant.  "For good" holds for
-  `TAKEOFF_HOLD_S` beyond the memory of the sensor's low-pass filter (``[sensor] delay_ms``): the
+  `TAKEOFF_HOLD_S` beyond the settling time of the sensor's low-pass filter (``[sensor] delay_ms``): the
   tail strike can drive the accelerometer past its range before the filter (a sensor off the
   centre of mass reads the deck's ringing in pitch times its lever arm), and the filtered
   reading of a clipped input, below full scale and so not flagged, can dip below the level for
@@ -35,10 +35,10 @@ POP_FORCE_G = 2.5
 #: the tail has left the ground once the spike is back below this, g, for this long, s
 TAKEOFF_LEVEL_G = 1.0
 TAKEOFF_HOLD_S = 0.015
-#: a second-order low-pass filter's response decays with a time constant of about its group delay
-#: (Butterworth damping: ``1 / (zeta omega_c)`` = the delay); after this many the input before is
-#: forgotten (e^-4, under 2 %)
-FILTER_MEMORY_DELAYS = 4.0
+#: a step through a second-order Butterworth low-pass filter is 93 % through after this many group
+#: delays (its step response, computed: 49 % at one delay, 100 % at about 2.4): a dip of the readings
+#: shorter than that can be the filter's rendering of an input clipped before it
+FILTER_SETTLE_DELAYS = 2.0
 #: ... after which it stays below this (the feet may press, the ground no longer pushes), g
 TAKEOFF_HOLD_G = 1.8
 #: the tail strike rises at least this far above the force before it, g
@@ -93,8 +93,8 @@ def tail_strike(
     The strike is a jump over the level before it (the board may already be lifting as it pivots
     on its rear wheels): it starts where the force first rises `STRIKE_RISE_G`, or a fifth of the
     jump, above that level; the tail has left the ground where the force falls below
-    `TAKEOFF_LEVEL_G` for good (for `TAKEOFF_HOLD_S` past the memory of a low-pass filter of group
-    delay ``filter_delay_s``, or until the free fall)."""
+    `TAKEOFF_LEVEL_G` for good (for `TAKEOFF_HOLD_S` past the settling time of a low-pass filter of
+    group delay ``filter_delay_s``, or until the free fall)."""
     lo = int(np.searchsorted(time_s, time_s[k_pitch] - POP_SEARCH_S / 2))
     hi = min(int(np.searchsorted(time_s, time_s[k_pitch] + POP_MAX_S / 2)) + 1, before)
     if hi - lo < 2:
@@ -124,7 +124,7 @@ def tail_strike(
         a, b = normal_g[k - 1], normal_g[k]
         pop_s = t0 + float(np.clip((level - a) / (b - a), 0.0, 1.0)) * (t1 - t0) if b > a else t0
     end = min(int(np.searchsorted(time_s, pop_s + POP_MAX_S)) + 1, before + 1, len(time_s))
-    hold_s = TAKEOFF_HOLD_S + FILTER_MEMORY_DELAYS * max(float(filter_delay_s), 0.0)
+    hold_s = TAKEOFF_HOLD_S + FILTER_SETTLE_DELAYS * max(float(filter_delay_s), 0.0)
     takeoff = _spike_end(time_s, normal_g, k_peak, end, before, hold_s)
     return None if takeoff is None else (pop_s, takeoff)
 
