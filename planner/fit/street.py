@@ -402,17 +402,24 @@ class StreetFitProblem:
         resid = self.measured_sensor_rps - fitted
         slope = np.gradient(fitted, w.time_s, axis=0)
         noise = self.noise_rps.copy()
+        measured = np.zeros(3, bool)
         for k in range(3):  # each logged axis over its own readings of the free flight
             ff = (w.time_s >= w.free_fall_s) & self.used_sensor[:, k]
             # fourth differences over five consecutive readings fitted, never across a left-out one
             run = np.convolve(ff.astype(int), np.ones(5, int), mode="valid") == 5
             if run.sum() < 8:
                 continue
+            measured[k] = True
             level = [max(float(fourth_difference_sigma(np.diff(resid[:, k], n=4)[run])), float(floor))]
             # less the stamps' spread, which the fourth differences hold as well (uncorrelated from
             # reading to reading), and which the weights count on their own
             spread = self.stamp_resolution_s**2 / 12.0 * float(np.median(slope[ff, k] ** 2))
             noise[k] = np.sqrt(max(float(level[0]) ** 2 - spread, float(floor) ** 2))
+        if measured.any() and not measured.all():
+            # an axis at full scale through most of the flight leaves too few readings to tell its
+            # noise (the window's estimate then is the quantisation floor, far below it): it takes
+            # the level of the chip's other axes
+            noise[~measured] = np.median(noise[measured])
         old = self.sigma_rps
         self._set_weights(noise, fitted)
         return bool(np.max(np.abs(self.sigma_rps / old - 1.0)) > REWEIGHT_SHARE)
