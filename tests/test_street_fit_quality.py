@@ -18,6 +18,7 @@ import kickflip
 from kickflip.planner.fit import sensor_filter
 from kickflip.planner.fit.blas_threads import _controls, single_threaded_blas
 from kickflip.planner.fit.street import stamp_resolution_s
+from kickflip.sensing.recording import gyro_full_scale_dps
 from kickflip.testing.street_flip import generate_street_flip
 
 
@@ -90,3 +91,27 @@ def test_the_fit_with_the_right_effects_reaches_the_noise_and_covers_the_flick(
     # the model starts after the tail left the ground (a ms of slack) and before the toe's push
     plan = f.pieces[0].plan
     assert plan.takeoff_s - 3e-3 <= fit.window.start_s <= fl["start_s"]
+
+
+@pytest.mark.slow
+def test_a_roll_axis_at_full_scale_is_left_out_and_said(tmp_path):
+    """A 1000 deg/s gyro on a flip that rolls faster: the roll axis (mixed into two board axes by the
+    mount's tilt) reads full scale through most of the flight.  Those readings say only that the rate
+    is beyond the range: the fit leaves them out, takes their noise from the other axes, reaches the
+    noise on the rest (the torque-free precession of pitch and yaw carries the roll rate) and says
+    that the axis was at full scale."""
+    f = generate_street_flip(111, gyro_range_dps=1000.0)
+    csv, toml = f.write(tmp_path, "clipped")
+    rec = kickflip.load_recording(csv, toml)
+    fit = kickflip.flick(rec, trick=1).fit
+    clipped = fit.window.sensor_saturated.any(axis=1)
+    assert clipped.mean() > 0.5
+    assert fit.noise_ratio <= 2.0
+    assert any("at full scale" in w for w in fit.warnings)
+    fl = f.flip["flick"]
+    true_rate = math.degrees(-fl["point_m"][1] * fl["impulse_Ns"] / f.flip["board"]["inertia_kgm2"][0])
+    d, se = fit.derived["roll_rate_change_dps"], fit.derived_stderr["roll_rate_change_dps"]
+    assert abs(d) > gyro_full_scale_dps(rec.experiment.sensor)  # beyond what any reading showed
+    assert abs(d - true_rate) <= 3.0 * se
+    # the fit ends before the landing impact
+    assert fit.window.end_s <= f.pieces[0].plan.landing_s
