@@ -17,7 +17,14 @@ specific force at the centre of mass), on the model's clock (``[sensor] delay_ms
   pitch-rate jump, and the pop's own pitch-rate change over the same time (its kinematic ramp) and
   ring amplitude, the scale a contact must beat to be seen.
 
-``python -m benchmarks.tail_push [FIRST LAST]`` (default 80000 80029): one row a flip on stdout.
+Then what two rules would name: `PHYSICS_RULE` (a prominent push with the tail force's ratio to
+within a few tens of per cent) and the narrowest rule that names every visible contact of the seeds
+(a contact whose jump exceeds the pop's ramp and ring, `visible`), tuned to them; a third rule may be
+given (tuned on other seeds: the out-of-sample check).
+
+``python -m benchmarks.tail_push [FIRST LAST [PROMINENCE_G RATIO_LOW RATIO_HIGH]] [--tail]`` (default
+80000 80029; ``--tail``: every seed's flip with the tail contact, its null beside): one row a flip
+(stderr as it goes), the table and the rules' counts on stdout.
 """
 
 from __future__ import annotations
@@ -105,7 +112,7 @@ def contact_scale(flip) -> dict | None:
     }
 
 
-def row(seed: int, effects, folder: Path) -> str:
+def row(seed: int, effects, folder: Path) -> dict:
     import kickflip
     from kickflip.testing.street_flip import generate_street_flip
 
@@ -120,7 +127,7 @@ def row(seed: int, effects, folder: Path) -> str:
     push = last_push(t, w, fc, takeoff, rec.experiment)
     scale = contact_scale(f)
     hidden = ",".join(f.flip["effects"]) or "none"
-    if effects is not None:
+    if effects == ():
         hidden += " (null of the tail draw)"
     cells = [
         str(seed),
@@ -145,7 +152,46 @@ def row(seed: int, effects, folder: Path) -> str:
         ]
     else:
         cells += ["no push"] + ["-"] * 4
-    return "| " + " | ".join(cells) + " |"
+    return {"line": "| " + " | ".join(cells) + " |", "contact": scale, "push": push}
+
+
+def visible(contact: dict | None) -> bool:
+    """A contact whose pitch-rate jump exceeds both the pop's own change over the same time and its
+    ring's amplitude (truth): one the readings could show apart from the pop at all."""
+    return contact is not None and contact["jump_dps"] > max(contact["ramp_dps"], contact["ring_dps"])
+
+
+def named_by(rule: tuple[float, float, float], r: dict) -> bool:
+    """Whether the rule ``(least prominence g, ratio low, ratio high)`` calls the last push a tail contact."""
+    p = r["push"]
+    return p is not None and p["prominence_g"] >= rule[0] and rule[1] <= p["ratio"] <= rule[2]
+
+
+#: the rule of the physics alone: a prominent push whose gyro pitch impulse is the tail force's to
+#: within the lever-arm and inertia uncertainties (a few tens of per cent)
+PHYSICS_RULE = (2.0, 0.7, 1.5)
+
+
+def summary(rows: list[dict], rule: tuple[float, float, float], what: str) -> str:
+    seen = [r for r in rows if visible(r["contact"])]
+    unseen = [r for r in rows if r["contact"] is not None and not visible(r["contact"])]
+    others = [r for r in rows if r["contact"] is None]
+    counts = [f"{sum(named_by(rule, r) for r in group)}/{len(group)}" for group in (seen, unseen, others)]
+    return (
+        f"{what} (prominence >= {rule[0]:.1f} g, ratio {rule[1]:.2f}-{rule[2]:.2f}) names {counts[0]} "
+        f"visible contacts, {counts[1]} invisible ones, {counts[2]} draws without a contact (the nulls of "
+        "the tail draws included)"
+    )
+
+
+def tuned_rule(rows: list[dict]) -> tuple[float, float, float] | None:
+    """The narrowest rule that names every visible contact of ``rows``: their least prominence and
+    the span of their ratios."""
+    seen = [r["push"] for r in rows if visible(r["contact"]) and r["push"] is not None]
+    if not seen:
+        return None
+    ratios = [p["ratio"] for p in seen]
+    return (min(p["prominence_g"] for p in seen), min(ratios), max(ratios))
 
 
 HEADER = (
@@ -156,20 +202,34 @@ HEADER = (
 )
 
 
-def main(first: int, last: int) -> str:
+def main(first: int, last: int, rule: tuple[float, float, float] | None = None, tail: bool = False) -> str:
+    """The table of seeds ``first``-``last`` and what `PHYSICS_RULE`, the rule tuned to this set's
+    visible contacts and ``rule`` (tuned elsewhere) name.  With ``tail`` every seed's flip has the
+    tail contact (and its null beside)."""
     from kickflip.testing.street_flip import drawn_effects
 
-    lines = [HEADER]
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(first, last + 1):
-            lines.append(row(seed, None, Path(tmp)))
-            print(lines[-1], file=sys.stderr, flush=True)
-            if "tail_contact" in drawn_effects(seed):
-                lines.append(row(seed, (), Path(tmp)))
-                print(lines[-1], file=sys.stderr, flush=True)
-    return "\n".join(lines)
+            if tail:
+                runs = (("tail_contact",), ())
+            else:
+                runs = (None, ()) if "tail_contact" in drawn_effects(seed) else (None,)
+            for effects in runs:
+                rows.append(row(seed, effects, Path(tmp)))
+                print(rows[-1]["line"], file=sys.stderr, flush=True)
+    out = [HEADER, *(r["line"] for r in rows), ""]
+    out.append(summary(rows, PHYSICS_RULE, "The physics rule"))
+    tuned = tuned_rule(rows)
+    if tuned is not None:
+        out.append(summary(rows, tuned, "The rule tuned to these visible contacts"))
+    if rule is not None:
+        out.append(summary(rows, rule, "The rule given"))
+    return "\n".join(out)
 
 
 if __name__ == "__main__":
-    args = [int(a) for a in sys.argv[1:3]]
-    print(main(*(args if len(args) == 2 else (80_000, 80_029))))
+    nums = [float(a) for a in sys.argv[1:] if a != "--tail"]
+    seeds = (int(nums[0]), int(nums[1])) if len(nums) >= 2 else (80_000, 80_029)
+    given = tuple(nums[2:5]) if len(nums) >= 5 else None
+    print(main(*seeds, given, "--tail" in sys.argv))  # type: ignore[arg-type]
