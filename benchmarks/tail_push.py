@@ -117,15 +117,20 @@ def row(seed: int, effects, folder: Path) -> dict:
     from kickflip.testing.street_flip import generate_street_flip
 
     f = generate_street_flip(seed) if effects is None else generate_street_flip(seed, effects=effects)
-    csv, toml = f.write(folder, f"flip-{seed}-{'drawn' if effects is None else 'null'}")
+    csv, toml = f.write(folder, f"flip-{seed}-{'drawn' if effects is None else '-'.join(effects) or 'null'}")
     rec = kickflip.load_recording(csv, toml)
     report, t, w, fc = readings(rec)
+    scale = contact_scale(f)
+    if not report.tricks:
+        line = (
+            f"| {seed} | {','.join(f.flip['effects']) or 'none'} | {f.imu.rate_hz:.0f} | no trick detected |"
+        )
+        return {"line": line + " - |" * 6, "contact": scale, "push": None}
     trick = report.tricks[0]
     delay = float(rec.experiment.sensor.delay_ms) * 1e-3
     takeoff = trick.takeoff_s - delay
     gen_takeoff = f.truth["tricks"][0]["takeoff_s"]
     push = last_push(t, w, fc, takeoff, rec.experiment)
-    scale = contact_scale(f)
     hidden = ",".join(f.flip["effects"]) or "none"
     if effects == ():
         hidden += " (null of the tail draw)"
