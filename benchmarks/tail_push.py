@@ -15,7 +15,9 @@ specific force at the centre of mass), on the model's clock (``[sensor] delay_ms
   their ratio: about 1 when only the ground under the tail acts (physics, not the generator's form);
 - from the generator's truth (for the write-up only, never the tool's): the contact's duration and
   pitch-rate jump, and the pop's own pitch-rate change over the same time (its kinematic ramp) and
-  ring amplitude, the scale a contact must beat to be seen.
+  ring amplitude, the scale a contact must beat to be seen; and the same two impulses over the
+  contact's true interval (an oracle: how well the readings tie the two when the interval is known),
+  and over that interval in the tail draw's null.
 
 Then what two rules would name: `PHYSICS_RULE` (a prominent push with the tail force's ratio to
 within a few tens of per cent) and the narrowest rule that names every visible contact of the seeds
@@ -60,6 +62,16 @@ def last_push(t: np.ndarray, w: np.ndarray, fc: np.ndarray, takeoff_s: float, ex
     while hi < len(sel) - 1 and fz[hi + 1] < fz[hi] and fz[hi] > fz[lo]:
         hi += 1
     a, b = sel[lo], sel[hi]
+    return {
+        "prominence_g": float(fz[peak] - fz[lo]),
+        "duration_s": float(t[b] - t[a]),
+        **pitch_impulses(t, w, fc, a, b, exp),
+    }
+
+
+def pitch_impulses(t: np.ndarray, w: np.ndarray, fc: np.ndarray, a: int, b: int, exp) -> dict:
+    """From sample ``a`` to ``b``: the pitch impulse a push at the tail's end would give from the
+    accelerometer's linear impulse (``L/2 J_z``), the gyro's pitch impulse (N m s) and their ratio."""
     seg = slice(a, b + 1)
     inertia = np.asarray(exp.board.inertia, float)
     linear = exp.board.mass_kg * np.trapezoid(fc[seg], t[seg], axis=0)
@@ -67,12 +79,26 @@ def last_push(t: np.ndarray, w: np.ndarray, fc: np.ndarray, takeoff_s: float, ex
     angular = inertia * (w[b] - w[a]) + gyroscopic
     accel_pitch = 0.5 * exp.board.length_m * linear[2]
     return {
-        "prominence_g": float(fz[peak] - fz[lo]),
-        "duration_s": float(t[b] - t[a]),
         "accel_pitch_Nms": float(accel_pitch),
         "gyro_pitch_Nms": float(angular[1]),
         "ratio": float(angular[1] / accel_pitch) if accel_pitch != 0 else float("nan"),
     }
+
+
+def over_interval(t: np.ndarray, w: np.ndarray, fc: np.ndarray, interval: tuple[float, float], exp) -> dict:
+    """`pitch_impulses` from the sample before ``interval`` (s, the model's clock) to the one after."""
+    a = max(int(np.searchsorted(t, interval[0])) - 1, 0)
+    b = min(int(np.searchsorted(t, interval[1], side="right")), len(t) - 1)
+    return pitch_impulses(t, w, fc, a, b, exp)
+
+
+def contact_interval(flip, exp) -> tuple[float, float] | None:
+    """The generator's contact, from its start to its release and three filter delays after (the
+    low-pass filter's memory), s on the model's clock; None without a contact."""
+    h = flip.flip["hidden"].get("tail_contact")
+    if h is None or h["contact_start_s"] is None:
+        return None
+    return (h["contact_start_s"], h["release_s"] + 3.0 * float(exp.sensor.delay_ms) * 1e-3)
 
 
 def readings(rec):
@@ -112,7 +138,9 @@ def contact_scale(flip) -> dict | None:
     }
 
 
-def row(seed: int, effects, folder: Path) -> dict:
+def row(seed: int, effects, folder: Path, interval: tuple[float, float] | None = None) -> dict:
+    """One flip's table row and numbers; ``interval`` (s) the contact's of its tail draw, for a null
+    (else its own contact's)."""
     import kickflip
     from kickflip.testing.street_flip import generate_street_flip
 
@@ -121,11 +149,19 @@ def row(seed: int, effects, folder: Path) -> dict:
     rec = kickflip.load_recording(csv, toml)
     report, t, w, fc = readings(rec)
     scale = contact_scale(f)
+    interval = contact_interval(f, rec.experiment) or interval
+    oracle = None if interval is None else over_interval(t, w, fc, interval, rec.experiment)
     if not report.tricks:
         line = (
             f"| {seed} | {','.join(f.flip['effects']) or 'none'} | {f.imu.rate_hz:.0f} | no trick detected |"
         )
-        return {"line": line + " - |" * 6, "contact": scale, "push": None}
+        return {
+            "line": line + " - |" * 7,
+            "contact": scale,
+            "push": None,
+            "interval": interval,
+            "oracle": oracle,
+        }
     trick = report.tricks[0]
     delay = float(rec.experiment.sensor.delay_ms) * 1e-3
     takeoff = trick.takeoff_s - delay
@@ -157,7 +193,19 @@ def row(seed: int, effects, folder: Path) -> dict:
         ]
     else:
         cells += ["no push"] + ["-"] * 4
-    return {"line": "| " + " | ".join(cells) + " |", "contact": scale, "push": push}
+    if oracle:
+        cells.append(
+            f"{oracle['accel_pitch_Nms']:.3f} / {oracle['gyro_pitch_Nms']:.3f} ({oracle['ratio']:.2f})"
+        )
+    else:
+        cells.append("-")
+    return {
+        "line": "| " + " | ".join(cells) + " |",
+        "contact": scale,
+        "push": push,
+        "interval": interval,
+        "oracle": oracle,
+    }
 
 
 def visible(contact: dict | None) -> bool:
@@ -202,8 +250,9 @@ def tuned_rule(rows: list[dict]) -> tuple[float, float, float] | None:
 HEADER = (
     "| seed | hidden | Hz | detector's pop / takeoff from the generator's takeoff (ms) | contact (truth): "
     "duration, pitch-rate jump (the pop's ramp over it, ring amplitude), deg/s | last push: prominence (g) | "
-    "duration (ms) | L/2 J_z (N m s) | gyro pitch impulse (N m s) | ratio |\n"
-    "|---|---|---|---|---|---|---|---|---|---|"
+    "duration (ms) | L/2 J_z (N m s) | gyro pitch impulse (N m s) | ratio | over the contact's true interval "
+    "(the tail draw's, for its null): L/2 J_z / gyro (ratio) |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -221,7 +270,7 @@ def main(first: int, last: int, rule: tuple[float, float, float] | None = None, 
             else:
                 runs = (None, ()) if "tail_contact" in drawn_effects(seed) else (None,)
             for effects in runs:
-                rows.append(row(seed, effects, Path(tmp)))
+                rows.append(row(seed, effects, Path(tmp), rows[-1]["interval"] if effects == () else None))
                 print(rows[-1]["line"], file=sys.stderr, flush=True)
     out = [HEADER, *(r["line"] for r in rows), ""]
     out.append(summary(rows, PHYSICS_RULE, "The physics rule"))
@@ -230,6 +279,12 @@ def main(first: int, last: int, rule: tuple[float, float, float] | None = None, 
         out.append(summary(rows, tuned, "The rule tuned to these visible contacts"))
     if rule is not None:
         out.append(summary(rows, rule, "The rule given"))
+    oracle = [r["oracle"]["ratio"] for r in rows if visible(r["contact"]) and r["oracle"] is not None]
+    if oracle:
+        out.append(
+            f"Over their true intervals the visible contacts' ratios span {min(oracle):.2f} to "
+            f"{max(oracle):.2f} (median {np.median(oracle):.2f}, {len(oracle)} contacts)"
+        )
     return "\n".join(out)
 
 
