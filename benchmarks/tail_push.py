@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,9 +46,10 @@ SEARCH_S = 0.03
 GRAVITY = 9.80665
 
 
-def last_push(t: np.ndarray, w: np.ndarray, fc: np.ndarray, takeoff_s: float, exp) -> dict | None:
+def last_push(sig: Readings, takeoff_s: float, exp) -> dict | None:
     """The last push before ``takeoff_s`` (module docstring): its prominence (g), duration (s), the
     accelerometer's tail pitch impulse and the gyro's (N m s), or None without one."""
+    t, fc = sig.time_s, sig.fc
     period = float(np.median(np.diff(t)))
     sel = np.flatnonzero((t >= takeoff_s - SEARCH_S) & (t <= takeoff_s + 1.01 * period))
     fz = fc[sel, 2] / GRAVITY
@@ -65,16 +67,25 @@ def last_push(t: np.ndarray, w: np.ndarray, fc: np.ndarray, takeoff_s: float, ex
     return {
         "prominence_g": float(fz[peak] - fz[lo]),
         "duration_s": float(t[b] - t[a]),
-        **pitch_impulses(t, w, fc, a, b, exp),
+        **pitch_impulses(sig, a, b, exp),
     }
 
 
-def pitch_impulses(t: np.ndarray, w: np.ndarray, fc: np.ndarray, a: int, b: int, exp) -> dict:
+def pitch_impulses(sig: Readings, a: int, b: int, exp) -> dict:
     """From sample ``a`` to ``b``: the pitch impulse a push at the tail's end would give from the
-    accelerometer's linear impulse (``L/2 J_z``), the gyro's pitch impulse (N m s) and their ratio."""
+    accelerometer's linear impulse (``L/2 J_z``), the gyro's pitch impulse (N m s) and their ratio.
+    The lever arm's tangential term integrates exactly to ``(w_b - w_a) x r`` (no differences of
+    the rates)."""
+    t, w, r = sig.time_s, sig.omega_rps, sig.position_m
     seg = slice(a, b + 1)
     inertia = np.asarray(exp.board.inertia, float)
-    linear = exp.board.mass_kg * np.trapezoid(fc[seg], t[seg], axis=0)
+    centripetal = np.cross(w[seg], np.cross(w[seg], r))
+    velocity = (
+        np.trapezoid(sig.acc_mps2[seg], t[seg], axis=0)
+        - np.cross(w[b] - w[a], r)
+        - np.trapezoid(centripetal, t[seg], axis=0)
+    )
+    linear = exp.board.mass_kg * velocity
     gyroscopic = np.trapezoid(np.cross(w[seg], w[seg] * inertia), t[seg], axis=0)
     angular = inertia * (w[b] - w[a]) + gyroscopic
     accel_pitch = 0.5 * exp.board.length_m * linear[2]
@@ -85,11 +96,12 @@ def pitch_impulses(t: np.ndarray, w: np.ndarray, fc: np.ndarray, a: int, b: int,
     }
 
 
-def over_interval(t: np.ndarray, w: np.ndarray, fc: np.ndarray, interval: tuple[float, float], exp) -> dict:
+def over_interval(sig: Readings, interval: tuple[float, float], exp) -> dict:
     """`pitch_impulses` from the sample before ``interval`` (s, the model's clock) to the one after."""
+    t = sig.time_s
     a = max(int(np.searchsorted(t, interval[0])) - 1, 0)
     b = min(int(np.searchsorted(t, interval[1], side="right")), len(t) - 1)
-    return pitch_impulses(t, w, fc, a, b, exp)
+    return pitch_impulses(sig, a, b, exp)
 
 
 def contact_interval(flip, exp) -> tuple[float, float] | None:
@@ -101,9 +113,20 @@ def contact_interval(flip, exp) -> tuple[float, float] | None:
     return (h["contact_start_s"], h["release_s"] + 3.0 * float(exp.sensor.delay_ms) * 1e-3)
 
 
+@dataclass(frozen=True)
+class Readings:
+    """The readings in board axes on the model's clock: the accelerometer at the sensor and with the
+    lever-arm terms of ``position_m`` (the detector's) taken out (``fc``: at the centre of mass)."""
+
+    time_s: np.ndarray
+    omega_rps: np.ndarray
+    acc_mps2: np.ndarray
+    fc: np.ndarray
+    position_m: np.ndarray
+
+
 def readings(rec):
-    """The detector's report and the readings in board axes on the model's clock: time (s), body
-    rates (rad/s), the specific force at the centre of mass (m/s^2)."""
+    """The detector's report and the `Readings` of ``rec``."""
     from kickflip.sensing.sessions import flight
     from kickflip.sensing.sessions.detector import find_tricks
     from kickflip.sensing.sessions.filter_inputs import board_recording
@@ -117,8 +140,9 @@ def readings(rec):
     w = np.radians((board.gyro_dps - bias) @ c.T)
     acc = board.acc_g @ c.T * GRAVITY
     wd = flight.angular_acceleration(board.time_s, w)
-    fc = acc - flight.lever_force(w, wd, np.asarray(report.sensor_position_m, float))
-    return report, board.time_s - float(exp.sensor.delay_ms) * 1e-3, w, fc
+    r = np.asarray(report.sensor_position_m, float)
+    fc = acc - flight.lever_force(w, wd, r)
+    return report, Readings(board.time_s - float(exp.sensor.delay_ms) * 1e-3, w, acc, fc, r)
 
 
 def contact_scale(flip) -> dict | None:
@@ -147,10 +171,10 @@ def row(seed: int, effects, folder: Path, interval: tuple[float, float] | None =
     f = generate_street_flip(seed) if effects is None else generate_street_flip(seed, effects=effects)
     csv, toml = f.write(folder, f"flip-{seed}-{'drawn' if effects is None else '-'.join(effects) or 'null'}")
     rec = kickflip.load_recording(csv, toml)
-    report, t, w, fc = readings(rec)
+    report, sig = readings(rec)
     scale = contact_scale(f)
     interval = contact_interval(f, rec.experiment) or interval
-    oracle = None if interval is None else over_interval(t, w, fc, interval, rec.experiment)
+    oracle = None if interval is None else over_interval(sig, interval, rec.experiment)
     if not report.tricks:
         line = (
             f"| {seed} | {','.join(f.flip['effects']) or 'none'} | {f.imu.rate_hz:.0f} | no trick detected |"
@@ -166,7 +190,7 @@ def row(seed: int, effects, folder: Path, interval: tuple[float, float] | None =
     delay = float(rec.experiment.sensor.delay_ms) * 1e-3
     takeoff = trick.takeoff_s - delay
     gen_takeoff = f.truth["tricks"][0]["takeoff_s"]
-    push = last_push(t, w, fc, takeoff, rec.experiment)
+    push = last_push(sig, takeoff, rec.experiment)
     hidden = ",".join(f.flip["effects"]) or "none"
     if effects == ():
         hidden += " (null of the tail draw)"
