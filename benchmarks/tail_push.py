@@ -11,7 +11,8 @@ specific force at the centre of mass), on the model's clock (``[sensor] delay_ms
   falling side;
 - over the push, the pitch impulse a force at the tail's end would give from the accelerometer's
   linear impulse ``J`` (``L/2 J_z``; the tail's height about the centre of mass, about a centimetre,
-  left out) and the gyro's pitch impulse ``I_y (w_y(end) - w_y(start)) + int (w x I w)_y dt``, and
+  left out; the lever arm's tangential term integrated exactly, ``(w_b - w_a) x r``) and the gyro's
+  pitch impulse ``I_y (w_y(end) - w_y(start)) + int (w x I w)_y dt``, and
   their ratio: about 1 when only the ground under the tail acts (physics, not the generator's form);
 - from the generator's truth (for the write-up only, never the tool's): the contact's duration and
   pitch-rate jump, and the pop's own pitch-rate change over the same time (its kinematic ramp) and
