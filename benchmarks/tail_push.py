@@ -148,14 +148,23 @@ def readings(rec):
 
 def contact_scale(flip) -> dict | None:
     """From the generator's truth: the contact's duration (s) and pitch-rate jump (deg/s, nose-down
-    positive), the pop's kinematic pitch-rate change over that time and its ring's amplitude (deg/s)."""
+    positive), the pop's kinematic pitch-rate change over that time and its ring's amplitude (deg/s),
+    the largest specific force at the sensor over the contact (g, any axis) and the accelerometer's
+    range (its front end clips at 1.05 times it, before the low-pass filter)."""
     h = flip.flip["hidden"].get("tail_contact")
     if h is None or h["contact_start_s"] is None:
         return None
     plan = flip.pieces[0].plan
     duration = h["release_s"] - h["contact_start_s"]
     slope = (plan.pitch_rate_takeoff_rps - plan.pitch_rate_pop_rps) / (plan.takeoff_s - plan.pop_s)
+    t = flip.grid_time_s
+    on = (t >= h["contact_start_s"]) & (t <= h["release_s"])
+    r = np.asarray(flip.imu.position_m, float)
+    w, wd = flip.grid_omega[on], flip.grid_domega[on]
+    at_sensor = flip.grid_f_com[on] + np.cross(wd, r) + np.cross(w, np.cross(w, r))
     return {
+        "peak_g": float(np.abs(at_sensor).max() / GRAVITY),
+        "range_g": float(flip.imu.accel_range_g),
         "duration_s": duration,
         "jump_dps": math.degrees(-h["pitch_impulse_Nms"] / flip.flip["board"]["inertia_kgm2"][1]),
         "ramp_dps": abs(math.degrees(slope * duration)),
@@ -204,7 +213,8 @@ def row(seed: int, effects, folder: Path, interval: tuple[float, float] | None =
     if scale:
         cells.append(
             f"{1e3 * scale['duration_s']:.1f} ms, {scale['jump_dps']:.0f} (ramp {scale['ramp_dps']:.0f}, "
-            f"ring {scale['ring_dps']:.0f})"
+            f"ring {scale['ring_dps']:.0f}); {scale['peak_g']:.0f} g at the sensor, range "
+            f"{scale['range_g']:g} g"
         )
     else:
         cells.append("-")
@@ -274,7 +284,8 @@ def tuned_rule(rows: list[dict]) -> tuple[float, float, float] | None:
 
 HEADER = (
     "| seed | hidden | Hz | detector's pop / takeoff from the generator's takeoff (ms) | contact (truth): "
-    "duration, pitch-rate jump (the pop's ramp over it, ring amplitude), deg/s | last push: prominence (g) | "
+    "duration, pitch-rate jump (the pop's ramp over it, ring amplitude), deg/s; peak specific force at the "
+    "sensor, the accelerometer's range | last push: prominence (g) | "
     "duration (ms) | L/2 J_z (N m s) | gyro pitch impulse (N m s) | ratio | over the contact's true interval "
     "(the tail draw's, for its null): L/2 J_z / gyro (ratio) |\n"
     "|---|---|---|---|---|---|---|---|---|---|---|"
