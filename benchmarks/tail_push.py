@@ -27,7 +27,7 @@ given (tuned on other seeds: the out-of-sample check).
 
 ``python -m benchmarks.tail_push [FIRST LAST [PROMINENCE_G RATIO_LOW RATIO_HIGH]] [--tail]`` (default
 80000 80029; ``--tail``: every seed's flip with the tail contact, its null beside): one row a flip
-(stderr as it goes), the table and the rules' counts on stdout.
+(stderr as it goes), the table and the rules' counts on stdout.  ``--figure`` draws `FIGURE` instead.
 """
 
 from __future__ import annotations
@@ -324,7 +324,88 @@ def main(first: int, last: int, rule: tuple[float, float, float] | None = None, 
     return "\n".join(out)
 
 
+FIGURE = Path(__file__).parent / "figures" / "tail_push.png"
+#: the figure's flips: two visible contacts (the second read by the detector as the pop) and one not
+FIGURE_SEEDS = (80007, 80014, 80013)
+
+
+def figure(path: Path = FIGURE, seeds: tuple[int, ...] = FIGURE_SEEDS) -> Path:
+    """Each of ``seeds`` with its null: the pitch rate and the deck-normal specific force at the
+    centre of mass around the takeoff, the contact's true interval shaded, the detector's pop and
+    takeoff marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import kickflip
+    from kickflip.testing.street_flip import generate_street_flip
+
+    fig, axes = plt.subplots(2, len(seeds), figsize=(4.2 * len(seeds), 6.0), sharex="col", squeeze=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        for j, seed in enumerate(seeds):
+            for effects, style, label in (
+                (("tail_contact",), "-", "with the contact"),
+                ((), "--", "its null"),
+            ):
+                f = generate_street_flip(seed, effects=effects)
+                csv, toml = f.write(Path(tmp), f"flip-{seed}-{len(effects)}")
+                rec = kickflip.load_recording(csv, toml)
+                report, sig = readings(rec)
+                t0 = f.truth["tricks"][0]["takeoff_s"]
+                near = (sig.time_s > t0 - 0.05) & (sig.time_s < t0 + 0.04)
+                ms = 1e3 * (sig.time_s[near] - t0)
+                line = axes[0, j].plot(
+                    ms, np.degrees(sig.omega_rps[near, 1]), style, marker=".", label=label
+                )[0]
+                axes[1, j].plot(ms, sig.fc[near, 2] / GRAVITY, style, marker=".", color=line.get_color())
+                delay = float(rec.experiment.sensor.delay_ms) * 1e-3
+                if report.tricks:
+                    trick = report.tricks[0]
+                    for ax in axes[:, j]:
+                        for when, mark in ((trick.pop_s, ":"), (trick.takeoff_s, "-.")):
+                            ax.axvline(1e3 * (when - delay - t0), color=line.get_color(), ls=mark, lw=0.8)
+                h = f.flip["hidden"].get("tail_contact")
+                if h:
+                    for ax in axes[:, j]:
+                        ax.axvspan(
+                            1e3 * (h["contact_start_s"] - t0),
+                            1e3 * (h["release_s"] - t0),
+                            color="y",
+                            alpha=0.3,
+                        )
+                    jump = -h["pitch_impulse_Nms"] / f.flip["board"]["inertia_kgm2"][1]
+                    axes[0, j].set_title(
+                        f"{seed}: {f.imu.rate_hz:.0f} Hz, contact {np.degrees(jump):.0f} deg/s nose-down",
+                        fontsize=9,
+                    )
+            axes[1, j].set_xlabel("ms from the generator's takeoff (the model's clock)")
+            for ax in axes[:, j]:
+                ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("pitch rate (deg/s, nose-down +)")
+    axes[1, 0].set_ylabel("deck-normal specific force at the\ncentre of mass (g)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    axes[1, -1].legend(
+        handles,
+        labels,
+        loc="upper right",
+        fontsize=8,
+        title="shaded: the contact\ndotted: the detector's pop\ndash-dot: its takeoff",
+        title_fontsize=7,
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_path = path.with_suffix(".tmp.png")
+    fig.savefig(tmp_path, dpi=90)
+    plt.close(fig)
+    tmp_path.replace(path)
+    return path
+
+
 if __name__ == "__main__":
+    if "--figure" in sys.argv:
+        print(figure())
+        sys.exit(0)
     nums = [float(a) for a in sys.argv[1:] if a != "--tail"]
     seeds = (int(nums[0]), int(nums[1])) if len(nums) >= 2 else (80_000, 80_029)
     given = tuple(nums[2:5]) if len(nums) >= 5 else None
