@@ -114,6 +114,16 @@ class SelectionRule:
     #: weight of the library-size term of the threshold, ``2 library_weight ln m`` (module
     #: docstring: 1 is Bonferroni on the per-candidate test, the extended BIC with gamma = 1)
     library_weight: float = 1.0
+    #: a round stuck far above the floor (``far_chi2``) fits pairs of its candidates that each explain
+    #: ``min_excess_fraction`` of the excess, at most this many of them (the most explaining first):
+    #: C(pair_candidates, 2) fits (module docstring, "Pairs")
+    pair_candidates: int = 4
+    #: ... that each explain at least this share of the excess alone (module docstring, "Pairs")
+    pair_min_excess_fraction: float = 0.1
+    #: at the noise floor, a candidate of the round that accepted the last cause which, alone, had
+    #: explained at least this share of that round's excess and was decisive there is tried on top
+    #: before the search stops (module docstring, "The floor")
+    floor_rival_fraction: float = 0.9
 
     def library_penalty(self, n_candidates: int) -> float:
         """``2 library_weight ln m``: what a round of ``m`` candidates adds to the threshold."""
@@ -122,6 +132,12 @@ class SelectionRule:
     def threshold(self, n_candidates: int) -> float:
         """The score a candidate must exceed in a round choosing among ``n_candidates``."""
         return self.decisive_score + self.library_penalty(n_candidates)
+
+    def pair_threshold(self, n_candidates: int) -> float:
+        """The score a pair of candidates must exceed when chosen among the ``C(m, 2)`` pairs of the
+        round's ``m`` candidates: ``decisive_score + 2 library_weight ln C(m, 2)``."""
+        m = max(int(n_candidates), 2)
+        return self.decisive_score + self.library_penalty(m * (m - 1) // 2)
 
 
 @dataclass(frozen=True)

@@ -270,6 +270,14 @@ def _max_corr(result, a: str, b: str) -> float:
     return float(np.max(np.abs(c))) if c.size else 1.0
 
 
+def _determined(result, effect: str) -> bool:
+    """Whether the fit ``result`` determines any parameter of ``effect`` (a finite standard error):
+    a fit whose every parameter of the effect has an infinite one trades it against another effect
+    (or holds it at a bound), which is no evidence for it."""
+    se = [float(result.stderr.get(n, np.inf)) for n in EFFECTS[effect].param_names if n in result.params]
+    return any(np.isfinite(v) and v > 0 for v in se)
+
+
 #: IPOPT iteration cap of the candidate fits.  Converged candidate fits take far fewer Gauss-Newton
 #: iterations (their counts: the ``iterations`` of each fit, not recorded in benchmarks/RESULTS.md);
 #: a candidate still iterating after 60 is far from its optimum, and its cost there (consistent: its
@@ -360,6 +368,8 @@ class DiagnosisSearch:
         self.first: dict[str, FitOutcome] = {}
         self.round_scores: dict[str, list[float]] = {c: [] for c in self.candidates}
         self.dropped: set[str] = set()
+        #: candidates tried on top of a model at the noise floor (`floor_rival`), once each
+        self.floor_tried: set[str] = set()
         self.stop = "every candidate tried"
         self.base = None
         self.events = None
@@ -431,6 +441,8 @@ class DiagnosisSearch:
         rule, current = self.rule, self.current
         cur_stats = self.stats[current]
         if cur_stats.chi2 <= rule.floor_chi2:
+            if self.floor_rival():
+                return True
             self.stop = (
                 f"residual at the noise floor (reduced chi-square {cur_stats.chi2:.2f} <= {rule.floor_chi2})"
             )
@@ -466,13 +478,16 @@ class DiagnosisSearch:
             self.stats, current, best, scores[best], rule, n_family
         )
         if not (far or decisive):
+            pairs = self.pair_round(remaining, scores, round_stats, n_family, threshold)
+            if pairs is None:
+                return True
             self.rounds.append(
                 Round(current, scores, None, "no candidate improves decisively", round_stats, threshold)
             )
             self.stop = (
                 f"no candidate improves the score by more than {threshold:.1f} ({rule.decisive_score:g} + "
                 f"2 ln {n_family} for the {n_family} candidates of the round) while explaining "
-                f"{100 * rule.min_excess_fraction:.0f} % of the excess misfit"
+                f"{100 * rule.min_excess_fraction:.0f} % of the excess misfit{pairs}"
             )
             return False
         decision = "accepted"
@@ -493,6 +508,163 @@ class DiagnosisSearch:
         self.current = current + (best,)
         self.rounds.append(Round(current, scores, best, decision, round_stats, threshold))
         self.say(f"diagnose:   cause {len(self.causes)}: {best} (score {scores[best]:.1f})")
+        return True
+
+    def _share(self, reference: Key, c: str) -> float:
+        """The share of the excess misfit of ``reference`` that adding ``c`` removes (NaN: not fitted,
+        or no excess)."""
+        if reference + (c,) not in self.stats:
+            return float("nan")
+        explained, excess = _excess_explained(self.stats, reference, c)
+        return explained / excess if excess > 0 else float("nan")
+
+    def pair_round(
+        self,
+        remaining: list[str],
+        scores: dict[str, float],
+        round_stats: dict[str, dict[str, float]],
+        n_family: int,
+        threshold: float,
+    ) -> str | None:
+        """A round stuck far above the noise floor (module doc, `scoring` docstring "Pairs"): the
+        candidates that each explain ``rule.min_excess_fraction`` of the excess (at most
+        ``rule.pair_candidates``, the most explaining first) are fitted in pairs on the current model;
+        the best pair is accepted (both causes, None returned) when it scores above
+        `SelectionRule.pair_threshold` against the current model, explains a decisive share of its
+        excess, and each of the two adds more than a forward round's threshold on top of the other.
+        Otherwise the text the stop reason gets ("" when no pair was tried)."""
+        rule, current, stats = self.rule, self.current, self.stats
+        cur = stats[current]
+        if cur.chi2 <= rule.far_chi2:
+            return ""
+        share = {c: self._share(current, c) for c in remaining}
+        top = sorted(
+            (c for c in remaining if share[c] >= rule.pair_min_excess_fraction),
+            key=lambda c: share[c],
+            reverse=True,
+        )[: rule.pair_candidates]
+        if len(top) < 2:
+            return ""
+        pairs = [(a, b) for i, a in enumerate(top) for b in top[i + 1 :]]
+        sets = [current + p for p in pairs]
+        self.say(
+            f"diagnose:   no candidate alone is decisive far above the noise floor (reduced chi-square "
+            f"{cur.chi2:.0f}); fitting pairs of {', '.join(top)}"
+        )
+        outcomes = self.fits.fit_many(sets, [self.form_hint(k) for k in sets])
+        self.n_fits += len(sets)
+        pair_scores: dict[str, float] = {}
+        passing: list[tuple[float, tuple[str, str]]] = []
+        pair_threshold = rule.pair_threshold(n_family)
+        excess = cur.cost - (cur.n_residuals - cur.n_params)
+        for p, key, outcome in zip(pairs, sets, outcomes, strict=True):
+            self._record(outcome)
+            if key not in stats:
+                pair_scores[" + ".join(p)] = float("-inf")
+                continue
+            sc = score(cur, stats[key], rule)
+            pair_scores[" + ".join(p)] = sc
+            # each of the two must add, on top of the other, what a forward round would ask of it
+            needed = all(
+                score(stats[current + (other,)], stats[key], rule)
+                > rule.threshold(self.family_size(current + (other,)))
+                for other in p
+            )
+            # each of the two must have a parameter the joint fit determines (`_determined`)
+            distinct = all(_determined(self.result(key), c) for c in p)
+            explains = cur.cost - stats[key].cost >= rule.min_excess_fraction * excess
+            if sc > pair_threshold and explains and needed and distinct:
+                passing.append((sc, p))
+        self.say("diagnose:   pair scores " + ", ".join(f"{k} {v:.1f}" for k, v in pair_scores.items()))
+        if not passing:
+            return (
+                f"; no pair of {', '.join(top)} scores above {pair_threshold:.1f} ({rule.decisive_score:g} + "
+                f"2 ln C({n_family}, 2)) with each of the two needed"
+            )
+        best_score, (a, b) = max(passing)
+        self.rounds.append(
+            Round(
+                current,
+                scores,
+                None,
+                "no candidate improves decisively alone: pairs tried",
+                round_stats,
+                threshold,
+            )
+        )
+        for first, second, ref in ((a, b, current), (b, a, current + (a,))):
+            decision = (
+                f"accepted as a pair with {second} far above the noise floor: the pair scores "
+                f"{best_score:.1f} > {pair_threshold:.1f} ({rule.decisive_score:g} + 2 ln "
+                f"C({n_family}, 2)) over the model without both"
+            )
+            self.rounds.append(Round(ref, pair_scores, first, decision, {}, pair_threshold))
+        self.causes += [a, b]
+        self.current = current + (a, b)
+        self.say(
+            f"diagnose:   causes {len(self.causes) - 1}-{len(self.causes)}: {a} and {b} "
+            f"(pair score {best_score:.1f})"
+        )
+        return None
+
+    def floor_rival(self) -> bool:
+        """At the noise floor, before the search stops (`scoring` docstring, "The floor"): a candidate
+        of the round that accepted the last cause which had, alone, explained
+        ``rule.floor_rival_fraction`` of that round's excess and scored above its threshold (it
+        reproduces nearly all the last cause did: the two may share the signal) is fitted on top of
+        the current model and accepted when decisive by a forward round's test.  True: one was."""
+        rule, current, stats = self.rule, self.current, self.stats
+        last = next(
+            (r for r in reversed(self.rounds) if r.chosen and current and r.chosen == current[-1]), None
+        )
+        if last is None or not np.isfinite(last.threshold) or last.reference not in stats:
+            return False
+        ref = last.reference
+        rivals = [
+            c
+            for c in self.candidates
+            if c not in current
+            and c not in self.dropped
+            and c not in self.floor_tried
+            and self._share(ref, c) >= rule.floor_rival_fraction
+            and score(stats[ref], stats[ref + (c,)], rule) > last.threshold
+        ]
+        if not rivals:
+            return False
+        self.floor_tried.update(rivals)
+        sets = [current + (c,) for c in rivals]
+        self.say(
+            f"diagnose:   at the noise floor; {', '.join(rivals)} explained nearly all the excess "
+            f"{current[-1]} did: tried on top"
+        )
+        outcomes = self.fits.fit_many(sets, [self.form_hint(k) for k in sets])
+        self.n_fits += len(sets)
+        cur = stats[current]
+        scores = {}
+        for c, key, outcome in zip(rivals, sets, outcomes, strict=True):
+            self._record(outcome)
+            scores[c] = score(cur, stats[key], rule) if key in stats else float("-inf")
+        n_family = self.family_size(current)
+        threshold = rule.threshold(n_family)
+        # a rival none of whose parameters the joint fit determines (every standard error infinite:
+        # the last cause and it trade the same signal) is not a second cause
+        distinct = [
+            c for c in rivals if current + (c,) in stats and _determined(self.result(current + (c,)), c)
+        ]
+        best = max(distinct, key=lambda c: scores[c], default=None)
+        if best is None or not _decisive(stats, current, best, scores[best], rule, threshold):
+            self.rounds.append(
+                Round(current, scores, None, "at the noise floor: no rival adds decisively", {}, threshold)
+            )
+            return False
+        decision = (
+            f"accepted at the noise floor (reduced chi-square {cur.chi2:.2f}): it had explained "
+            f"{100 * self._share(ref, best):.0f} % of the excess {current[-1]} was accepted on"
+        )
+        self.causes.append(best)
+        self.current = current + (best,)
+        self.rounds.append(Round(current, scores, best, decision, {}, threshold))
+        self.say(f"diagnose:   cause {len(self.causes)}: {best} (score {scores[best]:.1f}), {decision}")
         return True
 
     def family_size(self, model: Key) -> int:
