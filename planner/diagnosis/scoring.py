@@ -53,6 +53,45 @@ round's fits.  ``library_weight`` = 1 is Bonferroni / EBIC with gamma = 1; the
 false-discovery rate it gives, over a growing library too, is measured by
 `benchmarks.diagnosis` and the test ``tests/test_diagnose_library_size.py``.
 
+Pairs.  Far above the noise floor a round can be stuck with the right causes
+in it: with two effects hidden, each candidate fitted alone leaves the other's
+smooth residual, so its ``phi`` is in the thousands (``chi2_red`` of tens,
+``rho`` near 1) and even the right one, removing half the excess, scores
+below the threshold, often below 0.  What such a round does show is the shares
+of the excess each candidate removes.  When it is stuck (no candidate
+accepted) with the current reduced chi-square above ``far_chi2``, the
+candidates that each remove at least ``pair_min_excess_fraction`` of the
+excess (at most ``pair_candidates``, the most removing first) are fitted in
+pairs, and a pair is scored against the current model like one candidate (its
+gain on its own ``phi``, the parameters of both counted in ``(k - k_ref) ln
+N``).  The pair is chosen among the ``C(m, 2)`` pairs of the ``m`` candidates
+the round chooses from (the screening by share is data-driven, so the family is
+every pair, not only those fitted): by the Bonferroni / extended-BIC reading
+above, its threshold is ``decisive_score + 2 library_weight ln C(m, 2)``
+(`SelectionRule.pair_threshold`; 16.7 for 8 candidates, against 14.2 for
+one), which keeps the chance of a false pair at a single candidate's.  The
+best passing pair is accepted when it also removes ``min_excess_fraction`` of
+the excess and each of the two adds more than a forward round's threshold on
+top of the other (what the backward check asks of a cause kept), with a
+parameter the joint fit determines (a finite standard error).  A null
+recording never gets there (its base model is at the floor), so nulls cost no
+pair fits.
+
+The floor.  The floor stop (``floor_chi2``) takes the residual left at it to be
+the form mismatch of the causes found (the truth's shapes are not the
+library's).  It cannot tell that from a second effect that the first cause
+absorbed: an inertia change and a table release each reproduce nearly all of
+the other's signature, and the first accepted can land below the floor with
+the second still in the data.  A candidate that, fitted alone in the round that
+accepted the last cause, removed at least ``floor_rival_fraction`` of that
+round's excess and scored above that round's threshold is such an alternative
+explanation of nearly everything; before stopping at the floor, each such
+candidate is fitted on top of the current model and accepted by a forward
+round's test (``threshold(m)``, a decisive share of the current excess, a
+parameter the joint fit determines).  A single cause whose round had no such
+rival stops at the floor as before (the round's other candidates removed a
+part of the excess only, their fits on top would soak up form mismatch).
+
 Decisions (`SelectionRule`): a candidate is accepted when its score exceeds
 ``threshold(m)`` (``decisive_score`` = 10: "very strong" evidence on the
 Kass-Raftery BIC scale, for one candidate) and it explains at least

@@ -5,12 +5,21 @@ the calibration NLP (`planner.fit.FitSession`: one NLP per recording, every
 effect set reuses it), then repeats:
 
 1. stop if the current model's residual is at the noise floor
-   (reduced chi-square <= ``rule.floor_chi2``);
+   (reduced chi-square <= ``rule.floor_chi2``), after trying on top the
+   candidates of the round that accepted the last cause which had, alone,
+   explained nearly all of that round's excess too
+   (`DiagnosisSearch.floor_rival`; `scoring` docstring, "The floor");
 2. fit the current model plus each remaining candidate (in parallel worker
    processes) and score each against the current model (`scoring.score`);
 3. stop if no score exceeds the round's threshold, ``rule.threshold(m)``:
    ``decisive_score`` plus ``2 ln m`` for the ``m`` candidates the round
-   chooses from (the library's size counted: `scoring` module docstring);
+   chooses from (the library's size counted: `scoring` module docstring),
+   unless the round is stuck far above the noise floor (``rule.far_chi2``)
+   with candidates that each explain a share of the excess: then the most
+   explaining of them are fitted in pairs and the best pair is accepted when
+   it scores above ``rule.pair_threshold(m)`` (``2 ln C(m, 2)`` for the pairs
+   of the family) and each of the two is needed next to the other
+   (`DiagnosisSearch.pair_round`; `scoring` docstring, "Pairs");
 4. if the runner-up improves on the current model too and explains the data
    about as well as the best (explains ``rule.min_excess_fraction`` of the
    excess misfit, and their score difference on the best's scale,
@@ -231,7 +240,15 @@ class Diagnosis:
                 "decisive_score": self.rule.decisive_score,
                 "threshold": "decisive_score + 2 library_weight ln m, m the candidates a round chooses from",
                 "library_weight": self.rule.library_weight,
+                "pair_threshold": (
+                    "decisive_score + 2 library_weight ln C(m, 2): a pair of candidates fitted together when "
+                    "a round is stuck above far_chi2"
+                ),
+                "far_chi2": self.rule.far_chi2,
+                "pair_candidates": self.rule.pair_candidates,
+                "pair_min_excess_fraction": self.rule.pair_min_excess_fraction,
                 "floor_chi2": self.rule.floor_chi2,
+                "floor_rival_fraction": self.rule.floor_rival_fraction,
                 "confound_margin": self.rule.confound_margin,
                 "confound_test": (
                     "the best and a candidate with a positive score explaining min_excess_fraction of the "

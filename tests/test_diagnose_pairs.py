@@ -1,0 +1,107 @@
+"""The selection's decisions on a linear stand-in for the fits (no CasADi, no IPOPT: fast).
+
+Each candidate effect is a set of smooth signatures, one per parameter (random low-frequency sines on
+the three axes); fitting a set of effects is linear least squares on their signatures, with white
+noise of unit sigma.  The forward search (`DiagnosisSearch`) runs on these fits unchanged."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from kickflip.dynamics.effects import EFFECTS
+from kickflip.planner.diagnosis.scoring import SelectionRule
+from kickflip.planner.diagnosis.search import DiagnosisSearch, candidates_for
+from kickflip.planner.diagnosis.workers import FitOutcome
+
+#: the lab candidates with one form each (the linear stand-in has no forms)
+CANDIDATES = tuple(n for n in candidates_for("rigid") if not EFFECTS[n].forms)
+N_SAMPLES = 200
+BASE_PARAMS = 3
+
+
+def _signatures(rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Each candidate's signatures, (parameters, samples, 3): smooth, unit RMS."""
+    t = np.linspace(0.0, 1.0, N_SAMPLES)
+    out = {}
+    for name in CANDIDATES:
+        cols = []
+        for _ in EFFECTS[name].param_names:
+            f = rng.uniform(0.5, 2.5, 3)
+            phase = rng.uniform(0.0, 2 * np.pi, 3)
+            s = np.sin(2 * np.pi * f * t[:, None] + phase) * rng.uniform(0.2, 1.0, 3)
+            cols.append(s / np.sqrt(np.mean(s**2)))
+        out[name] = np.asarray(cols)
+    return out
+
+
+class LinearFits:
+    """`LocalFits` for the stand-in: a set of effects is fitted by least squares on its signatures."""
+
+    def __init__(self, signatures: dict[str, np.ndarray], measured: np.ndarray) -> None:
+        self.signatures, self.measured = signatures, measured
+
+    def _fit(self, effects: tuple[str, ...]):
+        names = [n for e in effects for n in EFFECTS[e].param_names]
+        y = self.measured.ravel()
+        if names:
+            x = np.column_stack([c.ravel() for e in effects for c in self.signatures[e]])
+            coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+            fitted = (x @ coef).reshape(self.measured.shape)
+            cov = np.linalg.inv(x.T @ x)
+            se = np.sqrt(np.diag(cov))
+            corr = cov / np.outer(se, se)
+        else:
+            coef, fitted, se, corr = np.zeros(0), np.zeros_like(self.measured), np.zeros(0), np.zeros((0, 0))
+        cost = float(np.sum((fitted - self.measured) ** 2))
+        return SimpleNamespace(
+            fitted_dps=fitted,
+            measured_dps=self.measured,
+            sigma_dps=np.ones_like(self.measured),
+            cost=cost,
+            n_params=BASE_PARAMS + len(names),
+            rms_dps=float(np.sqrt(np.mean((fitted - self.measured) ** 2))),
+            params=dict(zip(names, coef, strict=True)),
+            stderr=dict(zip(names, se, strict=True)),
+            correlation_names=tuple(names),
+            correlation=corr,
+        )
+
+    def base(self):
+        return self._fit(()), None
+
+    def fit_many(self, sets, hints=None):
+        return [FitOutcome(tuple(s), self._fit(tuple(s))) for s in sets]
+
+
+def _search(hidden: dict[str, float], seed: int) -> DiagnosisSearch:
+    """The search on a recording holding ``hidden`` (effect -> RMS of its signature in noise units)."""
+    rng = np.random.default_rng(seed)
+    sig = _signatures(rng)
+    measured = rng.standard_normal((N_SAMPLES, 3))
+    for name, size in hidden.items():
+        w = rng.standard_normal(len(sig[name]))
+        part = np.tensordot(w, sig[name], axes=1)
+        measured += size * part / np.sqrt(np.mean(part**2))
+    search = DiagnosisSearch(LinearFits(sig, measured), SelectionRule(), CANDIDATES, lambda _m: None)
+    search.fit_base()
+    while search.forward_round():
+        pass
+    search.backward_check()
+    return search
+
+
+def test_two_effects_that_stall_every_single_candidate_are_found_as_a_pair() -> None:
+    # two effects of 8x the noise: each candidate alone leaves the other's smooth residual (reduced
+    # chi-square ~65, lag-1 autocorrelation ~1), so no single one scores decisively
+    search = _search({"toe_friction": 8.0, "gyro_scale": 8.0}, seed=3)
+    first = search.rounds[0]
+    assert max(first.scores.values()) < first.threshold
+    assert sorted(search.causes) == ["gyro_scale", "toe_friction"]
+    assert any(r.decision.startswith("accepted as a pair") for r in search.rounds)
+
+
+def test_a_null_recording_costs_no_pair_fits() -> None:
+    search = _search({}, seed=4)
+    assert search.causes == [] and search.n_fits == 1
