@@ -88,7 +88,12 @@ round's excess and scored above that round's threshold is such an alternative
 explanation of nearly everything; before stopping at the floor, each such
 candidate is fitted on top of the current model and accepted by a forward
 round's test (``threshold(m)``, a decisive share of the current excess, a
-parameter the joint fit determines).  A single cause whose round had no such
+parameter the joint fit determines).  This is done only while the current
+model's cost fails the chi-square test of white noise at ``floor_rival_level``
+(cost above the upper 1 % point of chi-square with ``N - k`` degrees of
+freedom, about ``1 + 2.3 sqrt(2/(N - k))`` in reduced chi-square): a residual
+at the noise leaves a rival nothing to explain, and a rival fitted on it only
+soaks up noise and form mismatch.  A single cause whose round had no such
 rival stops at the floor as before (the round's other candidates removed a
 part of the excess only, their fits on top would soak up form mismatch).
 
@@ -163,6 +168,10 @@ class SelectionRule:
     #: explained at least this share of that round's excess and was decisive there is tried on top
     #: before the search stops (module docstring, "The floor")
     floor_rival_fraction: float = 0.9
+    #: ... and only while the current model's cost fails the chi-square test of white noise at this
+    #: level (cost above the upper ``floor_rival_level`` quantile of chi-square with N - k degrees of
+    #: freedom): a residual the noise explains leaves a rival nothing to explain
+    floor_rival_level: float = 0.01
 
     def library_penalty(self, n_candidates: int) -> float:
         """``2 library_weight ln m``: what a round of ``m`` candidates adds to the threshold."""

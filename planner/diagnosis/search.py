@@ -55,6 +55,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2 as chi2_dist
 
 from kickflip.dynamics.effect_library import BUILTIN_EFFECTS
 from kickflip.dynamics.effects import EFFECTS, effect_param_names, registry
@@ -249,6 +250,7 @@ class Diagnosis:
                 "pair_min_excess_fraction": self.rule.pair_min_excess_fraction,
                 "floor_chi2": self.rule.floor_chi2,
                 "floor_rival_fraction": self.rule.floor_rival_fraction,
+                "floor_rival_level": self.rule.floor_rival_level,
                 "confound_margin": self.rule.confound_margin,
                 "confound_test": (
                     "the best and a candidate with a positive score explaining min_excess_fraction of the "
@@ -629,7 +631,9 @@ class DiagnosisSearch:
         of the round that accepted the last cause which had, alone, explained
         ``rule.floor_rival_fraction`` of that round's excess and scored above its threshold (it
         reproduces nearly all the last cause did: the two may share the signal) is fitted on top of
-        the current model and accepted when decisive by a forward round's test.  True: one was."""
+        the current model and accepted when decisive by a forward round's test; only while the
+        current cost fails the chi-square test of white noise at ``rule.floor_rival_level``.
+        True: one was."""
         rule, current, stats = self.rule, self.current, self.stats
         last = next(
             (r for r in reversed(self.rounds) if r.chosen and current and r.chosen == current[-1]), None
@@ -637,6 +641,9 @@ class DiagnosisSearch:
         if last is None or not np.isfinite(last.threshold) or last.reference not in stats:
             return False
         ref = last.reference
+        cur = stats[current]
+        if cur.cost <= chi2_dist.isf(rule.floor_rival_level, max(cur.n_residuals - cur.n_params, 1)):
+            return False
         rivals = [
             c
             for c in self.candidates
@@ -656,7 +663,6 @@ class DiagnosisSearch:
         )
         outcomes = self.fits.fit_many(sets, [self.form_hint(k) for k in sets])
         self.n_fits += len(sets)
-        cur = stats[current]
         scores = {}
         for c, key, outcome in zip(rivals, sets, outcomes, strict=True):
             self._record(outcome)
