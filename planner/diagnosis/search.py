@@ -55,7 +55,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import chi2 as chi2_dist
+from scipy.special import chdtri
 
 from kickflip.dynamics.effect_library import BUILTIN_EFFECTS
 from kickflip.dynamics.effects import EFFECTS, effect_param_names, registry
@@ -653,7 +653,9 @@ class DiagnosisSearch:
             return False
         ref = last.reference
         cur = stats[current]
-        if cur.cost <= chi2_dist.isf(rule.floor_rival_level, max(cur.n_residuals - cur.n_params, 1)):
+        # the upper floor_rival_level point of chi-square(N - k) (scipy.special: importing scipy.stats
+        # would add to the start of every diagnosing process)
+        if cur.cost <= chdtri(max(cur.n_residuals - cur.n_params, 1), rule.floor_rival_level):
             return False
         rivals = [
             c
