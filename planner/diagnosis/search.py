@@ -34,8 +34,24 @@ effect set reuses it), then repeats:
 5. accept the best as the next cause.
 
 After the forward rounds a backward check drops a cause that later ones made
-redundant; a confounded pair is judged again on the final model (a stand-in
-that loses to its rival there is swapped, and the backward check runs again).
+redundant (a cause is kept when it adds more than the forward threshold of the
+round that would add it back, against the others refitted from the full
+model's values: `DiagnosisSearch.refit_from`); a confounded pair is judged again
+on the final model (a stand-in that loses to its rival there is swapped, and the
+backward check runs again).
+
+Then look-alikes (`DiagnosisSearch.swap_look_alikes`): the greedy order can
+accept first a candidate that resembles a true cause and, with it in, another
+true one; the model then sits at the noise floor with the look-alike in the
+true cause's place, and the true cause adds nothing decisive on top of it.  Each
+cause is tried replaced by each candidate not in the model (the same number of
+causes: no further cause is named, so the library's size enters through the
+backward check the swapped model must pass, as above; only candidates that
+improved, or were not moved by, the model of some forward round: a cause's
+signal is in the data from the first round on); the best such model
+replaces the current one when its quasi-BIC is lower (`scoring.rivalry` > 0, on
+the scale of the one with the lower cost), and the backward check runs again.
+
 The extended model (all causes) is fitted last; ``gain = 1 - extended/baseline``
 from the RMS residuals.  A cause accepted only far above the noise floor (step 3's
 ``rule.far_chi2`` branch, not decisive) is not named when the extended model stays far
@@ -400,6 +416,8 @@ class DiagnosisSearch:
         self.dropped: set[str] = set()
         #: candidates tried on top of a model at the noise floor (`floor_rival`), once each
         self.floor_tried: set[str] = set()
+        #: (set, source) pairs refitted from the values of a larger fitted model (`refit_from`)
+        self.refitted: set[tuple[Key, Key]] = set()
         self.stop = "every candidate tried"
         self.base = None
         self.events = None
@@ -810,7 +828,7 @@ class DiagnosisSearch:
             for c in self.causes:
                 without = tuple(x for x in full if x != c)
                 if self.fit_set(without).ok:
-                    keep_scores[c] = score(self.stats[without], self.stats[full], self.rule)
+                    keep_scores[c] = self._keep_score(without, full)
             if not keep_scores:
                 return
             weakest = min(keep_scores, key=keep_scores.get)
@@ -823,6 +841,125 @@ class DiagnosisSearch:
             self.causes.remove(weakest)
             self.current = tuple(x for x in full if x != weakest)
             self.rounds.append(Round(full, keep_scores, None, f"removed {weakest}: redundant"))
+
+    def _keep_score(self, without: Key, full: Key) -> float:
+        """What the cause of ``full`` missing from ``without`` adds on top of the others
+        (`scoring.score` of ``full`` against ``without``).  When that would keep it (above the
+        forward threshold of the round that would add it back), ``without`` is first fitted again
+        from ``full``'s values (`refit_from`): a cause is kept only for what the others, at their
+        best fit, leave unexplained."""
+        rule = self.rule
+        kept = score(self.stats[without], self.stats[full], rule)
+        if kept > rule.threshold(self.family_size(without)):
+            self.refit_from([without], full)
+            kept = score(self.stats[without], self.stats[full], rule)
+        return kept
+
+    def _start_values(self, key: Key, source: Key) -> dict[str, float]:
+        """Start values of the effect parameters of ``key``: each effect ``source`` holds at its
+        fitted value there, any other at its value in the fitted set sharing most effects with
+        ``key`` (the lowest cost among those)."""
+        out: dict[str, float] = {}
+        for e in key:
+            if e in source:
+                params = self.result(source).params
+            else:
+                fitted = [k for k, o in self.outcomes.items() if e in k and o.ok]
+                if not fitted:
+                    continue
+                near = max(fitted, key=lambda k: (len(set(k) & set(key)), -self.stats[k].cost))
+                params = self.result(near).params
+            out.update({n: float(params[n]) for n in EFFECTS[e].param_names if n in params})
+        return out
+
+    def refit_from(self, keys: Sequence[Key], source: Key) -> None:
+        """Fit each set of ``keys`` (once per source) started from the fitted values of the model
+        ``source`` (`_start_values`), keeping the lower-cost fit of each set.
+
+        Why: a fit is a local minimum from its start.  A set fitted in a forward round starts from
+        the library's default values, and an effect whose default sat in a flat spot of the cost
+        (a table release far from the contact while another cause dominated the misfit) stays at
+        neutral: the set's cost over-states what it leaves, so a look-alike accepted in its place
+        seems needed next to it.  Started from a model that already holds the effect fitted, the
+        same set reaches its better minimum; the lower cost of the two is the set's."""
+        if source not in self.stats:
+            return
+        todo = [k for k in dict.fromkeys(keys) if (k, source) not in self.refitted]
+        if not todo:
+            return
+        self.refitted.update((k, source) for k in todo)
+        hints = []
+        for k in todo:
+            hint = self.form_hint(k)
+            fixed = dict(hint.fixed) if hint else {}
+            start = {**(hint.start if hint else {}), **self._start_values(k, source)}
+            start = {n: v for n, v in start.items() if n not in fixed}
+            hints.append(FormHint(fixed, start, hint.choose_forms if hint else False))
+        outcomes = self.fits.fit_many(todo, hints)
+        self.n_fits += len(todo)
+        for k, outcome in zip(todo, outcomes, strict=True):
+            if outcome.ok and (k not in self.stats or float(outcome.result.cost) < self.stats[k].cost):
+                self._record(outcome)
+
+    def _better_by(self, a: Key, b: Key) -> float:
+        """How much better the fitted model ``a`` explains the data than ``b`` (> 0: ``a`` is better),
+        on the scale of the one with the lower cost (`scoring.rivalry`: the better model's residual
+        is the estimate of what is left unexplained; a poor model's own scale would shrink any
+        difference to nothing)."""
+        sa, sb = self.stats[a], self.stats[b]
+        if sa.cost <= sb.cost:
+            return rivalry(sa, sb, self.rule)
+        return -rivalry(sb, sa, self.rule)
+
+    def _swap_candidates(self, full: Key) -> list[str]:
+        """The candidates not in ``full`` that may be a cause a look-alike stands in for: each had a
+        positive score in some forward round, or its fit there was left at the round's reference
+        (no start moved it: no evidence against it, as in `_drop_hopeless`).  A cause's signal is
+        in the data from the first round on, so before its look-alike was accepted it explained a
+        part of the misfit; a candidate whose every fit moved and lost is no such cause."""
+        out = []
+        for d in self.candidates:
+            if d in full or d in self.dropped:
+                continue
+            for r in self.rounds:
+                ref = r.stats.get("<reference>")
+                st = r.stats.get(d)
+                if ref is None or st is None:
+                    continue
+                if r.scores.get(d, -np.inf) > 0 or st["cost"] >= ref["cost"] * (1 - 1e-9):
+                    out.append(d)
+                    break
+        return out
+
+    def swap_look_alikes(self) -> None:
+        """The greedy order's look-alikes (module doc, "look-alikes"): for each cause and each of
+        `_swap_candidates`, the model with the candidate in the cause's place (fitted from the
+        current model's values, `refit_from`); the best of them replaces the current model when it
+        explains the data better (`_better_by` above 0: the same number of causes, the lower
+        quasi-BIC), and the backward check runs again.  One pass: a swapped model is not searched
+        again."""
+        full = self._full_key()
+        if not self.causes or len(full) < 2 or full not in self.stats:
+            return
+        others = self._swap_candidates(full)
+        swaps = {(c, d): tuple(d if x == c else x for x in full) for c in self.causes for d in others}
+        self.refit_from([k for k in swaps.values() if k not in self.stats], full)
+        diffs = {cd: self._better_by(k, full) for cd, k in swaps.items() if k in self.stats}
+        if not diffs:
+            return
+        (c, d), diff = max(diffs.items(), key=lambda kv: kv[1])
+        self.say(
+            "diagnose:   swaps "
+            + ", ".join(f"{a}->{b} {v:.1f}" for (a, b), v in sorted(diffs.items(), key=lambda kv: -kv[1]))
+        )
+        if not diff > 0:
+            return
+        self.causes[self.causes.index(c)] = d
+        self.current = swaps[(c, d)]
+        decision = f"swapped {c} for {d}: the model with {d} in its place is better by {diff:.1f}"
+        self.rounds.append(Round(full, {f"{a}->{b}": v for (a, b), v in diffs.items()}, d, decision))
+        self.say(f"diagnose:   {decision}")
+        self.backward_check()
 
     def rejudge_confounded(self) -> None:
         """A confounded pair judged while another cause still dominated the misfit is judged again
@@ -969,6 +1106,7 @@ def run_search(
             pass
         search.backward_check()
         search.rejudge_confounded()
+        search.swap_look_alikes()
         ext = search.final_fit()
         if search.drop_far_only_causes():
             ext = search.final_fit()
