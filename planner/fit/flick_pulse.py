@@ -11,6 +11,12 @@ zero outside: a half-sine at ``a = 0``, a raised cosine at ``a = 1``, flatter th
     P(s) = (1 - a) (1 - cos(pi s)) / 2 + a (s - sin(2 pi s) / (2 pi))
 
 (`flick_pulse_integral`, exact: what the pulse gives within a window that cuts it).
+
+An RK4 step takes the force at its start, middle and end with Simpson's weights, exact to O(h^5)
+for a smooth force but only to O(h^2) times the slope's jump (``pi^2 J / (2 d^2)`` for a
+half-sine) across the pulse's start and end, which fall inside a step wherever the onset and the
+duration put them; `rk4_pulse_points` corrects the middle value so that every step delivers its
+exact share of the impulse.
 """
 
 from __future__ import annotations
@@ -49,6 +55,17 @@ def flick_pulse_integral(impulse, onset, duration, shape, t0, t1):
     return impulse * (
         _unit_area(fraction(t1), shape, ca.sin, ca.cos) - _unit_area(fraction(t0), shape, ca.sin, ca.cos)
     )
+
+
+def rk4_pulse_points(impulse, onset, duration, shape, t0, h, eps: float):
+    """The pulse (CasADi) at an RK4 step's points ``t0 + eps h``, ``t0 + h / 2`` and
+    ``t0 + (1 - eps) h`` (a 3-vector), the middle value moved so that Simpson's weights
+    ``(1, 4, 1) h / 6`` give the pulse's exact integral over the step (`flick_pulse_integral`)."""
+    ends = [flick_pulse(impulse, onset, duration, shape, t0 + frac * h) for frac in (eps, 1.0 - eps)]
+    mid = flick_pulse(impulse, onset, duration, shape, t0 + 0.5 * h)
+    exact = flick_pulse_integral(impulse, onset, duration, shape, t0, t0 + h)
+    simpson = h / 6.0 * (ends[0] + 4.0 * mid + ends[1])
+    return ca.vertcat(ends[0], mid + 1.5 * (exact - simpson) / h, ends[1])
 
 
 def pulse_numeric(impulse: float, onset: float, duration: float, t_s, shape: float = 1.0) -> np.ndarray:

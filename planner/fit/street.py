@@ -56,7 +56,12 @@ from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.model import ONE_SIDED_EPS, get_model, quat_to_rotmat
 from kickflip.planner.fit import sensor_filter
 from kickflip.planner.fit.blas_threads import single_threaded_blas
-from kickflip.planner.fit.flick_pulse import flick_pulse, flick_pulse_integral, peak_share, pulse_numeric
+from kickflip.planner.fit.flick_pulse import (
+    flick_pulse_integral,
+    peak_share,
+    pulse_numeric,
+    rk4_pulse_points,
+)
 from kickflip.planner.fit.shooting import COMPILE_OPTIONS
 from kickflip.sensing.recording import gyro_full_scale_dps
 from kickflip.sensing.sessions.window import QUANTISATION_SHARE, TrickWindow, fourth_difference_sigma
@@ -347,16 +352,18 @@ class StreetFitProblem:
         self._roll_inertia = ca.Function("street_roll_inertia", [p], [ix, ca.jacobian(ix, p)])
         self._direction = ca.Function("street_dir", [p], [u])
         jod = ca.SX.sym("jod", 4)
-        tt = ca.SX.sym("t")
-        f = flick_pulse(jod[0], jod[1], jod[2], jod[3], tt)
-        # the flick's impulse within the model's span (exact: the RK4 substeps' own quadrature of
-        # the pulse is not the derived impulse's)
+        # the flick's impulse within the model's span (exact; the RK4 steps deliver the same,
+        # `rk4_pulse_points`)
         span = flick_pulse_integral(jod[0], jod[1], jod[2], jod[3], float(t0[0]), float(t0[-1] + h[-1]))
         self._impulse = ca.Function("street_pulse_integral", [jod], [span, ca.jacobian(span, jod)])
         eps = 1e-7
         self._t_points = np.stack([t0 + frac * h for frac in (eps, 0.5, 1.0 - eps)])  # (3, N)
-        self._h = h
-        self._pulse = ca.Function("street_pulse", [jod, tt], [f, ca.jacobian(f, jod)]).map(3 * len(t0))
+        self._t0, self._h = t0, h
+        # the force at each step's RK4 points, the step's exact share of the impulse with them
+        t_step, h_step = ca.SX.sym("t0"), ca.SX.sym("h")
+        fp = rk4_pulse_points(jod[0], jod[1], jod[2], jod[3], t_step, h_step, eps)
+        pulse = ca.Function("street_pulse", [jod, t_step, h_step], [fp, ca.jacobian(fp, jod)])
+        self._pulse = pulse.map(len(t0))
         self._pulse_cols = [
             self.names.index(n)
             for n in ("flick.impulse_Ns", "flick.onset_s", "flick.duration_s", "flick.shape")
@@ -457,8 +464,8 @@ class StreetFitProblem:
         theta, dth_all = (np.asarray(a) for a in self._theta(params))
         dth = np.hstack([dth_all[:, :nd], np.zeros((len(theta), npad - nd))])
         jod = np.array([params[i] for i in self._pulse_cols])
-        f, df = self._pulse(jod, self._t_points.reshape(1, -1))
-        f = np.asarray(f).reshape(3, ns)  # [RK4 point, step]
+        f, df = self._pulse(jod, self._t0[None, :], self._h[None, :])
+        f = np.asarray(f)  # [RK4 point, step]
         d = np.zeros((3, ns, npad))
         d[:, :, self._pulse_cols] = np.asarray(df).reshape(3, ns, 4)
         x0 = np.array([params[i] for i in self._omega_cols])
