@@ -7,6 +7,7 @@ compared is the generator's, never the tool's."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -18,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 import kickflip
 from kickflip.dynamics.errors import InputError
-from kickflip.planner.fit.street import fit_trick
+from kickflip.planner.fit.street import StreetFitProblem, fit_trick
 from kickflip.sensing.sessions.window import pick_trick, trick_window
 from kickflip.testing.street import generate_session
 
@@ -202,3 +203,37 @@ def test_diagnose_trick_says_what_it_found(flip):
         assert ("within the noise" in d.verdict()) == (d.base.chi2 <= 1.5)
     else:
         assert d.extended.chi2 < d.base.chi2
+
+
+def test_the_solver_counts_a_tricks_times_from_its_window(flip):
+    """The least squares stop when a step is small against the size of their variables (`XTOL`): a
+    time of the trick counted from the session's start would make that rule looser the later the
+    trick (at 3000 s, 300 times looser than at 10 s), and a hard fit stop far from its minimum.  The
+    same window on a clock 3000 s later has the same variables."""
+    rec = flip[3]
+    w = trick_window(rec.samples, rec.experiment, 1)
+    late = 3000.0
+    t = w.trick
+    trick = dataclasses.replace(
+        t,
+        pop_s=t.pop_s + late,
+        takeoff_s=t.takeoff_s + late,
+        free_fall_s=t.free_fall_s + late,
+        landing_s=t.landing_s + late,
+    )
+    moved = dataclasses.replace(
+        w,
+        trick=trick,
+        start_s=w.start_s + late,
+        end_s=w.end_s + late,
+        time_s=w.time_s + late,
+        show_time_s=w.show_time_s + late,
+    )
+    effects = ("foot_drag", "tail_contact")
+    early, later = (StreetFitProblem(x, rec.experiment, effects).box("heel") for x in (w, moved))
+    for a, b in ((early.start, later.start), (early.lower, later.lower), (early.upper, later.upper)):
+        np.testing.assert_allclose(later.z(b), early.z(a), rtol=1e-9, atol=1e-6)
+    # while the times themselves moved with the clock
+    times = [i for i, n in enumerate(early.names) if n.endswith(("onset_s", "release_s", "press_s"))]
+    assert len(times) >= 4
+    np.testing.assert_allclose(later.start[times], early.start[times] + late, rtol=1e-12)

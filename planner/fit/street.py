@@ -225,11 +225,23 @@ class StreetFit:
 
 @dataclass(frozen=True)
 class _Box:
+    """Start, bounds and the solver's variables ``z = (params - origin) / scale`` of each parameter:
+    a time of the session is counted from the window's start (``origin``), so that the solver's
+    relative step tolerance (`XTOL`, against the norm of ``z``) does not depend on how far into the
+    session the trick lies."""
+
     names: tuple[str, ...]
     start: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
     scale: np.ndarray
+    origin: np.ndarray
+
+    def z(self, params: np.ndarray) -> np.ndarray:
+        return (np.asarray(params, float) - self.origin) / self.scale
+
+    def params(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(z, float) * self.scale + self.origin
 
 
 class StreetFitProblem:
@@ -619,22 +631,24 @@ class StreetFitProblem:
                     50.0,
                 )
         start, lo, hi, sc = (np.array([rows[n][k] for n in self.names], float) for k in range(4))
-        return _Box(self.names, np.clip(start, lo, hi), lo, hi, sc)
+        origin = np.where([is_session_time(n) for n in self.names], w.start_s, 0.0)
+        return _Box(self.names, np.clip(start, lo, hi), lo, hi, sc, origin)
 
     # ------------------------------------------------------------------ solving
     def solve(self, box: _Box, max_nfev: int = MAX_EVALUATIONS, start: np.ndarray | None = None):
-        """Trust-region reflective least squares from ``box.start`` (parameters scaled by ``box.scale``)."""
+        """Trust-region reflective least squares from ``box.start`` in the box's variables (`_Box.z`;
+        the parameters are ``box.params(result.x)``)."""
         sc = box.scale
 
         def fun(z):
-            return self.evaluate(z * sc)["resid"]
+            return self.evaluate(box.params(z))["resid"]
 
         def jac(z):
-            return self.evaluate(z * sc)["jac"] * sc[None, :]
+            return self.evaluate(box.params(z))["jac"] * sc[None, :]
 
         eps = 1e-12
-        lo, hi = box.lower / sc, box.upper / sc
-        z0 = np.clip((box.start if start is None else start) / sc, lo + eps, hi - eps)
+        lo, hi = box.z(box.lower), box.z(box.upper)
+        z0 = np.clip(box.z(box.start if start is None else start), lo + eps, hi - eps)
         return least_squares(
             fun,
             z0,
@@ -797,10 +811,10 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
     lead = min(range(len(screened)), key=lambda i: screened[i][2].cost)
     for i, (edge, box, sol) in enumerate(screened):
         if i == lead and len(edges) > 1:  # a single edge was solved to convergence already
-            sol = prob.solve(box, start=sol.x * box.scale)
+            sol = prob.solve(box, start=box.params(sol.x))
         if i == lead:
             sol = _other_starts(prob, box, sol, fixed, progress)
-        params = sol.x * box.scale
+        params = box.params(sol.x)
         cost = 2.0 * float(sol.cost)
         bound = tuple(n for n in prob.at_bound(box, params) if n not in fixed)
         runs.append((edge, box, sol, params, cost, bound))
@@ -818,7 +832,7 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
     if prob.reweight(params):
         # the noise and the stamps' spread from the fit's residuals: solved again from there
         sol = prob.solve(box, MAX_EVALUATIONS, start=params)
-        params = sol.x * box.scale
+        params = box.params(sol.x)
         cost = 2.0 * float(sol.cost)
         bound = tuple(n for n in prob.at_bound(box, params) if n not in fixed)
         # the other edges' costs in the same weights (else the comparison of the edges is of two scales)
@@ -834,6 +848,13 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
                 f"weighted SSR {cost:.4g} after {sol.nfev} more evaluations"
             )
     return _result(prob, box, sol, params, edge, runs, fixed, time.perf_counter() - t_all)
+
+
+def is_session_time(name: str) -> bool:
+    """Whether the parameter ``name`` is a time of the trick on the session's clock (the flick's
+    onset, an effect's time `within_fit_window`)."""
+    of_window = name in LAYOUT.index and LAYOUT.params[LAYOUT.index[name]].within_fit_window
+    return name in TIMES_OF_THE_TRICK or of_window
 
 
 def timing_sd_s(exp: Experiment) -> float:
@@ -878,7 +899,7 @@ def _other_starts(prob: StreetFitProblem, box: _Box, sol, fixed, progress):
     best = sol
     for effect in prob.effects:
         for values in OTHER_STARTS.get(effect, ()):
-            start = sol.x * box.scale
+            start = box.params(sol.x)
             for name, value in values.items():
                 if name in prob.names and name not in fixed:
                     start[prob.names.index(name)] = value
@@ -916,8 +937,7 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     # within the sensor's internal sample period (`timing_sd_s`): added to its statistical error
     clock = timing_sd_s(prob.exp)
     for n in free_names:
-        of_window = n in LAYOUT.index and LAYOUT.params[LAYOUT.index[n]].within_fit_window
-        if n in TIMES_OF_THE_TRICK or of_window:
+        if is_session_time(n):
             stderr[n] = float(np.hypot(stderr[n], clock))
     i_j, i_d, i_a = (names.index(f"flick.{n}") for n in ("impulse_Ns", "duration_s", "shape"))
     share = peak_share(params[i_a])
