@@ -135,3 +135,18 @@ def test_the_tail_contact_is_not_tried_after_the_tail_left_the_ground(monkeypatc
     assert [c["effects"] for c in d.not_identifiable] == [["tail_contact"]]
     d, tried = _diagnose(monkeypatch, {(): 5.0}, start_s=0.99, takeoff_s=1.0, candidates=listed)
     assert ("tail_contact",) in tried and not d.not_identifiable
+
+
+def test_a_direction_only_the_priors_hold_keeps_its_spread_far_below_the_rounding():
+    """Readings a billion times more precise than the priors (the flick's onset and duration against
+    the foot's press time: column norms from 1e-5 to 1e6 in one fit): the priors' share of the
+    information is then far below the rounding of J^T J, and the spread they give the undetermined
+    product must still be theirs (forming J^T J gave a negative variance there)."""
+    rng = np.random.default_rng(7)
+    t = rng.uniform(0.0, 1.0, 400)
+    j0, y0, a = 1.0, 0.09, 1e9
+    jac = a * np.column_stack([y0 * t, j0 * t])
+    prior = np.array([14.0, 0.036])
+    var = np.diag(street_covariance(jac, 1.0, prior))
+    e_sd = 1.0 / np.sqrt((j0 / prior[0]) ** 2 + (y0 / prior[1]) ** 2)
+    np.testing.assert_allclose(var, [(j0 * e_sd) ** 2, (y0 * e_sd) ** 2], rtol=1e-3)

@@ -878,17 +878,19 @@ def street_covariance(jac: np.ndarray, scale: float, prior_sd: np.ndarray) -> np
     only its ratios) keeps the spread its bounds allow instead of none: a pseudo-inverse drops such
     a direction, and its parameters would report a standard error too small.  Where the readings do
     determine a parameter the prior adds nothing.  Solved on columns scaled to unit norm (the
-    parameters' units span many decades)."""
+    parameters' units span many decades), from the singular values of the weighted Jacobian stacked
+    on the prior's rows (``info = A^T A``): forming ``info`` itself squares the condition number,
+    and a direction only the prior holds (its share ``1 / (prior_sd unit)^2`` far below the
+    rounding of ``J^T J``) can then come out with a negative variance."""
     jac = np.asarray(jac, float)
     prior_sd = np.asarray(prior_sd, float)
     if jac.shape[1] == 0:
         return np.zeros((0, 0))
     norm = np.sqrt(np.sum(jac**2, axis=0))
     unit = np.where(norm > 0, norm, 1.0 / prior_sd)
-    js = jac / unit[None, :]
-    info = js.T @ js / scale**2 + np.diag(1.0 / (prior_sd * unit) ** 2)
-    w, v = np.linalg.eigh(0.5 * (info + info.T))
-    cov_scaled = (v / w[None, :]) @ v.T
+    stacked = np.vstack([jac / unit[None, :] / scale, np.diag(1.0 / (prior_sd * unit))])
+    _, sv, vt = np.linalg.svd(stacked, full_matrices=False)
+    cov_scaled = (vt.T / sv[None, :] ** 2) @ vt
     return cov_scaled / np.outer(unit, unit)
 
 
