@@ -39,3 +39,17 @@ def test_a_takeoff_at_100_hz_is_not_dated_inside_the_pop(tmp_path):
     assert period > 9e-3  # a 100 Hz draw
     assert trick.takeoff_s - delay >= plan.takeoff_s - period
     assert trick.takeoff_s - delay <= plan.flick_start_s
+
+
+def test_the_fit_ends_with_a_reading_logged_before_the_landing(tmp_path):
+    """A reading logged at t holds the board's motion up to t (the low-pass filter responds at once,
+    if slowly), while the detector reads the landing through that filter a delay late: the last
+    reading the fit compares must be logged before the board landed, the delay taken off."""
+    from kickflip.sensing.sessions.window import trick_window
+
+    f = generate_street_flip(10, rate_hz=200.0, lpf_hz=40.0)
+    rec = kickflip.load_recording(*f.write(tmp_path, "flip10"))
+    delay = rec.experiment.sensor.delay_ms * 1e-3
+    assert delay > 4e-3  # the filter's delay is most of a sample period
+    w = trick_window(rec.samples, rec.experiment, 1)
+    assert w.time_s[-1] + delay < f.pieces[0].plan.landing_s

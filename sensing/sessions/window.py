@@ -10,7 +10,8 @@
   the takeoff (`model_start_s`); from the pop to the takeoff the
   tail is on the ground, which the base model does not describe; the window shown around the trick
   (``show_*``) starts a little before the pop;
-- the fit's end ``end_s``: just before the landing impact (the impact is never fitted);
+- the fit's end ``end_s``: just before the landing impact (the impact is never fitted; with
+  ``[sensor] delay_ms`` the last reading is logged before the landing less that delay);
 - the measured state at the start: the attitude from the attitude estimate (`sensing.filters`, with
   the session's flights gating the accelerometer) and the body rates from the gyro, interpolated to
   ``start_s``;
@@ -228,7 +229,11 @@ def trick_window(
     sat = (board.gyro_saturated[keep].astype(float) @ (np.abs(c) > 0.1).T) > 0
     period = float(np.median(np.diff(t)))
     start = model_start_s(t, gyro_dps[:, 0], trick, period)
-    end = float(trick.landing_s) - max(LANDING_GUARD_S, 0.5 * period)
+    # with [sensor] delay_ms the detector reads the landing through the low-pass filter, a delay
+    # after the board landed, while a reading logged at t holds the board's motion up to t (the
+    # filter's response starts at once): the last reading fitted is logged before the landing itself
+    delay = float(exp.sensor.delay_ms) * 1e-3
+    end = float(trick.landing_s) - delay - max(LANDING_GUARD_S, 0.5 * period)
     sel = (t >= start) & (t <= end)
     if sel.sum() < 10:
         raise InputError(
@@ -248,7 +253,6 @@ def trick_window(
     show = (t >= trick.pop_s - SHOW_LEAD_S) & (t <= trick.landing_s + SHOW_TAIL_S)
     # with [sensor] delay_ms the reading logged at t shows the board at t - delay (a low-pass filter's
     # group delay): the model meets the readings there, as the lab fit does
-    delay = float(exp.sensor.delay_ms) * 1e-3
     return TrickWindow(
         index=number,
         trick=trick,
