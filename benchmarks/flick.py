@@ -233,17 +233,6 @@ def right_effects(hidden) -> tuple[str, ...]:
     return tuple(e for h in hidden for e in RIGHT.get(h, ()))
 
 
-def pulse_rms_width_s(force_N, start_s: float, duration_s: float, n: int = 20001) -> float:
-    """The RMS width of the generator's own push (``force_N(t)``, its flick force as it integrates
-    it): the square root of the force-time curve's second central moment, by the trapezoid rule on
-    ``n`` points over the pulse."""
-    t = np.linspace(start_s, start_s + duration_s, n)
-    f = np.array([force_N(float(x)) for x in t])
-    area = np.trapezoid(f, t)
-    mid = np.trapezoid(f * t, t) / area
-    return float(np.sqrt(np.trapezoid(f * (t - mid) ** 2, t) / area))
-
-
 def flip_truth(f) -> dict:
     """The generated flip's flick: roll impulse (the toe's push normal to the deck at ``(x, y)``:
     ``-y J``), the roll-rate change with the board's true roll inertia, onset, duration, edge."""
@@ -257,7 +246,6 @@ def flip_truth(f) -> dict:
         "roll_rate_change_dps": math.degrees(roll / f.flip["board"]["inertia_kgm2"][0]),
         "onset_s": fl["start_s"],
         "duration_s": fl["duration_s"],
-        "rms_width_s": pulse_rms_width_s(f.pieces[0].flight.dyn.flick_N, fl["start_s"], fl["duration_s"]),
         "edge": fl["edge"],
     }
 
@@ -299,7 +287,6 @@ def right_one(seed: int, folder: Path) -> dict:
         "z_impulse": z(d["roll_impulse_Nms"], se["roll_impulse_Nms"], truth["roll_impulse_Nms"]),
         "z_onset": z(p["flick.onset_s"], pse["flick.onset_s"], truth["onset_s"]),
         "z_duration": z(p["flick.duration_s"], pse["flick.duration_s"], truth["duration_s"]),
-        "z_rms_width": z(d["rms_width_s"], se["rms_width_s"], truth["rms_width_s"]),
         "edge_fit": fit.edge,
         "warnings": list(fit.warnings),
         "clipped_share": float(np.mean(fit.window.saturated.any(axis=1))),
@@ -366,7 +353,6 @@ def right_report(rows: list[dict]) -> str:
         f"| roll impulse within 3 SE | {cover('z_impulse')} |",
         f"| flick onset within 3 SE | {cover('z_onset')} |",
         f"| flick duration within 3 SE | {cover('z_duration')} |",
-        f"| flick RMS width (force-time curve) within 3 SE | {cover('z_rms_width')} |",
         f"| edge right | {100 * float(np.mean([r['edge_fit'] == r['edge'] for r in done])):.0f} % |",
         f"| CPU time of the fit, median (max) | {np.median(cpu):.1f} s ({cpu.max():.1f} s) |",
         "",
@@ -380,8 +366,8 @@ def right_report(rows: list[dict]) -> str:
         "of the window).",
         "",
         "| seed | kind | Hz | hidden | clipped | residual / noise | rate change fitted (deg/s) | SE | true | "
-        "z | z impulse | z onset | z duration | z RMS width | edge | CPU s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "z | z impulse | z onset | z duration | edge | CPU s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in done:
         lines.append(
@@ -389,8 +375,7 @@ def right_report(rows: list[dict]) -> str:
             f"{100 * r['clipped_share']:.0f} % | {r['noise_ratio']:.2f} | {r['fit_rate_change_dps']:.1f} | "
             f"{r['fit_rate_change_se_dps']:.1f} | "
             f"{r['roll_rate_change_dps']:.1f} | {r['z_rate']:+.2f} | {r['z_impulse']:+.2f} | "
-            f"{r['z_onset']:+.2f} | {r['z_duration']:+.2f} | {r['z_rms_width']:+.2f} | "
-            f"{r['edge_fit']} ({r['edge']}) | "
+            f"{r['z_onset']:+.2f} | {r['z_duration']:+.2f} | {r['edge_fit']} ({r['edge']}) | "
             f"{r['cpu_s']:.1f} |"
         )
     return "\n".join(lines)
@@ -498,9 +483,6 @@ def _flag(name: str) -> int | None:
 
 
 if __name__ == "__main__":
-    if "--help" in sys.argv or "-h" in sys.argv:
-        print(__doc__)
-        sys.exit(0)
     if "--diagnose" in sys.argv:
         n = _flag("--count") or (N_QUICK if "--quick" in sys.argv else N_FULL)
         first = _flag("--first") or RIGHT_FIRST_SEED

@@ -13,7 +13,6 @@ from kickflip.planner.fit.flick_pulse import (
     peak_share,
     pulse_numeric,
     rk4_pulse_points,
-    rms_width_share,
 )
 
 
@@ -73,19 +72,3 @@ def test_rk4_steps_that_cut_the_pulse_deliver_its_exact_impulse(shape):
     pts = ca.evalf(rk4_pulse_points(impulse, onset, duration, shape, t0, h, eps)).full().ravel()
     mid = _value(flick_pulse(impulse, onset, duration, shape, t0 + 0.5 * h))
     assert pts[1] == pytest.approx(mid, rel=1e-3)
-
-
-@pytest.mark.parametrize("shape", [-0.5, 0.0, 0.37, 1.0])
-def test_the_rms_width_is_the_force_time_curves_second_moment(shape):
-    """The RMS width (comparable between shapes, unlike the support ``duration``) against the second
-    central moment of the pulse itself on a fine grid, and its derivative in the shape."""
-    onset, duration = 0.013, 0.037
-    t = np.linspace(onset, onset + duration, 40001)
-    f = pulse_numeric(2.0, onset, duration, t, shape)
-    mid = np.trapezoid(f * t, t) / np.trapezoid(f, t)
-    rms = np.sqrt(np.trapezoid(f * (t - mid) ** 2, t) / np.trapezoid(f, t))
-    share, d_share = rms_width_share(shape)
-    assert duration * share == pytest.approx(rms, rel=1e-6)
-    h = 1e-6
-    numeric = (rms_width_share(shape + h)[0] - rms_width_share(shape - h)[0]) / (2 * h)
-    assert d_share == pytest.approx(numeric, rel=1e-6)

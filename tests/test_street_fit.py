@@ -125,17 +125,7 @@ def test_flick_json_and_words(inference):
         "warnings",
     ):
         assert key in data
-    for key in (
-        "impulse_Ns",
-        "impulse_se_Ns",
-        "onset_s",
-        "duration_s",
-        "rms_width_s",
-        "rms_width_se_s",
-        "point_m",
-        "direction_world",
-        "edge",
-    ):
+    for key in ("impulse_Ns", "impulse_se_Ns", "onset_s", "duration_s", "point_m", "direction_world", "edge"):
         assert key in data["flick"]
     assert {"roll_impulse_Nms", "roll_impulse_se_Nms", "point_impulse_correlation"} <= set(data["determined"])
     assert len(data["edges"]) == 2

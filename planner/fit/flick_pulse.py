@@ -17,13 +17,6 @@ for a smooth force but only to O(h^2) times the slope's jump (``pi^2 J / (2 d^2)
 half-sine) across the pulse's start and end, which fall inside a step wherever the onset and the
 duration put them; `rk4_pulse_points` corrects the middle value so that every step delivers its
 exact share of the impulse.
-
-The duration ``d`` is the pulse's support, which means a different spread of the push for each
-shape (a raised cosine of the same support is narrower than a half-sine).  The force-time curve's
-RMS width (the square root of its second central moment, the force as the weight) is comparable
-between shapes: ``d sqrt((1 - a) V0 + a V1)`` with ``V0 = 1/4 - 2/pi^2`` (the half-sine's variance
-over a unit support) and ``V1 = 1/12 - 1/(2 pi^2)`` (the raised cosine's); both are symmetric
-about the middle, so the blend's variance is the blend of theirs (`rms_width_share`).
 """
 
 from __future__ import annotations
@@ -80,18 +73,6 @@ def pulse_numeric(impulse: float, onset: float, duration: float, t_s, shape: flo
     s = (np.asarray(t_s, float) - onset) / duration
     inside = (s > 0) & (s < 1)
     return np.where(inside, impulse / duration * _unit_shape(np.clip(s, 0.0, 1.0), shape, np.sin), 0.0)
-
-
-#: the variance of the unit-support half-sine and raised-cosine pulses about their middle
-HALF_SINE_VARIANCE = 0.25 - 2.0 / np.pi**2
-RAISED_COSINE_VARIANCE = 1.0 / 12.0 - 1.0 / (2.0 * np.pi**2)
-
-
-def rms_width_share(shape):
-    """The pulse's RMS width over its duration for shape ``a``, and its derivative in ``a``."""
-    var = (1.0 - shape) * HALF_SINE_VARIANCE + shape * RAISED_COSINE_VARIANCE
-    share = np.sqrt(var)
-    return share, (RAISED_COSINE_VARIANCE - HALF_SINE_VARIANCE) / (2.0 * share)
 
 
 def peak_share(shape):

@@ -110,8 +110,6 @@ def flick_json(fit: StreetFit, stance: str) -> dict[str, Any]:
             "shape": "half-sine to raised cosine blend",
             "shape_value": p.get("flick.shape", 1.0),
             "shape_se": se.get("flick.shape", 0.0),
-            "rms_width_s": d["rms_width_s"],
-            "rms_width_se_s": dse["rms_width_s"],
         },
         "determined": {
             "roll_impulse_Nms": d["roll_impulse_Nms"],

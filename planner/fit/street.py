@@ -61,7 +61,6 @@ from kickflip.planner.fit.flick_pulse import (
     peak_share,
     pulse_numeric,
     rk4_pulse_points,
-    rms_width_share,
 )
 from kickflip.planner.fit.shooting import COMPILE_OPTIONS
 from kickflip.sensing.recording import gyro_full_scale_dps
@@ -175,8 +174,7 @@ class StreetFit:
     ``used`` (K, 3) the readings fitted (an axis at full scale is not); ``sigma_dps`` (3,) the
     weights' noise; ``rms_dps`` overall, ``rms_flight_dps`` from the feet leaving the board (the
     detector's free-fall time) to the end; ``chi2`` the reduced chi-square;
-    ``derived``: the flick's angular impulses (N m s), the roll-rate change, force peak and RMS
-    width (``rms_width_s``: the force-time curve's, comparable between shapes), each
+    ``derived``: the flick's angular impulses (N m s), the roll-rate change and force peak, each
     with ``derived_stderr``; ``warnings``."""
 
     window: TrickWindow
@@ -954,12 +952,8 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     ix, d_ix = (np.asarray(a, float) for a in prob._roll_inertia(params))
     ix = float(ix.ravel()[0])
     d_rate = (ev["impulse_jac"][0] - ev["impulse"][0] / ix * d_ix.ravel()) / ix
-    # the push's RMS width (`rms_width_share`: comparable between shapes, unlike the duration)
-    width_share, d_width_share = rms_width_share(params[i_a])
-    d_width = np.zeros(len(names))
-    d_width[i_d], d_width[i_a] = width_share, params[i_d] * d_width_share
-    der = np.concatenate([ev["impulse"], [peak], [ev["impulse"][0] / ix], [params[i_d] * width_share]])
-    dj = np.vstack([ev["impulse_jac"], d_peak, d_rate[None, :], d_width[None, :]])[:, free]
+    der = np.concatenate([ev["impulse"], [peak], [ev["impulse"][0] / ix]])
+    dj = np.vstack([ev["impulse_jac"], d_peak, d_rate[None, :]])[:, free]
     der_cov = dj @ cov @ dj.T
     derived = {
         "roll_impulse_Nms": float(der[0]),
@@ -967,7 +961,6 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         "yaw_impulse_Nms": float(der[2]),
         "peak_force_N": float(der[3]),
         "roll_rate_change_dps": float(np.degrees(der[0] / ix)),
-        "rms_width_s": float(der[5]),
     }
     rel = 0.0 if "gyro_scale" in prob.effects else GYRO_SCALE_SIGMA
     se_roll = float(np.sqrt(max(der_cov[0, 0], 0.0) + (rel * der[0]) ** 2))
@@ -977,7 +970,6 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
         "yaw_impulse_Nms": float(np.sqrt(max(der_cov[2, 2], 0.0) + (rel * der[2]) ** 2)),
         "peak_force_N": float(np.sqrt(max(der_cov[3, 3], 0.0))),
         "roll_rate_change_dps": float(np.degrees(np.sqrt(max(der_cov[4, 4], 0.0) + (rel * der[4]) ** 2))),
-        "rms_width_s": float(np.sqrt(max(der_cov[5, 5], 0.0))),
     }
     fitted = np.degrees(ev["rates"])
     meas = np.degrees(w.gyro_rps)
