@@ -483,6 +483,9 @@ def _flag(name: str) -> int | None:
 
 
 if __name__ == "__main__":
+    if "--help" in sys.argv or "-h" in sys.argv:
+        print(__doc__)
+        sys.exit(0)
     if "--diagnose" in sys.argv:
         n = _flag("--count") or (N_QUICK if "--quick" in sys.argv else N_FULL)
         first = _flag("--first") or RIGHT_FIRST_SEED
