@@ -149,7 +149,9 @@ class SelectionRule:
     #: ``floor_chi2``), so this never decides them at the floor
     far_chi2: float = 20.0
     far_min_excess_fraction: float = 0.5
-    #: two candidates whose scores differ by less than this explain the data equally well
+    #: two candidates whose scores differ by less than this explain the data equally well; so do two
+    #: whose excess misfits differ by less than its square root in noise standard deviations of
+    #: that difference (`planner.diagnosis.search._separation`)
     confound_margin: float = 10.0
     #: |correlation| between two effects' parameters in a joint fit that makes them confounded
     strong_correlation: float = 0.95

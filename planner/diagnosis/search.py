@@ -23,7 +23,9 @@ effect set reuses it), then repeats:
 4. if the runner-up improves on the current model too and explains the data
    about as well as the best (explains ``rule.min_excess_fraction`` of the
    excess misfit, and their score difference on the best's scale,
-   `scoring.rivalry`, is below ``rule.confound_margin``), fit both together: when the pair adds
+   `scoring.rivalry`, is below ``rule.confound_margin``, or the gap of their
+   excess misfits is within ``sqrt(rule.confound_margin)`` of its noise
+   standard deviation, `_separation`), fit both together: when the pair adds
    nothing decisive over the best alone, or their parameters come out strongly
    correlated while the joint fit explains no decisive share of what the best
    leaves, the two are *not identifiable from this recording*: neither is
@@ -35,7 +37,9 @@ effect set reuses it), then repeats:
 
 After the forward rounds a backward check drops a cause that later ones made
 redundant; a confounded pair is judged again on the final model (a stand-in
-that loses to its rival there is swapped, and the backward check runs again).
+that loses to its rival there is swapped, and the backward check runs again),
+and a pair whose stand-in is no cause is withdrawn when neither of the two adds
+decisively to the final model (`DiagnosisSearch.withdraw_unneeded_confounded`).
 The extended model (all causes) is fitted last; ``gain = 1 - extended/baseline``
 from the RMS residuals.  A cause accepted only far above the noise floor (step 3's
 ``rule.far_chi2`` branch, not decisive) is not named when the extended model stays far
@@ -254,8 +258,9 @@ class Diagnosis:
                 "confound_margin": self.rule.confound_margin,
                 "confound_test": (
                     "the best and a candidate with a positive score explaining min_excess_fraction of the "
-                    "excess whose score difference on the best's scale phi is below confound_margin, and "
-                    "whose joint fit adds nothing "
+                    "excess whose score difference on the best's scale phi is below confound_margin (or "
+                    "whose excess misfits differ by less than sqrt(confound_margin) noise standard "
+                    "deviations of that difference), and whose joint fit adds nothing "
                     "decisive (or their parameters correlate above strong_correlation while the joint fit "
                     "explains no decisive share)"
                 ),
@@ -297,7 +302,26 @@ def _max_corr(result, a: str, b: str) -> float:
         return 0.0
     c = np.asarray(result.correlation, float)[np.ix_(ia, ib)]
     c = c[np.isfinite(c)]
-    return float(np.max(np.abs(c))) if c.size else 1.0
+    # no finite correlation: a parameter the fit leaves undetermined (its correlations NaN) measures
+    # no trade-off between the two, and is no evidence of one
+    return float(np.max(np.abs(c))) if c.size else float("nan")
+
+
+def _separation(a: FitStats, b: FitStats, fitted_a_dps, fitted_b_dps, sigma_dps: np.ndarray) -> float:
+    """How far beyond the measurement noise fit ``a`` explains the data better than fit ``b`` (two
+    candidates on one reference; their fit statistics and fitted rates), in standard deviations:
+    the difference of their excess misfits (cost above its noise expectation N - k) over its noise
+    standard deviation.
+
+    With white noise of the weights' sigma, the costs of two fits whose fitted rates differ by ``d``
+    (weighted by sigma) differ by ``|d|^2 + 2 d.e`` around their expectations: a standard deviation of
+    ``2 |d|``, whichever of the two is nearer the truth (the non-nested comparison of Vuong, 1989,
+    Econometrica 57:307, with the noise known).  A difference within a few of these is what the
+    noise alone could have made."""
+    d = (np.asarray(fitted_a_dps) - np.asarray(fitted_b_dps)) / np.asarray(sigma_dps)
+    spread = 2.0 * float(np.linalg.norm(d))
+    gap = (b.cost - (b.n_residuals - b.n_params)) - (a.cost - (a.n_residuals - a.n_params))
+    return float(gap / spread) if spread > 0 else 0.0
 
 
 def _determined(result, effect: str) -> bool:
@@ -754,8 +778,24 @@ class DiagnosisSearch:
             and scores[c] > 0
             and _excess_explained(stats, current, c)[0]
             >= rule.min_excess_fraction * _excess_explained(stats, current, c)[1]
-            and rivalry(stats[current + (best,)], stats[current + (c,)], rule) < rule.confound_margin
+            and not self._separated(best, c)
         ]
+
+    def _separated(self, best: str, c: str) -> bool:
+        """Whether this recording tells the best from candidate ``c`` (both on the current model):
+        the best is ahead by ``rule.confound_margin`` on its scale (`scoring.rivalry`, the number of
+        parameters counted) and its fit is better by more than the noise could make it: the gap of
+        their excess misfits at least ``sqrt(rule.confound_margin)`` of its noise standard deviations
+        (`_separation`; its square is then the margin, as a chi-square of one degree of freedom).
+        The rivalry alone would let a difference of parameter counts (``2 ln N`` for two) separate two
+        fits whose costs differ by less than the noise."""
+        a, b = self.current + (best,), self.current + (c,)
+        if rivalry(self.stats[a], self.stats[b], self.rule) < self.rule.confound_margin:
+            return False
+        z = _separation(
+            self.stats[a], self.stats[b], self.result(a).fitted_dps, self.result(b).fitted_dps, self.sigma_dps
+        )
+        return z >= np.sqrt(self.rule.confound_margin)
 
     def confounded_pair(
         self, best: str, rival: str, scores: dict[str, float], round_stats: dict[str, dict[str, float]]
@@ -854,6 +894,45 @@ class DiagnosisSearch:
             # a cause accepted while the stand-in held the wrong one of the pair may have soaked up
             # what the stand-in could not explain: with the winner in, it is checked again
             self.backward_check()
+
+    def withdraw_unneeded_confounded(self) -> None:
+        """A confounded pair whose stand-in is not a cause and which the final model does not need is
+        withdrawn: when neither of the two, added to the rest of the final model, passes a forward
+        round's test (a score above `SelectionRule.threshold` and ``rule.min_excess_fraction`` of the
+        excess explained, as `_decisive`), what the pair stood for is explained by the causes found
+        after it (the pair was judged while they dominated the misfit, each of the two fitting a part
+        of their signature), and the recording shows neither."""
+        rule, stats = self.rule, self.stats
+        for info in list(self.confounded):
+            stand_in, rival = info.effects
+            full = self._full_key()
+            if stand_in not in full or stand_in in self.causes or rival in full:
+                continue
+            rest = tuple(x for x in full if x != stand_in)
+            if not self.fit_set(rest).ok:
+                continue
+            threshold = rule.threshold(self.family_size(rest))
+            ref = stats[rest]
+            excess = ref.cost - (ref.n_residuals - ref.n_params)
+            added: dict[str, float] = {}
+            needed = False
+            for e, key in ((stand_in, full), (rival, rest + (rival,))):
+                if not self.fit_set(key).ok:
+                    added[e] = float("-inf")
+                    continue
+                added[e] = score(ref, stats[key], rule)
+                explains = ref.cost - stats[key].cost >= rule.min_excess_fraction * excess
+                needed = needed or (added[e] > threshold and explains)
+            if needed:
+                continue
+            self.confounded.remove(info)
+            self.current = rest
+            decision = (
+                f"withdrawn {stand_in} / {rival}: neither adds decisively to the final model "
+                f"(scores {', '.join(f'{e} {v:.1f}' for e, v in added.items())}; threshold {threshold:.1f})"
+            )
+            self.rounds.append(Round(full, added, None, decision, {}, threshold))
+            self.say(f"diagnose:   {decision}")
 
     def drop_far_only_causes(self) -> bool:
         """A cause accepted only because the misfit was far above the noise floor (not decisive)
@@ -969,6 +1048,7 @@ def run_search(
             pass
         search.backward_check()
         search.rejudge_confounded()
+        search.withdraw_unneeded_confounded()
         ext = search.final_fit()
         if search.drop_far_only_causes():
             ext = search.final_fit()
