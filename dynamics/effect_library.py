@@ -16,8 +16,9 @@ from kickflip.dynamics.effect import AccelContext, DynamicsContext, Effect, Para
 #: Width of the smooth table-contact release switch, s.
 CONTACT_SWITCH_WIDTH_S = 1.5e-3
 
-#: a ringing rebound advances its phase by at least this per decay time, rad (at 0.75 the envelope
-#: still holds 12 % where a cosine torque first changes sign)
+#: a ringing rebound that advances its phase by less than this per decay time, rad, is described as
+#: heavily damped (at 0.75 the envelope still holds 12 % where a cosine torque first changes sign;
+#: below it the deck swings back once, weakly: damping ratio above 0.8)
 RING_MIN_PHASE_PER_DECAY = 0.75
 
 _IMU_ALONE = (
@@ -70,7 +71,10 @@ class Rebound(Effect):
         form = self.form_of(values)
         decay = float(values.get("rebound.decay_s", self.params[1].default))
         if form == "ringing":
-            return f"ringing, {float(values['rebound.freq_hz']):.3g} Hz, decay {1.0 / decay:.3g} 1/s"
+            freq = float(values["rebound.freq_hz"])
+            if 2 * np.pi * freq * decay < RING_MIN_PHASE_PER_DECAY:
+                return f"ringing, heavily damped, {freq:.3g} Hz, decay {1e3 * decay:.3g} ms"
+            return f"ringing, {freq:.3g} Hz, decay {1.0 / decay:.3g} 1/s"
         return f"{form}, decay {1e3 * decay:.3g} ms"
 
     def form_starts(self, form, values, residual) -> list[dict[str, float]]:
@@ -98,13 +102,13 @@ class Rebound(Effect):
         ]
 
     def form_admissible(self, form, values, span_s) -> bool:
-        """A ringing rebound swings back: at least half a cycle within the recording after the flick
-        end, and a phase of at least `RING_MIN_PHASE_PER_DECAY` rad per decay time (the envelope
-        still holds a visible share when the torque changes sign)."""
+        """A ringing rebound swings back within the recording: at least half a cycle after the flick
+        end.  A heavily damped mode (the free response of a deck whose damping ratio is near 1: the
+        torque keeps its sign for about a decay time, then swings back weakly) is this form too;
+        whether the data need it over the plain decay is the form's score (`planner.fit.forms`)."""
         if form != "ringing":
             return True
-        f, decay = float(values["rebound.freq_hz"]), float(values["rebound.decay_s"])
-        return f * span_s >= 0.5 and 2 * np.pi * f * decay >= RING_MIN_PHASE_PER_DECAY
+        return float(values["rebound.freq_hz"]) * span_s >= 0.5
 
     def torque_Nm(self, ctx: DynamicsContext) -> ca.SX:
         th = ctx.theta

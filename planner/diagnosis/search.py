@@ -398,6 +398,9 @@ class DiagnosisSearch:
         self.first: dict[str, FitOutcome] = {}
         self.round_scores: dict[str, list[float]] = {c: [] for c in self.candidates}
         self.dropped: set[str] = set()
+        #: the effect sets whose fit chose the forms of their effects with several (`form_hint`,
+        #: `refit_forms`)
+        self.forms_chosen: set[Key] = set()
         #: candidates tried on top of a model at the noise floor (`floor_rival`), once each
         self.floor_tried: set[str] = set()
         self.stop = "every candidate tried"
@@ -447,6 +450,8 @@ class DiagnosisSearch:
             fixed.update({p.name: float(p.default) for p in EFFECTS[e].params if p.name in held})
             free = [n for n in EFFECTS[e].param_names if n not in held and n in params]
             start.update({n: float(params[n]) for n in free})
+        if new:
+            self.forms_chosen.add(tuple(key))
         return FormHint(fixed, start, new)
 
     def _full_key(self) -> Key:
@@ -466,8 +471,45 @@ class DiagnosisSearch:
         st = self.stats[()]
         self.say(f"diagnose: base model rms {self.base.rms_dps:.3f} deg/s, reduced chi-square {st.chi2:.2f}")
 
+    def refit_forms(self) -> None:
+        """Choose again the forms of the current model's effects held in their simplest form: each
+        form was chosen by the first fit of its effect, where a cause found later could still hold
+        the residual the richer form follows.  When the current model's residual after the flick
+        end rings (`planner.fit.forms.rings`), the model is fitted again with those forms chosen by
+        the fit (from its values), which keeps a richer form on a decisive score only."""
+        from kickflip.planner.fit.forms import onset_residual, rings
+        from kickflip.planner.fit.result import FitResult
+
+        key = self.current
+        if not key or key in self.forms_chosen or not self.outcomes.get(key, FitOutcome(key)).ok:
+            return
+        self.forms_chosen.add(key)
+        params = self.outcomes[key].result.params
+        simplest = [
+            e for e in key if EFFECTS[e].forms and EFFECTS[e].form_of(params) == next(iter(EFFECTS[e].forms))
+        ]
+        result = self.outcomes[key].result
+        if not simplest or not isinstance(result, FitResult) or not rings(onset_residual(result)):
+            return
+        hint = self.form_hint(key)
+        free = {n for e in simplest for n in EFFECTS[e].param_names}
+        hint = FormHint(
+            {n: v for n, v in hint.fixed.items() if n not in free},
+            {**hint.start, **{n: float(params[n]) for n in free if n in params}},
+            True,
+        )
+        outcome = self.fits.fit_many([key], [hint])[0]
+        self.n_fits += 1
+        if outcome.ok and any(
+            EFFECTS[e].form_of(outcome.result.params) != EFFECTS[e].form_of(params) for e in simplest
+        ):
+            forms = ", ".join(f"{e} ({outcome.result.forms.get(e, '')})" for e in simplest)
+            self.say(f"diagnose: {' + '.join(key)} fitted again with the form of {forms}")
+            self._record(outcome)
+
     def forward_round(self) -> bool:
         """One forward-selection round on the current model; False when the search stops."""
+        self.refit_forms()
         rule, current = self.rule, self.current
         cur_stats = self.stats[current]
         if cur_stats.chi2 <= rule.floor_chi2:

@@ -38,6 +38,14 @@ class OnsetResidual:
     inertia_x_kgm2: float
 
 
+def rings(residual: OnsetResidual | None) -> bool:
+    """Whether the onset residual has the structure that makes a fit try the richer forms: its damped
+    sine removes at least `RING_MIN_EXPLAINED` and ``4 ln n + 10`` of weighted SSR."""
+    if residual is None:
+        return False
+    return bool(residual.ring.explained >= max(RING_MIN_EXPLAINED, 4 * np.log(residual.ring.n) + 10))
+
+
 def forms_of(effects: Sequence[str], fixed: Mapping[str, float]) -> list[str]:
     """The effects of the set with several forms whose form is not already held by ``fixed``."""
     out = []
@@ -87,21 +95,28 @@ def _shifted(ring: DampedSine, delay_s: float) -> DampedSine:
     return replace(ring, cos_amp=float(g * (a * c - b * s)), sin_amp=float(g * (a * s + b * c)))
 
 
-def fit_forms(session, effects: Sequence[str], starts: int, fixed: Mapping[str, float], strict: bool):
+def fit_forms(
+    session,
+    effects: Sequence[str],
+    starts: int,
+    fixed: Mapping[str, float],
+    strict: bool,
+    start: Mapping[str, float] | None = None,
+):
     """Fit ``effects`` on ``session`` (a `FitSession`) choosing the form of each effect with several
-    (module docstring); the result's ``forms`` names each one's form."""
+    (module docstring), the simplest forms' fit from ``start`` (`FitSession.fit`); the result's
+    ``forms`` names each one's form."""
     from kickflip.planner.diagnosis.scoring import SelectionRule, fit_stats, score
 
     multi = forms_of(effects, fixed)
     held = {n: LAYOUT.default[LAYOUT.index[n]] for e in multi for n in next(iter(EFFECTS[e].forms.values()))}
-    best = session.fit(effects, starts, {**held, **fixed}, strict, choose_forms=False)
+    start = {n: v for n, v in (start or {}).items() if n not in held}
+    best = session.fit(effects, starts, {**held, **fixed}, strict, choose_forms=False, start=start)
     rule = SelectionRule()
     for e in multi:
         forms = list(EFFECTS[e].forms.items())
         residual = onset_residual(best)
-        if residual is None or residual.ring.explained < max(
-            RING_MIN_EXPLAINED, 4 * np.log(residual.ring.n) + 10
-        ):
+        if not rings(residual):
             continue
         # the richer form starts where the simpler one ended (its other parameters and nuisances:
         # the switch times are not profiled again), with the form's own parameters from the residual

@@ -976,7 +976,7 @@ class FitSession:
             from kickflip.planner.fit.forms import fit_forms, forms_of
 
             if forms_of(effects, fixed):
-                return fit_forms(self, effects, starts, fixed, strict)
+                return fit_forms(self, effects, starts, fixed, strict, start)
         if self._base is None and (effects or fixed):
             self.base(strict)
         check_fit_work(str(getattr(self.rec, "source", "")), self._n_int, self._nsub, starts)
