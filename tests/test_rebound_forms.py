@@ -113,3 +113,35 @@ def test_a_fit_of_a_ringing_deck_chooses_the_ringing_form_and_its_frequency() ->
     assert r.forms["rebound"].startswith("ringing")
     assert r.params["rebound.freq_hz"] == pytest.approx(case.truth.rebound_freq_hz, rel=0.03)
     assert r.chi2 < 1.5 < s.base().chi2
+
+
+def test_a_heavily_damped_deck_mode_is_the_ringing_form_when_it_swings_back_in_the_recording() -> None:
+    from kickflip.dynamics.effect_library import RING_MIN_PHASE_PER_DECAY
+
+    reb = EFFECTS["rebound"]
+    # a deck mode of damping ratio near 1: 2 pi f decay well below RING_MIN_PHASE_PER_DECAY
+    damped = {"rebound.torque_Nm": -0.003, "rebound.decay_s": 0.05, "rebound.freq_hz": 1.8}
+    damped |= {"rebound.sine_Nm": 0.0005}
+    assert 2 * np.pi * 1.8 * 0.05 < RING_MIN_PHASE_PER_DECAY
+    assert reb.form_of(damped) == "ringing"
+    assert reb.describe_form(damped) == "ringing, heavily damped, 1.8 Hz, decay 50 ms"
+    # half a cycle (0.28 s at 1.8 Hz) must fall within the recording after the flick end
+    assert reb.form_admissible("ringing", damped, 0.3)
+    assert not reb.form_admissible("ringing", damped, 0.2)
+    lively = {**damped, "rebound.freq_hz": 38.0}
+    assert reb.describe_form(lively) == "ringing, 38 Hz, decay 20 1/s"
+
+
+@pytest.mark.study
+@pytest.mark.parametrize("seed", [11, 12])
+def test_a_fit_of_the_generators_rebound_alone_reaches_the_noise_floor(seed: int) -> None:
+    """The generator's plain rebound is a heavily damped deck mode with a stretched-exponential
+    envelope (not the tool's form): the rebound alone leaves no more than the noise."""
+    from kickflip.planner.fit import FitSession
+
+    case = draw_case(seed, ("rebound",))
+    s = FitSession(case.recording, case.experiment, "rigid", ipopt={"max_iter": 60})
+    r = s.fit(("rebound",), strict=False)
+    n = 3 * r.n_samples - r.n_params
+    # at the noise: the reduced chi-square within 4 standard deviations of 1 (chi-square, n dof)
+    assert r.chi2 < 1 + 4 * np.sqrt(2 / n) < s.base().chi2

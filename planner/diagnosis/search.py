@@ -450,6 +450,11 @@ class DiagnosisSearch:
             fixed.update({p.name: float(p.default) for p in EFFECTS[e].params if p.name in held})
             free = [n for n in EFFECTS[e].param_names if n not in held and n in params]
             start.update({n: float(params[n]) for n in free})
+            if EFFECTS[e].form_of(params) != next(iter(EFFECTS[e].forms)):
+                # a richer form's fit strays from typical starts of the other effects (a subset of
+                # the model in the backward check): those ``near`` holds start at its values too
+                others = effect_param_names([x for x in key if x != e and x in near])
+                start.update({n: float(params[n]) for n in others if n in params and n not in start})
         if new:
             self.forms_chosen.add(tuple(key))
         return FormHint(fixed, start, new)
@@ -493,11 +498,10 @@ class DiagnosisSearch:
             return
         hint = self.form_hint(key)
         free = {n for e in simplest for n in EFFECTS[e].param_names}
-        hint = FormHint(
-            {n: v for n, v in hint.fixed.items() if n not in free},
-            {**hint.start, **{n: float(params[n]) for n in free if n in params}},
-            True,
-        )
+        # every value of the current fit (nuisances too) is the start: its simplest forms' fit
+        # starts at its optimum, and the richer forms start from it (`planner.fit.forms`)
+        fixed = {n: v for n, v in hint.fixed.items() if n not in free}
+        hint = FormHint(fixed, {n: float(v) for n, v in params.items() if n not in fixed}, True)
         outcome = self.fits.fit_many([key], [hint])[0]
         self.n_fits += 1
         if outcome.ok and any(
