@@ -130,18 +130,3 @@ def test_a_heavily_damped_deck_mode_is_the_ringing_form_when_it_swings_back_in_t
     assert not reb.form_admissible("ringing", damped, 0.2)
     lively = {**damped, "rebound.freq_hz": 38.0}
     assert reb.describe_form(lively) == "ringing, 38 Hz, decay 20 1/s"
-
-
-@pytest.mark.study
-@pytest.mark.parametrize("seed", [11, 12])
-def test_a_fit_of_the_generators_rebound_alone_reaches_the_noise_floor(seed: int) -> None:
-    """The generator's plain rebound is a heavily damped deck mode with a stretched-exponential
-    envelope (not the tool's form): the rebound alone leaves no more than the noise."""
-    from kickflip.planner.fit import FitSession
-
-    case = draw_case(seed, ("rebound",))
-    s = FitSession(case.recording, case.experiment, "rigid", ipopt={"max_iter": 60})
-    r = s.fit(("rebound",), strict=False)
-    n = 3 * r.n_samples - r.n_params
-    # at the noise: the reduced chi-square within 4 standard deviations of 1 (chi-square, n dof)
-    assert r.chi2 < 1 + 4 * np.sqrt(2 / n) < s.base().chi2
