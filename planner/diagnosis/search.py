@@ -23,7 +23,9 @@ effect set reuses it), then repeats:
 4. if the runner-up improves on the current model too and explains the data
    about as well as the best (explains ``rule.min_excess_fraction`` of the
    excess misfit, and their score difference on the best's scale,
-   `scoring.rivalry`, is below ``rule.confound_margin``), fit both together: when the pair adds
+   `scoring.rivalry`, is below ``rule.confound_margin``, or the gap of their
+   excess misfits is within ``sqrt(rule.confound_margin)`` of its noise
+   standard deviation, `_separation`), fit both together: when the pair adds
    nothing decisive over the best alone, or their parameters come out strongly
    correlated while the joint fit explains no decisive share of what the best
    leaves, the two are *not identifiable from this recording*: neither is
@@ -38,7 +40,9 @@ redundant (a cause is kept when it adds more than the forward threshold of the
 round that would add it back, against the others refitted from the full
 model's values: `DiagnosisSearch.refit_from`); a confounded pair is judged again
 on the final model (a stand-in that loses to its rival there is swapped, and the
-backward check runs again).
+backward check runs again), and a pair whose stand-in is no cause is withdrawn
+when neither of the two adds decisively to the final model
+(`DiagnosisSearch.withdraw_unneeded_confounded`).
 
 Then look-alikes (`DiagnosisSearch.swap_look_alikes`): the greedy order can
 accept first a candidate that resembles a true cause and, with it in, another
@@ -270,8 +274,9 @@ class Diagnosis:
                 "confound_margin": self.rule.confound_margin,
                 "confound_test": (
                     "the best and a candidate with a positive score explaining min_excess_fraction of the "
-                    "excess whose score difference on the best's scale phi is below confound_margin, and "
-                    "whose joint fit adds nothing "
+                    "excess whose score difference on the best's scale phi is below confound_margin (or "
+                    "whose excess misfits differ by less than sqrt(confound_margin) noise standard "
+                    "deviations of that difference), and whose joint fit adds nothing "
                     "decisive (or their parameters correlate above strong_correlation while the joint fit "
                     "explains no decisive share)"
                 ),
@@ -313,7 +318,26 @@ def _max_corr(result, a: str, b: str) -> float:
         return 0.0
     c = np.asarray(result.correlation, float)[np.ix_(ia, ib)]
     c = c[np.isfinite(c)]
-    return float(np.max(np.abs(c))) if c.size else 1.0
+    # no finite correlation: a parameter the fit leaves undetermined (its correlations NaN) measures
+    # no trade-off between the two, and is no evidence of one
+    return float(np.max(np.abs(c))) if c.size else float("nan")
+
+
+def _separation(a: FitStats, b: FitStats, fitted_a_dps, fitted_b_dps, sigma_dps: np.ndarray) -> float:
+    """How far beyond the measurement noise fit ``a`` explains the data better than fit ``b`` (two
+    candidates on one reference; their fit statistics and fitted rates), in standard deviations:
+    the difference of their excess misfits (cost above its noise expectation N - k) over its noise
+    standard deviation.
+
+    With white noise of the weights' sigma, the costs of two fits whose fitted rates differ by ``d``
+    (weighted by sigma) differ by ``|d|^2 + 2 d.e`` around their expectations: a standard deviation of
+    ``2 |d|``, whichever of the two is nearer the truth (the non-nested comparison of Vuong, 1989,
+    Econometrica 57:307, with the noise known).  A difference within a few of these is what the
+    noise alone could have made."""
+    d = (np.asarray(fitted_a_dps) - np.asarray(fitted_b_dps)) / np.asarray(sigma_dps)
+    spread = 2.0 * float(np.linalg.norm(d))
+    gap = (b.cost - (b.n_residuals - b.n_params)) - (a.cost - (a.n_residuals - a.n_params))
+    return float(gap / spread) if spread > 0 else 0.0
 
 
 def _determined(result, effect: str) -> bool:
@@ -414,6 +438,9 @@ class DiagnosisSearch:
         self.first: dict[str, FitOutcome] = {}
         self.round_scores: dict[str, list[float]] = {c: [] for c in self.candidates}
         self.dropped: set[str] = set()
+        #: the effect sets whose fit chose the forms of their effects with several (`form_hint`,
+        #: `refit_forms`)
+        self.forms_chosen: set[Key] = set()
         #: candidates tried on top of a model at the noise floor (`floor_rival`), once each
         self.floor_tried: set[str] = set()
         #: (set, source) pairs refitted from the values of a larger fitted model (`refit_from`)
@@ -465,6 +492,13 @@ class DiagnosisSearch:
             fixed.update({p.name: float(p.default) for p in EFFECTS[e].params if p.name in held})
             free = [n for n in EFFECTS[e].param_names if n not in held and n in params]
             start.update({n: float(params[n]) for n in free})
+            if EFFECTS[e].form_of(params) != next(iter(EFFECTS[e].forms)):
+                # a richer form's fit strays from typical starts of the other effects (a subset of
+                # the model in the backward check): those ``near`` holds start at its values too
+                others = effect_param_names([x for x in key if x != e and x in near])
+                start.update({n: float(params[n]) for n in others if n in params and n not in start})
+        if new:
+            self.forms_chosen.add(tuple(key))
         return FormHint(fixed, start, new)
 
     def _full_key(self) -> Key:
@@ -484,8 +518,44 @@ class DiagnosisSearch:
         st = self.stats[()]
         self.say(f"diagnose: base model rms {self.base.rms_dps:.3f} deg/s, reduced chi-square {st.chi2:.2f}")
 
+    def refit_forms(self) -> None:
+        """Choose again the forms of the current model's effects held in their simplest form: each
+        form was chosen by the first fit of its effect, where a cause found later could still hold
+        the residual the richer form follows.  When the current model's residual after the flick
+        end rings (`planner.fit.forms.rings`), the model is fitted again with those forms chosen by
+        the fit (from its values), which keeps a richer form on a decisive score only."""
+        from kickflip.planner.fit.forms import onset_residual, rings
+        from kickflip.planner.fit.result import FitResult
+
+        key = self.current
+        if not key or key in self.forms_chosen or not self.outcomes.get(key, FitOutcome(key)).ok:
+            return
+        self.forms_chosen.add(key)
+        params = self.outcomes[key].result.params
+        simplest = [
+            e for e in key if EFFECTS[e].forms and EFFECTS[e].form_of(params) == next(iter(EFFECTS[e].forms))
+        ]
+        result = self.outcomes[key].result
+        if not simplest or not isinstance(result, FitResult) or not rings(onset_residual(result)):
+            return
+        hint = self.form_hint(key)
+        free = {n for e in simplest for n in EFFECTS[e].param_names}
+        # every value of the current fit (nuisances too) is the start: its simplest forms' fit
+        # starts at its optimum, and the richer forms start from it (`planner.fit.forms`)
+        fixed = {n: v for n, v in hint.fixed.items() if n not in free}
+        hint = FormHint(fixed, {n: float(v) for n, v in params.items() if n not in fixed}, True)
+        outcome = self.fits.fit_many([key], [hint])[0]
+        self.n_fits += 1
+        if outcome.ok and any(
+            EFFECTS[e].form_of(outcome.result.params) != EFFECTS[e].form_of(params) for e in simplest
+        ):
+            forms = ", ".join(f"{e} ({outcome.result.forms.get(e, '')})" for e in simplest)
+            self.say(f"diagnose: {' + '.join(key)} fitted again with the form of {forms}")
+            self._record(outcome)
+
     def forward_round(self) -> bool:
         """One forward-selection round on the current model; False when the search stops."""
+        self.refit_forms()
         rule, current = self.rule, self.current
         cur_stats = self.stats[current]
         if cur_stats.chi2 <= rule.floor_chi2:
@@ -772,8 +842,24 @@ class DiagnosisSearch:
             and scores[c] > 0
             and _excess_explained(stats, current, c)[0]
             >= rule.min_excess_fraction * _excess_explained(stats, current, c)[1]
-            and rivalry(stats[current + (best,)], stats[current + (c,)], rule) < rule.confound_margin
+            and not self._separated(best, c)
         ]
+
+    def _separated(self, best: str, c: str) -> bool:
+        """Whether this recording tells the best from candidate ``c`` (both on the current model):
+        the best is ahead by ``rule.confound_margin`` on its scale (`scoring.rivalry`, the number of
+        parameters counted) and its fit is better by more than the noise could make it: the gap of
+        their excess misfits at least ``sqrt(rule.confound_margin)`` of its noise standard deviations
+        (`_separation`; its square is then the margin, as a chi-square of one degree of freedom).
+        The rivalry alone would let a difference of parameter counts (``2 ln N`` for two) separate two
+        fits whose costs differ by less than the noise."""
+        a, b = self.current + (best,), self.current + (c,)
+        if rivalry(self.stats[a], self.stats[b], self.rule) < self.rule.confound_margin:
+            return False
+        z = _separation(
+            self.stats[a], self.stats[b], self.result(a).fitted_dps, self.result(b).fitted_dps, self.sigma_dps
+        )
+        return z >= np.sqrt(self.rule.confound_margin)
 
     def confounded_pair(
         self, best: str, rival: str, scores: dict[str, float], round_stats: dict[str, dict[str, float]]
@@ -992,6 +1078,45 @@ class DiagnosisSearch:
             # what the stand-in could not explain: with the winner in, it is checked again
             self.backward_check()
 
+    def withdraw_unneeded_confounded(self) -> None:
+        """A confounded pair whose stand-in is not a cause and which the final model does not need is
+        withdrawn: when neither of the two, added to the rest of the final model, passes a forward
+        round's test (a score above `SelectionRule.threshold` and ``rule.min_excess_fraction`` of the
+        excess explained, as `_decisive`), what the pair stood for is explained by the causes found
+        after it (the pair was judged while they dominated the misfit, each of the two fitting a part
+        of their signature), and the recording shows neither."""
+        rule, stats = self.rule, self.stats
+        for info in list(self.confounded):
+            stand_in, rival = info.effects
+            full = self._full_key()
+            if stand_in not in full or stand_in in self.causes or rival in full:
+                continue
+            rest = tuple(x for x in full if x != stand_in)
+            if not self.fit_set(rest).ok:
+                continue
+            threshold = rule.threshold(self.family_size(rest))
+            ref = stats[rest]
+            excess = ref.cost - (ref.n_residuals - ref.n_params)
+            added: dict[str, float] = {}
+            needed = False
+            for e, key in ((stand_in, full), (rival, rest + (rival,))):
+                if not self.fit_set(key).ok:
+                    added[e] = float("-inf")
+                    continue
+                added[e] = score(ref, stats[key], rule)
+                explains = ref.cost - stats[key].cost >= rule.min_excess_fraction * excess
+                needed = needed or (added[e] > threshold and explains)
+            if needed:
+                continue
+            self.confounded.remove(info)
+            self.current = rest
+            decision = (
+                f"withdrawn {stand_in} / {rival}: neither adds decisively to the final model "
+                f"(scores {', '.join(f'{e} {v:.1f}' for e, v in added.items())}; threshold {threshold:.1f})"
+            )
+            self.rounds.append(Round(full, added, None, decision, {}, threshold))
+            self.say(f"diagnose:   {decision}")
+
     def drop_far_only_causes(self) -> bool:
         """A cause accepted only because the misfit was far above the noise floor (not decisive)
         is not named when the final model is still far above it (``rule.far_chi2``): it explained
@@ -1106,6 +1231,7 @@ def run_search(
             pass
         search.backward_check()
         search.rejudge_confounded()
+        search.withdraw_unneeded_confounded()
         search.swap_look_alikes()
         ext = search.final_fit()
         if search.drop_far_only_causes():
