@@ -72,6 +72,7 @@ from kickflip.planner.diagnosis.workers import (
     WorkerFits,
     available_cpus,
 )
+from kickflip.planner.fit.covariance import IDENT_RTOL
 
 #: the library's candidates against each baseline (spec section 5); the paper model also lacks the
 #: gyroscopic term
@@ -290,6 +291,10 @@ def default_workers(n_candidates: int) -> int:
 
 
 def _max_corr(result, a: str, b: str) -> float:
+    """The largest |correlation| between a parameter of ``a`` and one of ``b`` in the joint fit
+    ``result``.  When none is finite (each of them trades off against another parameter, which
+    may be a force nuisance: a force lag against the record's shift, an inertia scale against the
+    record's scale), their correlation with the base model's nuisances held (`_held_nuisances`)."""
     names = list(result.correlation_names)
     ia = [names.index(n) for n in EFFECTS[a].param_names if n in names]
     ib = [names.index(n) for n in EFFECTS[b].param_names if n in names]
@@ -297,15 +302,89 @@ def _max_corr(result, a: str, b: str) -> float:
         return 0.0
     c = np.asarray(result.correlation, float)[np.ix_(ia, ib)]
     c = c[np.isfinite(c)]
-    return float(np.max(np.abs(c))) if c.size else 1.0
+    if c.size:
+        return float(np.max(np.abs(c)))
+    held = _held_nuisances(result, ia + ib)
+    if held is None:
+        return 1.0
+    corr = held[: len(ia), len(ia) :]
+    return float(np.max(np.abs(corr)))
 
 
-def _determined(result, effect: str) -> bool:
+def _held_nuisances(result, idx: list[int]) -> np.ndarray | None:
+    """The correlation matrix of the parameters ``idx`` (of ``result.correlation_names``) with every
+    other free parameter held: from the sub-block of the fit's information (`FitResult.information`)
+    over them.  None when that sub-block has a direction the recording does not determine (relative
+    eigenvalue below `IDENT_RTOL`, as the covariance judges): then the parameters trade off among
+    themselves, not only against the held ones (or the fit has no information)."""
+    info = getattr(result, "information", None)
+    if info is None or not idx:
+        return None
+    sub = np.asarray(info, float)[np.ix_(idx, idx)]
+    d = np.sqrt(np.clip(np.diag(sub), 0.0, None))
+    if np.any(d <= 1e-12 * max(float(d.max()), 1e-300)):
+        return None
+    unit = sub / np.outer(d, d)
+    evals = np.linalg.eigvalsh(unit)
+    if evals.min() < IDENT_RTOL * evals.max():
+        return None
+    cov = np.linalg.inv(unit)
+    sd = np.sqrt(np.diag(cov))
+    return cov / np.outer(sd, sd)
+
+
+def _determined(result, effect: str, beside: Sequence[str] = ()) -> bool:
     """Whether the fit ``result`` determines any parameter of ``effect`` (a finite standard error):
     a fit whose every parameter of the effect has an infinite one trades it against another effect
-    (or holds it at a bound), which is no evidence for it."""
+    (or holds it at a bound), which is no evidence for it.
+
+    An infinite standard error can come from a trade-off with a base-model nuisance alone (a
+    force lag is a shift of the force record, a uniform inertia scale the inverse of the record's
+    scale): the recording then still determines the effect apart from the other effects
+    ``beside`` it in the fit.  So an effect is also determined when, with the nuisances held, its
+    parameters add a direction of the information (`FitResult.information`) to those of the
+    effects ``beside`` it (its rank grows; the same relative tolerance `IDENT_RTOL` as the
+    covariance)."""
     se = [float(result.stderr.get(n, np.inf)) for n in EFFECTS[effect].param_names if n in result.params]
-    return any(np.isfinite(v) and v > 0 for v in se)
+    if any(np.isfinite(v) and v > 0 for v in se):
+        return True
+    info = getattr(result, "information", None)
+    if info is None:
+        return False
+    names = list(result.correlation_names)
+    own = [names.index(n) for n in EFFECTS[effect].param_names if n in names]
+    rest = [names.index(n) for o in beside if o != effect for n in EFFECTS[o].param_names if n in names]
+    return bool(own) and _rank(np.asarray(info, float), own + rest) > _rank(np.asarray(info, float), rest)
+
+
+def _adds_direction(result, effect: str) -> bool:
+    """Whether the parameters of ``effect`` add a direction the recording determines to the other
+    free parameters of the fit ``result`` (nuisances included: the rank of its information grows);
+    True when the fit has no information to tell."""
+    info = getattr(result, "information", None)
+    if info is None:
+        return True
+    names = list(result.correlation_names)
+    own = {names.index(n) for n in EFFECTS[effect].param_names if n in names}
+    rest = [i for i in range(len(names)) if i not in own]
+    info = np.asarray(info, float)
+    return _rank(info, sorted(own) + rest) > _rank(info, rest)
+
+
+def _rank(info: np.ndarray, idx: list[int]) -> int:
+    """The number of directions of the information sub-block over ``idx`` that the recording
+    determines (unit-diagonal scaling; relative eigenvalue at least `IDENT_RTOL`; a parameter the
+    rates do not depend on counts none)."""
+    if not idx:
+        return 0
+    sub = info[np.ix_(idx, idx)]
+    d = np.sqrt(np.clip(np.diag(sub), 0.0, None))
+    live = d > 1e-12 * max(float(d.max()), 1e-300)
+    if not np.any(live):
+        return 0
+    unit = sub[np.ix_(live, live)] / np.outer(d[live], d[live])
+    evals = np.linalg.eigvalsh(unit)
+    return int(np.sum(evals >= IDENT_RTOL * evals.max()))
 
 
 #: IPOPT iteration cap of the candidate fits.  Converged candidate fits take far fewer Gauss-Newton
@@ -601,7 +680,7 @@ class DiagnosisSearch:
                 for other in p
             )
             # each of the two must have a parameter the joint fit determines (`_determined`)
-            distinct = all(_determined(self.result(key), c) for c in p)
+            distinct = all(_determined(self.result(key), c, current + p) for c in p)
             explains = cur.cost - stats[key].cost >= rule.min_excess_fraction * excess
             if sc > pair_threshold and explains and needed and distinct:
                 passing.append((sc, p))
@@ -685,7 +764,9 @@ class DiagnosisSearch:
         # a rival none of whose parameters the joint fit determines (every standard error infinite:
         # the last cause and it trade the same signal) is not a second cause
         distinct = [
-            c for c in rivals if current + (c,) in stats and _determined(self.result(current + (c,)), c)
+            c
+            for c in rivals
+            if current + (c,) in stats and _determined(self.result(current + (c,)), c, current)
         ]
         best = max(distinct, key=lambda c: scores[c], default=None)
         if best is None or not _decisive(stats, current, best, scores[best], rule, threshold):
@@ -732,10 +813,16 @@ class DiagnosisSearch:
         unless a later cause makes it relevant, which a plain-BIC loss here makes implausible).
         A fit left at the reference (no start moved it: its effect held at neutral, e.g. a force
         lag or table release whose start sat in a flat spot of the cost while another cause
-        dominated the misfit) is no evidence against it: it is tried again next round."""
+        dominated the misfit) is no evidence against it: it is tried again next round.  Nor is a
+        fit to which the candidate adds no direction the recording determines (`_adds_direction`:
+        a force lag that the record's shift reproduces within its bound, the shift interior): its
+        plain-BIC loss is only its parameter count, and a later cause can move the nuisance to
+        where the candidate is needed."""
         stats = self.stats
         for c, s in zip(remaining, sets, strict=True):
             if s in stats and stats[s].cost >= cur_stats.cost * (1 - 1e-9):
+                continue
+            if s in stats and not _adds_direction(self.result(s), c):
                 continue
             if s not in stats or cur_stats.cost - stats[s].cost <= (
                 stats[s].n_params - cur_stats.n_params

@@ -1189,6 +1189,7 @@ class FitSession:
             source=str(getattr(self.rec, "source", "")),
             theta=theta,
             forms={e: EFFECTS[e].describe_form(params) for e in effects if EFFECTS[e].forms},
+            information=jac[:, free_idx].T @ jac[:, free_idx],
         )
 
 

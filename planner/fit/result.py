@@ -60,6 +60,12 @@ class FitResult:
     flick_start_s: float | None = None
     #: the fitted form of each effect with several (`Effect.forms`), in words with its sizes
     forms: dict[str, str] = field(default_factory=dict)
+    #: the Gauss-Newton information ``J^T J`` of the weighted residuals over ``correlation_names``,
+    #: each parameter in the fit's internal scale (its LAYOUT or nuisance scale); None: not computed.
+    #: Its sub-blocks hold what the recording determines with some parameters held (the force
+    #: nuisances, say), which the marginal ``stderr``/``correlation`` cannot show once a parameter
+    #: trades off against one of them
+    information: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
 
     @property
     def rms_relative_to_peak(self) -> float:
