@@ -73,6 +73,16 @@ def test_a_pair_of_hidden_effects_is_found_exactly() -> None:
     assert d.not_identifiable == ()
 
 
+@pytest.mark.slow
+def test_a_force_lag_beside_a_sensor_error_is_found() -> None:
+    # the lag is a shift of the force record, as the base model's force.shift_s is: every fit with
+    # it has an infinite marginal standard error, which must not stop the pair from being named
+    case = draw_case(200401, ("force_lag", "gyro_scale"))
+    d = _diagnose(case)
+    assert set(d.causes) == {"force_lag", "gyro_scale"}, case.describe()
+    assert d.extended_chi2 < d.rule.floor_chi2
+
+
 def _ends_after_flick(case, flight_s: float):
     """The case's recording cut ``flight_s`` after the flick (the logger stopped in flight)."""
     rec = case.recording

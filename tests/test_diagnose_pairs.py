@@ -105,3 +105,34 @@ def test_two_effects_that_stall_every_single_candidate_are_found_as_a_pair() -> 
 def test_a_null_recording_costs_no_pair_fits() -> None:
     search = _search({}, seed=4)
     assert search.causes == [] and search.n_fits == 1
+
+
+def _fit_with_nuisance(lag_like: bool):
+    """A fit of force_lag and gyro_scale whose information has one exact null direction: the lag
+    against the force record's shift (a nuisance), or (``lag_like`` False) against gyro_scale.kx."""
+    names = ("force_lag.lag_s", "gyro_scale.kx", "gyro_scale.ky", "gyro_scale.kz", "force.shift_s")
+    rng = np.random.default_rng(5)
+    jac = rng.standard_normal((300, len(names)))
+    jac[:, 0] = jac[:, 4 if lag_like else 1]
+    return SimpleNamespace(
+        params=dict.fromkeys(names, 0.0),
+        stderr={
+            n: (np.inf if n in ("force_lag.lag_s", "force.shift_s" if lag_like else "gyro_scale.kx") else 1.0)
+            for n in names
+        },
+        correlation_names=names,
+        correlation=np.full((len(names), len(names)), np.nan),
+        information=jac.T @ jac,
+    )
+
+
+def test_an_effect_that_trades_only_against_a_nuisance_is_still_determined() -> None:
+    from kickflip.planner.diagnosis.search import _determined, _max_corr
+
+    nuisance = _fit_with_nuisance(lag_like=True)
+    assert _determined(nuisance, "force_lag", ("gyro_scale",))
+    assert _max_corr(nuisance, "force_lag", "gyro_scale") < 0.5
+    # a lag that trades against the other effect of the fit is not
+    other = _fit_with_nuisance(lag_like=False)
+    assert not _determined(other, "force_lag", ("gyro_scale",))
+    assert _max_corr(other, "force_lag", "gyro_scale") == 1.0
