@@ -135,4 +135,4 @@ def test_an_effect_that_trades_only_against_a_nuisance_is_still_determined() -> 
     # a lag that trades against the other effect of the fit is not
     other = _fit_with_nuisance(lag_like=False)
     assert not _determined(other, "force_lag", ("gyro_scale",))
-    assert _max_corr(other, "force_lag", "gyro_scale") == 1.0
+    assert not _max_corr(other, "force_lag", "gyro_scale") < 0.95

@@ -56,7 +56,12 @@ from kickflip.dynamics.experiment import Experiment
 from kickflip.dynamics.model import ONE_SIDED_EPS, get_model, quat_to_rotmat
 from kickflip.planner.fit import sensor_filter
 from kickflip.planner.fit.blas_threads import single_threaded_blas
-from kickflip.planner.fit.flick_pulse import flick_pulse, flick_pulse_integral, peak_share, pulse_numeric
+from kickflip.planner.fit.flick_pulse import (
+    flick_pulse_integral,
+    peak_share,
+    pulse_numeric,
+    rk4_pulse_points,
+)
 from kickflip.planner.fit.shooting import COMPILE_OPTIONS
 from kickflip.sensing.recording import gyro_full_scale_dps
 from kickflip.sensing.sessions.window import QUANTISATION_SHARE, TrickWindow, fourth_difference_sigma
@@ -220,11 +225,23 @@ class StreetFit:
 
 @dataclass(frozen=True)
 class _Box:
+    """Start, bounds and the solver's variables ``z = (params - origin) / scale`` of each parameter:
+    a time of the session is counted from the window's start (``origin``), so that the solver's
+    relative step tolerance (`XTOL`, against the norm of ``z``) does not depend on how far into the
+    session the trick lies."""
+
     names: tuple[str, ...]
     start: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
     scale: np.ndarray
+    origin: np.ndarray
+
+    def z(self, params: np.ndarray) -> np.ndarray:
+        return (np.asarray(params, float) - self.origin) / self.scale
+
+    def params(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(z, float) * self.scale + self.origin
 
 
 class StreetFitProblem:
@@ -347,16 +364,18 @@ class StreetFitProblem:
         self._roll_inertia = ca.Function("street_roll_inertia", [p], [ix, ca.jacobian(ix, p)])
         self._direction = ca.Function("street_dir", [p], [u])
         jod = ca.SX.sym("jod", 4)
-        tt = ca.SX.sym("t")
-        f = flick_pulse(jod[0], jod[1], jod[2], jod[3], tt)
-        # the flick's impulse within the model's span (exact: the RK4 substeps' own quadrature of
-        # the pulse is not the derived impulse's)
+        # the flick's impulse within the model's span (exact; the RK4 steps deliver the same,
+        # `rk4_pulse_points`)
         span = flick_pulse_integral(jod[0], jod[1], jod[2], jod[3], float(t0[0]), float(t0[-1] + h[-1]))
         self._impulse = ca.Function("street_pulse_integral", [jod], [span, ca.jacobian(span, jod)])
         eps = 1e-7
         self._t_points = np.stack([t0 + frac * h for frac in (eps, 0.5, 1.0 - eps)])  # (3, N)
-        self._h = h
-        self._pulse = ca.Function("street_pulse", [jod, tt], [f, ca.jacobian(f, jod)]).map(3 * len(t0))
+        self._t0, self._h = t0, h
+        # the force at each step's RK4 points, the step's exact share of the impulse with them
+        t_step, h_step = ca.SX.sym("t0"), ca.SX.sym("h")
+        fp = rk4_pulse_points(jod[0], jod[1], jod[2], jod[3], t_step, h_step, eps)
+        pulse = ca.Function("street_pulse", [jod, t_step, h_step], [fp, ca.jacobian(fp, jod)])
+        self._pulse = pulse.map(len(t0))
         self._pulse_cols = [
             self.names.index(n)
             for n in ("flick.impulse_Ns", "flick.onset_s", "flick.duration_s", "flick.shape")
@@ -457,8 +476,8 @@ class StreetFitProblem:
         theta, dth_all = (np.asarray(a) for a in self._theta(params))
         dth = np.hstack([dth_all[:, :nd], np.zeros((len(theta), npad - nd))])
         jod = np.array([params[i] for i in self._pulse_cols])
-        f, df = self._pulse(jod, self._t_points.reshape(1, -1))
-        f = np.asarray(f).reshape(3, ns)  # [RK4 point, step]
+        f, df = self._pulse(jod, self._t0[None, :], self._h[None, :])
+        f = np.asarray(f)  # [RK4 point, step]
         d = np.zeros((3, ns, npad))
         d[:, :, self._pulse_cols] = np.asarray(df).reshape(3, ns, 4)
         x0 = np.array([params[i] for i in self._omega_cols])
@@ -612,22 +631,24 @@ class StreetFitProblem:
                     50.0,
                 )
         start, lo, hi, sc = (np.array([rows[n][k] for n in self.names], float) for k in range(4))
-        return _Box(self.names, np.clip(start, lo, hi), lo, hi, sc)
+        origin = np.where([is_session_time(n) for n in self.names], w.start_s, 0.0)
+        return _Box(self.names, np.clip(start, lo, hi), lo, hi, sc, origin)
 
     # ------------------------------------------------------------------ solving
     def solve(self, box: _Box, max_nfev: int = MAX_EVALUATIONS, start: np.ndarray | None = None):
-        """Trust-region reflective least squares from ``box.start`` (parameters scaled by ``box.scale``)."""
+        """Trust-region reflective least squares from ``box.start`` in the box's variables (`_Box.z`;
+        the parameters are ``box.params(result.x)``)."""
         sc = box.scale
 
         def fun(z):
-            return self.evaluate(z * sc)["resid"]
+            return self.evaluate(box.params(z))["resid"]
 
         def jac(z):
-            return self.evaluate(z * sc)["jac"] * sc[None, :]
+            return self.evaluate(box.params(z))["jac"] * sc[None, :]
 
         eps = 1e-12
-        lo, hi = box.lower / sc, box.upper / sc
-        z0 = np.clip((box.start if start is None else start) / sc, lo + eps, hi - eps)
+        lo, hi = box.z(box.lower), box.z(box.upper)
+        z0 = np.clip(box.z(box.start if start is None else start), lo + eps, hi - eps)
         return least_squares(
             fun,
             z0,
@@ -790,10 +811,10 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
     lead = min(range(len(screened)), key=lambda i: screened[i][2].cost)
     for i, (edge, box, sol) in enumerate(screened):
         if i == lead and len(edges) > 1:  # a single edge was solved to convergence already
-            sol = prob.solve(box, start=sol.x * box.scale)
+            sol = prob.solve(box, start=box.params(sol.x))
         if i == lead:
             sol = _other_starts(prob, box, sol, fixed, progress)
-        params = sol.x * box.scale
+        params = box.params(sol.x)
         cost = 2.0 * float(sol.cost)
         bound = tuple(n for n in prob.at_bound(box, params) if n not in fixed)
         runs.append((edge, box, sol, params, cost, bound))
@@ -811,7 +832,7 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
     if prob.reweight(params):
         # the noise and the stamps' spread from the fit's residuals: solved again from there
         sol = prob.solve(box, MAX_EVALUATIONS, start=params)
-        params = sol.x * box.scale
+        params = box.params(sol.x)
         cost = 2.0 * float(sol.cost)
         bound = tuple(n for n in prob.at_bound(box, params) if n not in fixed)
         # the other edges' costs in the same weights (else the comparison of the edges is of two scales)
@@ -827,6 +848,13 @@ def _fit_trick(window, exp, effects, model, edges, fixed, progress) -> StreetFit
                 f"weighted SSR {cost:.4g} after {sol.nfev} more evaluations"
             )
     return _result(prob, box, sol, params, edge, runs, fixed, time.perf_counter() - t_all)
+
+
+def is_session_time(name: str) -> bool:
+    """Whether the parameter ``name`` is a time of the trick on the session's clock (the flick's
+    onset, an effect's time `within_fit_window`)."""
+    of_window = name in LAYOUT.index and LAYOUT.params[LAYOUT.index[name]].within_fit_window
+    return name in TIMES_OF_THE_TRICK or of_window
 
 
 def timing_sd_s(exp: Experiment) -> float:
@@ -850,17 +878,19 @@ def street_covariance(jac: np.ndarray, scale: float, prior_sd: np.ndarray) -> np
     only its ratios) keeps the spread its bounds allow instead of none: a pseudo-inverse drops such
     a direction, and its parameters would report a standard error too small.  Where the readings do
     determine a parameter the prior adds nothing.  Solved on columns scaled to unit norm (the
-    parameters' units span many decades)."""
+    parameters' units span many decades), from the singular values of the weighted Jacobian stacked
+    on the prior's rows (``info = A^T A``): forming ``info`` itself squares the condition number,
+    and a direction only the prior holds (its share ``1 / (prior_sd unit)^2`` far below the
+    rounding of ``J^T J``) can then come out with a negative variance."""
     jac = np.asarray(jac, float)
     prior_sd = np.asarray(prior_sd, float)
     if jac.shape[1] == 0:
         return np.zeros((0, 0))
     norm = np.sqrt(np.sum(jac**2, axis=0))
     unit = np.where(norm > 0, norm, 1.0 / prior_sd)
-    js = jac / unit[None, :]
-    info = js.T @ js / scale**2 + np.diag(1.0 / (prior_sd * unit) ** 2)
-    w, v = np.linalg.eigh(0.5 * (info + info.T))
-    cov_scaled = (v / w[None, :]) @ v.T
+    stacked = np.vstack([jac / unit[None, :] / scale, np.diag(1.0 / (prior_sd * unit))])
+    _, sv, vt = np.linalg.svd(stacked, full_matrices=False)
+    cov_scaled = (vt.T / sv[None, :] ** 2) @ vt
     return cov_scaled / np.outer(unit, unit)
 
 
@@ -871,7 +901,7 @@ def _other_starts(prob: StreetFitProblem, box: _Box, sol, fixed, progress):
     best = sol
     for effect in prob.effects:
         for values in OTHER_STARTS.get(effect, ()):
-            start = sol.x * box.scale
+            start = box.params(sol.x)
             for name, value in values.items():
                 if name in prob.names and name not in fixed:
                     start[prob.names.index(name)] = value
@@ -909,8 +939,7 @@ def _result(prob: StreetFitProblem, box: _Box, sol, params, edge, runs, fixed, e
     # within the sensor's internal sample period (`timing_sd_s`): added to its statistical error
     clock = timing_sd_s(prob.exp)
     for n in free_names:
-        of_window = n in LAYOUT.index and LAYOUT.params[LAYOUT.index[n]].within_fit_window
-        if n in TIMES_OF_THE_TRICK or of_window:
+        if is_session_time(n):
             stderr[n] = float(np.hypot(stderr[n], clock))
     i_j, i_d, i_a = (names.index(f"flick.{n}") for n in ("impulse_Ns", "duration_s", "shape"))
     share = peak_share(params[i_a])
