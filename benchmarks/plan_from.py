@@ -222,4 +222,7 @@ def run(quick: bool) -> str:
 
 
 if __name__ == "__main__":
+    if "--help" in sys.argv or "-h" in sys.argv:
+        print(__doc__)
+        sys.exit(0)
     print(run("--quick" in sys.argv))
