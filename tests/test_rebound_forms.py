@@ -130,3 +130,14 @@ def test_a_heavily_damped_deck_mode_is_the_ringing_form_when_it_swings_back_in_t
     assert not reb.form_admissible("ringing", damped, 0.2)
     lively = {**damped, "rebound.freq_hz": 38.0}
     assert reb.describe_form(lively) == "ringing, 38 Hz, decay 20 1/s"
+
+
+def test_a_ringing_rebound_frees_the_flick_end_and_its_plain_decay_holds_it() -> None:
+    from kickflip.planner.fit.forms import rings_from_flick_end
+
+    held = {n: 0.0 for n in EFFECTS["rebound"].forms["decaying"]}
+    # the ring's onset impulse identifies the onset time: freed in the ringing form only
+    assert rings_from_flick_end(("rebound",), {})
+    assert rings_from_flick_end(("rebound", "gyro_scale"), {"gyro_scale.kx": 0.0})
+    assert not rings_from_flick_end(("rebound",), held)
+    assert not rings_from_flick_end(("gyro_scale", "inertia"), {})

@@ -46,6 +46,49 @@ def rings(residual: OnsetResidual | None) -> bool:
     return bool(residual.ring.explained >= max(RING_MIN_EXPLAINED, 4 * np.log(residual.ring.n) + 10))
 
 
+def rings_from_flick_end(effects: Sequence[str], fixed: Mapping[str, float]) -> bool:
+    """Whether the fit of ``effects`` (``fixed`` held) frees the flick end, the onset of an effect
+    that starts there: when such an effect is not held in its simplest form (the ringing rebound).
+
+    Held, the flick end sits at the force record's falling-edge estimate, which can miss the true
+    end by up to a sample interval (more when a small reading after the toe leaves, the record's
+    tail, lies above its threshold: then the true end lies before the interval, out of reach).
+    A plain decaying torque absorbs that: shifting the onset of
+    ``A exp(-s/decay)`` by ``d`` is the same torque scaled by ``exp(d/decay)`` plus the impulse
+    ``A d`` of the interval between, which its size supplies.  A ringing deck cannot: its free
+    response after the onset carries a net impulse of only about ``A/(2 pi f)``, so the missing
+    impulse ``A d`` of the onset interval (``2 pi f d`` of it relative, 0.1-0.6 at 12-50 Hz and
+    1-2 ms) is left to the flick's force scale, which moves the pitch and yaw rates with the roll
+    rate, and an unrelated cause that rescales them (a gyro scale, an inertia) then takes the rest.
+    With the ring's phase and amplitude free, the onset time is identified by that impulse alone,
+    so the fit frees it (within its sample interval: `planner.fit.force.ForceModel.flick_end`)."""
+    for e in effects:
+        eff = EFFECTS[e]
+        if not (eff.onset_at_flick_end and eff.forms):
+            continue
+        simplest = next(iter(eff.forms.values()))
+        if not all(n in fixed for n in simplest):
+            return True
+    return False
+
+
+def _with_free_onset(
+    session, effects: Sequence[str], fixed: Mapping[str, float], rich: FitResult
+) -> FitResult:
+    """``rich`` (a richer form's fit with the flick end held) refitted from its values with the flick
+    end free when the form rings from it (`rings_from_flick_end`); the better of the two.  Freed
+    from the typical ring starts at once, the onset time steps across the sharp cost minimum of
+    its sample interval into a poorer basin; from the ring fitted at the held end it only refines."""
+    if "force.end_s" in fixed or "force.end_s" not in rich.params or not rings_from_flick_end(effects, fixed):
+        return rich
+    start = {n: v for n, v in rich.params.items() if n not in rich.fixed and n not in fixed}
+    try:
+        freed = session.fit(effects, 1, dict(fixed), False, choose_forms=False, start=start)
+    except Exception:  # a refit that does not converge leaves the held onset
+        return rich
+    return freed if np.isfinite(freed.cost) and freed.cost < rich.cost else rich
+
+
 def forms_of(effects: Sequence[str], fixed: Mapping[str, float]) -> list[str]:
     """The effects of the set with several forms whose form is not already held by ``fixed``."""
     out = []
@@ -127,10 +170,14 @@ def fit_forms(
                 continue
             keep = {n: v for n, v in held.items() if n not in EFFECTS[e].param_names or n in form_held}
             tries = []
+            # the tries hold the flick end where the simpler form had it; `_with_free_onset` frees it
+            onset = {"force.end_s": best.params["force.end_s"]} if "force.end_s" in best.params else {}
             for start in starts_e:
                 try:
                     tries.append(
-                        session.fit(effects, 1, {**keep, **fixed}, False, choose_forms=False, start=start)
+                        session.fit(
+                            effects, 1, {**keep, **onset, **fixed}, False, choose_forms=False, start=start
+                        )
                     )
                 except Exception:  # a richer form that does not converge leaves the simpler one
                     continue
@@ -140,7 +187,7 @@ def fit_forms(
             ]
             if not tries:
                 continue
-            rich = min(tries, key=lambda r: r.cost)
+            rich = _with_free_onset(session, effects, {**keep, **fixed}, min(tries, key=lambda r: r.cost))
             sb, sr = fit_stats(best, best.sigma_dps), fit_stats(rich, rich.sigma_dps)
             if score(sb, sr, rule) > rule.decisive_score:
                 best, held = rich, keep

@@ -983,12 +983,13 @@ class FitSession:
         t_all = time.perf_counter()
         names = effect_param_names(effects)
         # the flick end is held at its falling-edge estimate unless asked (freed, it trades off
-        # against the rebound torque on the synthetic benchmark: worse coverage, see the report)
-        nuisances = [
-            n
-            for n in self.nu_names
-            if n != "force.end_s" or (self._fit_end and any(EFFECTS[e].onset_at_flick_end for e in effects))
-        ]
+        # against the rebound torque on the synthetic benchmark: worse coverage, see the report),
+        # or unless an effect rings from it (`forms.rings_from_flick_end`)
+        from kickflip.planner.fit.forms import rings_from_flick_end
+
+        asked = self._fit_end and any(EFFECTS[e].onset_at_flick_end for e in effects)
+        fit_end = asked or rings_from_flick_end(effects, fixed)
+        nuisances = [n for n in self.nu_names if n != "force.end_s" or fit_end]
         free = (set(names) | set(nuisances)) - set(fixed)
         starts_list = self._effect_starts(effects, starts, fixed, free, start) if effects else [{}]
         starts_list[0] = {
