@@ -618,10 +618,11 @@ class DiagnosisSearch:
             return
         hint = self.form_hint(key)
         free = {n for e in simplest for n in EFFECTS[e].param_names}
-        # every value of the current fit (nuisances too) is the start: its simplest forms' fit
-        # starts at its optimum, and the richer forms start from it (`planner.fit.forms`)
+        # the current fit is the set's fit in its simplest forms (the same problem: those forms'
+        # held parameters at neutral, the rest as fitted): the richer forms start from its values
+        # (nuisances too, `planner.fit.forms`), and it is not fitted again from its own optimum
         fixed = {n: v for n, v in hint.fixed.items() if n not in free}
-        hint = FormHint(fixed, {n: float(v) for n, v in params.items() if n not in fixed}, True)
+        hint = FormHint(fixed, {n: float(v) for n, v in params.items() if n not in fixed}, True, result)
         outcome = self.fits.fit_many([key], [hint])[0]
         self.n_fits += 1
         if outcome.ok and any(

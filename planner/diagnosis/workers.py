@@ -25,7 +25,7 @@ import subprocess
 import sys
 import traceback
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 
 from kickflip.dynamics.errors import SolverError
@@ -69,11 +69,14 @@ class FormHint:
     chosen forms held (``fixed``: the parameters a form holds at neutral), their fitted values the
     first start (``start``), and whether the fit still chooses a form (``choose_forms``: for an
     effect of the set new to the search).  `DiagnosisSearch.form_hint` makes them, so a form is
-    chosen once (the richer forms cost several fits) and every larger or smaller set keeps it."""
+    chosen once (the richer forms cost several fits) and every larger or smaller set keeps it.
+    ``simplest``: the set's fit in its simplest forms, already made, to choose the forms from
+    (`FitSession.fit`'s ``simplest``; None: fitted first)."""
 
     fixed: dict
     start: dict
     choose_forms: bool
+    simplest: object = field(default=None, repr=False)
 
 
 def fit_outcome(session, effects: tuple[str, ...], hint: FormHint | None = None) -> FitOutcome:
@@ -81,6 +84,8 @@ def fit_outcome(session, effects: tuple[str, ...], hint: FormHint | None = None)
     not prove optimal still has a consistent cost (its parameters integrated in one piece), which is
     all the scores need; only a fit with no usable cost fails."""
     kw = {} if hint is None else {"fixed": hint.fixed, "start": hint.start, "choose_forms": hint.choose_forms}
+    if hint is not None and hint.simplest is not None:
+        kw["simplest"] = hint.simplest
     try:
         return FitOutcome(effects, session.fit(list(effects), strict=False, **kw))
     except SolverError as exc:

@@ -102,16 +102,20 @@ def fit_forms(
     fixed: Mapping[str, float],
     strict: bool,
     start: Mapping[str, float] | None = None,
+    simplest: FitResult | None = None,
 ):
     """Fit ``effects`` on ``session`` (a `FitSession`) choosing the form of each effect with several
     (module docstring), the simplest forms' fit from ``start`` (`FitSession.fit`); the result's
-    ``forms`` names each one's form."""
+    ``forms`` names each one's form.  ``simplest``: that fit, already made (of these effects, the
+    forms to choose in their simplest form, ``fixed`` held; its values the richer forms' start)."""
     from kickflip.planner.diagnosis.scoring import SelectionRule, fit_stats, score
 
     multi = forms_of(effects, fixed)
     held = {n: LAYOUT.default[LAYOUT.index[n]] for e in multi for n in next(iter(EFFECTS[e].forms.values()))}
     start = {n: v for n, v in (start or {}).items() if n not in held}
-    best = session.fit(effects, starts, {**held, **fixed}, strict, choose_forms=False, start=start)
+    best = simplest
+    if best is None:
+        best = session.fit(effects, starts, {**held, **fixed}, strict, choose_forms=False, start=start)
     rule = SelectionRule()
     for e in multi:
         forms = list(EFFECTS[e].forms.items())

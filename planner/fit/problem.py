@@ -952,6 +952,7 @@ class FitSession:
         *,
         choose_forms: bool = True,
         start: Mapping[str, float] | None = None,
+        simplest: FitResult | None = None,
     ) -> FitResult:
         """Fit the base model's nuisances plus the parameters of ``effects``.
 
@@ -963,7 +964,9 @@ class FitSession:
         parameters, integrated in one piece, so they are consistent).
         An effect with several forms (`Effect.forms`) is fitted in the form the data
         support (`planner.fit.forms`; ``choose_forms=False``: every parameter free);
-        ``start`` overrides the first start's values of named effect parameters.
+        ``start`` overrides the first start's values of named effect parameters; ``simplest``: the
+        fit of these effects in their simplest forms, already made, from which the forms are chosen
+        (`planner.fit.forms.fit_forms`; ignored without ``choose_forms``).
         """
         effects = parse_effects(effects if isinstance(effects, str) else list(effects), self.model.name)
         refuse_inputs(effects)
@@ -976,7 +979,7 @@ class FitSession:
             from kickflip.planner.fit.forms import fit_forms, forms_of
 
             if forms_of(effects, fixed):
-                return fit_forms(self, effects, starts, fixed, strict, start)
+                return fit_forms(self, effects, starts, fixed, strict, start, simplest)
         if self._base is None and (effects or fixed):
             self.base(strict)
         check_fit_work(str(getattr(self.rec, "source", "")), self._n_int, self._nsub, starts)
