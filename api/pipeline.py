@@ -392,8 +392,8 @@ def diagnose(
     candidates : sequence of str, optional
         Effects to try (default: every effect that applies to the baseline).
     workers : int, optional
-        Processes for the candidate fits, this one among them (default: from the machine: 1 on
-        2 CPUs or fewer, else one per CPU).
+        Processes for the candidate fits, this one among them (default: from the machine: one per
+        CPU, at most one per candidate).
     progress : callable, optional
         Called with a line of text as the search goes.
     per_recording : sequence of str or str

@@ -51,9 +51,11 @@ def test_workers_follow_the_machine_and_the_candidates(monkeypatch):
     assert search.default_workers(8) == 8
     monkeypatch.setattr(search, "available_cpus", lambda: 3)
     assert search.default_workers(2) == 2
-    for cpus in (1, 2):  # a small machine: one process (a second one cost more than it saved)
-        monkeypatch.setattr(search, "available_cpus", lambda cpus=cpus: cpus)
-        assert search.default_workers(8) == 1
+    monkeypatch.setattr(search, "available_cpus", lambda: 2)  # both cores of a small machine
+    assert search.default_workers(8) == 2
+    assert search.default_workers(1) == 1
+    monkeypatch.setattr(search, "available_cpus", lambda: 1)
+    assert search.default_workers(8) == 1
     assert 1 <= workers.available_cpus()
 
 

@@ -35,8 +35,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str) -> None:
         "--workers",
         type=int,
         default=None,
-        help="processes for the candidate fits, this one and N - 1 workers (default: 1 on a machine of "
-        "2 CPUs or fewer, else one per CPU, at most one per candidate; 1 fits in this process alone)",
+        help="processes for the candidate fits, this one and N - 1 workers (default: one per CPU, at "
+        "most one per candidate; 1 fits in this process alone)",
     )
     add_trick_arg(p)
     p.set_defaults(run=run, outputs={"json": "file", "plot": "figure"})

@@ -291,21 +291,12 @@ class Diagnosis:
         }
 
 
-#: on a machine of at most this many CPUs the fits run in this process alone: a second process (its
-#: start, session and base fit, and every round waiting for the slower of two fitters) cost more CPU
-#: and wall time than it saved once other work shared the 2-core machine (benchmarks/RESULTS.md,
-#: "Diagnosis worker start-up")
-SMALL_MACHINE_CPUS = 2
-
-
 def default_workers(n_candidates: int) -> int:
-    """Processes fitting the candidates (this one and the rest worker processes): on a machine of at
-    most `SMALL_MACHINE_CPUS` CPUs 1 (the fits run in this process alone), else one per available
-    CPU, at most one per candidate."""
-    cpus = available_cpus()
-    if cpus <= SMALL_MACHINE_CPUS:
-        return 1
-    return max(1, min(cpus, n_candidates))
+    """Processes fitting the candidates (this one and the rest worker processes): one per CPU this
+    process may run on (`workers.available_cpus`, its affinity mask: a property of the machine, not
+    of its load), at most one per candidate.  A caller that runs diagnoses side by side, one per
+    CPU (the diagnosis study), asks for one each (``workers=1``)."""
+    return max(1, min(available_cpus(), n_candidates))
 
 
 # --------------------------------------------------------------------------- the search
