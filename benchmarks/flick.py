@@ -408,6 +408,15 @@ def diagnose_one(seed: int, folder: Path) -> dict:
         }
     named = ",".join(d.causes) or "none"
     undecided = "; ".join(" or ".join(c["effects"]) for c in d.not_identifiable) or "-"
+    contact = "-"
+    h = f.flip["hidden"].get("tail_contact")
+    if h is not None:
+        # the contact's jump, and the part of it after the model's start (the rest is in the measured
+        # initial state), deg/s, nose-down positive
+        iy = f.flip["board"]["inertia_kgm2"][1]
+        inside = -f.pieces[0].flight.tail_pitch_impulse_after(d.base.window.start_s) / iy
+        jump, over = h["pitch_rate_jump_dps"], h["jump_over_pop"]
+        contact = f"{jump:.0f} ({over:.1f}x the pop) / {np.degrees(inside):.0f}"
     return {
         "seed": seed,
         "truth": truth,
@@ -416,6 +425,7 @@ def diagnose_one(seed: int, folder: Path) -> dict:
         "implausible": ",".join(d.implausible or {}) or "-",
         "cpu_s": time.process_time() - t0,
         "fits": d.n_fits,
+        "contact": contact,
     }
 
 
@@ -446,11 +456,13 @@ def diagnose_report(seeds: list[int]) -> str:
         )
         + ".",
         "",
-        "| seed | hidden (gyro) | named | not identifiable | left out as implausible |",
-        "|---|---|---|---|---|",
+        "| seed | hidden (gyro) | named | not identifiable | left out as implausible | tail contact (truth): "
+        "its pitch-rate jump, deg/s (against the pop's own change) / the part after the model's start |",
+        "|---|---|---|---|---|---|",
     ]
     lines += [
-        f"| {r['seed']} | {r['truth']} | {r['named']} | {r['not_identifiable']} | {r['implausible']} |"
+        f"| {r['seed']} | {r['truth']} | {r['named']} | {r['not_identifiable']} | {r['implausible']} | "
+        f"{r.get('contact', '-')} |"
         for r in rows
     ]
     return "\n".join(lines)

@@ -81,6 +81,22 @@ def test_the_tail_contact_truth_is_the_change_of_pitch_momentum(flips):
     assert abs(h["pitch_impulse_Nms"]) * 20 > iy * np.radians(f.imu.gyro_noise_dps)
 
 
+def test_the_part_of_the_tail_contact_after_a_start_is_what_the_rates_change_by_after_it(flips):
+    f = flips["tail_contact"]
+    h = f.flip["hidden"]["tail_contact"]
+    flight, piece = f.pieces[0].flight, f.pieces[0]
+    t0, t1 = h["contact_start_s"], h["release_s"]
+    assert flight.tail_pitch_impulse_after(t0 - 1e-3) == pytest.approx(h["pitch_impulse_Nms"], rel=1e-3)
+    assert flight.tail_pitch_impulse_after(t1 + 1e-3) == 0.0  # released: all of it before that start
+    mid = 0.5 * (t0 + t1)
+    iy = f.flip["board"]["inertia_kgm2"][1]
+    q = np.interp([mid, t1 + 1e-3], piece.time_s, piece.omega[:, 1])
+    assert -iy * (q[1] - q[0]) == pytest.approx(flight.tail_pitch_impulse_after(mid), rel=0.05, abs=2e-3)
+    # its size against the pop: the jump is the impulse over the pitch inertia
+    assert h["pitch_rate_jump_dps"] == pytest.approx(np.degrees(abs(h["pitch_impulse_Nms"]) / iy), rel=1e-3)
+    assert h["jump_over_pop"] > 0.0 and h["duration_s"] == pytest.approx(t1 - t0)
+
+
 def test_the_flick_truth_is_the_change_of_roll_momentum(flips):
     f = flips["null"]
     fl = f.flip["flick"]

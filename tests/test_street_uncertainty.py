@@ -128,11 +128,18 @@ def test_a_gyro_scale_beyond_the_datasheet_is_left_out(monkeypatch):
     assert d.causes == ("gyro_scale",) and not d.implausible
 
 
-def test_the_tail_contact_is_not_tried_after_the_tail_left_the_ground(monkeypatch):
+def test_the_tail_contact_after_the_detected_takeoff_is_tried_and_said_unseen_when_not_named(monkeypatch):
     listed = ("tail_contact", "truck_inertia")
+    # the window starts after the detector's takeoff, the contact not in it: tried, not named, and
+    # said not identifiable from this window
     d, tried = _diagnose(monkeypatch, {(): 5.0}, start_s=1.002, takeoff_s=1.0, candidates=listed)
-    assert ("tail_contact",) not in tried
+    assert ("tail_contact",) in tried and not d.causes
     assert [c["effects"] for c in d.not_identifiable] == [["tail_contact"]]
+    # the same window holding the contact's end (the takeoff dated early): named
+    d, _ = _diagnose(
+        monkeypatch, {(): 5.0, ("tail_contact",): 1.0}, start_s=1.002, takeoff_s=1.0, candidates=listed
+    )
+    assert d.causes == ("tail_contact",) and not d.not_identifiable
     d, tried = _diagnose(monkeypatch, {(): 5.0}, start_s=0.99, takeoff_s=1.0, candidates=listed)
     assert ("tail_contact",) in tried and not d.not_identifiable
 

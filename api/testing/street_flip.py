@@ -11,7 +11,14 @@ height of the centre of mass), with truth forms of the street effects that the t
 
 ``tail_contact``   the ground under the tail as a unilateral spring-damper (Hunt-Crossley): after the pop's
                    kinematic phase the tail end is still going down, the ground pushes it up until it
-                   rises clear (a pitch impulse, and a vertical push on the centre of mass);
+                   rises clear (a pitch impulse, and a vertical push on the centre of mass).  The
+                   truth gives its size against the pop: the pitch-rate jump, the pop's own change
+                   over the contact's milliseconds (its kinematic ramp) and its ring's amplitude
+                   there, and their ratio ``jump_over_pop`` (a contact below 1 cannot be told from the
+                   pop in any reading).  Whatever its size, the contact ends where the tail leaves the
+                   ground: a model that starts from the measured state after that has all of it in
+                   its initial state (`FlipFlight.tail_pitch_impulse_after` gives the part after a
+                   given start);
 ``foot_drag``      the front foot as a viscous patch on the deck: it resists the deck rising into it
                    (one-sided, normal and tangential damping; roll and yaw torques as well as pitch),
                    ramped off over the feet's last milliseconds;
@@ -396,6 +403,17 @@ class FlipFlight:
         f_body = (force + up * ground[:, None]) / self.dyn.mass_kg
         return rot, omega, domega, f_body
 
+    def tail_pitch_impulse_after(self, t_s: float, step_s: float = 2e-5) -> float:
+        """The tail contact's pitch impulse (N m s, nose-up positive) from ``t_s`` on: the part of the
+        contact a model that starts from the measured state at ``t_s`` has in its window (the part
+        before is in that state)."""
+        p = self.dyn.plan
+        t = np.arange(max(t_s, p.takeoff_s), p.takeoff_s + TAIL_WINDOW_S, step_s)
+        if t.size < 2:
+            return 0.0
+        tail = np.array([wr.tail_torque[1] for wr in self.wrenches(t)[1]])
+        return float(-np.trapezoid(tail, t))
+
     def effect_impulses(self, step_s: float = 2e-5) -> dict[str, np.ndarray]:
         """The angular impulses (body frame, N m s) of the tail contact (over its window) and of the
         foot (while the feet are on), and the times the tail was on the ground."""
@@ -658,6 +676,15 @@ def _flip_truth(
     plate = board.deck_plate_inertia_kgm2()
     hidden: dict[str, dict] = {}
     if "tail_contact" in on:
+        iy = true_inertia[1]
+        duration = float(t_on[-1] - t_on[0]) if t_on.size else 0.0
+        # the pop's own pitch-rate motion over the contact's milliseconds: its kinematic ramp's change
+        # and its ring's amplitude where the contact starts (what the contact must exceed to be told
+        # from the pop in the readings)
+        slope = (p.pitch_rate_takeoff_rps - p.pitch_rate_pop_rps) / (p.takeoff_s - p.pop_s)
+        ring = p.ring_amp_rps * math.exp(-(p.takeoff_s - p.pop_s) / p.ring_decay_s)
+        jump = math.degrees(abs(imp["tail"][1]) / iy)
+        pop_scale = math.degrees(max(abs(slope) * duration, ring))
         hidden["tail_contact"] = {
             # nose-up positive, as the tool's tail_contact.impulse_Nms
             "pitch_impulse_Nms": float(-imp["tail"][1]),
@@ -667,6 +694,11 @@ def _flip_truth(
             "stiffness_N_per_m": dyn.hidden.ground_stiffness_N_per_m,
             "damping_s_per_m": dyn.hidden.ground_damping_s_per_m,
             "tail_depth_m": dyn.hidden.tail_depth_m,
+            "duration_s": duration,
+            "pitch_rate_jump_dps": jump,
+            "pop_ramp_dps": math.degrees(abs(slope) * duration),
+            "pop_ring_dps": math.degrees(ring),
+            "jump_over_pop": jump / pop_scale if pop_scale > 0 else math.inf,
         }
     if "foot_drag" in on:
         hidden["foot_drag"] = {

@@ -19,9 +19,12 @@ What the recording cannot decide is said, not guessed (``not_identifiable``):
   MPU6050's sensitivity within +-3 %) by more than `TOLERANCE_SE` standard errors is implausible:
   what it explains is the board's, not the sensor's; it is listed apart (``implausible``) and the
   next candidate is taken;
-- the tail's ground contact acts before the tail leaves the ground: on a window that starts at the
-  detector's takeoff or later it has nothing to explain, and is reported as not identifiable from
-  that window instead of being tried.
+- the tail's ground contact acts before the tail leaves the ground.  It is tried on every window:
+  the takeoff the accelerometer dates is an estimate (at a low rate, or with the strike's push
+  smeared by the low-pass filter, it can be dated before the tail left the ground), and where the
+  window holds the end of the contact the gyro shows its pitch-rate step.  When it is not named on a
+  window that starts at the detector's takeoff or later, it is reported as not identifiable from
+  that window: a contact that ended before the model's start is in the measured initial state.
 """
 
 from __future__ import annotations
@@ -172,17 +175,6 @@ def diagnose_trick(
     """Forward selection of street candidates on one trick (module docstring)."""
     listed = street_candidates() if candidates is None else tuple(candidates)
     undecided: list[dict] = []
-    if TAIL_CONTACT in listed and window.start_s + float(exp.sensor.delay_ms) * 1e-3 >= window.takeoff_s:
-        listed = tuple(c for c in listed if c != TAIL_CONTACT)
-        undecided.append(
-            {
-                "effects": [TAIL_CONTACT],
-                "reason": "the model starts when the tail has left the ground (the detector's takeoff): "
-                "the contact's impulse is before the window",
-                "collect": TAIL_CONTACT_COLLECT,
-                "score_difference": None,
-            }
-        )
     base = fit_trick(window, exp, (), progress=progress)
     current, causes = base, []
     scores: dict[str, tuple[float, float]] = {}
@@ -230,6 +222,8 @@ def diagnose_trick(
             break
         causes.append(best[0])
         current = best[2]
+    if TAIL_CONTACT in listed and TAIL_CONTACT not in causes:
+        undecided[:0] = tail_before_window(window, exp)
     return StreetDiagnosis(
         tuple(causes),
         base,
@@ -240,6 +234,22 @@ def diagnose_trick(
         tuple(undecided),
         implausible,
     )
+
+
+def tail_before_window(window: TrickWindow, exp: Experiment) -> list[dict]:
+    """The tail contact as not identifiable when the window starts at the detector's takeoff or later
+    (a contact that ended before the model's start is in the measured initial state), else nothing."""
+    if window.start_s + float(exp.sensor.delay_ms) * 1e-3 < window.takeoff_s:
+        return []
+    return [
+        {
+            "effects": [TAIL_CONTACT],
+            "reason": "the model starts when the tail has left the ground (the detector's takeoff): a "
+            "contact that ended before the window is in the measured initial state",
+            "collect": TAIL_CONTACT_COLLECT,
+            "score_difference": None,
+        }
+    ]
 
 
 def beyond_tolerance(fit: StreetFit, name: str) -> str | None:
