@@ -140,3 +140,50 @@ def test_a_confounded_pair_whose_stand_in_the_final_model_needs_is_kept() -> Non
     search.withdraw_unneeded_confounded()
     assert [c.effects for c in search.confounded] == [("gyro_scale", "inertia")]
     assert search.current == ("gyro_scale", "table_contact")
+
+
+class _LocalMinimumFits(_Fits):
+    """`_Fits` whose sets of ``stuck`` land at another local minimum when fitted from the library's
+    default start (no start values given), at their optimum when started from given values."""
+
+    def __init__(self, results: dict, stuck: dict) -> None:
+        super().__init__(results)
+        self.stuck = stuck
+
+    def fit_many(self, keys, hints):
+        return [
+            FitOutcome(k, self.stuck[k] if k in self.stuck and not (h and h.start) else self.results.get(k))
+            for k, h in zip(keys, hints, strict=True)
+        ]
+
+
+def test_a_joint_fit_stuck_above_the_best_alone_is_fitted_again_from_the_two_fits() -> None:
+    # both effects hidden: the best alone leaves the second signal, the pair fits both; from the
+    # default start the pair's fit stays where neither acts (a cost above the best's alone)
+    signal, measured = _recording(6)
+    t = np.linspace(0.0, 1.0, SAMPLES)[:, None]
+    second = 3.0 * np.sin(5.0 * t) * np.array([[1.0, 0.4, -0.6]])
+    measured = measured + second
+    best, rival, pair = ("table_contact",), ("inertia",), ("table_contact", "inertia")
+    params = {
+        "table_contact.release_s": 0.3,
+        "inertia.scale_x": 1.2,
+        "inertia.scale_y": 1.2,
+        "inertia.scale_z": 1.2,
+    }
+    singles = {
+        (): _fit(measured, np.zeros_like(signal), 3),
+        best: _fit(measured, signal, 4),
+        rival: _fit(measured, 0.9 * signal, 6),
+    }
+    for r in singles.values():
+        r.params = params
+    optimum = _fit(measured, signal + second, 7)
+    search = _search(singles, ("table_contact", "inertia"))
+    search.fits = _LocalMinimumFits({**singles, pair: optimum}, {pair: _fit(measured, 0.5 * signal, 7)})
+    decision = search.confounded_pair(
+        "table_contact", "inertia", {"table_contact": 50.0, "inertia": 45.0}, {}
+    )
+    assert search.stats[pair].cost == optimum.cost
+    assert decision is not None and decision.startswith("accepted")
+    assert search.confounded == []

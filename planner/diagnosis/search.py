@@ -25,8 +25,10 @@ effect set reuses it), then repeats:
    excess misfit, and their score difference on the best's scale,
    `scoring.rivalry`, is below ``rule.confound_margin``, or the gap of their
    excess misfits is within ``sqrt(rule.confound_margin)`` of its noise
-   standard deviation, `_separation`), fit both together: when the pair adds
-   nothing decisive over the best alone, or their parameters come out strongly
+   standard deviation, `_separation`), fit both together (again from the two
+   fits' values when that fit costs more than the better of them, and with
+   the forms of their effects chosen next to each other: `_fit_joint`): when
+   the pair adds nothing decisive over the best alone, or their parameters come out strongly
    correlated while the joint fit explains no decisive share of what the best
    leaves, the two are *not identifiable from this recording*: neither is
    named a cause, the pair is reported with the measurement that separates
@@ -596,16 +598,16 @@ class DiagnosisSearch:
         st = self.stats[()]
         self.say(f"diagnose: base model rms {self.base.rms_dps:.3f} deg/s, reduced chi-square {st.chi2:.2f}")
 
-    def refit_forms(self) -> None:
-        """Choose again the forms of the current model's effects held in their simplest form: each
-        form was chosen by the first fit of its effect, where a cause found later could still hold
-        the residual the richer form follows.  When the current model's residual after the flick
-        end rings (`planner.fit.forms.rings`), the model is fitted again with those forms chosen by
-        the fit (from its values), which keeps a richer form on a decisive score only."""
+    def refit_forms(self, key: Key | None = None) -> None:
+        """Choose again the forms of the effects of ``key`` (default: the current model) held in their
+        simplest form: each form was chosen by the first fit of its effect, where a cause found later
+        could still hold the residual the richer form follows.  When the model's residual after the
+        flick end rings (`planner.fit.forms.rings`), the model is fitted again with those forms
+        chosen by the fit (from its values), which keeps a richer form on a decisive score only."""
         from kickflip.planner.fit.forms import onset_residual, rings
         from kickflip.planner.fit.result import FitResult
 
-        key = self.current
+        key = self.current if key is None else key
         if not key or key in self.forms_chosen or not self.outcomes.get(key, FitOutcome(key)).ok:
             return
         self.forms_chosen.add(key)
@@ -958,7 +960,7 @@ class DiagnosisSearch:
         current, stats, rule = self.current, self.stats, self.rule
         pair = current + (best, rival)
         self.say(f"diagnose:   {best} and {rival} score alike; fitting both")
-        joint = self.fit_set(pair)
+        joint = self._fit_joint(best, rival)
         if joint.ok:
             joint_score = score(stats[current + (best,)], stats[pair], rule)
             corr = _max_corr(joint.result, best, rival)
@@ -990,6 +992,30 @@ class DiagnosisSearch:
         self.current = current + (best,)
         self.candidates = tuple(c for c in self.candidates if c != rival)
         return None
+
+    def _fit_joint(self, best: str, rival: str) -> FitOutcome:
+        """The fit of the current model plus ``best`` and ``rival`` (`confounded_pair`).  The joint
+        model holds each of the two alone (the other at its neutral value), so its optimum costs no
+        more than the better of them; a joint fit from the library's default start that costs more
+        stopped at another local minimum (an inertia change and a rebound torque each moving the
+        rates far from where the other's fit has them), and its score against the best alone would
+        be negative whatever the data say.  It is fitted again from the two fits' values
+        (`refit_from`: the best's fit for its effects, the rival's for its own; the lower cost is
+        kept).
+
+        The joint fit holds each effect's form (`Effect.forms`) as its fit alone chose it, where the
+        other's signature still dominated the residual (a slow ringing rebound beside an inertia
+        change looks, alone, like a decaying one): its forms are chosen again next to each other
+        (`refit_forms`), as the current model's are every round."""
+        current = self.current
+        pair = current + (best, rival)
+        joint = self.fit_set(pair)
+        alone = min(self.stats[current + (best,)].cost, self.stats[current + (rival,)].cost)
+        if not joint.ok or self.stats[pair].cost > alone:
+            self.say(f"diagnose:   the joint fit stopped above {best} alone; fitted again from the two fits")
+            self.refit_from([pair], current + (best,))
+        self.refit_forms(pair)
+        return self.outcomes[pair]
 
     def backward_check(self) -> None:
         """A cause that a later one made redundant (its removal costs nothing decisive) is dropped,
@@ -1030,13 +1056,13 @@ class DiagnosisSearch:
     def _start_values(self, key: Key, source: Key) -> dict[str, float]:
         """Start values of the effect parameters of ``key``: each effect ``source`` holds at its
         fitted value there, any other at its value in the fitted set sharing most effects with
-        ``key`` (the lowest cost among those)."""
+        ``key`` (the lowest cost among those; not ``key``'s own fit, the optimum a refit replaces)."""
         out: dict[str, float] = {}
         for e in key:
             if e in source:
                 params = self.result(source).params
             else:
-                fitted = [k for k, o in self.outcomes.items() if e in k and o.ok]
+                fitted = [k for k, o in self.outcomes.items() if e in k and o.ok and k != key]
                 if not fitted:
                     continue
                 near = max(fitted, key=lambda k: (len(set(k) & set(key)), -self.stats[k].cost))
