@@ -293,21 +293,12 @@ class Diagnosis:
         }
 
 
-#: on a machine of at most this many CPUs the fits run in this process alone: a second process (its
-#: start, session and base fit, and every round waiting for the slower of two fitters) cost more CPU
-#: and wall time than it saved once other work shared the 2-core machine (benchmarks/RESULTS.md,
-#: "Diagnosis worker start-up")
-SMALL_MACHINE_CPUS = 2
-
-
 def default_workers(n_candidates: int) -> int:
-    """Processes fitting the candidates (this one and the rest worker processes): on a machine of at
-    most `SMALL_MACHINE_CPUS` CPUs 1 (the fits run in this process alone), else one per available
-    CPU, at most one per candidate."""
-    cpus = available_cpus()
-    if cpus <= SMALL_MACHINE_CPUS:
-        return 1
-    return max(1, min(cpus, n_candidates))
+    """Processes fitting the candidates (this one and the rest worker processes): one per CPU this
+    process may run on (`workers.available_cpus`, its affinity mask: a property of the machine, not
+    of its load), at most one per candidate.  A caller that runs diagnoses side by side, one per
+    CPU (the diagnosis study), asks for one each (``workers=1``)."""
+    return max(1, min(available_cpus(), n_candidates))
 
 
 # --------------------------------------------------------------------------- the search
@@ -620,10 +611,11 @@ class DiagnosisSearch:
             return
         hint = self.form_hint(key)
         free = {n for e in simplest for n in EFFECTS[e].param_names}
-        # every value of the current fit (nuisances too) is the start: its simplest forms' fit
-        # starts at its optimum, and the richer forms start from it (`planner.fit.forms`)
+        # the current fit is the set's fit in its simplest forms (the same problem: those forms'
+        # held parameters at neutral, the rest as fitted): the richer forms start from its values
+        # (nuisances too, `planner.fit.forms`), and it is not fitted again from its own optimum
         fixed = {n: v for n, v in hint.fixed.items() if n not in free}
-        hint = FormHint(fixed, {n: float(v) for n, v in params.items() if n not in fixed}, True)
+        hint = FormHint(fixed, {n: float(v) for n, v in params.items() if n not in fixed}, True, result)
         outcome = self.fits.fit_many([key], [hint])[0]
         self.n_fits += 1
         if outcome.ok and any(
