@@ -651,7 +651,10 @@ class DiagnosisSearch:
             if not outcome.ok:
                 scores[c] = float("-inf")
                 continue
-            self._record(outcome)
+            # a set fitted before (the joint fit of a pair judged last round) keeps its lower-cost fit:
+            # each fit is a local minimum from its start
+            if not (s in self.stats and float(outcome.result.cost) > self.stats[s].cost):
+                self._record(outcome)
             scores[c] = score(cur_stats, self.stats[s], rule)
         round_stats = self._round_stats(remaining, sets, scores, cur_stats)
         self._drop_hopeless(remaining, sets, cur_stats)
