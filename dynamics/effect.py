@@ -77,6 +77,9 @@ class Param:
     start_scan_s : tuple of float or None
         A time whose fit cost is multimodal: the fit starts from the best of a
         scan of this span (s, relative to the flick end) instead of ``typical``.
+    start_scan_whole_flick : bool
+        The scan also covers the whole flick, from its start (a contact the
+        flick can end at any time after the kick begins).
     """
 
     name: str
@@ -89,6 +92,7 @@ class Param:
     typical: float | None = None
     within_fit_window: bool = False
     start_scan_s: tuple[float, float] | None = None
+    start_scan_whole_flick: bool = False
 
 
 class ThetaView:

@@ -141,6 +141,9 @@ class TableContact(Effect):
             "time the board leaves the table",
             within_fit_window=True,
             start_scan_s=(-0.01, 0.06),
+            # the kick lifts the board off the table edge at any time from its start on: a board
+            # that leaves early in the flick has its release there, outside a span about its end
+            start_scan_whole_flick=True,
         ),
     )
     isolated_by = "a flick of the board away from the table edge (no contact), to isolate the other effect"

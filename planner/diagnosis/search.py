@@ -52,9 +52,9 @@ true one; the model then sits at the noise floor with the look-alike in the
 true cause's place, and the true cause adds nothing decisive on top of it.  Each
 cause is tried replaced by each candidate not in the model (the same number of
 causes: no further cause is named, so the library's size enters through the
-backward check the swapped model must pass, as above; only candidates that
-improved, or were not moved by, the model of some forward round: a cause's
-signal is in the data from the first round on); the best such model
+backward check the swapped model must pass, as above; every candidate the
+search has not ruled out by the plain BIC, `_drop_hopeless`: a cause's signal is
+in the data from the first round on); the best such model
 replaces the current one when its quasi-BIC is lower (`scoring.rivalry` > 0, on
 the scale of the one with the lower cost), and the backward check runs again.
 
@@ -1105,24 +1105,15 @@ class DiagnosisSearch:
         return -rivalry(sb, sa, self.rule)
 
     def _swap_candidates(self, full: Key) -> list[str]:
-        """The candidates not in ``full`` that may be a cause a look-alike stands in for: each had a
-        positive score in some forward round, or its fit there was left at the round's reference
-        (no start moved it: no evidence against it, as in `_drop_hopeless`).  A cause's signal is
-        in the data from the first round on, so before its look-alike was accepted it explained a
-        part of the misfit; a candidate whose every fit moved and lost is no such cause."""
-        out = []
-        for d in self.candidates:
-            if d in full or d in self.dropped:
-                continue
-            for r in self.rounds:
-                ref = r.stats.get("<reference>")
-                st = r.stats.get(d)
-                if ref is None or st is None:
-                    continue
-                if r.scores.get(d, -np.inf) > 0 or st["cost"] >= ref["cost"] * (1 - 1e-9):
-                    out.append(d)
-                    break
-        return out
+        """The candidates not in ``full`` that may be a cause a look-alike stands in for: every one
+        the search has not ruled out (`_drop_hopeless`: a fit that could not lower even the plain
+        BIC).  A cause's signal is in the data from the first round on, so before its look-alike was
+        accepted its fit explained a part of the misfit; but its round's score need not show it:
+        the score divides the gain by the ``phi`` of a model still far from the floor (the gain in
+        units of what another cause leaves), negative for a cause while its look-alike's residual
+        dominates, and a fit held near its start by a nuisance it trades with (a force lag against
+        the record's shift) moves the cost by nothing, which is no evidence against it either."""
+        return [d for d in self.candidates if d not in full and d not in self.dropped]
 
     def swap_look_alikes(self) -> None:
         """The greedy order's look-alikes (module doc, "look-alikes"): for each cause and each of

@@ -774,13 +774,17 @@ class FitSession:
         self, name: str, free: set[str], values: dict[str, float], fixed: Mapping[str, float]
     ) -> dict[str, float]:
         """The start of a fit with a time parameter with `Param.start_scan_s` (table_contact's
-        release): its profile (`planner.fit.profile`) over that span after the flick end, within
-        the fit window; the time and the other free parameters at the grid point of least cost."""
+        release): its profile (`planner.fit.profile`) over that span after the flick end (from the
+        flick's start when `Param.start_scan_whole_flick`), within the fit window; the time and the
+        other free parameters at the grid point of least cost."""
         i_th = LAYOUT.index[name]
         before, after = LAYOUT.params[i_th].start_scan_s
         lo_t, hi_t = self._window_bounds.get(name, (-np.inf, np.inf))
         t_end = self.data.force.record_end_s
-        grid = np.linspace(max(lo_t, t_end + before), min(hi_t, t_end + after), SCAN_POINTS)
+        first = t_end + before
+        if LAYOUT.params[i_th].start_scan_whole_flick:
+            first = min(first, self._flick_start_s())
+        grid = np.linspace(max(lo_t, first), min(hi_t, t_end + after), SCAN_POINTS)
         z0, lo, hi = self._z_bounds(free - set(fixed), {**values, **fixed})
         if self._base_run is not None:
             nu = self.z_layout["nuisances"]
@@ -808,6 +812,12 @@ class FitSession:
         for k in [i, *other]:
             out[labels[k]] = float(zbest[k, g] * self._z_scale[k])
         return out
+
+    def _flick_start_s(self) -> float:
+        """The flick's start: the force record's first sample (a zero one, just before the force
+        rises), or the start of the experiment's pulse."""
+        force = self.data.force
+        return float(force.record_t_s[0]) if force.has_record else float(force.pulse_start_s)
 
     def _gap_batch(
         self, zs: np.ndarray, until_s: float, inputs: _InputFunctions, jacobian: bool = True
