@@ -266,6 +266,10 @@ def _run_case_args(args: tuple) -> dict:
     return run_case(*args)
 
 
+#: cases a study worker process runs before it is replaced (its compiled sessions freed)
+CASES_PER_WORKER = 40
+
+
 def collect(cases, jsonl: str | None = None, jobs: int = JOBS, extra_library: bool = False) -> list[dict]:
     """Diagnose every case, ``jobs`` processes side by side (progress on stderr; each row appended to
     ``jsonl`` as it finishes; cases already in ``jsonl`` are read back, not run again)."""
@@ -315,13 +319,17 @@ def collect(cases, jsonl: str | None = None, jobs: int = JOBS, extra_library: bo
         for args in todo:
             finished(run_case(*args))
     else:
-        # fresh interpreters (no fork of a process holding CasADi state); a worker is replaced after
-        # some cases so that the compiled sessions of earlier recordings do not pile up
+        # fresh interpreters (no fork of a process holding CasADi state); a new pool every
+        # `CASES_PER_WORKER` cases a worker so that the compiled sessions of earlier recordings do not
+        # pile up (`max_tasks_per_child` hangs the pool when it replaces a worker on Python 3.11: the
+        # study stopped after 2 x 40 cases, no worker left)
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(jobs, mp_context=ctx, max_tasks_per_child=40) as pool:
-            futures = [pool.submit(_run_case_args, args) for args in todo]
-            for fut in as_completed(futures):
-                finished(fut.result())
+        batch = jobs * CASES_PER_WORKER
+        for i in range(0, len(todo), batch):
+            with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+                futures = [pool.submit(_run_case_args, args) for args in todo[i : i + batch]]
+                for fut in as_completed(futures):
+                    finished(fut.result())
     order = {s: i for i, (s, _e, _v) in enumerate(cases)}
     return sorted(rows, key=lambda r: order[r["seed"]])
 
