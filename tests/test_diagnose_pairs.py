@@ -102,6 +102,17 @@ def test_two_effects_that_stall_every_single_candidate_are_found_as_a_pair() -> 
     assert any(r.decision.startswith("accepted as a pair") for r in search.rounds)
 
 
+def test_a_stalled_pair_below_far_chi2_is_found_too() -> None:
+    # two effects of 3x the noise: together a reduced chi-square of about 12, between the floor and
+    # far_chi2, and still every candidate alone scores below the round's threshold (seed 201680 of
+    # benchmarks.diagnosis was such a recording: nothing named at a reduced chi-square of 15)
+    search = _search({"toe_friction": 3.0, "gyro_scale": 3.0}, seed=1)
+    rule, first = search.rule, search.rounds[0]
+    assert rule.floor_chi2 < search.stats[()].chi2 < rule.far_chi2
+    assert max(first.scores.values()) < first.threshold
+    assert sorted(search.causes) == ["gyro_scale", "toe_friction"]
+
+
 def test_a_null_recording_costs_no_pair_fits() -> None:
     search = _search({}, seed=4)
     assert search.causes == [] and search.n_fits == 1

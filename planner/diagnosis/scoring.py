@@ -53,15 +53,21 @@ round's fits.  ``library_weight`` = 1 is Bonferroni / EBIC with gamma = 1; the
 false-discovery rate it gives, over a growing library too, is measured by
 `benchmarks.diagnosis` and the test ``tests/test_diagnose_library_size.py``.
 
-Pairs.  Far above the noise floor a round can be stuck with the right causes
+Pairs.  Above the noise floor a round can be stuck with the right causes
 in it: with two effects hidden, each candidate fitted alone leaves the other's
 smooth residual, so its ``phi`` is in the thousands (``chi2_red`` of tens,
 ``rho`` near 1) and even the right one, removing half the excess, scores
-below the threshold, often below 0.  What such a round does show is the shares
+below the threshold, often below 0.  This happens below ``far_chi2`` too: two
+effects of 4x the noise each leave a reduced chi-square of 15 together, and
+each fitted alone scored below 0 (seed 201680 of `benchmarks.diagnosis`: the
+pair then scored 2523).  What such a round does show is the shares
 of the excess each candidate removes.  When it is stuck (no candidate
-accepted) with the current reduced chi-square above ``far_chi2``, the
+accepted) with the current reduced chi-square above ``floor_chi2``, the
 candidates that each remove at least ``pair_min_excess_fraction`` of the
-excess (at most ``pair_candidates``, the most removing first) are fitted in
+excess (at most ``pair_candidates``, the most removing first; the default
+admits every candidate of the library, since the threshold below already
+pays for all ``C(m, 2)`` pairs: with the top four only, seed 201759's pair,
+removing 99 % of a reduced chi-square of 116, was never fitted) are fitted in
 pairs, and a pair is scored against the current model like one candidate (its
 gain on its own ``phi``, the parameters of both counted in ``(k - k_ref) ln
 N``).  The pair is chosen among the ``C(m, 2)`` pairs of the ``m`` candidates
@@ -160,10 +166,11 @@ class SelectionRule:
     #: weight of the library-size term of the threshold, ``2 library_weight ln m`` (module
     #: docstring: 1 is Bonferroni on the per-candidate test, the extended BIC with gamma = 1)
     library_weight: float = 1.0
-    #: a round stuck far above the floor (``far_chi2``) fits pairs of its candidates that each explain
-    #: ``min_excess_fraction`` of the excess, at most this many of them (the most explaining first):
-    #: C(pair_candidates, 2) fits (module docstring, "Pairs")
-    pair_candidates: int = 4
+    #: a round stuck above the floor (``floor_chi2``) fits pairs of its candidates that each explain
+    #: ``pair_min_excess_fraction`` of the excess, at most this many of them (the most explaining
+    #: first): up to C(pair_candidates, 2) fits (module docstring, "Pairs"; 8 is the whole built-in
+    #: library of the rigid model)
+    pair_candidates: int = 8
     #: ... that each explain at least this share of the excess alone (module docstring, "Pairs")
     pair_min_excess_fraction: float = 0.1
     #: at the noise floor, a candidate of the round that accepted the last cause which, alone, had

@@ -14,7 +14,7 @@ effect set reuses it), then repeats:
 3. stop if no score exceeds the round's threshold, ``rule.threshold(m)``:
    ``decisive_score`` plus ``2 ln m`` for the ``m`` candidates the round
    chooses from (the library's size counted: `scoring` module docstring),
-   unless the round is stuck far above the noise floor (``rule.far_chi2``)
+   unless the round is stuck above the noise floor (``rule.floor_chi2``)
    with candidates that each explain a share of the excess: then the most
    explaining of them are fitted in pairs and the best pair is accepted when
    it scores above ``rule.pair_threshold(m)`` (``2 ln C(m, 2)`` for the pairs
@@ -266,7 +266,7 @@ class Diagnosis:
                 "library_weight": self.rule.library_weight,
                 "pair_threshold": (
                     "decisive_score + 2 library_weight ln C(m, 2): a pair of candidates fitted together when "
-                    "a round is stuck above far_chi2"
+                    "a round is stuck above floor_chi2"
                 ),
                 "far_chi2": self.rule.far_chi2,
                 "pair_candidates": self.rule.pair_candidates,
@@ -719,7 +719,7 @@ class DiagnosisSearch:
         n_family: int,
         threshold: float,
     ) -> str | None:
-        """A round stuck far above the noise floor (module doc, `scoring` docstring "Pairs"): the
+        """A round stuck above the noise floor (module doc, `scoring` docstring "Pairs"): the
         candidates that each explain ``rule.min_excess_fraction`` of the excess (at most
         ``rule.pair_candidates``, the most explaining first) are fitted in pairs on the current model;
         the best pair is accepted (both causes, None returned) when it scores above
@@ -728,7 +728,7 @@ class DiagnosisSearch:
         Otherwise the text the stop reason gets ("" when no pair was tried)."""
         rule, current, stats = self.rule, self.current, self.stats
         cur = stats[current]
-        if cur.chi2 <= rule.far_chi2:
+        if cur.chi2 <= rule.floor_chi2:
             return ""
         share = {c: self._share(current, c) for c in remaining}
         top = sorted(
@@ -741,7 +741,7 @@ class DiagnosisSearch:
         pairs = [(a, b) for i, a in enumerate(top) for b in top[i + 1 :]]
         sets = [current + p for p in pairs]
         self.say(
-            f"diagnose:   no candidate alone is decisive far above the noise floor (reduced chi-square "
+            f"diagnose:   no candidate alone is decisive above the noise floor (reduced chi-square "
             f"{cur.chi2:.0f}); fitting pairs of {', '.join(top)}"
         )
         outcomes = self.fits.fit_many(sets, [self.form_hint(k) for k in sets])
@@ -787,7 +787,7 @@ class DiagnosisSearch:
         )
         for first, second, ref in ((a, b, current), (b, a, current + (a,))):
             decision = (
-                f"accepted as a pair with {second} far above the noise floor: the pair scores "
+                f"accepted as a pair with {second} above the noise floor: the pair scores "
                 f"{best_score:.1f} > {pair_threshold:.1f} ({rule.decisive_score:g} + 2 ln "
                 f"C({n_family}, 2)) over the model without both"
             )
