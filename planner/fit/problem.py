@@ -75,10 +75,13 @@ BASE_SIZE = len(BASE_PARAMS)
 RETRY_STARTS = 2
 #: nuisances of the force's shape: every fit with effects starts them at their neutral values, not at
 #: the base fit's (the base model's misfit drives them to a bound), and a switch time's profile holds
-#: them there (`FitSession._profile_start`)
+#: them there (`FitSession._profile_starts`)
 SHAPE_NUISANCES = ("force.stretch",)
 #: grid points of the profile of a switch time (table_contact's release) for its start value
 SCAN_POINTS = 36
+#: ... and before that span, from the flick's start (`Param.start_scan_whole_flick`): one more map
+#: of the profile's batch function
+EARLY_SCAN_POINTS = SCAN_POINTS
 #: largest RK4 substep, s: resolves the 1.5 ms table-contact switch (at 2.5 ms the cost ripples with
 #: the switch time and IPOPT cycles); the RK4 error is far below the gyro noise
 MAX_STEP_S = 1.25e-3
@@ -743,22 +746,27 @@ class FitSession:
         """Starting values of the effect parameters: typical sizes, then random draws.
 
         A time with `Param.start_scan_s` (table_contact's release) is profiled first
-        (`_profile_start`), unless ``given`` (the caller's start) holds it: the first start takes
+        (`_profile_starts`), unless ``given`` (the caller's start) holds it: the first start takes
         the profile's best time and the values fitted there of the other free parameters,
-        nuisances included."""
+        nuisances included (a second start the best early in the flick, when it profiles better)."""
         end = self.data.force.record_end_s
         typical: dict[str, float] = {}
         for e in effects:
             typical.update(EFFECTS[e].typical_values(float(end)))
         typical = {k: v for k, v in typical.items() if k not in fixed}
         first = dict(typical)
+        profiled: list[dict[str, float]] = []
         for name in list(typical):
             if name in (given or {}):
                 typical[name] = float(given[name])
             elif LAYOUT.params[LAYOUT.index[name]].start_scan_s is not None:
-                first = self._profile_start(name, free, first, fixed)
+                first, *profiled = self._profile_starts(name, free, first, fixed)
                 typical[name] = first[name]
-        out = [first]
+        # the caller's values hold in every start (the first one gets them in `fit`)
+        out = [
+            first,
+            *({**p, **{k: float(v) for k, v in (given or {}).items() if k not in fixed}} for p in profiled),
+        ]
         rng = np.random.default_rng(20240531)
         for _ in range(max(starts, 1) - 1):
             draw = {}
@@ -770,21 +778,25 @@ class FitSession:
             out.append(draw)
         return out
 
-    def _profile_start(
+    def _profile_starts(
         self, name: str, free: set[str], values: dict[str, float], fixed: Mapping[str, float]
-    ) -> dict[str, float]:
-        """The start of a fit with a time parameter with `Param.start_scan_s` (table_contact's
-        release): its profile (`planner.fit.profile`) over that span after the flick end (from the
-        flick's start when `Param.start_scan_whole_flick`), within the fit window; the time and the
-        other free parameters at the grid point of least cost."""
+    ) -> list[dict[str, float]]:
+        """The starts of a fit with a time parameter with `Param.start_scan_s` (table_contact's
+        release): its profile (`planner.fit.profile`) over that span after the flick end, within the
+        fit window, `SCAN_POINTS` times; the time and the other free parameters at the grid point of
+        least cost.  With `Param.start_scan_whole_flick` the profile also covers `EARLY_SCAN_POINTS`
+        times from the flick's start to the span, and when one of those is the least cost, its start
+        comes second: the profile is an equation error, whose least cost need not be the fit's
+        (a release early in the flick can profile better and fit worse than one near its end)."""
         i_th = LAYOUT.index[name]
         before, after = LAYOUT.params[i_th].start_scan_s
         lo_t, hi_t = self._window_bounds.get(name, (-np.inf, np.inf))
         t_end = self.data.force.record_end_s
-        first = t_end + before
-        if LAYOUT.params[i_th].start_scan_whole_flick:
-            first = min(first, self._flick_start_s())
-        grid = np.linspace(max(lo_t, first), min(hi_t, t_end + after), SCAN_POINTS)
+        grid = np.linspace(max(lo_t, t_end + before), min(hi_t, t_end + after), SCAN_POINTS)
+        first = max(lo_t, self._flick_start_s())
+        if LAYOUT.params[i_th].start_scan_whole_flick and first < grid[0]:
+            early = np.linspace(first, grid[0], EARLY_SCAN_POINTS, endpoint=False)
+            grid = np.concatenate([early, grid])
         z0, lo, hi = self._z_bounds(free - set(fixed), {**values, **fixed})
         if self._base_run is not None:
             nu = self.z_layout["nuisances"]
@@ -796,7 +808,7 @@ class FitSession:
             ]
             z0[keep] = np.clip(self._base_run.z[keep], lo[keep], hi[keep])
         i = self.z_layout.index(name)
-        zs = np.tile(z0[:, None], (1, SCAN_POINTS))
+        zs = np.tile(z0[:, None], (1, grid.size))
         zs[i, :] = grid / self._z_scale[i]
         # the record's stretch stays at its start: the equation error of a sample interval is too
         # short a look at the pulse's width (the local NLP frees it with the whole flight)
@@ -806,12 +818,24 @@ class FitSession:
         cost, zbest = profile_grid(
             lambda zg, jac: self._gap_batch(zg, float(grid[-1]), inputs, jac), zs, other, lo, hi
         )
-        g = int(np.nanargmin(cost)) if np.any(np.isfinite(cost)) else 0
         labels = self.z_layout.labels()
-        out = dict(values)
-        for k in [i, *other]:
-            out[labels[k]] = float(zbest[k, g] * self._z_scale[k])
-        return out
+        n_early = grid.size - SCAN_POINTS
+
+        def at(g: int) -> dict[str, float]:
+            out = dict(values)
+            for k in [i, *other]:
+                out[labels[k]] = float(zbest[k, g] * self._z_scale[k])
+            return out
+
+        def least(part: np.ndarray) -> int | None:
+            return int(np.nanargmin(part)) if np.any(np.isfinite(part)) else None
+
+        g_span = least(cost[n_early:])
+        g_early = least(cost[:n_early]) if n_early else None
+        starts = [at(n_early + (g_span or 0))]
+        if g_early is not None and (g_span is None or cost[g_early] < cost[n_early + g_span]):
+            starts.append(at(g_early))
+        return starts
 
     def _flick_start_s(self) -> float:
         """The flick's start: the force record's first sample (a zero one, just before the force
@@ -823,22 +847,30 @@ class FitSession:
         self, zs: np.ndarray, until_s: float, inputs: _InputFunctions, jacobian: bool = True
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """The weighted rate gaps of the NLP at the measured nodes, (m, G), and (with ``jacobian``,
-        else None) their Jacobians to ``z``, (G, m, nz), for the ``G = SCAN_POINTS`` columns of
-        ``zs``: the intervals from the force record's start to ``until_s`` (`_gap_function`), the
-        model inputs from ``inputs``."""
+        else None) their Jacobians to ``z``, (G, m, nz), for the ``G`` columns of ``zs`` (in maps of
+        `SCAN_POINTS` columns, the last one padded): the intervals from the force record's start to
+        ``until_s`` (`_gap_function`), the model inputs from ``inputs``."""
         key = (until_s, inputs.reach_s, jacobian)
         if key not in self._gaps:
             self._gaps[key] = self._gap_function(until_s, inputs, jacobian).map(SCAN_POINTS, "serial")
-        out = self._gaps[key](*self._split(zs))
-        if not jacobian:
-            return np.asarray(out), None
-        r = np.asarray(out[0])
-        jac = np.asarray(out[1]).reshape(r.shape[0], SCAN_POINTS, -1).transpose(1, 0, 2)
-        return r, jac
+        g = zs.shape[1]
+        pad = -g % SCAN_POINTS
+        zp = np.concatenate([zs, np.repeat(zs[:, -1:], pad, axis=1)], axis=1) if pad else zs
+        rs, jacs = [], []
+        for c in range(0, zp.shape[1], SCAN_POINTS):
+            out = self._gaps[key](*self._split(zp[:, c : c + SCAN_POINTS]))
+            if not jacobian:
+                rs.append(np.asarray(out))
+                continue
+            r = np.asarray(out[0])
+            rs.append(r)
+            jacs.append(np.asarray(out[1]).reshape(r.shape[0], SCAN_POINTS, -1).transpose(1, 0, 2))
+        r = np.concatenate(rs, axis=1)[:, :g]
+        return (r, np.concatenate(jacs, axis=0)[:g]) if jacobian else (r, None)
 
     def _gap_function(self, until_s: float, inputs: _InputFunctions, jacobian: bool = True) -> ca.Function:
         """``(z_effects, z_nuisances) -> (weighted rate gaps, their Jacobian to z)`` with every node at
-        the measured state (`_initial_nodes`): the equation error that `_profile_start` profiles
+        the measured state (`_initial_nodes`): the equation error that `_profile_starts` profiles
         (without ``jacobian``: the gaps alone, from the compiled interval without derivatives).
         A gap's weight is the noise of the two measured rates it joins (zero at a saturated sample).
 
@@ -1037,6 +1069,20 @@ class FitSession:
                     break
         base_cost = self._base.cost if self._base is not None else np.inf
         best = _best(runs)
+        scanned = [
+            n
+            for n in names
+            if n in (start or {})
+            and n not in fixed
+            and LAYOUT.params[LAYOUT.index[n]].start_scan_s is not None
+        ]
+        if scanned and (best.status not in _OK_STATUS or best.cost > base_cost * (1 + 1e-9)):
+            # the caller's start of a multimodal time (a refit from another model's values) ended at
+            # the iteration cap or above the base model: the time's profiled starts too
+            given = {k: v for k, v in (start or {}).items() if k not in scanned}
+            for v in self._effect_starts(effects, 1, fixed, free, given):
+                runs.append(self._run(free, {**v, **given, **fixed}, fixed))
+            best = _best(runs)
         if effects and best.cost > base_cost * (1 + 1e-9):
             # nested models: the base fit (effect switched off) is feasible and no worse, so start
             # from it too when the typical/random starts ended in a worse local minimum
