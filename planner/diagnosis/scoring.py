@@ -64,11 +64,14 @@ pair then scored 2523).  What such a round does show is the shares
 of the excess each candidate removes.  When it is stuck (no candidate
 accepted) with the current reduced chi-square above ``floor_chi2``, the
 candidates that each remove at least ``pair_min_excess_fraction`` of the
-excess (at most ``pair_candidates``, the most removing first; the default
-admits every candidate of the library, since the threshold below already
-pays for all ``C(m, 2)`` pairs: with the top four only, seed 201759's pair,
-removing 99 % of a reduced chi-square of 116, was never fitted) are fitted in
-pairs, and a pair is scored against the current model like one candidate (its
+excess or whose fit did not move from the current model at all (a start in a
+flat spot while the other cause holds the misfit: seeds 202131 and 202479,
+whose hidden rebound stayed at its start alone and was found in a pair), at
+most ``pair_candidates`` of them, the most removing first, are fitted in
+pairs.  The default admits every candidate of the library, since the
+threshold below already pays for all ``C(m, 2)`` pairs (with the top four
+only, seed 201759's pair, removing 99 % of a reduced chi-square of 116, was
+never fitted).  A pair is scored against the current model like one candidate (its
 gain on its own ``phi``, the parameters of both counted in ``(k - k_ref) ln
 N``).  The pair is chosen among the ``C(m, 2)`` pairs of the ``m`` candidates
 the round chooses from (the screening by share is data-driven, so the family is

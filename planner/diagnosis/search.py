@@ -720,7 +720,8 @@ class DiagnosisSearch:
         threshold: float,
     ) -> str | None:
         """A round stuck above the noise floor (module doc, `scoring` docstring "Pairs"): the
-        candidates that each explain ``rule.min_excess_fraction`` of the excess (at most
+        candidates that each explain ``rule.pair_min_excess_fraction`` of the excess, or whose fit
+        did not move from the current model (at most
         ``rule.pair_candidates``, the most explaining first) are fitted in pairs on the current model;
         the best pair is accepted (both causes, None returned) when it scores above
         `SelectionRule.pair_threshold` against the current model, explains a decisive share of its
@@ -731,6 +732,13 @@ class DiagnosisSearch:
         if cur.chi2 <= rule.floor_chi2:
             return ""
         share = {c: self._share(current, c) for c in remaining}
+        # a candidate whose fit did not move from the current model is no evidence against it (its
+        # start sat in a flat spot while another cause held the misfit, as in `_drop_hopeless`):
+        # it is tried in the pairs too, first
+        for c in remaining:
+            key = current + (c,)
+            if key in stats and stats[key].cost >= cur.cost * (1 - 1e-9):
+                share[c] = 1.0
         top = sorted(
             (c for c in remaining if share[c] >= rule.pair_min_excess_fraction),
             key=lambda c: share[c],
