@@ -1069,20 +1069,6 @@ class FitSession:
                     break
         base_cost = self._base.cost if self._base is not None else np.inf
         best = _best(runs)
-        scanned = [
-            n
-            for n in names
-            if n in (start or {})
-            and n not in fixed
-            and LAYOUT.params[LAYOUT.index[n]].start_scan_s is not None
-        ]
-        if scanned and (best.status not in _OK_STATUS or best.cost > base_cost * (1 + 1e-9)):
-            # the caller's start of a multimodal time (a refit from another model's values) ended at
-            # the iteration cap or above the base model: the time's profiled starts too
-            given = {k: v for k, v in (start or {}).items() if k not in scanned}
-            for v in self._effect_starts(effects, 1, fixed, free, given):
-                runs.append(self._run(free, {**v, **given, **fixed}, fixed))
-            best = _best(runs)
         if effects and best.cost > base_cost * (1 + 1e-9):
             # nested models: the base fit (effect switched off) is feasible and no worse, so start
             # from it too when the typical/random starts ended in a worse local minimum
