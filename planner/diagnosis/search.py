@@ -736,8 +736,7 @@ class DiagnosisSearch:
         # start sat in a flat spot while another cause held the misfit, as in `_drop_hopeless`):
         # it is tried in the pairs too, first
         for c in remaining:
-            key = current + (c,)
-            if key in stats and stats[key].cost >= cur.cost * (1 - 1e-9):
+            if self._unmoved(current + (c,), current):
                 share[c] = 1.0
         top = sorted(
             (c for c in remaining if share[c] >= rule.pair_min_excess_fraction),
@@ -912,7 +911,7 @@ class DiagnosisSearch:
         where the candidate is needed."""
         stats = self.stats
         for c, s in zip(remaining, sets, strict=True):
-            if s in stats and stats[s].cost >= cur_stats.cost * (1 - 1e-9):
+            if self._unmoved(s, self.current):
                 continue
             if s in stats and not _adds_direction(self.result(s), c):
                 continue
@@ -920,6 +919,11 @@ class DiagnosisSearch:
                 stats[s].n_params - cur_stats.n_params
             ) * np.log(stats[s].n_residuals):
                 self.dropped.add(c)
+
+    def _unmoved(self, key: Key, reference: Key) -> bool:
+        """The fit of ``key`` was left at ``reference``'s cost (no start moved its added effects from
+        neutral): no evidence against them (`_drop_hopeless`, `pair_round`)."""
+        return key in self.stats and self.stats[key].cost >= self.stats[reference].cost * (1 - 1e-9)
 
     def _rivals(self, best: str, others: list[str], scores: dict[str, float]) -> list[str]:
         """Candidates that explain the data about as well as the best.  A rival need not be decisive
