@@ -6,8 +6,13 @@
   angular acceleration has fallen below a fraction of its peak).
 - Flight: from the first sample after the flick end.
 - Landing impact: the first sample in flight where the specific force jumps
-  (a spike of several g) or the rates jump (the board hits the ground and its
-  rotation collapses).  Free flight itself is smooth: torque-free rotation
+  (a spike of several g) and grows, or the rates jump and the rotation
+  slows (the board hits the ground and its rotation collapses).  An impact
+  arrives in free fall: the specific force rises and the spin is braked.
+  The end of a push goes the other way: a board still pushed after an
+  early force record has fallen to zero reads a drop of several g as the
+  push lets go, and its rates still grow by a push's step a sample; that is
+  no landing.  Free flight itself is smooth: torque-free rotation
   changes the rates slowly and the accelerometer reads a near-constant vector
   (about 0 g at the centre of mass, plus the lever-arm terms).
 
@@ -121,10 +126,12 @@ def _landing(rec: Recording, w: np.ndarray, i_flight: int) -> int | None:
     if i_flight + 1 >= rec.n:
         return None
     da = np.linalg.norm(np.diff(rec.acc_g, axis=0), axis=1)  # da[k-1] = |a_k - a_{k-1}|
+    rises = np.diff(np.linalg.norm(rec.acc_g, axis=1)) > 0  # |a_k| > |a_{k-1}|
     dw = np.linalg.norm(np.diff(w, axis=0), axis=1)
     speed = np.linalg.norm(w, axis=1)
     rate_thr = np.maximum(LANDING_RATE_JUMP_DPS, LANDING_RATE_FRACTION * speed[:-1])
-    hit = (da > LANDING_ACC_JUMP_G) | (dw > rate_thr)
+    slows = np.diff(speed) < 0
+    hit = ((da > LANDING_ACC_JUMP_G) & rises) | ((dw > rate_thr) & slows)
     hit[:i_flight] = False  # only jumps into samples after the first flight sample
     idx = np.nonzero(hit)[0]
     return int(idx[0]) + 1 if len(idx) else None

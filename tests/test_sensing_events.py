@@ -96,3 +96,21 @@ def test_a_recording_that_never_flicks_is_an_input_error():
     rec = Recording(t, acc, np.random.default_rng(0).normal(0, 0.05, (200, 3)), source="still.csv")
     with pytest.raises(InputError, match="still.csv: no flick found"):
         detect_events(rec, calibrate_rest(rec))
+
+
+@pytest.mark.parametrize("fs, lead_ms", [(200.0, 8.0), (500.0, 6.0), (100.0, 12.0)])
+def test_a_push_that_outlasts_an_early_force_record_is_no_landing(truth, fs, lead_ms):
+    """A force record that runs ahead of the board (a lagging board, or a late clock on the
+    IMU) ends while the board is still pushed: the push's end, a drop of the specific force and
+    a step of the rising rates, falls inside the "flight" the force dates.  The landing is the
+    impact that arrives in free fall, at the truth's landing."""
+    rng = np.random.default_rng(int(fs))
+    cfg = RecorderConfig(fs_hz=fs, jitter_ms=0.0)
+    rec = record(truth, cfg, rng)
+    lead = int(round(lead_ms * 1e-3 * fs))
+    early = np.concatenate([rec.force_N[lead:], np.zeros(lead)])
+    ev = detect_events(dataclasses.replace(rec, force_N=early), calibrate_rest(rec))
+    t_land = cfg.rest_s + truth.time_s[-1]
+    flick = default_experiment().flick
+    assert ev.flick_end_s < cfg.rest_s + flick.start_s + flick.duration_s  # the force record ends early
+    assert ev.landing_s is not None and abs(ev.landing_s - t_land) < 1.0 / fs + 1.5e-3
