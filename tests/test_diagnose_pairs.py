@@ -75,8 +75,9 @@ class LinearFits:
         return [FitOutcome(tuple(s), self._fit(tuple(s))) for s in sets]
 
 
-def _search(hidden: dict[str, float], seed: int) -> DiagnosisSearch:
-    """The search on a recording holding ``hidden`` (effect -> RMS of its signature in noise units)."""
+def _recording(hidden: dict[str, float], seed: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The candidates' signatures and a recording holding ``hidden`` (effect -> RMS of its signature
+    in noise units)."""
     rng = np.random.default_rng(seed)
     sig = _signatures(rng)
     measured = rng.standard_normal((N_SAMPLES, 3))
@@ -84,7 +85,14 @@ def _search(hidden: dict[str, float], seed: int) -> DiagnosisSearch:
         w = rng.standard_normal(len(sig[name]))
         part = np.tensordot(w, sig[name], axes=1)
         measured += size * part / np.sqrt(np.mean(part**2))
-    search = DiagnosisSearch(LinearFits(sig, measured), SelectionRule(), CANDIDATES, lambda _m: None)
+    return sig, measured
+
+
+def _search(hidden: dict[str, float], seed: int, fits_class=None, **fits_kw) -> DiagnosisSearch:
+    """The search on a recording holding ``hidden`` (`_recording`), fitted by ``fits_class``."""
+    sig, measured = _recording(hidden, seed)
+    fits = (fits_class or LinearFits)(sig, measured, **fits_kw)
+    search = DiagnosisSearch(fits, SelectionRule(), CANDIDATES, lambda _m: None)
     search.fit_base()
     while search.forward_round():
         pass
@@ -147,3 +155,35 @@ def test_an_effect_that_trades_only_against_a_nuisance_is_still_determined() -> 
     other = _fit_with_nuisance(lag_like=False)
     assert not _determined(other, "force_lag", ("gyro_scale",))
     assert not _max_corr(other, "force_lag", "gyro_scale") < 0.95
+
+
+class StuckAloneFits(LinearFits):
+    """A stand-in whose fit of ``stuck`` without ``partner`` stops in a poor local minimum: it is
+    fitted on the first twentieth of the samples only (a nonlinear fit whose start sat where another
+    cause held the misfit), so alone it explains next to nothing of what it does in the data."""
+
+    def __init__(self, signatures, measured, stuck: str, partner: str) -> None:
+        super().__init__(signatures, measured)
+        self.stuck, self.partner = stuck, partner
+
+    def _fit(self, effects):
+        if self.stuck not in effects or self.partner in effects:
+            return super()._fit(effects)
+        keep = np.arange(N_SAMPLES) < N_SAMPLES // 20
+        sig = dict(self.signatures)
+        sig[self.stuck] = self.signatures[self.stuck] * keep[None, :, None]
+        return LinearFits(sig, self.measured)._fit(effects)
+
+
+def test_a_pair_whose_second_explains_nothing_alone_is_found() -> None:
+    # seed 205456 of benchmarks.diagnosis: a force lag of 25x the noise explained 44 % of the excess
+    # alone, a toe friction of 7x none; the pair round paired only candidates that each explain a
+    # tenth of the excess, so the pair was never fitted and nothing was named at a reduced
+    # chi-square of 146.  Each candidate that does is now paired with every other one.
+    hidden = {"toe_friction": 6.0, "gyro_scale": 3.0}
+    search = _search(hidden, 7, StuckAloneFits, stuck="toe_friction", partner="gyro_scale")
+    first = search.rounds[0]
+    # the stuck candidate explains less than the pair round's share alone, and no one is decisive
+    assert search._share((), "toe_friction") < search.rule.pair_min_excess_fraction
+    assert max(first.scores.values()) < first.threshold
+    assert sorted(search.causes) == ["gyro_scale", "toe_friction"]

@@ -67,8 +67,11 @@ candidates that each remove at least ``pair_min_excess_fraction`` of the
 excess or whose fit did not move from the current model at all (a start in a
 flat spot while the other cause holds the misfit: seeds 202131 and 202479,
 whose hidden rebound stayed at its start alone and was found in a pair), at
-most ``pair_candidates`` of them, the most removing first, are fitted in
-pairs.  The default admits every candidate of the library, since the
+most ``pair_candidates`` of them, the most removing first, are each fitted
+in pairs with every other candidate (the second of a pair can remove nothing
+alone while the first holds the misfit: seed 205456, a force lag of 25x the
+noise removing 44 % of the excess alone and a toe friction of 7x none, the
+two together all of it).  The default admits every candidate of the library, since the
 threshold below already pays for all ``C(m, 2)`` pairs (with the top four
 only, seed 201759's pair, removing 99 % of a reduced chi-square of 116, was
 never fitted).  A pair is scored against the current model like one candidate (its
@@ -158,10 +161,14 @@ class SelectionRule:
     #: ``floor_chi2``), so this never decides them at the floor
     far_chi2: float = 20.0
     far_min_excess_fraction: float = 0.5
-    #: two candidates whose scores differ by less than this explain the data equally well; so do two
-    #: whose excess misfits differ by less than its square root in noise standard deviations of
-    #: that difference (`planner.diagnosis.search._separation`)
+    #: two candidates whose scores differ by less than this explain the data equally well
     confound_margin: float = 10.0
+    #: ... and so do two whose excess misfits differ by less than this many noise standard
+    #: deviations of that difference (`planner.diagnosis.search._separation`: a one-sided
+    #: non-nested test with the noise known; 2 is its 2.3 % level).  It was sqrt(confound_margin),
+    #: 3.16 (0.08 %), under which single effects that a rival explained at z 2.1-3.0 were reported
+    #: not identifiable (benchmarks/RESULTS.md, "Diagnosis")
+    separation_z: float = 2.0
     #: |correlation| between two effects' parameters in a joint fit that makes them confounded
     strong_correlation: float = 0.95
     #: largest lag-1 autocorrelation used in phi (keeps phi finite)

@@ -24,8 +24,8 @@ effect set reuses it), then repeats:
    about as well as the best (explains ``rule.min_excess_fraction`` of the
    excess misfit, and their score difference on the best's scale,
    `scoring.rivalry`, is below ``rule.confound_margin``, or the gap of their
-   excess misfits is within ``sqrt(rule.confound_margin)`` of its noise
-   standard deviation, `_separation`), fit both together (again from the two
+   excess misfits is within ``rule.separation_z`` of its noise standard
+   deviation, `_separation`), fit both together (again from the two
    fits' values when that fit costs more than the better of them, and with
    the forms of their effects chosen next to each other: `_fit_joint`): when
    the pair adds nothing decisive over the best alone, or their parameters come out strongly
@@ -275,10 +275,11 @@ class Diagnosis:
                 "floor_rival_fraction": self.rule.floor_rival_fraction,
                 "floor_rival_level": self.rule.floor_rival_level,
                 "confound_margin": self.rule.confound_margin,
+                "separation_z": self.rule.separation_z,
                 "confound_test": (
                     "the best and a candidate with a positive score explaining min_excess_fraction of the "
                     "excess whose score difference on the best's scale phi is below confound_margin (or "
-                    "whose excess misfits differ by less than sqrt(confound_margin) noise standard "
+                    "whose excess misfits differ by less than separation_z noise standard "
                     "deviations of that difference), and whose joint fit adds nothing "
                     "decisive (or their parameters correlate above strong_correlation while the joint fit "
                     "explains no decisive share)"
@@ -722,7 +723,8 @@ class DiagnosisSearch:
         """A round stuck above the noise floor (module doc, `scoring` docstring "Pairs"): the
         candidates that each explain ``rule.pair_min_excess_fraction`` of the excess, or whose fit
         did not move from the current model (at most
-        ``rule.pair_candidates``, the most explaining first) are fitted in pairs on the current model;
+        ``rule.pair_candidates``, the most explaining first) are each fitted in pairs with every
+        other remaining candidate on the current model;
         the best pair is accepted (both causes, None returned) when it scores above
         `SelectionRule.pair_threshold` against the current model, explains a decisive share of its
         excess, and each of the two adds more than a forward round's threshold on top of the other.
@@ -743,13 +745,19 @@ class DiagnosisSearch:
             key=lambda c: share[c],
             reverse=True,
         )[: rule.pair_candidates]
-        if len(top) < 2:
+        if not top:
             return ""
+        # each of them with every other candidate: the second of a pair can explain nothing alone
+        # while the first holds the misfit (seed 205456: a force lag of 25x the noise explained 44 %
+        # of the excess alone, a toe friction of 7x none; the two together the whole of it)
         pairs = [(a, b) for i, a in enumerate(top) for b in top[i + 1 :]]
+        pairs += [(a, b) for a in top for b in remaining if b not in top]
+        if not pairs:
+            return ""
         sets = [current + p for p in pairs]
         self.say(
             f"diagnose:   no candidate alone is decisive above the noise floor (reduced chi-square "
-            f"{cur.chi2:.0f}); fitting pairs of {', '.join(top)}"
+            f"{cur.chi2:.0f}); fitting pairs with {', '.join(top)}"
         )
         outcomes = self.fits.fit_many(sets, [self.form_hint(k) for k in sets])
         self.n_fits += len(sets)
@@ -778,8 +786,8 @@ class DiagnosisSearch:
         self.say("diagnose:   pair scores " + ", ".join(f"{k} {v:.1f}" for k, v in pair_scores.items()))
         if not passing:
             return (
-                f"; no pair of {', '.join(top)} scores above {pair_threshold:.1f} ({rule.decisive_score:g} + "
-                f"2 ln C({n_family}, 2)) with each of the two needed"
+                f"; no pair with {', '.join(top)} scores above {pair_threshold:.1f} "
+                f"({rule.decisive_score:g} + 2 ln C({n_family}, 2)) with each of the two needed"
             )
         best_score, (a, b) = max(passing)
         self.rounds.append(
@@ -944,8 +952,8 @@ class DiagnosisSearch:
         """Whether this recording tells the best from candidate ``c`` (both on the current model):
         the best is ahead by ``rule.confound_margin`` on its scale (`scoring.rivalry`, the number of
         parameters counted) and its fit is better by more than the noise could make it: the gap of
-        their excess misfits at least ``sqrt(rule.confound_margin)`` of its noise standard deviations
-        (`_separation`; its square is then the margin, as a chi-square of one degree of freedom).
+        their excess misfits at least ``rule.separation_z`` of its noise standard deviations
+        (`_separation`: a one-sided test of the two non-nested fits, the noise known).
         The rivalry alone would let a difference of parameter counts (``2 ln N`` for two) separate two
         fits whose costs differ by less than the noise."""
         a, b = self.current + (best,), self.current + (c,)
@@ -954,7 +962,7 @@ class DiagnosisSearch:
         z = _separation(
             self.stats[a], self.stats[b], self.result(a).fitted_dps, self.result(b).fitted_dps, self.sigma_dps
         )
-        return z >= np.sqrt(self.rule.confound_margin)
+        return z >= self.rule.separation_z
 
     def confounded_pair(
         self, best: str, rival: str, scores: dict[str, float], round_stats: dict[str, dict[str, float]]
