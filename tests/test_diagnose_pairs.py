@@ -187,3 +187,37 @@ def test_a_pair_whose_second_explains_nothing_alone_is_found() -> None:
     assert search._share((), "toe_friction") < search.rule.pair_min_excess_fraction
     assert max(first.scores.values()) < first.threshold
     assert sorted(search.causes) == ["gyro_scale", "toe_friction"]
+
+
+def _smooth(rng: np.random.Generator) -> np.ndarray:
+    """One smooth signature of unit RMS, (samples, 3), like `_signatures`'s."""
+    t = np.linspace(0.0, 1.0, N_SAMPLES)
+    s = np.sin(2 * np.pi * rng.uniform(0.5, 2.5, 3) * t[:, None] + rng.uniform(0.0, 2 * np.pi, 3))
+    return s / np.sqrt(np.mean(s**2))
+
+
+def test_a_wrong_pair_near_the_floor_is_swapped_for_the_true_pair() -> None:
+    # seed 206106 of benchmarks.diagnosis: an inertia change and a toe friction (7x the noise each)
+    # were named gyro_misalignment and air_drag, whose pair left a reduced chi-square of 1.66 (below
+    # the floor, failing the chi-square test); each true cause swapped in alone was worse than the
+    # one it replaced.  Here inertia's first signature is most of the two true ones, and gyro_scale's
+    # most of what inertia leaves.
+    rng = np.random.default_rng(11)
+    sig = _signatures(rng)
+    a, b = 6.0 * sig["toe_friction"][0], 6.0 * sig["force_lag"][0]
+    r1, r2 = 1.8 * _smooth(rng), 0.8 * _smooth(rng)
+    sig["inertia"][0] = a + b - r1 - r2
+    sig["gyro_scale"][0] = r1
+    measured = a + b + rng.standard_normal((N_SAMPLES, 3))
+    search = DiagnosisSearch(LinearFits(sig, measured), SelectionRule(), CANDIDATES, lambda _m: None)
+    search.fit_base()
+    while search.forward_round():
+        pass
+    search.backward_check()
+    assert sorted(search.causes) == ["gyro_scale", "inertia"]  # the greedy order's pair
+    wrong = search.stats[tuple(search.causes)].chi2
+    assert 1.2 < wrong < search.rule.floor_chi2
+    search.swap_look_alikes()
+    search.swap_pair()
+    assert sorted(search.causes) == ["force_lag", "toe_friction"]
+    assert search.stats[tuple(search.causes)].chi2 < wrong

@@ -294,6 +294,10 @@ class Diagnosis:
         }
 
 
+#: swapped models (`DiagnosisSearch.swap_look_alikes`) fitted again afresh, the best first
+SWAP_REFITS = 3
+
+
 def default_workers(n_candidates: int) -> int:
     """Processes fitting the candidates (this one and the rest worker processes): one per CPU this
     process may run on (`workers.available_cpus`, its affinity mask: a property of the machine, not
@@ -1102,9 +1106,18 @@ class DiagnosisSearch:
             return
         self.refitted.update((k, source) for k in todo)
         hints = []
+        src = self.result(source).params
         for k in todo:
             hint = self.form_hint(k)
             fixed = dict(hint.fixed) if hint else {}
+            # an effect ``source`` holds keeps the form it has there: its values are that form's
+            # (seed 206167: a rebound ringing at 1.9 Hz beside a force lag, refitted alone in the
+            # decaying form its first fit had, could not drop the lag it did not need)
+            for e in (e for e in k if e in source and EFFECTS[e].forms):
+                for p in EFFECTS[e].params:
+                    fixed.pop(p.name, None)
+                held = EFFECTS[e].forms.get(EFFECTS[e].form_of(src), ())
+                fixed.update({p.name: float(p.default) for p in EFFECTS[e].params if p.name in held})
             start = {**(hint.start if hint else {}), **self._start_values(k, source)}
             start = {n: v for n, v in start.items() if n not in fixed}
             hints.append(FormHint(fixed, start, hint.choose_forms if hint else False))
@@ -1151,6 +1164,19 @@ class DiagnosisSearch:
         diffs = {cd: self._better_by(k, full) for cd, k in swaps.items() if k in self.stats}
         if not diffs:
             return
+        # started from the current model's values, a swapped set keeps what its other causes fitted
+        # next to the cause it replaces (a rebound ringing at 4.8 Hz where, beside a table release,
+        # it rings at 2.5 Hz: seed 206362); the best few are fitted again afresh (forms chosen again,
+        # the library's starts, a switch time profiled), the lower cost kept
+        fresh = sorted((cd for cd, v in diffs.items() if not v > 0), key=lambda cd: -diffs[cd])[:SWAP_REFITS]
+        if fresh:
+            keys = [swaps[cd] for cd in fresh]
+            outcomes = self.fits.fit_many(keys, [FormHint({}, {}, True) for _ in keys])
+            self.n_fits += len(keys)
+            for k, outcome in zip(keys, outcomes, strict=True):
+                if outcome.ok and float(outcome.result.cost) < self.stats[k].cost:
+                    self._record(outcome)
+            diffs.update({cd: self._better_by(swaps[cd], full) for cd in fresh})
         (c, d), diff = max(diffs.items(), key=lambda kv: kv[1])
         self.say(
             "diagnose:   swaps "
@@ -1162,6 +1188,52 @@ class DiagnosisSearch:
         self.current = swaps[(c, d)]
         decision = f"swapped {c} for {d}: the model with {d} in its place is better by {diff:.1f}"
         self.rounds.append(Round(full, {f"{a}->{b}": v for (a, b), v in diffs.items()}, d, decision))
+        self.say(f"diagnose:   {decision}")
+        self.backward_check()
+
+    def swap_pair(self) -> None:
+        """Both causes of a two-cause model replaced at once (module doc, "look-alikes"): the greedy
+        order can accept a wrong first cause and then a wrong second one that, with it, gets near
+        the floor, while each true cause swapped in alone is worse than the cause it replaces (seed
+        206106: an inertia change of 7.7x the noise and a toe friction of 7.0x named
+        gyro_misalignment and air_drag at a reduced chi-square of 1.66; inertia and toe friction
+        together reach 0.99).  Only while the model's cost fails the chi-square test of white noise
+        (``rule.floor_rival_level``, as at the floor): every pair of `_swap_candidates` is fitted
+        (from the library's starts), and the best replaces the model when it is better by more than
+        ``rule.confound_margin`` (`_better_by`: the same number of causes); the backward check runs
+        again."""
+        rule, full = self.rule, self._full_key()
+        if len(self.causes) != 2 or full != tuple(self.causes) or full not in self.stats:
+            return
+        cur = self.stats[full]
+        if cur.cost <= chdtri(max(cur.n_residuals - cur.n_params, 1), rule.floor_rival_level):
+            return
+        others = self._swap_candidates(full)
+        sets = [(a, b) for i, a in enumerate(others) for b in others[i + 1 :] if (a, b) not in self.stats]
+        if sets:
+            self.say(
+                f"diagnose:   the two causes leave more than the noise (reduced chi-square {cur.chi2:.2f}): "
+                f"{len(sets)} other pairs fitted in their place"
+            )
+            outcomes = self.fits.fit_many(sets, [self.form_hint(k) for k in sets])
+            self.n_fits += len(sets)
+            for outcome in outcomes:
+                self._record(outcome)
+        pairs = [(a, b) for i, a in enumerate(others) for b in others[i + 1 :] if (a, b) in self.stats]
+        diffs = {p: self._better_by(p, full) for p in pairs}
+        if not diffs:
+            return
+        best, diff = max(diffs.items(), key=lambda kv: kv[1])
+        if not diff > rule.confound_margin:
+            return
+        decision = (
+            f"swapped {' and '.join(full)} for {' and '.join(best)}: the model with both in their place "
+            f"is better by {diff:.1f} > {rule.confound_margin:g}"
+        )
+        scores = {" + ".join(p): v for p, v in diffs.items()}
+        self.rounds += [Round(full, scores, c, decision) for c in best]
+        self.causes = list(best)
+        self.current = best
         self.say(f"diagnose:   {decision}")
         self.backward_check()
 
@@ -1351,6 +1423,7 @@ def run_search(
         search.rejudge_confounded()
         search.withdraw_unneeded_confounded()
         search.swap_look_alikes()
+        search.swap_pair()
         ext = search.final_fit()
         if search.drop_far_only_causes():
             ext = search.final_fit()
