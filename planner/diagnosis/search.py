@@ -57,6 +57,15 @@ search has not ruled out by the plain BIC, `_drop_hopeless`: a cause's signal is
 in the data from the first round on); the best such model
 replaces the current one when its quasi-BIC is lower (`scoring.rivalry` > 0, on
 the scale of the one with the lower cost), and the backward check runs again.
+The swapped models are fitted from the current model's values, and the best
+`SWAP_REFITS` of them again afresh (forms chosen again, the library's starts:
+values fitted beside the look-alike can hold the true cause's partner away
+from its optimum).  A model of two causes whose cost still fails the
+chi-square test of white noise then has both replaced at once by the best
+other pair when that is better by ``rule.confound_margin``
+(`DiagnosisSearch.swap_pair`: the greedy order can take a wrong first cause
+and a wrong second one that, with it, gets near the floor).  A refit from a
+model's values keeps that model's forms (`DiagnosisSearch.refit_from`).
 
 The extended model (all causes) is fitted last; ``gain = 1 - extended/baseline``
 from the RMS residuals.  A cause accepted only far above the noise floor (step 3's
