@@ -545,6 +545,20 @@ class DiagnosisSearch:
         elif key not in self.stats:
             self.outcomes[key] = outcome
 
+    def _record_if_lower(self, outcome: FitOutcome) -> None:
+        """Keep a refit's outcome when it succeeded and costs less than the set's fit so far (each
+        fit is a local minimum from its start: the lower of the two is the set's)."""
+        key = outcome.effects
+        if outcome.ok and (key not in self.stats or float(outcome.result.cost) < self.stats[key].cost):
+            self._record(outcome)
+
+    def _white(self, key: Key) -> bool:
+        """Whether the fit of ``key`` passes the chi-square test of white noise: its cost at most the
+        upper ``rule.floor_rival_level`` point of chi-square(N - k) (scipy.special: importing
+        scipy.stats would add to the start of every diagnosing process)."""
+        st = self.stats[key]
+        return st.cost <= chdtri(max(st.n_residuals - st.n_params, 1), self.rule.floor_rival_level)
+
     def result(self, key: Key):
         return self.outcomes[key].result
 
@@ -844,9 +858,7 @@ class DiagnosisSearch:
             return False
         ref = last.reference
         cur = stats[current]
-        # the upper floor_rival_level point of chi-square(N - k) (scipy.special: importing scipy.stats
-        # would add to the start of every diagnosing process)
-        if cur.cost <= chdtri(max(cur.n_residuals - cur.n_params, 1), rule.floor_rival_level):
+        if self._white(current):
             return False
         rivals = [
             c
@@ -1132,9 +1144,8 @@ class DiagnosisSearch:
             hints.append(FormHint(fixed, start, hint.choose_forms if hint else False))
         outcomes = self.fits.fit_many(todo, hints)
         self.n_fits += len(todo)
-        for k, outcome in zip(todo, outcomes, strict=True):
-            if outcome.ok and (k not in self.stats or float(outcome.result.cost) < self.stats[k].cost):
-                self._record(outcome)
+        for outcome in outcomes:
+            self._record_if_lower(outcome)
 
     def _better_by(self, a: Key, b: Key) -> float:
         """How much better the fitted model ``a`` explains the data than ``b`` (> 0: ``a`` is better),
@@ -1182,9 +1193,8 @@ class DiagnosisSearch:
             keys = [swaps[cd] for cd in fresh]
             outcomes = self.fits.fit_many(keys, [FormHint({}, {}, True) for _ in keys])
             self.n_fits += len(keys)
-            for k, outcome in zip(keys, outcomes, strict=True):
-                if outcome.ok and float(outcome.result.cost) < self.stats[k].cost:
-                    self._record(outcome)
+            for outcome in outcomes:
+                self._record_if_lower(outcome)
             diffs.update({cd: self._better_by(swaps[cd], full) for cd in fresh})
         (c, d), diff = max(diffs.items(), key=lambda kv: kv[1])
         self.say(
@@ -1214,11 +1224,12 @@ class DiagnosisSearch:
         rule, full = self.rule, self._full_key()
         if len(self.causes) != 2 or full != tuple(self.causes) or full not in self.stats:
             return
-        cur = self.stats[full]
-        if cur.cost <= chdtri(max(cur.n_residuals - cur.n_params, 1), rule.floor_rival_level):
+        if self._white(full):
             return
+        cur = self.stats[full]
         others = self._swap_candidates(full)
-        sets = [(a, b) for i, a in enumerate(others) for b in others[i + 1 :] if (a, b) not in self.stats]
+        pairs = [(a, b) for i, a in enumerate(others) for b in others[i + 1 :]]
+        sets = [p for p in pairs if p not in self.stats]
         if sets:
             self.say(
                 f"diagnose:   the two causes leave more than the noise (reduced chi-square {cur.chi2:.2f}): "
@@ -1228,8 +1239,7 @@ class DiagnosisSearch:
             self.n_fits += len(sets)
             for outcome in outcomes:
                 self._record(outcome)
-        pairs = [(a, b) for i, a in enumerate(others) for b in others[i + 1 :] if (a, b) in self.stats]
-        diffs = {p: self._better_by(p, full) for p in pairs}
+        diffs = {p: self._better_by(p, full) for p in pairs if p in self.stats}
         if not diffs:
             return
         best, diff = max(diffs.items(), key=lambda kv: kv[1])
